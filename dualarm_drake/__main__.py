@@ -1,0 +1,5 @@
+import sys
+
+from dualarm_drake.cli import main
+
+sys.exit(main())

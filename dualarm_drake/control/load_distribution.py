@@ -1,0 +1,439 @@
+"""The load distributor: the energy QP of section 5 with the grasp
+constraints of section 3, solved every control step and certified by its
+KKT conditions."""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.solvers import (ClarabelSolver, MathematicalProgram, OsqpSolver,
+                             SolutionResult, SolverOptions)
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from dualarm_drake.control.kkt import (Certificate, detect_active,
+                                       kkt_certificate, solve_on_active_set)
+from dualarm_drake.plant.model import J
+
+#: Names of the grasp rows, in the paper's numbering (eqs 52-57).
+GRASP_ROWS = ("h3", "h4", "h5", "h6", "h7", "h8")
+#: Names of the optional joint-force rows.
+EFFORT_ROWS = ("tau01", "tau02", "tau11", "tau12")
+SOLVERS = ("clarabel", "osqp", "active_set")
+
+
+@dataclasses.dataclass
+class GraspLimits:
+    """The grasp margin and actuator limits the distributor enforces.
+
+    Args:
+        mu: friction coefficient the controller believes in.
+        friction_safety_factor: the QP uses mu / friction_safety_factor.
+        min_normal_force: each fingertip presses with at least this [N].
+        friction_constraints: include h5-h8 (false: the paper's simplified
+            problem of eqs 64-81).
+        effort_limits: |tau_act| bound per joint [tau01, tau02, tau11,
+            tau12], or None.
+    """
+
+    mu: float
+    friction_safety_factor: float = 1.0
+    min_normal_force: float = 0.0
+    friction_constraints: bool = True
+    effort_limits: typing.Optional[typing.Sequence[float]] = None
+
+    @property
+    def mu_eff(self) -> float:
+        return self.mu / self.friction_safety_factor
+
+
+def grasp_rows(limits: GraspLimits):
+    """(A, lb, ub, names) of the constant grasp rows lb <= A f <= ub.
+
+    h3: f_d0x >= N_min                 (contact, eq 19/21)
+    h4: -f_d1x >= N_min                (contact, eq 20/22)
+    h5: mu f_d0x + f_d0y >= 0          (friction, eq 25)
+    h6: mu f_d0x - f_d0y >= 0          (eq 26)
+    h7: -mu f_d1x + f_d1y >= 0         (eq 27)
+    h8: -mu f_d1x - f_d1y >= 0         (eq 28)
+    """
+    mu, n = limits.mu_eff, limits.min_normal_force
+    A = np.array([[1, 0, 0, 0], [0, 0, -1, 0],
+                  [mu, 1, 0, 0], [mu, -1, 0, 0],
+                  [0, 0, -mu, 1], [0, 0, -mu, -1]], dtype=float)
+    lb = np.array([n, n, 0, 0, 0, 0], dtype=float)
+    names = list(GRASP_ROWS)
+    if not limits.friction_constraints:
+        A, lb, names = A[:2], lb[:2], names[:2]
+    return A, lb, np.full(len(lb), np.inf), names
+
+
+#: tau_act = tau' + JT f, JT = blockdiag(J0^T, J1^T).
+JT = np.block([[J[0].T, np.zeros((2, 2))], [np.zeros((2, 2)), J[1].T]])
+#: b = [J0 tau'_0; J1 tau'_1] = JT^T tau'.
+J_BLOCK = JT.T
+
+
+@dataclasses.dataclass
+class Distribution:
+    """One solve's result: the forces, their multipliers and certificate."""
+
+    f: np.ndarray          # [f_d0x, f_d0y, f_d1x, f_d1y]
+    y_eq: np.ndarray       # multipliers of f_d0 + f_d1 = f_d (h1, h2)
+    y: np.ndarray          # multipliers of the inequality rows
+    side: np.ndarray       # +1 lower bound active, -1 upper, 0 inactive
+    certificate: Certificate
+    feasible: bool         # the grasp constraints can all be met
+    certified: bool        # KKT residual <= tolerance
+    refined: bool          # the certificate needed the active-set refinement
+    method: str            # which solver produced f
+    cost: float            # 1/2 |f + b|^2 - 1/2 |b|^2 = 1/2 f^T f + b^T f
+    row_names: typing.List[str]
+    f_d: np.ndarray        # the distributed force
+
+    @property
+    def case_id(self) -> int:
+        """The paper's case: bit j set where h_(j+3) is active (0..63)."""
+        return sum(1 << GRASP_ROWS.index(name)
+                   for name, side in zip(self.row_names, self.side)
+                   if name in GRASP_ROWS and side != 0)
+
+
+class EnergyQP:
+    """The distributor's optimisation, posed in the per-arm forces:
+
+        minimise   E = 1/2 sum_i |tau_act,i|^2 = 1/2 sum_i |f_di + J_i tau'_i|^2
+        over       f = [f_d0; f_d1]
+        subject to f_d0 + f_d1 = f_d                      (h1, h2; eqs 13-14)
+                   grasp_rows(limits)                     (h3-h8; eqs 21-28)
+                   |tau'_i + J_i^T f_di| <= effort limit  (optional)
+
+    (J_i orthogonal turns eq. 38 into a projection, strictly convex in f for
+    every f_d, so the paper's "special case" f_dx f_dy = 0 needs nothing
+    special; PAPER_NOTES, "Energy QP".) One MathematicalProgram is built at
+    construction; each solve only updates the cost's linear term, the
+    equality's right-hand side and the effort rows' bounds.
+
+    Solvers: "clarabel" and "osqp" solve the MathematicalProgram; the
+    result's KKT certificate (Drake duals) is checked and, if it misses the
+    tolerance, the KKT equations are solved on the detected active set and
+    checked again. "active_set" solves the KKT equations directly, warm
+    started from the previous step's active set (the method of Goldfarb and
+    Idnani the paper cites, in its primal form), and falls back to Clarabel
+    when it does not certify.
+
+    When the constraints cannot all hold, a relaxed program (a slack on
+    every inequality row, penalised by weight * |slack|^2) gives the
+    least-violating distribution, flagged infeasible.
+    """
+
+    def __init__(self, limits: GraspLimits, *, solver: str = "clarabel",
+                 kkt_tolerance: float = 1e-8, infeasible_weight: float = 1e6):
+        if solver not in SOLVERS:
+            raise ValueError(f"solver = {solver!r}: must be one of {SOLVERS}")
+        self.limits = limits
+        self.solver_name = solver
+        self.tol = float(kkt_tolerance)
+        A, lb, ub, names = grasp_rows(limits)
+        if limits.effort_limits is not None:
+            lim = np.asarray(limits.effort_limits, float)
+            A = np.vstack([A, JT])
+            lb = np.concatenate([lb, -lim])
+            ub = np.concatenate([ub, lim])
+            names = names + list(EFFORT_ROWS)
+        self.A, self._lb0, self._ub0, self.row_names = A, lb, ub, names
+        self.n_grasp = len(names) - (4 if limits.effort_limits is not None else 0)
+        self.Q = np.eye(4)
+        self.Aeq = np.hstack([np.eye(2), np.eye(2)])
+
+        self.prog = MathematicalProgram()
+        f = self.prog.NewContinuousVariables(4, "f")
+        self._f = f
+        self._cost = self.prog.AddQuadraticCost(self.Q, np.zeros(4), f, is_convex=True)
+        self._eq = self.prog.AddLinearEqualityConstraint(self.Aeq, np.zeros(2), f)
+        self._ineq = self.prog.AddLinearConstraint(A, lb, ub, f)
+        if solver == "osqp":
+            self._solver = OsqpSolver()
+            self._options = SolverOptions()
+            for key, v in (("eps_abs", 1e-12), ("eps_rel", 1e-12),
+                           ("max_iter", 200000), ("polishing", 1)):
+                self._options.SetOption(OsqpSolver.id(), key, v)
+        else:
+            self._solver = ClarabelSolver()
+            self._options = SolverOptions()
+        self._relaxed = None
+        self._weight = infeasible_weight
+        self._warm_side = np.zeros(len(lb), dtype=int)
+
+    # -------------------------------------------------------------- data
+    def bounds(self, tau_prime, min_normal=None):
+        """Row bounds: the effort rows shift with tau'; min_normal (2), when
+        given, raises the contact rows' lower bounds h3, h4."""
+        lb, ub = self._lb0.copy(), self._ub0.copy()
+        if min_normal is not None:
+            lb[0] = max(lb[0], min_normal[0])
+            lb[1] = max(lb[1], min_normal[1])
+        if self.limits.effort_limits is not None:
+            lb[self.n_grasp:] -= tau_prime
+            ub[self.n_grasp:] -= tau_prime
+        return lb, ub
+
+    def problem(self, f_d, tau_prime, min_normal=None):
+        """(Q, b, Aeq, beq, A, lb, ub) of this step."""
+        b = J_BLOCK @ np.asarray(tau_prime, float)
+        lb, ub = self.bounds(tau_prime, min_normal)
+        return self.Q, b, self.Aeq, np.asarray(f_d, float), self.A, lb, ub
+
+    # ------------------------------------------------------------ solving
+    def solve(self, f_d, tau_prime, cost_tau_prime=None, min_normal=None) -> Distribution:
+        """Distributes f_d. tau_prime (4) sets the effort rows; the cost's
+        tau' is cost_tau_prime if given (the paper's eq. 46), else tau_prime;
+        min_normal (2) raises each fingertip's minimum normal force for this
+        step (the squeeze release limit of LoadDistributor)."""
+        Q, b, Aeq, beq, A, lb, ub = self.problem(f_d, tau_prime, min_normal)
+        if cost_tau_prime is not None:
+            b = J_BLOCK @ np.asarray(cost_tau_prime, float)
+        data = (Q, b, Aeq, beq, A, lb, ub)
+        if self.solver_name == "active_set":
+            out = self._solve_active_set(data)
+            if out is not None:
+                return out
+        return self._solve_program(data, method=("osqp" if self.solver_name == "osqp" else "clarabel"))
+
+    def _finish(self, data, f, y_eq, y, method, refined, feasible=True, side=None):
+        Q, b, Aeq, beq, A, lb, ub = data
+        cert = kkt_certificate(Q, b, Aeq, beq, A, lb, ub, f, y_eq, y)
+        if side is None:
+            side = detect_active(A, lb, ub, f, y, 1e-9 * (1 + np.max(np.abs(beq))))
+        return Distribution(f=f, y_eq=y_eq, y=y, side=side, certificate=cert,
+                            feasible=feasible, certified=cert.residual <= self.tol,
+                            refined=refined, method=method,
+                            cost=float(0.5 * f @ Q @ f + b @ f), row_names=self.row_names,
+                            f_d=beq)
+
+    def _refine(self, data, side):
+        sol = solve_on_active_set(*data, side)
+        if sol is None:
+            return None
+        return sol
+
+    def _solve_program(self, data, method) -> Distribution:
+        Q, b, Aeq, beq, A, lb, ub = data
+        self._cost.evaluator().UpdateCoefficients(Q, b)
+        self._eq.evaluator().UpdateCoefficients(Aeq, beq)
+        self._ineq.evaluator().set_bounds(lb, ub)
+        result = self._solver.Solve(self.prog, None, self._options)
+        status = result.get_solution_result()
+        if status in (SolutionResult.kInfeasibleConstraints,
+                      SolutionResult.kInfeasibleOrUnbounded):
+            return self._solve_relaxed(data)
+        if not result.is_success():
+            raise RuntimeError(f"LoadDistributor: {method} failed ({status}) "
+                               f"for f_d = {beq}, b = {b}")
+        f = result.GetSolution(self._f)
+        y_eq = result.GetDualSolution(self._eq)
+        y = result.GetDualSolution(self._ineq)
+        out = self._finish(data, f, y_eq, y, method, refined=False)
+        if out.certified:
+            self._warm_side = out.side
+            return out
+        sol = self._refine(data, out.side)
+        if sol is not None:
+            refined = self._finish(data, *sol, method, refined=True, side=out.side)
+            if refined.certificate.residual < out.certificate.residual:
+                out = refined
+        self._warm_side = out.side
+        return out
+
+    def _solve_active_set(self, data, max_iterations=20):
+        Q, b, Aeq, beq, A, lb, ub = data
+        side = self._warm_side.copy()
+        scale = 1.0 + max(np.max(np.abs(b)), np.max(np.abs(beq)))
+        for _ in range(max_iterations):
+            sol = solve_on_active_set(Q, b, Aeq, beq, A, lb, ub, side)
+            if sol is None:
+                # Dependent working set: restart from the unconstrained one.
+                if not side.any():
+                    return None
+                side[:] = 0
+                continue
+            f, y_eq, y = sol
+            Af = A @ f
+            low, up = lb - Af, Af - ub
+            viol = np.maximum(low, up)
+            viol[side != 0] = -np.inf
+            wrong = np.where(side > 0, -y, np.where(side < 0, y, -np.inf))
+            j_viol, j_wrong = int(np.argmax(viol)), int(np.argmax(wrong))
+            if viol[j_viol] > 1e-12 * scale:
+                side[j_viol] = 1 if low[j_viol] > up[j_viol] else -1
+            elif wrong[j_wrong] > 1e-12 * scale:
+                side[j_wrong] = 0
+            else:
+                out = self._finish(data, f, y_eq, y, "active_set", refined=False, side=side.copy())
+                if out.certified:
+                    self._warm_side = side
+                    return out
+                return None
+        return None
+
+    def _solve_relaxed(self, data) -> Distribution:
+        """The least-violating distribution: slacks s_l, s_u >= 0 with
+        lb - s_l <= A f <= ub + s_u, cost E + weight/2 |s|^2."""
+        Q, b, Aeq, beq, A, lb, ub = data
+        m = len(lb)
+        if self._relaxed is None:
+            prog = MathematicalProgram()
+            f = prog.NewContinuousVariables(4, "f")
+            s = prog.NewContinuousVariables(2 * m, "s")
+            x = np.concatenate([f, s])
+            Qr = np.zeros((4 + 2 * m, 4 + 2 * m))
+            Qr[:4, :4] = Q
+            Qr[4:, 4:] = self._weight * np.eye(2 * m)
+            cost = prog.AddQuadraticCost(Qr, np.zeros(4 + 2 * m), x, is_convex=True)
+            eq = prog.AddLinearEqualityConstraint(Aeq, beq, f)
+            I = np.eye(m)
+            low = prog.AddLinearConstraint(np.hstack([A, I, 0 * I]), lb, np.full(m, np.inf), x)
+            up = prog.AddLinearConstraint(np.hstack([A, 0 * I, -I]), np.full(m, -np.inf), ub, x)
+            prog.AddBoundingBoxConstraint(0, np.inf, s)
+            self._relaxed = (prog, f, cost, eq, low, up, Qr)
+        prog, f, cost, eq, low, up, Qr = self._relaxed
+        cost.evaluator().UpdateCoefficients(Qr, np.concatenate([b, np.zeros(2 * m)]))
+        eq.evaluator().UpdateCoefficients(Aeq, beq)
+        low.evaluator().set_bounds(lb, np.full(m, np.inf))
+        up.evaluator().set_bounds(np.full(m, -np.inf), ub)
+        result = ClarabelSolver().Solve(prog)
+        if not result.is_success():
+            raise RuntimeError(f"LoadDistributor: relaxed QP failed "
+                               f"({result.get_solution_result()}) for f_d = {beq}")
+        fv = result.GetSolution(f)
+        y = result.GetDualSolution(low) + result.GetDualSolution(up)
+        out = self._finish(data, fv, result.GetDualSolution(eq), y, "relaxed",
+                           refined=False, feasible=False)
+        # The certificate is that of the relaxed problem, which is optimal.
+        out.certificate = Certificate(0.0, 0.0, 0.0, 0.0)
+        out.certified = False
+        self._warm_side = np.zeros(m, dtype=int)
+        return out
+
+
+def chi_from_forces(f, f_d, internal_force, eps=1e-9):
+    """chi = [l0x, l0y, l1x, l1y] of eqs (15)-(18), f_di = F chi_i + Phi_di
+    with Phi_d0 = -Phi_d1 = internal_force. Where F = diag(f_d) is singular
+    (|f_dj| <= eps (1 + |f_d|)) chi is not defined: NaN, and the matching
+    entry of the returned mask is False."""
+    f = np.asarray(f, float)
+    f_d = np.asarray(f_d, float)
+    phi = np.asarray(internal_force, float)
+    defined = np.abs(f_d) > eps * (1.0 + np.max(np.abs(f_d)))
+    chi = np.full(4, np.nan)
+    for i, sign in ((0, 1.0), (1, -1.0)):
+        for j in range(2):
+            if defined[j]:
+                chi[2 * i + j] = (f[2 * i + j] - sign * phi[j]) / f_d[j]
+    return chi, defined
+
+
+class LoadDistributor(LeafSystem):
+    """Splits the object force f_d between the arms (sections 3-5).
+
+    Inputs: ``f_d`` (2), ``tau_prime0`` and ``tau_prime1`` (2 each: tau'_i
+    of eq 44, from ArmActuation).
+
+    Outputs, all from one certified solve per control step (a cache entry):
+      - ``f_d0``, ``f_d1``: each arm's share (eqs 17-18);
+      - ``chi``: the load distribution vector of eq (15), NaN on an axis
+        where F is singular (see ``chi_defined`` in ``status``);
+      - ``active_set``: one entry per row h3..h8 then the effort rows
+        tau01..tau12 (+1 lower bound active, -1 upper, 0 inactive or
+        absent);
+      - ``kkt``: [residual, stationarity, primal, dual, complementarity],
+        relative (see kkt.Certificate);
+      - ``status``: [feasible, certified, refined, case_id, chi_defined_x,
+        chi_defined_y]; case_id is the paper's active-set case 0..63 over
+        h3..h8.
+
+    An infeasible step passes on the least-violating distribution with
+    feasible = 0; a step whose certificate misses its tolerance has
+    certified = 0. Neither is hidden: DistributorStatistics counts them.
+
+    Squeeze release limit. With ``release_rate`` r [N/s], each fingertip's
+    normal force may fall by at most r T per control period: h3, h4 read
+    f_d0x >= max(N_min, f_d0x[k-1] - r T), -f_d1x >= max(N_min,
+    -f_d1x[k-1] - r T), the previous step's forces kept as discrete state.
+    Without it the QP's optimum drops the squeeze the instant the
+    friction need does (e.g. at a corner of the path, where the TIRT's
+    acceleration steps), and the released elastic contact rings through
+    zero: the fingertip leaves the box. Rises are not limited.
+    """
+
+    N_ACTIVE = len(GRASP_ROWS) + len(EFFORT_ROWS)
+
+    def __init__(self, qp: EnergyQP, *, internal_force=(0.0, 0.0), paper_g=None,
+                 release_rate=None, period=None, initial_forces=None):
+        super().__init__()
+        self.qp = qp
+        self._phi = np.asarray(internal_force, float)
+        self._paper_g = None if paper_g is None else np.concatenate(paper_g)
+        self._f_d = self.DeclareVectorInputPort("f_d", 2)
+        self._tp0 = self.DeclareVectorInputPort("tau_prime0", 2)
+        self._tp1 = self.DeclareVectorInputPort("tau_prime1", 2)
+        prerequisites = {p.ticket() for p in (self._f_d, self._tp0, self._tp1)}
+        self._release = None
+        if release_rate is not None:
+            self._release = float(release_rate) * float(period)
+            f0 = np.zeros(4) if initial_forces is None else np.asarray(initial_forces, float)
+            self._previous = self.DeclareDiscreteState(f0)
+            prerequisites.add(self.discrete_state_ticket(self._previous))
+            self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._remember)
+        self._solution = self.DeclareCacheEntry(
+            "certified distribution",
+            ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._solve),
+            prerequisites_of_calc=prerequisites)
+        deps = {self._solution.ticket()}
+        for name, size, calc in (
+                ("f_d0", 2, lambda d: d.f[:2]),
+                ("f_d1", 2, lambda d: d.f[2:]),
+                ("chi", 4, self._chi),
+                ("active_set", self.N_ACTIVE, self._active),
+                ("kkt", 5, lambda d: d.certificate.as_array()),
+                ("status", 6, self._status)):
+            self.DeclareVectorOutputPort(
+                name, size, self._make_calc(calc), prerequisites_of_calc=deps)
+
+    def _make_calc(self, fn):
+        def calc(context, output: BasicVector):
+            output.SetFromVector(fn(self._solution.Eval(context)))
+        return calc
+
+    def _solve(self, context, value):
+        f_d = self._f_d.Eval(context)
+        tau_prime = np.concatenate([self._tp0.Eval(context), self._tp1.Eval(context)])
+        min_normal = None
+        if self._release is not None:
+            prev = context.get_discrete_state(self._previous).value()
+            min_normal = (prev[0] - self._release, -prev[2] - self._release)
+        value.set_value(self.qp.solve(f_d, tau_prime, cost_tau_prime=self._paper_g,
+                                      min_normal=min_normal))
+
+    def _remember(self, context, state):
+        state.get_mutable_discrete_state(self._previous).SetFromVector(
+            self._solution.Eval(context).f)
+
+    def _chi(self, d):
+        return chi_from_forces(d.f, d.f_d, self._phi)[0]
+
+    def _active(self, d):
+        out = np.zeros(self.N_ACTIVE)
+        for name, side in zip(d.row_names, d.side):
+            idx = GRASP_ROWS.index(name) if name in GRASP_ROWS else 6 + EFFORT_ROWS.index(name)
+            out[idx] = side
+        return out
+
+    def _status(self, d):
+        defined = chi_from_forces(d.f, d.f_d, self._phi)[1]
+        return np.array([d.feasible, d.certified, d.refined, d.case_id, *defined], float)
+
+    def solution(self, context) -> Distribution:
+        return self._solution.Eval(context)

@@ -1,0 +1,39 @@
+"""The object-level control law, eqs (1)-(3)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+class ObjectForceLaw(LeafSystem):
+    """The force the box needs from both arms together:
+
+        f_d = M0 a' + M0 g,                                         (2)
+        a'  = xdd_r + Kv (xd_r - xd0) + Kp (x_r - x0) - u,           (3)
+
+    with M0 = m0 I (m0 the controller's model of the box mass) and
+    g = [0, g]. (The paper prints Kp (xd_r - xd0); the position error is
+    meant.)
+
+    Inputs ``reference`` = [x_r, xd_r, xdd_r], ``x_measured`` = [x0, xd0],
+    ``u``; output ``f_d`` (2).
+    """
+
+    def __init__(self, *, object_mass: float, kp, kv, gravity: float):
+        super().__init__()
+        self._m0 = float(object_mass)
+        self._kp, self._kv = np.asarray(kp, float), np.asarray(kv, float)
+        self._g = np.array([0.0, gravity])
+        self._ref = self.DeclareVectorInputPort("reference", 6)
+        self._x = self.DeclareVectorInputPort("x_measured", 4)
+        self._u = self.DeclareVectorInputPort("u", 2)
+        self.DeclareVectorOutputPort(
+            "f_d", 2, self._calc,
+            prerequisites_of_calc={self._ref.ticket(), self._x.ticket(), self._u.ticket()})
+
+    def _calc(self, context, output: BasicVector):
+        ref, x = self._ref.Eval(context), self._x.Eval(context)
+        x_r, xd_r, xdd_r, x0, xd0 = ref[0:2], ref[2:4], ref[4:6], x[0:2], x[2:4]
+        a = xdd_r + self._kv * (xd_r - xd0) + self._kp * (x_r - x0) - self._u.Eval(context)
+        output.SetFromVector(self._m0 * (a + self._g))

@@ -1,0 +1,215 @@
+"""The closed loop of the paper's Fig. 3 as one Drake Diagram.
+
+    ReferenceTrajectory --reference--> ObjectForceLaw --f_d--> LoadDistributor
+          |  tirt                          ^   ^ u                |  f_d0, f_d1
+          v                                |   |                  v
+    BoundaryLayerSlidingController --------+---+        ArmActuation x2 --> plant
+          ^ x_measured                                        ^ arm states
+    LeaderObjectEstimator <-- arm 0's joints <-- MultibodyPlant (arms + box)
+
+Every signal is logged by a VectorLogSink (``DiagramHandles.loggers``);
+the plant's contact results feed a ContactForceMonitor and its state a
+SlipMonitor.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from dualarm_drake.control.arm_actuation import ArmActuation
+from dualarm_drake.control.estimator import LeaderObjectEstimator
+from dualarm_drake.control.load_distribution import (EnergyQP, GraspLimits,
+                                                     LoadDistributor)
+from dualarm_drake.control.object_law import ObjectForceLaw
+from dualarm_drake.control.reference import PiecewiseLinearPath, ReferenceTrajectory
+from dualarm_drake.control.sampling import SampleAndHold
+from dualarm_drake.control.sliding import BoundaryLayerSlidingController
+from dualarm_drake.monitoring.grasp import ContactForceMonitor, SlipMonitor
+from dualarm_drake.monitoring.statistics import DistributorStatistics
+from dualarm_drake.plant.model import (ARM_BASE_X, ARMS, J, PlantHandles,
+                                       add_plant, arm_inertia,
+                                       contact_penetration, fingertip_positions,
+                                       set_initial_state)
+from dualarm_drake.scenario import Scenario
+from dualarm_drake.uncertainty import u_tilde_bound
+
+
+@dataclasses.dataclass
+class DiagramHandles:
+    """The built diagram and the parts a simulation needs to reach."""
+
+    diagram: object
+    plant_handles: PlantHandles
+    systems: typing.Dict[str, object]
+    loggers: typing.Dict[str, object]
+    path: PiecewiseLinearPath
+    initial_normal_forces: typing.Tuple[float, float]
+    grasp_offsets: typing.Tuple[np.ndarray, np.ndarray]
+    u_tilde_ub: np.ndarray
+
+    @property
+    def plant(self):
+        return self.plant_handles.plant
+
+
+def grasp_limits(scenario: Scenario) -> GraspLimits:
+    d = scenario.distributor
+    efforts = None
+    if scenario.arm0.effort_limit is not None or scenario.arm1.effort_limit is not None:
+        big = 1e12
+        e0 = scenario.arm0.effort_limit or big
+        e1 = scenario.arm1.effort_limit or big
+        efforts = [e0, e0, e1, e1]
+    return GraspLimits(mu=scenario.controller_mu(),
+                       friction_safety_factor=d.friction_safety_factor,
+                       min_normal_force=d.min_normal_force,
+                       friction_constraints=d.friction_constraints,
+                       effort_limits=efforts)
+
+
+def make_energy_qp(scenario: Scenario) -> EnergyQP:
+    return EnergyQP(grasp_limits(scenario), solver=scenario.distributor.solver,
+                    kkt_tolerance=scenario.distributor.kkt_tolerance)
+
+
+def static_hold_forces(scenario: Scenario, qp: EnergyQP):
+    """The distributor's answer for the box at rest: the initial squeeze."""
+    g = scenario.plant.gravity
+    f_d = np.array([0.0, scenario.model_object_mass() * g])
+    tau_prime = np.concatenate([arm_inertia(scenario, i)[1] for i in range(2)])
+    d = qp.solve(f_d, tau_prime)
+    return d.f
+
+
+def build_diagram(scenario: Scenario) -> DiagramHandles:
+    """Builds plant, controllers, monitors and loggers for ``scenario``."""
+    s, k = scenario, scenario.controller
+    T = s.control_period()
+    builder = DiagramBuilder()
+    ph = add_plant(builder, s)
+    plant = ph.plant
+
+    qp = make_energy_qp(s)
+    f_static = static_hold_forces(s, qp)
+    normal = (max(f_static[0], 0.0), max(-f_static[2], 0.0))
+    pen = [contact_penetration(s, normal[i], i) for i in range(2)]
+    box0 = np.asarray(s.object.initial_position, float)
+    tips0 = fingertip_positions(s, box0, pen)
+    offsets = tuple(box0 - tip for tip in tips0)
+
+    # Joint measurements: the plant's state is already held between its
+    # steps; a slower controller samples it with a zero-order hold.
+    def measured(port, size):
+        if abs(T - s.plant.time_step) < 1e-12:
+            return port
+        zoh = builder.AddSystem(SampleAndHold(size, T))
+        builder.Connect(port, zoh.get_input_port())
+        return zoh.get_output_port()
+
+    arm_states = [measured(plant.get_state_output_port(m), 4) for m in ph.arms]
+
+    path = PiecewiseLinearPath(s.reference.waypoints, s.reference.segment_durations,
+                               s.reference.start_time)
+    u_ub = np.asarray(k.u_tilde_ub if k.u_tilde_ub is not None else u_tilde_bound(s), float)
+    sys = {}
+    sys["estimator"] = builder.AddNamedSystem(
+        "leader_object_estimator", LeaderObjectEstimator(J[0], np.array([ARM_BASE_X[0], 0.0]) + offsets[0]))
+    sys["reference"] = builder.AddNamedSystem(
+        "reference_trajectory", ReferenceTrajectory(path, k.kp, k.kv, T))
+    sys["sliding"] = builder.AddNamedSystem(
+        "boundary_layer_sliding_controller", BoundaryLayerSlidingController(
+            kp=k.kp, kv=k.kv, B=k.B, C=k.C, eta=k.eta, u_tilde_ub=u_ub,
+            omega_max=k.omega_max, mode=k.mode, period=T))
+    sys["object_law"] = builder.AddNamedSystem(
+        "object_force_law", ObjectForceLaw(
+            object_mass=s.model_object_mass(), kp=k.kp, kv=k.kv, gravity=s.plant.gravity))
+    paper_g = ([arm_inertia(s, i)[1] for i in range(2)]
+               if s.distributor.paper_tau_prime else None)
+    sys["distributor"] = builder.AddNamedSystem(
+        "load_distributor", LoadDistributor(
+            qp, internal_force=s.distributor.internal_force, paper_g=paper_g,
+            release_rate=s.distributor.squeeze_release_rate, period=T,
+            initial_forces=f_static))
+    sys["statistics"] = builder.AddNamedSystem(
+        "distributor_statistics", DistributorStatistics(T))
+    for i, name in enumerate(ARMS):
+        H, g = arm_inertia(s, i)
+        sys[f"{name}_actuation"] = builder.AddNamedSystem(
+            f"{name}_actuation", ArmActuation(
+                J=J[i], base=[ARM_BASE_X[i], 0.0], grasp_offset=offsets[i],
+                H=H, g=g, kp=k.kp, kv=k.kv))
+    box_body = plant.GetBodyByName("box", ph.box).index()
+    tip_bodies = [plant.GetBodyByName(f"{a}_link2", m).index() for a, m in zip(ARMS, ph.arms)]
+    sys["contact"] = builder.AddNamedSystem(
+        "contact_force_monitor", ContactForceMonitor(
+            plant, box_body=box_body, tip_bodies=tip_bodies,
+            box_geometry=ph.box_geometry, tip_geometries=ph.fingertip_geometries))
+    box_y = plant.GetJointByName("box_y", ph.box).position_start()
+    tip_y = [plant.GetJointByName(f"{a}_joint1", m).position_start() for a, m in zip(ARMS, ph.arms)]
+    sys["slip"] = builder.AddNamedSystem(
+        "slip_monitor", SlipMonitor(plant, box_y_index=box_y, tip_y_indices=tip_y,
+                                    initial_offsets=[tips0[i][1] - box0[1] for i in range(2)]))
+
+    c = builder.Connect
+    est, ref, sl, law, dist = (sys[n] for n in ("estimator", "reference", "sliding", "object_law", "distributor"))
+    c(arm_states[0], est.GetInputPort("arm0_state"))
+    c(est.GetOutputPort("x_measured"), ref.GetInputPort("x_measured"))
+    c(ref.GetOutputPort("tirt"), sl.GetInputPort("tirt"))
+    c(est.GetOutputPort("x_measured"), sl.GetInputPort("x_measured"))
+    c(ref.GetOutputPort("reference"), law.GetInputPort("reference"))
+    c(est.GetOutputPort("x_measured"), law.GetInputPort("x_measured"))
+    c(sl.GetOutputPort("u"), law.GetInputPort("u"))
+    c(law.GetOutputPort("f_d"), dist.GetInputPort("f_d"))
+    c(dist.GetOutputPort("status"), sys["statistics"].GetInputPort("status"))
+    c(dist.GetOutputPort("kkt"), sys["statistics"].GetInputPort("kkt"))
+    for i, (name, m) in enumerate(zip(ARMS, ph.arms)):
+        act = sys[f"{name}_actuation"]
+        c(ref.GetOutputPort("reference"), act.GetInputPort("reference"))
+        c(arm_states[i], act.GetInputPort("arm_state"))
+        c(act.GetOutputPort("tau_prime"), dist.GetInputPort(f"tau_prime{i}"))
+        c(dist.GetOutputPort(f"f_d{i}"), act.GetInputPort("f_d"))
+        c(act.GetOutputPort("tau_act"), plant.get_actuation_input_port(m))
+    c(plant.get_contact_results_output_port(), sys["contact"].GetInputPort("contact_results"))
+    c(plant.get_state_output_port(), sys["slip"].GetInputPort("plant_state"))
+
+    period = s.log_period()
+    signals = {
+        "reference": ref.GetOutputPort("reference"),
+        "tirt": ref.GetOutputPort("tirt"),
+        "x_measured": est.GetOutputPort("x_measured"),
+        "box_state": plant.get_state_output_port(ph.box),
+        "arm0_state": plant.get_state_output_port(ph.arms[0]),
+        "arm1_state": plant.get_state_output_port(ph.arms[1]),
+        "u": sl.GetOutputPort("u"),
+        "s": sl.GetOutputPort("s"),
+        "f_d": law.GetOutputPort("f_d"),
+        "tau_prime0": sys["arm0_actuation"].GetOutputPort("tau_prime"),
+        "tau_prime1": sys["arm1_actuation"].GetOutputPort("tau_prime"),
+        "tau_act0": sys["arm0_actuation"].GetOutputPort("tau_act"),
+        "tau_act1": sys["arm1_actuation"].GetOutputPort("tau_act"),
+        "f_contact": sys["contact"].GetOutputPort("f_contact"),
+        "slip": sys["slip"].GetOutputPort("slip"),
+        "statistics": sys["statistics"].GetOutputPort("statistics"),
+    }
+    for name in ("f_d0", "f_d1", "chi", "active_set", "kkt", "status"):
+        signals[name] = dist.GetOutputPort(name)
+    loggers = {}
+    for name, port in signals.items():
+        loggers[name] = LogVectorOutput(port, builder, period)
+        loggers[name].set_name(f"log_{name}")
+
+    diagram = builder.Build()
+    diagram.set_name("dual_arm_cooperative_manipulator")
+    return DiagramHandles(diagram=diagram, plant_handles=ph, systems=sys, loggers=loggers,
+                          path=path, initial_normal_forces=normal, grasp_offsets=offsets,
+                          u_tilde_ub=u_ub)
+
+
+def set_initial_conditions(handles: DiagramHandles, root_context, scenario: Scenario):
+    plant_context = handles.plant.GetMyMutableContextFromRoot(root_context)
+    set_initial_state(handles.plant_handles, plant_context, scenario, handles.initial_normal_forces)

@@ -1,0 +1,164 @@
+"""Logs from the diagram's VectorLogSinks, and the figures of merit that
+summary.json reports."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dualarm_drake.control.sliding import boundary_layer
+from dualarm_drake.monitoring.statistics import FIELDS as STAT_FIELDS
+from dualarm_drake.plant.model import ARM_BASE_X, J
+
+#: Seconds after each corner of the reference (and the start) before the
+#: motion counts as steady.
+SETTLE_TIME = 1.0
+#: A fingertip whose measured normal force is below this has lost contact [N].
+CONTACT_THRESHOLD = 1e-6
+
+
+def collect_logs(handles, root_context) -> dict:
+    """Named arrays (samples along axis 0) from the diagram's loggers."""
+    raw = {}
+    times = None
+    for name, logger in handles.loggers.items():
+        log = logger.FindLog(root_context)
+        raw[name] = log.data().T.copy()
+        t = log.sample_times().copy()
+        if times is None or len(t) < len(times):
+            times = t
+    n = len(times)
+    raw = {k: v[:n] for k, v in raw.items()}
+    ref, tirt = raw["reference"], raw["tirt"]
+    logs = {
+        "t": times,
+        "x_ref": ref[:, 0:2], "xd_ref": ref[:, 2:4], "xdd_ref": ref[:, 4:6],
+        "x_t": tirt[:, 0:2], "xd_t": tirt[:, 2:4],
+        "x_obj": raw["box_state"][:, 0:2], "xd_obj": raw["box_state"][:, 2:4],
+        "x_obj_est": raw["x_measured"][:, 0:2], "xd_obj_est": raw["x_measured"][:, 2:4],
+        "q0": raw["arm0_state"][:, 0:2], "q1": raw["arm1_state"][:, 0:2],
+        "x_ee0": raw["arm0_state"][:, 0:2] @ J[0].T + [ARM_BASE_X[0], 0.0],
+        "x_ee1": raw["arm1_state"][:, 0:2] @ J[1].T + [ARM_BASE_X[1], 0.0],
+        "f_d": raw["f_d"], "f_d0": raw["f_d0"], "f_d1": raw["f_d1"],
+        "tau_prime": np.hstack([raw["tau_prime0"], raw["tau_prime1"]]),
+        "tau": np.hstack([raw["tau_act0"], raw["tau_act1"]]),
+        "f_contact0": raw["f_contact"][:, 0:2], "f_contact1": raw["f_contact"][:, 2:4],
+        "chi": raw["chi"], "u": raw["u"], "s": raw["s"],
+        "active_set": raw["active_set"],
+        "kkt": raw["kkt"], "kkt_residual": raw["kkt"][:, 0],
+        "feasible": raw["status"][:, 0], "certified": raw["status"][:, 1],
+        "refined": raw["status"][:, 2], "case_id": raw["status"][:, 3],
+        "slip0": raw["slip"][:, 0], "slip1": raw["slip"][:, 1],
+        "statistics": raw["statistics"],
+    }
+    logs["tracking_error"] = np.linalg.norm(logs["x_ref"] - logs["x_obj"], axis=1)
+    logs["tirt_error"] = np.linalg.norm(logs["x_t"] - logs["x_obj"], axis=1)
+    return logs
+
+
+def steady_mask(t, path, settle=SETTLE_TIME):
+    """Samples at least `settle` seconds after the latest corner of the path."""
+    corners = path.corner_times
+    last = corners[np.clip(np.searchsorted(corners, t, side="right") - 1, 0, None)]
+    return (t - last) >= settle
+
+
+def chatter_index(t, u):
+    """Total variation of u per second of simulated time, summed over the
+    axes: sum_j sum_k |u_j(t_k+1) - u_j(t_k)| / (t_end - t_0) [m/s^3].
+    A smooth u that tracks a smooth path has a small index whatever its
+    size; a u that switches sign every sample has an index of about
+    2 |u| / T."""
+    if len(t) < 2 or t[-1] <= t[0]:
+        return 0.0
+    return float(np.sum(np.abs(np.diff(u, axis=0))) / (t[-1] - t[0]))
+
+
+def friction_margin(f_contact, mu):
+    """1 - |f_t| / (mu f_n) of each sample where the fingertip touches
+    (f_n > 0): 1 means no tangential load, 0 the cone's edge, < 0 outside
+    the cone (sliding). f_n is +f_x for arm 0 and -f_x for arm 1."""
+    fn, ft = f_contact[:, 0], f_contact[:, 1]
+    return fn, np.where(fn > CONTACT_THRESHOLD, 1.0 - np.abs(ft) / np.maximum(mu * fn, 1e-300), np.nan)
+
+
+def summarize(scenario, handles, logs, *, status, reason, wall_time):
+    s = scenario
+    t = logs["t"]
+    steady = steady_mask(t, handles.path)
+    after_settle = t >= SETTLE_TIME
+    stats = dict(zip(STAT_FIELDS, logs["statistics"][-1])) if len(t) else {}
+    cross = handles.path.distance_to_path(logs["x_obj"]) if len(t) else np.zeros(0)
+    slip = np.maximum(np.abs(logs["slip0"]), np.abs(logs["slip1"]))
+    fn0, m0 = friction_margin(logs["f_contact0"], s.contact.mu)
+    fn1, m1 = friction_margin(logs["f_contact1"] * [-1.0, 1.0], s.contact.mu)
+    # The plant's contact results are those of the step that led to a
+    # sample: the t = 0 sample has none.
+    in_contact = ((fn0 > CONTACT_THRESHOLD) & (fn1 > CONTACT_THRESHOLD)) | (t <= 0.0)
+    max_slip = s.safety.max_slip if s.safety.max_slip is not None else np.inf
+    f_err = np.hstack([np.abs(logs["f_contact0"] - logs["f_d0"]),
+                       np.abs(logs["f_contact1"] - logs["f_d1"])])
+    f_ref = np.hstack([np.abs(logs["f_d0"]), np.abs(logs["f_d1"])])
+    phi = boundary_layer(handles.u_tilde_ub, s.controller.eta, s.controller.omega_max)
+    tau = logs["tau"]
+    dt = np.diff(t, prepend=t[0]) if len(t) else t
+
+    def mx(a):
+        a = np.asarray(a, float)
+        a = a[np.isfinite(a)] if a.size else a
+        return float(np.max(a)) if a.size else None
+
+    def mn(a):
+        a = np.asarray(a, float)
+        a = a[np.isfinite(a)] if a.size else a
+        return float(np.min(a)) if a.size else None
+
+    final = logs["x_obj"][-1] if len(t) else np.full(2, np.nan)
+    summary = {
+        "status": status,
+        "reason": reason,
+        "scenario": s.name,
+        "seed": s.seed,
+        "mode": s.controller.mode,
+        "duration": float(t[-1]) if len(t) else 0.0,
+        "duration_requested": s.duration,
+        "samples": int(len(t)),
+        "object_final_position": [float(v) for v in final],
+        "final_position_error": float(np.linalg.norm(final - np.asarray(s.reference.waypoints[-1]))),
+        "tracking_error_max": mx(logs["tracking_error"]),
+        "tracking_error_rms": float(np.sqrt(np.mean(logs["tracking_error"] ** 2))) if len(t) else None,
+        "tracking_error_ss_max": mx(logs["tracking_error"][steady]),
+        "tirt_error_max": mx(logs["tirt_error"]),
+        "tirt_error_ss_max": mx(logs["tirt_error"][steady]),
+        "cross_track_error_max": mx(cross[after_settle]),
+        "cross_track_error_max_all": mx(cross),
+        "estimate_error_max": mx(np.linalg.norm(logs["x_obj_est"] - logs["x_obj"], axis=1)),
+        "slip_max": mx(slip),
+        "contact_lost_samples": int(np.sum(~in_contact)),
+        "grasp_held": bool(len(t) and np.all(in_contact) and (mx(slip) or 0.0) <= max_slip),
+        "kkt_residual_max": float(stats.get("kkt_residual_max", np.nan)),
+        "infeasible_steps": int(stats.get("infeasible_steps", 0)),
+        "uncertified_steps": int(stats.get("uncertified_steps", 0)),
+        "refined_steps": int(stats.get("refined_steps", 0)),
+        "distributor_steps": int(stats.get("steps", 0)),
+        "first_infeasible_time": (None if np.isnan(stats.get("first_infeasible_time", np.nan))
+                                  else float(stats["first_infeasible_time"])),
+        "last_infeasible_time": (None if np.isnan(stats.get("last_infeasible_time", np.nan))
+                                 else float(stats["last_infeasible_time"])),
+        # The regularised friction of the discrete solver builds the static
+        # friction force from zero in the first steps, sliding on the cone's
+        # edge (margin 0) meanwhile: _all includes those steps.
+        "friction_margin_min": mn(np.concatenate([m0[steady], m1[steady]])),
+        "friction_margin_min_all": mn(np.concatenate([m0, m1])),
+        "contact_force_error_ss_max": mx(f_err[steady]),
+        "contact_force_error_ss_rel": mx((f_err[steady] / np.maximum(f_ref[steady], 1.0))),
+        "energy": float(np.sum(0.5 * np.sum(tau ** 2, axis=1) * dt)) if len(t) else 0.0,
+        "chatter_index": chatter_index(t, logs["u"]),
+        "boundary_layer": [float(v) for v in phi],
+        "boundary_layer_fraction": (float(np.mean(np.all(np.abs(logs["s"][steady]) <= phi, axis=1)))
+                                    if np.any(steady) else None),
+        "u_tilde_ub": [float(v) for v in handles.u_tilde_ub],
+        "initial_normal_forces": [float(v) for v in handles.initial_normal_forces],
+        "wall_time_s": wall_time,
+        "realtime_factor": (float(t[-1]) / wall_time) if len(t) and wall_time > 0 else None,
+    }
+    return summary

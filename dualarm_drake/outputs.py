@@ -1,0 +1,118 @@
+"""Writing a run's folder: log.npz, log.csv, summary.json, figures. Every
+file is written to a temporary name and renamed, so a reader never sees a
+half-written file."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from dualarm_drake.scenario import ScenarioError, dump_scenario
+
+#: Files a run writes; an output folder holding any of them is not
+#: overwritten without overwrite=True.
+RUN_FILES = ("log.npz", "log.csv", "summary.json", "scenario.yaml",
+             "fig5_trajectories.png", "time_histories.png")
+#: Columns of log.csv, with their components.
+AXES = ("x", "y")
+
+
+def prepare_out_dir(out_dir: Path, *, overwrite: bool) -> Path:
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ScenarioError(f"--out {out_dir}: exists and is not a folder")
+    existing = [f for f in RUN_FILES if (out_dir / f).exists()]
+    if existing and not overwrite:
+        raise ScenarioError(
+            f"--out {out_dir}: already holds {', '.join(existing)}; pass --overwrite "
+            "to replace them, or choose another folder")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return out_dir
+
+
+@contextlib.contextmanager
+def atomic_path(path: Path):
+    """Yields a temporary path beside ``path``; renames it onto ``path`` on
+    success, removes it on failure."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_text(path: Path, text: str):
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+def write_json(path: Path, data):
+    write_text(path, json.dumps(data, indent=2, default=_json_default, allow_nan=False) + "\n")
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {o!r}")
+
+
+def _finite_or_none(data):
+    """JSON has no NaN: a non-finite figure becomes null (never silently a
+    number)."""
+    if isinstance(data, dict):
+        return {k: _finite_or_none(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [_finite_or_none(v) for v in data]
+    if isinstance(data, (float, np.floating)) and not np.isfinite(data):
+        return None
+    return data
+
+
+def csv_columns(logs: dict):
+    """(header names, 2-D array) of every logged signal, one column per
+    component: x_ref_x, x_ref_y, tau_0 ... tau_3, t."""
+    names, cols = [], []
+    for key, arr in logs.items():
+        arr = np.asarray(arr, float)
+        if arr.ndim == 1:
+            names.append(key)
+            cols.append(arr[:, None])
+        else:
+            width = arr.shape[1]
+            suffix = AXES if width == 2 else [str(i) for i in range(width)]
+            names += [f"{key}_{s}" for s in suffix]
+            cols.append(arr)
+    return names, np.hstack(cols) if cols else np.zeros((0, 0))
+
+
+def write_run(run, out_dir: Path, *, figures: bool = True):
+    out_dir = Path(out_dir)
+    with atomic_path(out_dir / "log.npz") as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, **run.logs)
+    names, table = csv_columns(run.logs)
+    buf = io.StringIO()
+    np.savetxt(buf, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    write_text(out_dir / "log.csv", buf.getvalue())
+    write_text(out_dir / "scenario.yaml", dump_scenario(run.scenario))
+    summary = dict(run.summary)
+    if figures:
+        try:
+            from dualarm_drake import plots
+            plots.fig5_trajectories(run, out_dir / "fig5_trajectories.png")
+            plots.time_histories(run, out_dir / "time_histories.png")
+        except Exception as e:  # a figure must not cost the logs
+            summary["figure_error"] = f"{type(e).__name__}: {e}"
+    write_json(out_dir / "summary.json", _finite_or_none(summary))

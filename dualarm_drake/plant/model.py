@@ -1,0 +1,179 @@
+"""The MultibodyPlant of the two prismatic arms and the box (paper Fig. 1).
+
+``models/dual_arm.sdf`` holds the nominal model; :func:`render_model_sdf`
+rewrites its masses, sizes, joint limits and contact properties from a
+scenario, and :func:`add_plant` parses the result into a discrete SAP plant.
+
+Kinematics (PAPER_NOTES, "Frames and bodies"), fingertip centres:
+    arm 0: x = ARM_BASE_X[0] + q02, y = q01     J0 = [[0, 1], [1, 0]]
+    arm 1: x = ARM_BASE_X[1] - q12, y = q11     J1 = [[0, -1], [1, 0]]
+Each J_i is constant and orthogonal (J_i J_i^T = I).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+
+MODEL_FILE = Path(__file__).resolve().parent.parent / "models" / "dual_arm.sdf"
+DRAKE_NS = "http://drake.mit.edu"
+ET.register_namespace("drake", DRAKE_NS)
+
+ARMS = ("arm0", "arm1")
+#: x of each arm's joint-1 axis in the world [m] (fixed by the SDF).
+ARM_BASE_X = (-1.0, 1.0)
+#: Task-space Jacobians, x_i = J_i q_i + const (q_i = [q_i1, q_i2]).
+J = (np.array([[0.0, 1.0], [1.0, 0.0]]), np.array([[0.0, -1.0], [1.0, 0.0]]))
+
+
+def arm_inertia(scenario, i: int):
+    """H_i = diag(m_i1 + m_i2, m_i2) and g_i = [(m_i1 + m_i2) g, 0] (eq 29)."""
+    a = getattr(scenario, ARMS[i])
+    m1, m2 = a.link1_mass, a.link2_mass
+    return np.diag([m1 + m2, m2]), np.array([(m1 + m2) * scenario.plant.gravity, 0.0])
+
+
+def contact_penetration(scenario, normal_force: float, i: int) -> float:
+    """Static penetration of fingertip i into the box under normal_force."""
+    if scenario.contact.model == "point":
+        return normal_force / scenario.contact.stiffness
+    # Hydroelastic sphere on a face, both compliant with modulus E: the
+    # pressure at depth d is about E d / r on a contact patch of area
+    # pi r d, so f ~ pi E d^2 (both halves deform: each takes half).
+    E = scenario.contact.hydroelastic_modulus
+    return float(np.sqrt(normal_force / (np.pi * E)))
+
+
+def fingertip_positions(scenario, box_xy, penetration=(0.0, 0.0)):
+    """Fingertip centres that touch the box faces at box_xy, each pressing
+    penetration[i] into the box."""
+    w = scenario.object.size[0]
+    r0, r1 = scenario.arm0.fingertip_radius, scenario.arm1.fingertip_radius
+    x, y = box_xy
+    return (np.array([x - 0.5 * w - r0 + penetration[0], y]),
+            np.array([x + 0.5 * w + r1 - penetration[1], y]))
+
+
+def joint_positions_for_object(scenario, box_xy, penetration=(0.0, 0.0)):
+    """Joint positions {arm: [q_i1, q_i2]} that grasp the box at box_xy."""
+    p0, p1 = fingertip_positions(scenario, box_xy, penetration)
+    return {"arm0": np.array([p0[1], p0[0] - ARM_BASE_X[0]]),
+            "arm1": np.array([p1[1], ARM_BASE_X[1] - p1[0]])}
+
+
+def _box_inertia(m, a, b, c):
+    return (m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12)
+
+
+def render_model_sdf(scenario) -> str:
+    """models/dual_arm.sdf with the scenario's parameters written in."""
+    root = ET.parse(MODEL_FILE).getroot()
+    ns = {"drake": DRAKE_NS}
+
+    def link(name):
+        (el,) = root.findall(f".//link[@name='{name}']")
+        return el
+
+    def set_inertial(el, mass, ixx, iyy, izz):
+        inertial = el.find("inertial")
+        inertial.find("mass").text = repr(float(mass))
+        inertia = inertial.find("inertia")
+        for tag, v in (("ixx", ixx), ("iyy", iyy), ("izz", izz)):
+            inertia.find(tag).text = repr(float(v))
+
+    def set_contact(collision):
+        c = scenario.contact
+        props = collision.find("drake:proximity_properties", ns)
+        for child in list(props):
+            props.remove(child)
+
+        def put(tag, value=None):
+            e = ET.SubElement(props, f"{{{DRAKE_NS}}}{tag}")
+            if value is not None:
+                e.text = repr(float(value))
+
+        # Two equal geometries in series give the scenario's values:
+        # stiffnesses combine as k1 k2 / (k1 + k2), relaxation times add,
+        # equal mu and Hunt-Crossley dissipations are kept.
+        put("point_contact_stiffness", 2 * c.stiffness)
+        put("hunt_crossley_dissipation", c.dissipation)
+        put("relaxation_time", 0.5 * c.relaxation_time)
+        put("mu_dynamic", c.mu)
+        put("mu_static", c.mu)
+        if c.model == "hydroelastic":
+            put("compliant_hydroelastic")
+            put("hydroelastic_modulus", c.hydroelastic_modulus)
+            put("mesh_resolution_hint", 0.25 * min(
+                scenario.arm0.fingertip_radius, scenario.arm1.fingertip_radius))
+
+    o = scenario.object
+    size = f"{o.size[0]!r} {o.size[1]!r} {o.depth!r}"
+    box = link("box")
+    set_inertial(box, o.mass, *_box_inertia(o.mass, o.size[0], o.size[1], o.depth))
+    for geom in box.iter("box"):
+        geom.find("size").text = size
+    set_contact(box.find("collision"))
+
+    for name in ARMS:
+        a = getattr(scenario, name)
+        l1, l2 = link(f"{name}_link1"), link(f"{name}_link2")
+        set_inertial(l1, a.link1_mass, *(0.005 * a.link1_mass,) * 3)
+        set_inertial(l2, a.link2_mass, *(0.4 * a.link2_mass * a.fingertip_radius ** 2,) * 3)
+        for sphere in l2.iter("sphere"):
+            sphere.find("radius").text = repr(float(a.fingertip_radius))
+        set_contact(l2.find("collision"))
+        for j in (1, 2):
+            (joint,) = root.findall(f".//joint[@name='{name}_joint{j}']")
+            lim = joint.find("axis").find("limit")
+            lim.find("lower").text = repr(float(a.joint_lower))
+            lim.find("upper").text = repr(float(a.joint_upper))
+    return ET.tostring(root, encoding="unicode")
+
+
+@dataclasses.dataclass
+class PlantHandles:
+    """What the diagram needs from the plant."""
+
+    plant: object
+    scene_graph: object
+    box: object  # ModelInstanceIndex
+    arms: tuple  # (ModelInstanceIndex, ModelInstanceIndex)
+    fingertip_geometries: tuple  # GeometryId of each fingertip
+    box_geometry: object
+
+
+def add_plant(builder, scenario) -> PlantHandles:
+    """A discrete MultibodyPlant + SceneGraph with the scenario's model."""
+    config = MultibodyPlantConfig(
+        time_step=scenario.plant.time_step,
+        discrete_contact_approximation=scenario.plant.discrete_contact_approximation,
+        contact_model=("point" if scenario.contact.model == "point"
+                       else "hydroelastic_with_fallback"))
+    plant, scene_graph = AddMultibodyPlant(config, builder)
+    Parser(plant).AddModelsFromString(render_model_sdf(scenario), "sdf")
+    plant.mutable_gravity_field().set_gravity_vector([0.0, -scenario.plant.gravity, 0.0])
+    plant.Finalize()
+    box = plant.GetModelInstanceByName("dual_arm::box")
+    arms = tuple(plant.GetModelInstanceByName(f"dual_arm::{a}") for a in ARMS)
+    tips = tuple(plant.GetCollisionGeometriesForBody(
+        plant.GetBodyByName(f"{a}_link2", m))[0] for a, m in zip(ARMS, arms))
+    box_geom = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("box", box))[0]
+    return PlantHandles(plant, scene_graph, box, arms, tips, box_geom)
+
+
+def set_initial_state(handles: PlantHandles, plant_context, scenario, normal_forces):
+    """Box at rest at object.initial_position, fingertips in static contact
+    pressing normal_forces[i] (so the run starts without a transient)."""
+    plant = handles.plant
+    pen = [contact_penetration(scenario, f, i) for i, f in enumerate(normal_forces)]
+    q = joint_positions_for_object(scenario, scenario.object.initial_position, pen)
+    plant.SetPositions(plant_context, handles.box, np.asarray(scenario.object.initial_position, float))
+    for name, m in zip(ARMS, handles.arms):
+        plant.SetPositions(plant_context, m, q[name])
+    plant.SetVelocities(plant_context, np.zeros(plant.num_velocities()))
+    return pen

@@ -1,0 +1,175 @@
+"""Build, run and log one scenario (after Drake's examples/acrobot/spong_sim.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+import signal
+import sys
+import time
+import typing
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import EventStatus
+
+from dualarm_drake.diagram import DiagramHandles, build_diagram, set_initial_conditions
+from dualarm_drake.metrics import collect_logs, summarize
+from dualarm_drake.scenario import Scenario, validate_scenario
+
+#: Run outcomes written as summary.json's "status".
+STATUSES = ("completed", "stopped", "failed", "interrupted")
+
+
+@dataclasses.dataclass
+class RunResult:
+    """What a run returns (and writes, when given an output folder).
+
+    Args:
+        scenario: the scenario that ran.
+        logs: named arrays, samples along axis 0 (see metrics.collect_logs).
+        summary: the figures of merit (summary.json).
+        handles: the diagram, for further inspection.
+    """
+
+    scenario: Scenario
+    logs: typing.Dict[str, np.ndarray]
+    summary: dict
+    handles: DiagramHandles
+
+    @property
+    def status(self) -> str:
+        return self.summary["status"]
+
+
+class _Interrupt:
+    """Turns SIGINT into a flag the simulator's monitor reads, so that a
+    Ctrl-C ends the run at a step boundary with its logs intact."""
+
+    def __init__(self):
+        self.requested = False
+        self._previous = None
+
+    def __enter__(self):
+        try:
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        except ValueError:  # not the main thread
+            self._previous = None
+        return self
+
+    def _handle(self, signum, frame):
+        self.requested = True
+
+    def __exit__(self, *exc):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
+def _first_nonfinite(handles: DiagramHandles, root_context):
+    """Names the first system (in the controller's data-flow order) whose
+    output is not finite."""
+    order = ["estimator", "reference", "sliding", "object_law", "arm0_actuation",
+             "arm1_actuation", "distributor"]
+    for key in order:
+        system = handles.systems[key]
+        ctx = system.GetMyContextFromRoot(root_context)
+        for i in range(system.num_output_ports()):
+            port = system.get_output_port(i)
+            if port.get_name() == "chi":  # NaN where F is singular, by definition
+                continue
+            value = port.Eval(ctx)
+            if not np.all(np.isfinite(value)):
+                return f"{system.get_name()}.{port.get_name()}"
+    return "plant state"
+
+
+def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interrupt):
+    """The simulator's monitor: ends the run, with a reason, on a lost grasp,
+    an infeasible grasp (on_infeasible = stop), a non-finite signal, or a
+    SIGINT."""
+    plant = handles.plant
+    slip_port = handles.systems["slip"].GetOutputPort("slip")
+    status_port = handles.systems["distributor"].GetOutputPort("status")
+    taus = [handles.systems[f"arm{i}_actuation"].GetOutputPort("tau_act") for i in range(2)]
+    max_slip = scenario.safety.max_slip
+    stop_infeasible = scenario.distributor.on_infeasible == "stop"
+    diagram = handles.diagram
+    subsystem = lambda sys_: sys_.GetMyContextFromRoot  # noqa: E731
+
+    def monitor(root_context):
+        t = root_context.get_time()
+        if interrupt.requested:
+            return EventStatus.ReachedTermination(diagram, f"interrupted by SIGINT at t = {t:.3f} s")
+        state = plant.GetMyContextFromRoot(root_context).get_discrete_state_vector().value()
+        actuation = [p.Eval(subsystem(p.get_system())(root_context)) for p in taus]
+        if not (np.all(np.isfinite(state)) and all(np.all(np.isfinite(a)) for a in actuation)):
+            where = _first_nonfinite(handles, root_context)
+            return EventStatus.Failed(diagram, f"non-finite value from {where} at t = {t:.3f} s")
+        if max_slip is not None:
+            slip = slip_port.Eval(subsystem(slip_port.get_system())(root_context))
+            worst = int(np.argmax(np.abs(slip)))
+            if abs(slip[worst]) > max_slip:
+                return EventStatus.ReachedTermination(
+                    diagram, f"grasp lost at t = {t:.3f} s: arm {worst} slipped "
+                             f"{slip[worst]:+.4f} m (safety.max_slip = {max_slip} m)")
+        if stop_infeasible:
+            status = status_port.Eval(subsystem(status_port.get_system())(root_context))
+            if not status[0]:
+                return EventStatus.ReachedTermination(
+                    diagram, f"infeasible grasp at t = {t:.3f} s: no distribution meets "
+                             "the friction and contact constraints (distributor.on_infeasible = stop)")
+        return EventStatus.Succeeded()
+
+    return monitor
+
+
+def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
+             overwrite: bool = False, progress: bool = False,
+             figures: bool = True) -> RunResult:
+    """Builds the diagram for ``scenario``, runs it for scenario.duration and
+    returns its logs and summary. With ``out_dir``, writes log.npz, log.csv,
+    summary.json and the figures there, also when the run stops early,
+    fails or is interrupted (summary.json's status says which)."""
+    from dualarm_drake import outputs
+
+    validate_scenario(scenario)
+    if out_dir is not None:
+        out_dir = outputs.prepare_out_dir(Path(out_dir), overwrite=overwrite)
+    handles = build_diagram(scenario)
+    simulator = Simulator(handles.diagram)
+    root = simulator.get_mutable_context()
+    set_initial_conditions(handles, root, scenario)
+    status, reason = "completed", ""
+    start = time.perf_counter()
+    with _Interrupt() as interrupt:
+        simulator.set_monitor(make_monitor(handles, scenario, interrupt))
+        try:
+            simulator.Initialize()
+            chunk = 0.5
+            t_next = 0.0
+            last_print = start
+            while root.get_time() < scenario.duration - 1e-12:
+                t_next = min(t_next + chunk, scenario.duration)
+                result = simulator.AdvanceTo(t_next)
+                if result.reason() == result.ReturnReason.kReachedTerminationCondition:
+                    status = "interrupted" if interrupt.requested else "stopped"
+                    reason = result.message()
+                    break
+                now = time.perf_counter()
+                if progress and now - last_print > 2.0:
+                    print(f"[dualarm-sim] t = {root.get_time():6.2f} / {scenario.duration:g} s "
+                          f"({now - start:5.1f} s wall)", file=sys.stderr, flush=True)
+                    last_print = now
+        except RuntimeError as e:
+            status, reason = "failed", str(e).strip().splitlines()[-1] if str(e).strip() else repr(e)
+            if "non-finite" not in reason:
+                reason = f"simulation failed at t = {root.get_time():.3f} s: {reason}"
+        except KeyboardInterrupt:
+            status, reason = "interrupted", f"interrupted at t = {root.get_time():.3f} s"
+    wall = time.perf_counter() - start
+    logs = collect_logs(handles, root)
+    summary = summarize(scenario, handles, logs, status=status, reason=reason, wall_time=wall)
+    run = RunResult(scenario=scenario, logs=logs, summary=summary, handles=handles)
+    if out_dir is not None:
+        outputs.write_run(run, out_dir, figures=figures)
+    return run

@@ -1,0 +1,80 @@
+"""A conservative bound ut_ub on the perturbation u~ (eq 92), computed from
+bounds on the model errors and the disturbance (the paper's first open
+difficulty).
+
+Derivation. Write m0 for the true box mass, m^0 for the controller's model
+(|m^0 - m0| <= eps0 m0), f_ext for the external force on the box
+(|f_ext,j| <= F_j) and assume the arms deliver f_arm0 + f_arm1 = f_d up to
+the arms' own model error (below). Eq (1) with f_d = m^0 (a' + g) (eq 2):
+
+    m0 xdd = m^0 (a' + g) - m0 g + f_ext + df_arm
+    xdd    = a' + (m^0 - m0)/m0 (a' + g) + (f_ext + df_arm)/m0.
+
+Eq (82) defines u~ by xdd = a' - u~ (u enters a' with a minus sign), so
+
+    |u~_j| <= eps0 (|a'_j| + g_j) + (F_j + |df_arm,j|)/m0.
+
+a' = xdd_t + B ed + C e + rho (sections 2 and 6 combined) and, once the
+error is on the sliding surface, |a'_j| <= A_j + ut_ub,j + eta_j with A_j
+the largest TIRT acceleration |xdd_t,j| on the path (computed by running
+eq 83 on the path). Arm i's model error (|H^_i - H_i| <= eps_a H_i,
+|g^_i - g_i| <= eps_a g_i) adds, through eqs (29)-(31),
+
+    |df_arm,j| <= sum_i eps_a M_ij (A_j + ut_ub,j + eta_j + g_j [j = y]),
+
+M_i = J_i H_i J_i^T = diag(m_i2, m_i1 + m_i2) the arm's task-space mass;
+unmodelled joint friction adds at most its bound per joint, summed over
+the two arms. Collecting the ut_ub terms (a fixed point, finite for
+eps0 + sum_i eps_a M_ij / m0 < 1):
+
+    ut_ub,j = [k_j (A_j + eta_j) + eps0 g_j + G_j + (F_j + 2 f_fric) / m0_min]
+              / (1 - k_j),
+    k_j     = eps0 + eps_a sum_i M_ij / m0_min,   G_j = eps_a sum_i M_ij g_j / m0_min,
+
+with m0_min = m^0 / (1 + eps0) the smallest box mass the bound admits.
+The bound is conservative: it adds worst cases axis by axis and ignores
+that the arms' PD terms (eqs 31, 35) also resist the disturbance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def max_tirt_acceleration(scenario) -> np.ndarray:
+    """max_t |xdd_t| per axis of eq. (83) run on the reference path from
+    rest at its start (the same recursion as ReferenceTrajectory)."""
+    from dualarm_drake.control.reference import PiecewiseLinearPath
+    r, k = scenario.reference, scenario.controller
+    path = PiecewiseLinearPath(r.waypoints, r.segment_durations, r.start_time)
+    T = scenario.control_period()
+    kp, kv = np.asarray(k.kp, float), np.asarray(k.kv, float)
+    x, xd = path(0.0)[0], np.zeros(2)
+    a_max = np.zeros(2)
+    for n in range(int(np.ceil((path.end_time + 5.0 * np.max(kv / kp)) / T)) + 1):
+        x_r, xd_r, xdd_r = path(n * T)
+        xdd = xdd_r + kv * (xd_r - xd) + kp * (x_r - x)
+        a_max = np.maximum(a_max, np.abs(xdd))
+        xd = xd + T * xdd
+        x = x + T * xd
+    return a_max
+
+
+def u_tilde_bound(scenario) -> np.ndarray:
+    """ut_ub per axis from scenario.uncertainty (see the module docstring)."""
+    u = scenario.uncertainty
+    g = np.array([0.0, scenario.plant.gravity])
+    eps0, eps_a = u.object_mass_error, u.arm_mass_error
+    m0_min = scenario.model_object_mass() / (1.0 + eps0)
+    M = sum(np.array([a.link2_mass, a.link1_mass + a.link2_mass])
+            for a in (scenario.arm0, scenario.arm1))
+    k = eps0 + eps_a * M / m0_min
+    if np.any(k >= 1.0):
+        raise ValueError(
+            f"uncertainty.object_mass_error = {eps0}, uncertainty.arm_mass_error = "
+            f"{eps_a}: the bound needs eps0 + eps_a (arm mass)/(box mass) < 1 per axis "
+            f"(got {k.max():.3f}); the sliding controller cannot dominate such errors")
+    A = max_tirt_acceleration(scenario)
+    eta = np.asarray(scenario.controller.eta, float)
+    F = np.asarray(u.disturbance_force, float) + 2.0 * u.joint_friction
+    return (k * (A + eta) + eps0 * g + eps_a * M * g / m0_min + F / m0_min) / (1.0 - k)
