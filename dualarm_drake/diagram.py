@@ -31,12 +31,13 @@ from dualarm_drake.control.sampling import SampleAndHold
 from dualarm_drake.control.sliding import BoundaryLayerSlidingController
 from dualarm_drake.monitoring.grasp import ContactForceMonitor, SlipMonitor
 from dualarm_drake.monitoring.statistics import DistributorStatistics
+from dualarm_drake.plant.disturbance import BoxDisturbance, NoisyJointSensor
 from dualarm_drake.plant.model import (ARM_BASE_X, ARMS, J, PlantHandles,
                                        add_plant, arm_inertia,
                                        contact_penetration, fingertip_positions,
                                        set_initial_state)
 from dualarm_drake.scenario import Scenario
-from dualarm_drake.uncertainty import u_tilde_bound
+from dualarm_drake.uncertainty import tangential_margin, u_tilde_bound
 
 
 @dataclasses.dataclass
@@ -65,7 +66,10 @@ def grasp_limits(scenario: Scenario) -> GraspLimits:
         e0 = scenario.arm0.effort_limit or big
         e1 = scenario.arm1.effort_limit or big
         efforts = [e0, e0, e1, e1]
+    margin = (d.tangential_margin if d.tangential_margin is not None
+              else tangential_margin(scenario))
     return GraspLimits(mu=scenario.controller_mu(),
+                       tangential_margin=tuple(float(m) for m in margin),
                        friction_safety_factor=d.friction_safety_factor,
                        min_normal_force=d.min_normal_force,
                        friction_constraints=d.friction_constraints,
@@ -81,7 +85,7 @@ def static_hold_forces(scenario: Scenario, qp: EnergyQP):
     """The distributor's answer for the box at rest: the initial squeeze."""
     g = scenario.plant.gravity
     f_d = np.array([0.0, scenario.model_object_mass() * g])
-    tau_prime = np.concatenate([arm_inertia(scenario, i)[1] for i in range(2)])
+    tau_prime = np.concatenate([arm_inertia(scenario, i, model=True)[1] for i in range(2)])
     d = qp.solve(f_d, tau_prime)
     return d.f
 
@@ -103,15 +107,22 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
     offsets = tuple(box0 - tip for tip in tips0)
 
     # Joint measurements: the plant's state is already held between its
-    # steps; a slower controller samples it with a zero-order hold.
-    def measured(port, size):
-        if abs(T - s.plant.time_step) < 1e-12:
-            return port
-        zoh = builder.AddSystem(SampleAndHold(size, T))
-        builder.Connect(port, zoh.get_input_port())
-        return zoh.get_output_port()
+    # steps; a slower controller samples it (SampleAndHold), a noisy
+    # sensor adds its draws.
+    def measured(port, size, stream):
+        if abs(T - s.plant.time_step) > 1e-12:
+            hold = builder.AddSystem(SampleAndHold(size, T))
+            builder.Connect(port, hold.get_input_port())
+            port = hold.get_output_port()
+        if s.sensors.position_noise > 0 or s.sensors.velocity_noise > 0:
+            sensor = builder.AddNamedSystem(f"arm{stream}_joint_sensor", NoisyJointSensor(
+                size=size, period=T, position_noise=s.sensors.position_noise,
+                velocity_noise=s.sensors.velocity_noise, seed=s.seed, stream=stream))
+            builder.Connect(port, sensor.get_input_port())
+            port = sensor.get_output_port()
+        return port
 
-    arm_states = [measured(plant.get_state_output_port(m), 4) for m in ph.arms]
+    arm_states = [measured(plant.get_state_output_port(m), 4, i) for i, m in enumerate(ph.arms)]
 
     path = PiecewiseLinearPath(s.reference.waypoints, s.reference.segment_durations,
                                s.reference.start_time)
@@ -128,7 +139,7 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
     sys["object_law"] = builder.AddNamedSystem(
         "object_force_law", ObjectForceLaw(
             object_mass=s.model_object_mass(), kp=k.kp, kv=k.kv, gravity=s.plant.gravity))
-    paper_g = ([arm_inertia(s, i)[1] for i in range(2)]
+    paper_g = ([arm_inertia(s, i, model=True)[1] for i in range(2)]
                if s.distributor.paper_tau_prime else None)
     sys["distributor"] = builder.AddNamedSystem(
         "load_distributor", LoadDistributor(
@@ -138,7 +149,7 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
     sys["statistics"] = builder.AddNamedSystem(
         "distributor_statistics", DistributorStatistics(T))
     for i, name in enumerate(ARMS):
-        H, g = arm_inertia(s, i)
+        H, g = arm_inertia(s, i, model=True)
         sys[f"{name}_actuation"] = builder.AddNamedSystem(
             f"{name}_actuation", ArmActuation(
                 J=J[i], base=[ARM_BASE_X[i], 0.0], grasp_offset=offsets[i],
@@ -154,6 +165,11 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
     sys["slip"] = builder.AddNamedSystem(
         "slip_monitor", SlipMonitor(plant, box_y_index=box_y, tip_y_indices=tip_y,
                                     initial_offsets=[tips0[i][1] - box0[1] for i in range(2)]))
+
+    sys["disturbance"] = builder.AddNamedSystem(
+        "box_disturbance", BoxDisturbance(s.disturbance, box_body))
+    builder.Connect(sys["disturbance"].GetOutputPort("spatial_forces"),
+                    plant.get_applied_spatial_force_input_port())
 
     c = builder.Connect
     est, ref, sl, law, dist = (sys[n] for n in ("estimator", "reference", "sliding", "object_law", "distributor"))
@@ -195,6 +211,7 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
         "f_contact": sys["contact"].GetOutputPort("f_contact"),
         "slip": sys["slip"].GetOutputPort("slip"),
         "statistics": sys["statistics"].GetOutputPort("statistics"),
+        "disturbance": sys["disturbance"].GetOutputPort("force"),
     }
     for name in ("f_d0", "f_d1", "chi", "active_set", "kkt", "status"):
         signals[name] = dist.GetOutputPort(name)

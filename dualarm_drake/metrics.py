@@ -49,6 +49,7 @@ def collect_logs(handles, root_context) -> dict:
         "refined": raw["status"][:, 2], "case_id": raw["status"][:, 3],
         "slip0": raw["slip"][:, 0], "slip1": raw["slip"][:, 1],
         "statistics": raw["statistics"],
+        "f_disturbance": raw["disturbance"],
     }
     logs["tracking_error"] = np.linalg.norm(logs["x_ref"] - logs["x_obj"], axis=1)
     logs["tirt_error"] = np.linalg.norm(logs["x_t"] - logs["x_obj"], axis=1)

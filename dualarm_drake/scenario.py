@@ -202,6 +202,12 @@ class DistributorConfig:
     friction_safety_factor: float = 1.5
     # Minimum normal force each fingertip must press with [N] (>= 0).
     min_normal_force: float = 1.0
+    # Tangential capacity each fingertip keeps in reserve beyond what f_di
+    # needs, mu/SF f_n - |f_t| >= margin [N], per arm; null means computed
+    # from the uncertainty bounds (dualarm_drake.uncertainty.
+    # tangential_margin: the arms' own model errors and joint friction,
+    # which the object-level loop does not see).
+    tangential_margin: typing.Optional[list[float]] = None
     # Largest rate at which a fingertip's normal force may fall [N/s]; null
     # means unlimited. Keeps a sudden drop of the friction need (a corner
     # of the path) from releasing the squeeze faster than the contact can
@@ -576,6 +582,8 @@ def validate_scenario(s: Scenario) -> None:
         _fail("distributor.friction_safety_factor", d.friction_safety_factor, ">= 1")
     _nonneg("distributor.min_normal_force", d.min_normal_force)
     _vector("distributor.internal_force", d.internal_force)
+    if d.tangential_margin is not None:
+        _vector("distributor.tangential_margin", d.tangential_margin, check=_nonneg)
     if d.squeeze_release_rate is not None:
         _positive("distributor.squeeze_release_rate", d.squeeze_release_rate)
     _positive("distributor.kkt_tolerance", d.kkt_tolerance)

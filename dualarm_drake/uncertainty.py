@@ -78,3 +78,20 @@ def u_tilde_bound(scenario) -> np.ndarray:
     eta = np.asarray(scenario.controller.eta, float)
     F = np.asarray(u.disturbance_force, float) + 2.0 * u.joint_friction
     return (k * (A + eta) + eps0 * g + eps_a * M * g / m0_min + F / m0_min) / (1.0 - k)
+
+
+def tangential_margin(scenario) -> np.ndarray:
+    """[delta_0, delta_1]: the tangential force each fingertip may have to
+    carry beyond f_diy because of arm i's own errors, which f_d does not
+    see. From eqs (29)-(31) with the model H^_i, g^_i (|H^_i - H_i| <=
+    eps_a H_i): along y, the arm's actuator misjudges its own weight and
+    inertia by at most eps_a (m_i1 + m_i2)(g + A_y), and joint 1's
+    unmodelled friction adds at most its bound:
+
+        delta_i = eps_a (m_i1 + m_i2) (g + A_y) + f_fric.
+    """
+    u = scenario.uncertainty
+    A_y = max_tirt_acceleration(scenario)[1]
+    g = scenario.plant.gravity
+    return np.array([u.arm_mass_error * (a.link1_mass + a.link2_mass) * (g + A_y) + u.joint_friction
+                     for a in (scenario.arm0, scenario.arm1)])

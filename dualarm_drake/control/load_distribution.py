@@ -36,6 +36,10 @@ class GraspLimits:
             problem of eqs 64-81).
         effort_limits: |tau_act| bound per joint [tau01, tau02, tau11,
             tau12], or None.
+        tangential_margin: [delta_0, delta_1] [N]: the friction rows keep
+            this much tangential capacity in reserve, mu f_n - |f_t| >=
+            delta_i, for tangential loads the controller cannot see (the
+            arms' own model errors, joint friction).
     """
 
     mu: float
@@ -43,6 +47,7 @@ class GraspLimits:
     min_normal_force: float = 0.0
     friction_constraints: bool = True
     effort_limits: typing.Optional[typing.Sequence[float]] = None
+    tangential_margin: typing.Sequence[float] = (0.0, 0.0)
 
     @property
     def mu_eff(self) -> float:
@@ -54,16 +59,20 @@ def grasp_rows(limits: GraspLimits):
 
     h3: f_d0x >= N_min                 (contact, eq 19/21)
     h4: -f_d1x >= N_min                (contact, eq 20/22)
-    h5: mu f_d0x + f_d0y >= 0          (friction, eq 25)
-    h6: mu f_d0x - f_d0y >= 0          (eq 26)
-    h7: -mu f_d1x + f_d1y >= 0         (eq 27)
-    h8: -mu f_d1x - f_d1y >= 0         (eq 28)
+    h5: mu f_d0x + f_d0y >= delta_0    (friction, eq 25)
+    h6: mu f_d0x - f_d0y >= delta_0    (eq 26)
+    h7: -mu f_d1x + f_d1y >= delta_1   (eq 27)
+    h8: -mu f_d1x - f_d1y >= delta_1   (eq 28)
+
+    with mu = limits.mu_eff and delta = limits.tangential_margin (0 in the
+    paper).
     """
     mu, n = limits.mu_eff, limits.min_normal_force
+    d0, d1 = limits.tangential_margin
     A = np.array([[1, 0, 0, 0], [0, 0, -1, 0],
                   [mu, 1, 0, 0], [mu, -1, 0, 0],
                   [0, 0, -mu, 1], [0, 0, -mu, -1]], dtype=float)
-    lb = np.array([n, n, 0, 0, 0, 0], dtype=float)
+    lb = np.array([n, n, d0, d0, d1, d1], dtype=float)
     names = list(GRASP_ROWS)
     if not limits.friction_constraints:
         A, lb, names = A[:2], lb[:2], names[:2]

@@ -31,10 +31,13 @@ ARM_BASE_X = (-1.0, 1.0)
 J = (np.array([[0.0, 1.0], [1.0, 0.0]]), np.array([[0.0, -1.0], [1.0, 0.0]]))
 
 
-def arm_inertia(scenario, i: int):
-    """H_i = diag(m_i1 + m_i2, m_i2) and g_i = [(m_i1 + m_i2) g, 0] (eq 29)."""
+def arm_inertia(scenario, i: int, model: bool = False):
+    """H_i = diag(m_i1 + m_i2, m_i2) and g_i = [(m_i1 + m_i2) g, 0] (eq 29)
+    of the plant, or with model=True of the controller's model of arm i
+    (the true masses times arm_i.model_mass_scale)."""
     a = getattr(scenario, ARMS[i])
-    m1, m2 = a.link1_mass, a.link2_mass
+    scale = a.model_mass_scale if model else 1.0
+    m1, m2 = scale * a.link1_mass, scale * a.link2_mass
     return np.diag([m1 + m2, m2]), np.array([(m1 + m2) * scenario.plant.gravity, 0.0])
 
 
@@ -132,6 +135,9 @@ def render_model_sdf(scenario) -> str:
             lim = joint.find("axis").find("limit")
             lim.find("lower").text = repr(float(a.joint_lower))
             lim.find("upper").text = repr(float(a.joint_upper))
+            if a.joint_damping > 0:
+                dynamics = ET.SubElement(joint.find("axis"), "dynamics")
+                ET.SubElement(dynamics, "damping").text = repr(float(a.joint_damping))
     return ET.tostring(root, encoding="unicode")
 
 
