@@ -172,6 +172,9 @@ class EnergyQP:
         else:
             self._solver = ClarabelSolver()
             self._options = SolverOptions()
+            for key, v in (("tol_gap_abs", 1e-12), ("tol_gap_rel", 1e-12),
+                           ("tol_feas", 1e-12), ("tol_ktratio", 1e-10)):
+                self._options.SetOption(ClarabelSolver.id(), key, v)
         self._relaxed = None
         self._weight = infeasible_weight
         self._warm_side = np.zeros(len(lb), dtype=int)
@@ -204,7 +207,11 @@ class EnergyQP:
         Q, b, Aeq, beq, A, lb, ub = self.problem(f_d, tau_prime, min_normal)
         if cost_tau_prime is not None:
             b = J_BLOCK @ np.asarray(cost_tau_prime, float)
-        data = (Q, b, Aeq, beq, A, lb, ub)
+        return self.solve_problem((Q, b, Aeq, beq, A, lb, ub))
+
+    def solve_problem(self, data) -> Distribution:
+        """Solves explicit data (Q, b, Aeq, beq, A, lb, ub) as given by
+        problem(), Q and A unchanged (e.g. with one bound moved)."""
         if self.solver_name == "active_set":
             out = self._solve_active_set(data)
             if out is not None:
@@ -221,12 +228,6 @@ class EnergyQP:
                             refined=refined, method=method,
                             cost=float(0.5 * f @ Q @ f + b @ f), row_names=self.row_names,
                             f_d=beq)
-
-    def _refine(self, data, side):
-        sol = solve_on_active_set(*data, side)
-        if sol is None:
-            return None
-        return sol
 
     def _solve_program(self, data, method) -> Distribution:
         Q, b, Aeq, beq, A, lb, ub = data
@@ -245,14 +246,15 @@ class EnergyQP:
         y_eq = result.GetDualSolution(self._eq)
         y = result.GetDualSolution(self._ineq)
         out = self._finish(data, f, y_eq, y, method, refined=False)
-        if out.certified:
-            self._warm_side = out.side
-            return out
-        sol = self._refine(data, out.side)
+        # Polish: the KKT equations solved exactly on the detected active
+        # set give the vertex the interior point approaches, to rounding.
+        # Kept when it certifies at least as well; "refined" records that
+        # the interior-point answer alone missed the tolerance.
+        sol = solve_on_active_set(*data, out.side)
         if sol is not None:
-            refined = self._finish(data, *sol, method, refined=True, side=out.side)
-            if refined.certificate.residual < out.certificate.residual:
-                out = refined
+            polished = self._finish(data, *sol, method, refined=not out.certified, side=out.side)
+            if polished.certified and polished.certificate.residual <= out.certificate.residual:
+                out = polished
         self._warm_side = out.side
         return out
 

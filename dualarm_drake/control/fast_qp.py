@@ -1,0 +1,332 @@
+"""A pure-Python, warm-started, certified active-set solver for the load
+distributor's QP.
+
+The problem (the same as kkt.py), in the forces f = [f0x, f0y, f1x, f1y]:
+
+    minimise    1/2 f^T f + b^T f                       (Q = I)
+    subject to  f0x + f1x = beq[0],  f0y + f1y = beq[1]  (Aeq = [I2 I2])
+                lb_j <= a_j . f <= ub_j,  j = 0..m-1     (lb_j, ub_j may be -+inf)
+
+A (m x 4) is fixed per instance; b, beq, lb, ub change every call.
+Multipliers use Drake's convention (kkt.py): y_j = d(optimal cost)/d(bound),
+>= 0 at an active lower bound, <= 0 at an active upper bound, and
+
+    f + b = Aeq^T y_eq + A^T y.
+
+Method. With a working set W of rows held at a bound h_W (side +1: lb,
+-1: ub) the KKT solution is f = -b + G^T lam with (G G^T) lam = h + G b,
+G = [Aeq; A_W]. The equality block of G G^T is Aeq Aeq^T = 2 I, and
+eliminating it by hand leaves the Schur complement 1/2 D_W D_W^T, where
+d_j = (a_j0 - a_j2, a_j1 - a_j3) is row j in the plane of x = f_0 (the
+equalities give f_1 = beq - x). So the QP is the projection of
+
+    c = (beq + [b2, b3] - [b0, b1]) / 2
+
+onto the polygon {x : lb_j - a_j,1 . beq <= d_j . x <= ub_j - a_j,1 . beq}
+(a_j,1 = (a_j2, a_j3)), and a working set holds at most two independent
+rows (2 + 2 = 4 rows of G in R^4):
+
+    |W| = 0:  x = c
+    |W| = 1:  x = c + r d_j,  r = (t_j - d_j . c) / |d_j|^2,  y_j = 2 r
+    |W| = 2:  x = D_W^-1 t_W (the vertex),  y_W = 2 D_W^-T (x - c)
+
+with t_j the shifted bound. D_W^-1 and |d_j|^2 are precomputed from A (2x2
+inverses written out); a row with d_j ~ 0, or a pair with
+|det D_W| <= 1e-9 |d_i| |d_k| (parallel rows, e.g. h3 and h4), is singular
+and never enters a working set. y_eq is then the least-squares solution of
+the two stationarity blocks, y_eq = ((f_0 + b_0) + (f_1 + b_1)
+- sum_W y_j (a_j,0 + a_j,1)) / 2.
+
+Loop (primal-dual, in the order of Goldfarb and Idnani's dual method, so
+every working set is dual feasible and the cost rises strictly):
+  1. start from warm_side (the previous step's active set; by default this
+     solver's own last one), keeping the rows that are independent and
+     whose bound on that side is finite; drop the most wrong-signed
+     multiplier until every s_j y_j >= 0;
+  2. add the most violated row p (with the side it violates);
+  3. the new working set is the subset S of W + {p} containing p whose
+     solution has right-signed multipliers and meets the rows of W + {p}
+     left out of S: first W + {p} (the naive add), then W + {p} minus the
+     row with the most negative-signed multiplier, ...; no such S means
+     W + {p} alone is infeasible, and the solver returns None;
+  4. repeat from 2 until no row is violated.
+Each working set's point is the optimum over its own rows, so adding p
+(which that point violates) raises the cost strictly: no set repeats. When
+the active set does not change between calls, step 1 is the only KKT solve.
+
+Certificate. Every returned solution carries its own KKT residual, computed
+in the full four-dimensional problem from (f, y_eq, y) exactly as
+kkt.kkt_certificate does, and a solution is returned only when it is at
+most tol. Correctness never rests on the heuristic or the reduction; a
+failure (iteration limit, dependence, infeasibility, a missed tolerance)
+returns None so the caller can fall back to Clarabel.
+
+The hot path uses only Python floats, tuples and lists (numpy inputs are
+converted once with tolist()).
+"""
+
+from __future__ import annotations
+
+import math
+
+_INF = math.inf
+#: A pair of rows is dependent when |det D_W| <= _PARALLEL |d_i| |d_k|.
+_PARALLEL = 1e-9
+#: A row is void (constant on the equality set) when |d_j| <= _VOID |a_j|.
+_VOID = 1e-9
+#: Loop thresholds on violations and wrong-signed multipliers, relative to
+#: the problem's scale 1 + max(|b|, |beq|): far above rounding, far below tol.
+_LOOP_EPS = 1e-12
+
+
+def _floats(v):
+    """v as a list of Python floats (numpy arrays via tolist())."""
+    if type(v) is list:
+        return v
+    if hasattr(v, "tolist"):
+        return v.tolist()
+    return [float(x) for x in v]
+
+
+class ActiveSetQP:
+    """The distributor's QP for a fixed constraint matrix A (see the module
+    docstring).
+
+    Args:
+        A: (m x 4) rows a_j, a numpy array or nested sequence.
+        tol: a solution is returned only if its KKT residual is <= tol.
+        max_iterations: KKT solves allowed per call.
+
+    Attributes:
+        A: the rows as tuples of floats.
+        side: the working set of the last certified solve (+1 lower bound,
+            -1 upper, 0 free), the default warm start.
+        iterations: KKT (working-set) solves of the last call.
+    """
+
+    def __init__(self, A, tol=1e-8, max_iterations=20):
+        rows = A.tolist() if hasattr(A, "tolist") else A
+        self.A = tuple(tuple(float(v) for v in row) for row in rows)
+        if any(len(a) != 4 for a in self.A):
+            raise ValueError("ActiveSetQP: A must have 4 columns")
+        self.m = m = len(self.A)
+        self.tol = float(tol)
+        self.max_iterations = int(max_iterations)
+        self.side = [0] * m
+        self.iterations = 0
+        self._rows = range(m)
+        # Row j in the plane of x = f_0: d_j . x + a_j,1 . beq = a_j . f.
+        self._d = tuple((a[0] - a[2], a[1] - a[3]) for a in self.A)
+        norms = [math.hypot(*a) for a in self.A]
+        dn = [math.hypot(*d) for d in self._d]
+        #: 1 / |d_j|^2, or None where row j is void (d_j ~ 0).
+        self._inv_nn = tuple(None if dn[j] <= _VOID * max(norms[j], 1e-300)
+                             else 1.0 / (dn[j] * dn[j]) for j in range(m))
+        #: (i, k) -> D^-1 = ((p00, p01), (p10, p11)) for D = [d_i; d_k],
+        #: absent where the pair is dependent (or a row is void).
+        self._pair_inv = {}
+        for i in range(m):
+            for k in range(m):
+                if i == k or self._inv_nn[i] is None or self._inv_nn[k] is None:
+                    continue
+                (u0, u1), (v0, v1) = self._d[i], self._d[k]
+                det = u0 * v1 - u1 * v0
+                if abs(det) > _PARALLEL * dn[i] * dn[k]:
+                    self._pair_inv[i, k] = ((v1 / det, -u1 / det), (-v0 / det, u0 / det))
+
+    # ------------------------------------------------------------------
+    def _kkt(self, W, t, c0, c1):
+        """The working set's solution (x0, x1, y_W), or None if singular.
+        W: row indices (<= 2), t: their shifted bounds."""
+        if not W:
+            return c0, c1, ()
+        d = self._d
+        if len(W) == 1:
+            inv_nn = self._inv_nn[W[0]]
+            if inv_nn is None:
+                return None
+            d0, d1 = d[W[0]]
+            r = (t[0] - d0 * c0 - d1 * c1) * inv_nn
+            return c0 + r * d0, c1 + r * d1, (2.0 * r,)
+        if len(W) != 2:
+            return None
+        P = self._pair_inv.get((W[0], W[1]))
+        if P is None:
+            return None
+        (p00, p01), (p10, p11) = P
+        t0, t1 = t
+        x0 = p00 * t0 + p01 * t1
+        x1 = p10 * t0 + p11 * t1
+        g0, g1 = 2.0 * (x0 - c0), 2.0 * (x1 - c1)
+        # y = D^-T (2 (x - c)).
+        return x0, x1, (p00 * g0 + p10 * g1, p01 * g0 + p11 * g1)
+
+    def solve(self, b, beq, lb, ub, warm_side=None):
+        """Solves the QP for this step's data.
+
+        Args:
+            b (4), beq (2), lb (m), ub (m): lists or numpy arrays.
+            warm_side: the previous step's active set (m entries in
+                {+1, -1, 0}); None uses this solver's last one.
+
+        Returns:
+            (f, y_eq, y, side, residual) as lists / ints / float, or None
+            when the solver cannot certify a solution (infeasible data,
+            dependent rows, iteration limit, residual > tol).
+        """
+        b0, b1, b2, b3 = _floats(b)
+        e0, e1 = _floats(beq)
+        lb = _floats(lb)
+        ub = _floats(ub)
+        A, d, m = self.A, self._d, self.m
+        c0 = 0.5 * (e0 + b2 - b0)
+        c1 = 0.5 * (e1 + b3 - b1)
+        eps = _LOOP_EPS * (1.0 + max(abs(b0), abs(b1), abs(b2), abs(b3), abs(e0), abs(e1)))
+        max_it = self.max_iterations
+        inv_nn, pair_inv = self._inv_nn, self._pair_inv
+
+        # 1. The warm working set: independent rows with a finite bound.
+        warm = self.side if warm_side is None else _floats(warm_side)
+        W, S, T = [], [], []          # rows, their sides, their shifted bounds
+        for j in range(m):
+            s = warm[j]
+            if not s:
+                continue
+            bound = lb[j] if s > 0 else ub[j]
+            if not -_INF < bound < _INF or inv_nn[j] is None:
+                continue
+            if W and (W[0], j) not in pair_inv:
+                continue
+            a = A[j]
+            W.append(j)
+            S.append(1 if s > 0 else -1)
+            T.append(bound - a[2] * e0 - a[3] * e1)
+            if len(W) == 2:
+                break
+        iterations = 0
+        while True:
+            iterations += 1
+            x0, x1, yW = self._kkt(W, T, c0, c1)
+            worst, drop = -eps, -1
+            for i in range(len(W)):
+                v = S[i] * yW[i]
+                if v < worst:
+                    worst, drop = v, i
+            if drop < 0:
+                break
+            del W[drop], S[drop], T[drop]
+        self.iterations = iterations
+
+        # 2-4. Add the most violated row until there is none. The rows of
+        # W sit at their bounds to rounding (<< eps), so they never win.
+        rows = self._rows
+        while True:
+            f0, f1, f2, f3 = x0, x1, e0 - x0, e1 - x1
+            Af = []
+            p, ps, worst = -1, 0, 0.0
+            for j, (a0, a1, a2, a3), l, u in zip(rows, A, lb, ub):
+                v = a0 * f0 + a1 * f1 + a2 * f2 + a3 * f3
+                Af.append(v)
+                if l - v > worst:
+                    p, ps, worst = j, 1, l - v
+                if v - u > worst:
+                    p, ps, worst = j, -1, v - u
+            if worst <= eps:
+                primal = worst
+                break
+            if p in W:
+                return self._fail()
+            if self.iterations >= max_it:
+                return self._fail()
+            a = A[p]
+            tp = (lb[p] if ps > 0 else ub[p]) - a[2] * e0 - a[3] * e1
+            found = self._add(p, ps, tp, W, S, T, yW, c0, c1, eps)
+            if found is None:
+                return self._fail()
+            x0, x1, yW, W, S, T = found
+
+        # The solution and its certificate (kkt.kkt_certificate, term by term).
+        f = [f0, f1, f2, f3]
+        y = [0.0] * m
+        side = [0] * m
+        sy0 = sy1 = sy2 = sy3 = 0.0     # A^T y
+        dual = comp = 0.0
+        for i, j in enumerate(W):
+            yj = yW[i]
+            y[j] = yj
+            side[j] = S[i]
+            a0, a1, a2, a3 = A[j]
+            sy0 += a0 * yj
+            sy1 += a1 * yj
+            sy2 += a2 * yj
+            sy3 += a3 * yj
+            if yj > 0.0:
+                if not -_INF < lb[j] < _INF:
+                    dual = max(dual, yj)
+                gap = Af[j] - lb[j]
+                if -_INF < gap < _INF:
+                    comp = max(comp, abs(yj * gap))
+            elif yj < 0.0:
+                if not -_INF < ub[j] < _INF:
+                    dual = max(dual, -yj)
+                gap = ub[j] - Af[j]
+                if -_INF < gap < _INF:
+                    comp = max(comp, abs(yj * gap))
+        # Least-squares y_eq of the two stationarity blocks.
+        ye0 = 0.5 * (f0 + b0 + f2 + b2 - sy0 - sy2)
+        ye1 = 0.5 * (f1 + b1 + f3 + b3 - sy1 - sy3)
+        stat = max(abs(f0 + b0 - ye0 - sy0), abs(f1 + b1 - ye1 - sy1),
+                   abs(f2 + b2 - ye0 - sy2), abs(f3 + b3 - ye1 - sy3))
+        primal = max(primal, abs(f0 + f2 - e0), abs(f1 + f3 - e1))
+        scale = 1.0 + max(abs(b0), abs(b1), abs(b2), abs(b3), abs(e0), abs(e1),
+                          abs(f0), abs(f1), abs(f2), abs(f3))
+        residual = max(stat / scale, primal / scale, dual / scale, comp / (scale * scale))
+        if not residual <= self.tol:
+            return self._fail()
+        self.side = side
+        return f, [ye0, ye1], y, side[:], residual
+
+    def _add(self, p, ps, tp, W, S, T, yW, c0, c1, eps):
+        """Step 3: the working set after adding row p (side ps, shifted
+        bound tp) to the dual-feasible W, as (x0, x1, y_W, W, S, T), or None
+        when no subset of W + {p} containing p is optimal for those rows
+        (they cannot all hold, or the numbers are degenerate)."""
+        # Candidates (indices into W to keep): all of W when |W| < 2 (the
+        # naive add, then {p} alone: the drop of a wrong-signed multiplier);
+        # with |W| = 2, which cannot take a third row in the plane, each
+        # single row, the larger multiplier (the likelier to stay) first,
+        # then {p} alone.
+        if len(W) == 2:
+            big = 0 if abs(yW[0]) >= abs(yW[1]) else 1
+            candidates = ((big,), (1 - big,), ())
+        elif W:
+            candidates = ((0,), ())
+        else:
+            candidates = ((),)
+        d = self._d
+        for keep in candidates:
+            W2 = [W[i] for i in keep] + [p]
+            S2 = [S[i] for i in keep] + [ps]
+            T2 = [T[i] for i in keep] + [tp]
+            sol = self._kkt(W2, T2, c0, c1)
+            if sol is None:          # p parallel to the kept row
+                continue
+            if self.iterations >= self.max_iterations:
+                return None
+            self.iterations += 1
+            x0, x1, y2 = sol
+            if any(s * yv < -eps for s, yv in zip(S2, y2)):
+                continue
+            # The rows of W left out must still hold.
+            for i in range(len(W)):
+                if i not in keep:
+                    d0, d1 = d[W[i]]
+                    if S[i] * (d0 * x0 + d1 * x1 - T[i]) < -eps:
+                        break
+            else:
+                return x0, x1, y2, W2, S2, T2
+        return None
+
+    def _fail(self):
+        self.side = [0] * self.m
+        return None

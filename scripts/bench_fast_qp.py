@@ -1,0 +1,93 @@
+"""Median microseconds per certified solve: ActiveSetQP (fast_qp) against
+EnergyQP(solver="clarabel").solve, on the same 2000 problems, same run.
+
+Two problem sequences per row set:
+  - "trajectory": f_d and tau' follow a smooth path (as in closed loop:
+    the active set changes now and then, so warm starts mostly hold);
+  - "random": independent draws, f_d in [-50, 50]^2, tau' in [-20, 20]^4
+    (the warm start is then mostly wrong: a worst case).
+
+ActiveSetQP is timed on plain-list data ("lists", the hot path) and on the
+numpy arrays EnergyQP.problem returns ("numpy", with the tolist()
+conversion); EnergyQP is timed end to end from (f_d, tau'), as the
+LoadDistributor calls it (problem set-up, Clarabel, certificate).
+
+Usage: python scripts/bench_fast_qp.py [--n 2000] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from dualarm_drake.control.fast_qp import ActiveSetQP
+from dualarm_drake.control.load_distribution import EnergyQP, GraspLimits
+
+CONFIGS = {
+    "grasp (m=6)": GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0),
+    "no friction (m=2)": GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0,
+                                     friction_constraints=False),
+    "grasp + effort (m=10)": GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0,
+                                         effort_limits=[60.0, 60.0, 60.0, 60.0]),
+}
+
+
+def problems(kind, n, rng):
+    """n pairs (f_d, tau')."""
+    if kind == "random":
+        return [(rng.uniform(-50, 50, 2), rng.uniform(-20, 20, 4)) for _ in range(n)]
+    t = np.linspace(0.0, 4.0 * np.pi, n)
+    f_d = np.stack([40 * np.cos(t) + 5 * np.sin(3.1 * t), 40 * np.sin(0.7 * t)], axis=1)
+    tau = np.stack([15 * np.sin(0.5 * t + k) for k in range(4)], axis=1)
+    return list(zip(f_d, tau))
+
+
+def median_us(fn, args):
+    times = []
+    clock = time.perf_counter_ns
+    for a in args:
+        t0 = clock()
+        fn(*a)
+        times.append(clock() - t0)
+    return statistics.median(times) / 1e3
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=2000)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    print(f"{'rows':22s} {'sequence':10s} {'fast lists':>11s} {'fast numpy':>11s} "
+          f"{'clarabel':>9s} {'ratio':>6s} {'1 KKT':>6s} {'uncert.':>7s}")
+    for name, limits in CONFIGS.items():
+        for kind in ("trajectory", "random"):
+            ref = EnergyQP(limits, solver="clarabel")
+            pairs = problems(kind, args.n, rng)
+            arrays = [ref.problem(f_d, tau)[1:2] + ref.problem(f_d, tau)[3:4]
+                      + ref.problem(f_d, tau)[5:7] for f_d, tau in pairs]
+            lists = [tuple(v.tolist() for v in a) for a in arrays]
+            fast = ActiveSetQP(ref.A)
+            # Certification and iteration counts, outside the timed runs.
+            uncertified, one_solve = 0, 0
+            for a in lists:
+                uncertified += fast.solve(*a) is None
+                one_solve += fast.iterations == 1
+            fast.side = [0] * fast.m
+            t_lists = median_us(fast.solve, lists)
+            fast.side = [0] * fast.m
+            t_numpy = median_us(fast.solve, arrays)
+            t_clarabel = median_us(ref.solve, pairs)
+            print(f"{name:22s} {kind:10s} {t_lists:11.2f} {t_numpy:11.2f} {t_clarabel:9.2f} "
+                  f"{t_clarabel / t_lists:6.1f} {one_solve / len(lists):6.1%} "
+                  f"{uncertified:7d}")
+    print("times: median microseconds per solve; ratio = clarabel / fast lists; "
+          "1 KKT: calls needing one working-set solve; uncert.: ActiveSetQP returned "
+          "None (infeasible or not certified; EnergyQP then relaxes).")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,106 @@
+"""The closed loop as a whole: the paper's ramp, real contact, the grasp."""
+
+import numpy as np
+import pytest
+
+from dualarm_drake.scenario import load_scenario, replace
+from dualarm_drake.simulate import simulate
+
+
+def short_ramp(**changes):
+    """paper_ramp on a 2 m ramp (2 s of motion) and 2 s of hold."""
+    base = {"reference.waypoints": [[0.0, 0.0], [2.0, 2.0]],
+            "reference.segment_durations": [2.0], "duration": 4.0}
+    base.update(changes)
+    return replace(load_scenario("paper_ramp"), **base)
+
+
+@pytest.fixture(scope="module")
+def ramp_run():
+    return simulate(scenario=short_ramp())
+
+
+def test_ramp_tracks_and_holds(ramp_run):
+    s = ramp_run.summary
+    assert s["status"] == "completed"
+    assert s["final_position_error"] < 1e-3
+    assert s["cross_track_error_max"] < 1e-2
+    assert s["slip_max"] < 1e-3
+    assert s["grasp_held"] and s["contact_lost_samples"] == 0
+    assert s["infeasible_steps"] == 0 and s["uncertified_steps"] == 0
+    assert s["distributor_steps"] == 4000
+    assert s["kkt_residual_max"] <= 1e-8
+
+
+def test_measured_contact_forces_follow_the_distribution(ramp_run):
+    """In steady motion the plant's contact forces follow f_d0, f_d1 within
+    5% (+ 0.05 N) and stay inside the friction cone."""
+    from dualarm_drake.metrics import steady_mask
+    L = ramp_run.logs
+    steady = steady_mask(L["t"], ramp_run.handles.path)
+    assert steady.sum() > 1000
+    for i in (0, 1):
+        measured, desired = L[f"f_contact{i}"][steady], L[f"f_d{i}"][steady]
+        assert np.all(np.abs(measured - desired) <= 0.05 * np.abs(desired) + 0.05)
+        normal = measured[:, 0] * (1 if i == 0 else -1)
+        assert np.all(normal > 0)
+        assert np.all(np.abs(measured[:, 1]) <= ramp_run.scenario.contact.mu * normal)
+    assert ramp_run.summary["friction_margin_min"] > 0.3  # the 1.5 safety factor
+
+
+def test_distribution_minimises_energy_along_the_run(ramp_run):
+    """At every logged step the applied split is the QP's optimum: a
+    feasible perturbation in the null space of f_d0 + f_d1 = f_d does not
+    lower 1/2 |tau_act|^2 (checked on a sample of steps)."""
+    L = ramp_run.logs
+    for k in range(100, len(L["t"]), 250):
+        tau = L["tau"][k]
+        base = 0.5 * tau @ tau
+        assert L["kkt_residual"][k] <= 1e-8 and L["feasible"][k] == 1
+        # Moving load from arm 0 to arm 1 in y changes tau01 by -d, tau11 by +d.
+        for d in (-1e-3, 1e-3):
+            t2 = tau + np.array([d, 0, -d, 0])
+            f0 = L["f_d0"][k] + [0, d]
+            mu = ramp_run.scenario.contact.mu / ramp_run.scenario.distributor.friction_safety_factor
+            margin = ramp_run.handles.systems["distributor"].qp.limits.tangential_margin
+            if mu * f0[0] - abs(f0[1]) >= margin[0] and \
+                    -mu * L["f_d1"][k][0] - abs(L["f_d1"][k][1] - d) >= margin[1]:
+                assert 0.5 * t2 @ t2 >= base - 1e-9
+
+
+def test_friction_matters():
+    """With the friction rows removed and a low mu the squeeze is only the
+    minimum normal force: the same plant drops the box. With the QP's
+    friction rows it holds."""
+    weak = simulate(scenario=short_ramp(**{"contact.mu": 0.2,
+                                           "distributor.friction_constraints": False,
+                                           "duration": 1.0}))
+    assert weak.summary["status"] == "stopped"
+    assert weak.summary["reason"].startswith("grasp lost")
+    assert not weak.summary["grasp_held"]
+    strong = simulate(scenario=short_ramp(**{"contact.mu": 0.2, "duration": 1.0}))
+    assert strong.summary["status"] == "completed" and strong.summary["grasp_held"]
+    assert strong.summary["slip_max"] < 1e-3
+
+
+def test_same_scenario_and_seed_give_identical_logs():
+    s = short_ramp(**{"duration": 0.3, "sensors.position_noise": 1e-5})
+    a, b = simulate(scenario=s), simulate(scenario=s)
+    assert a.logs.keys() == b.logs.keys()
+    for key in a.logs:
+        np.testing.assert_array_equal(a.logs[key], b.logs[key], err_msg=key)
+    c = simulate(scenario=replace(s, seed=1))
+    assert not np.array_equal(a.logs["x_obj_est"], c.logs["x_obj_est"])
+
+
+@pytest.mark.slow
+def test_paper_ramp_full():
+    """The paper's experiment as shipped: (0, 0) to (10, 10) in 10 s."""
+    run = simulate(scenario=load_scenario("paper_ramp"), figures=False)
+    s = run.summary
+    assert s["status"] == "completed"
+    assert s["final_position_error"] < 1e-3
+    assert s["cross_track_error_max"] < 1e-2
+    assert s["slip_max"] < 1e-3
+    assert s["grasp_held"] and s["infeasible_steps"] == 0
+    assert s["kkt_residual_max"] <= 1e-8

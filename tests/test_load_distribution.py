@@ -1,0 +1,212 @@
+"""The load distributor's QP: physics (friction cones, contact), optimality
+(KKT, duals), and the paper's closed form."""
+
+import numpy as np
+import pytest
+
+from dualarm_drake.control.closed_form import paper_closed_form
+from dualarm_drake.control.kkt import kkt_certificate, solve_on_active_set
+from dualarm_drake.control.load_distribution import (J_BLOCK, EnergyQP, GraspLimits,
+                                                     LoadDistributor, chi_from_forces)
+
+G = 9.81
+LIMITS = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0)
+
+
+def random_problems(n, seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        f_d = rng.uniform(-40, 40, 2)
+        tau_prime = np.r_[rng.uniform(10, 60), rng.uniform(-10, 10),
+                          rng.uniform(10, 60), rng.uniform(-10, 10)]
+        yield f_d, tau_prime
+
+
+@pytest.mark.parametrize("solver", ["clarabel", "osqp", "active_set"])
+def test_forces_inside_friction_cones_and_certified(solver):
+    qp = EnergyQP(LIMITS, solver=solver)
+    mu = LIMITS.mu_eff
+    for f_d, tau_prime in random_problems(200, 1):
+        d = qp.solve(f_d, tau_prime)
+        f = d.f
+        assert d.feasible and d.certified, d.certificate
+        assert d.certificate.residual <= 1e-8
+        np.testing.assert_allclose(f[:2] + f[2:], f_d, rtol=0, atol=1e-9 * (1 + abs(f_d).max()))
+        tol = 1e-8 * (1 + abs(f).max())
+        assert f[0] >= 1.0 - tol and -f[2] >= 1.0 - tol  # pushes, at least N_min
+        assert abs(f[1]) <= mu * f[0] + tol
+        assert abs(f[3]) <= -mu * f[2] + tol
+
+
+def test_solvers_agree():
+    qps = {s: EnergyQP(LIMITS, solver=s) for s in ("clarabel", "osqp", "active_set")}
+    for f_d, tau_prime in random_problems(200, 2):
+        ref = qps["clarabel"].solve(f_d, tau_prime).f
+        for name in ("osqp", "active_set"):
+            f = qps[name].solve(f_d, tau_prime).f
+            np.testing.assert_allclose(f, ref, rtol=1e-9, atol=1e-9 * (1 + abs(ref).max()),
+                                       err_msg=name)
+
+
+def test_kkt_certificate_detects_a_wrong_point():
+    qp = EnergyQP(LIMITS)
+    f_d, tau_prime = np.array([3.0, 9.81]), np.array([29.43, 0, 29.43, 0])
+    d = qp.solve(f_d, tau_prime)
+    data = qp.problem(f_d, tau_prime)
+    wrong = d.f + np.array([0.1, -0.1, -0.1, 0.1])
+    cert = kkt_certificate(*data, wrong, d.y_eq, d.y)
+    assert cert.stationarity > 1e-3 or cert.complementarity > 1e-3
+    negative = d.y.copy()
+    negative[np.argmax(d.y)] *= -1
+    assert kkt_certificate(*data, d.f, d.y_eq, negative).dual > 1e-3
+
+
+def test_bound_perturbation_moves_the_cost_by_the_dual():
+    """d(optimal cost)/d(bound) = dual (Drake's convention), for every
+    active row and for the equalities (h1, h2), as Drake's own QP dual
+    tests check: the cost's central difference over bound +- delta equals
+    the dual to 1e-5 (relative)."""
+    qp = EnergyQP(LIMITS)
+    delta = 1e-4
+    checked = 0
+    for f_d, tau_prime in random_problems(60, 4):
+        data = qp.problem(f_d, tau_prime)
+        Q, b, Aeq, beq, A, lb, ub = data
+        base = qp.solve_problem(data)
+        for j in np.flatnonzero(base.side):
+            costs = []
+            for sign in (1, -1):
+                lb2 = lb.copy()
+                lb2[j] += sign * delta
+                costs.append(qp.solve_problem((Q, b, Aeq, beq, A, lb2, ub)).cost)
+            slope = (costs[0] - costs[1]) / (2 * delta)
+            assert abs(slope - base.y[j]) <= 1e-5 * max(1.0, abs(base.y[j]))
+            checked += 1
+        for k in range(2):
+            costs = []
+            for sign in (1, -1):
+                beq2 = beq.copy()
+                beq2[k] += sign * delta
+                costs.append(qp.solve_problem((Q, b, Aeq, beq2, A, lb, ub)).cost)
+            slope = (costs[0] - costs[1]) / (2 * delta)
+            assert abs(slope - base.y_eq[k]) <= 1e-5 * max(1.0, abs(base.y_eq[k]))
+            checked += 1
+    assert checked > 150
+
+
+def _paper_masses(rng):
+    return rng.uniform(0.5, 5.0, 4)  # m01, m02, m11, m12
+
+
+def test_no_friction_rows_equals_the_papers_cases_2_and_3():
+    """Friction rows removed, N_min = 0, tau'_i = g_i (eq 46): the QP equals
+    Cases 2 / 3 (eqs 68-81, PAPER_NOTES corrections) to 1e-9 relative, for
+    1000 random non-degenerate (f_d, masses, Phi_d)."""
+    qp = EnergyQP(GraspLimits(mu=0.5, min_normal_force=0.0, friction_constraints=False))
+    rng = np.random.default_rng(5)
+    cases = set()
+    for _ in range(1000):
+        f_d = rng.uniform(-50, 50, 2)
+        while np.min(np.abs(f_d)) < 0.5:
+            f_d = rng.uniform(-50, 50, 2)
+        m01, m02, m11, m12 = _paper_masses(rng)
+        phi = rng.uniform(-20, 20, 2)
+        g0, g1 = np.array([(m01 + m02) * G, 0]), np.array([(m11 + m12) * G, 0])
+        d = qp.solve(f_d, np.r_[g0, g1])
+        cf = paper_closed_form(f_d, (m01, m02, m11, m12), G, phi)
+        chi, defined = chi_from_forces(d.f, f_d, phi)
+        assert defined.all()
+        np.testing.assert_allclose(chi, cf.chi, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(d.f, cf.f, rtol=1e-9, atol=1e-9 * abs(f_d).max())
+        # The multipliers (eqs 72-74 / 79-81), in force space, match too.
+        assert d.certified
+        cases.add(cf.case)
+    assert cases == {2, 3}
+
+
+def test_cases_1_and_4_have_no_kkt_point():
+    qp = EnergyQP(GraspLimits(mu=0.5, min_normal_force=0.0, friction_constraints=False))
+    rng = np.random.default_rng(6)
+    for _ in range(200):
+        f_d = rng.uniform(-50, 50, 2)
+        while abs(f_d[0]) < 0.5:
+            f_d = rng.uniform(-50, 50, 2)
+        m = _paper_masses(rng)
+        tau = np.r_[(m[0] + m[1]) * G, 0, (m[2] + m[3]) * G, 0]
+        data = qp.problem(f_d, tau)
+        # Case 1: v3 = v4 = 0 (h3, h4 inactive): the stationary point
+        # violates one of them, h3 = h4 = -f_dx / 2 in force terms.
+        f, y_eq, y = solve_on_active_set(*data, np.array([0, 0]))
+        A, lb = data[4], data[5]
+        assert np.min(A @ f - lb) < -1e-6
+        np.testing.assert_allclose(f[[0, 2]], [f_d[0] / 2] * 2)
+        # Case 4: h3 = h4 = 0 and f_d0x + f_d1x = f_dx cannot all hold.
+        assert solve_on_active_set(*data, np.array([1, 1])) is None
+
+
+def test_special_case_fdx_zero_is_well_posed():
+    """f_dx = 0 (constant-velocity ramp): the paper's Psi is singular; in the
+    forces the QP has one answer, and chi_x is reported as undefined."""
+    qp = EnergyQP(LIMITS)
+    d = qp.solve([0.0, G], [3 * G, 0, 3 * G, 0])
+    assert d.certified
+    np.testing.assert_allclose(d.f, [1.5 * G, G / 2, -1.5 * G, G / 2], rtol=1e-9)
+    chi, defined = chi_from_forces(d.f, [0.0, G], [5.0, 0.0])
+    assert not defined[0] and defined[1]
+    assert np.isnan(chi[[0, 2]]).all() and np.isfinite(chi[[1, 3]]).all()
+
+
+def test_infeasible_grasp_is_flagged_and_least_violating():
+    qp = EnergyQP(GraspLimits(mu=0.0, min_normal_force=1.0))
+    d = qp.solve([0.0, G], [3 * G, 0, 3 * G, 0])
+    assert not d.feasible and not d.certified and d.method == "relaxed"
+    # The weight has to go somewhere: still f_d0 + f_d1 = f_d, split evenly
+    # (the least-squares violation of the friction rows).
+    np.testing.assert_allclose(d.f[[1, 3]], [G / 2, G / 2], rtol=1e-4)
+
+
+def test_effort_limits_are_rows():
+    limits = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0,
+                         effort_limits=[35.0, 40.0, 60.0, 40.0])
+    qp = EnergyQP(limits)
+    tau_prime = np.array([3 * G, 0.0, 3 * G, 0.0])
+    # Unlimited, each arm would lift 7.5 N: tau01 = 3 g + 7.5 > 35.
+    d = qp.solve([2.0, 15.0], tau_prime)
+    tau = tau_prime + J_BLOCK.T @ d.f
+    assert np.all(np.abs(tau) <= np.array([35, 40, 60, 40]) + 1e-7)
+    np.testing.assert_allclose(tau[0], 35.0, rtol=1e-9)
+    assert d.certified
+    assert any(name.startswith("tau") and side != 0 for name, side in zip(d.row_names, d.side))
+
+
+def test_tangential_margin_reserves_friction_capacity():
+    limits = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0,
+                         tangential_margin=(2.0, 3.0))
+    d = EnergyQP(limits).solve([0.0, G], [3 * G, 0, 3 * G, 0])
+    mu = limits.mu_eff
+    assert mu * d.f[0] - abs(d.f[1]) >= 2.0 - 1e-8
+    assert -mu * d.f[2] - abs(d.f[3]) >= 3.0 - 1e-8
+
+
+def test_load_distributor_system_outputs():
+    qp = EnergyQP(LIMITS)
+    system = LoadDistributor(qp, internal_force=[5.0, 0.0])
+    context = system.CreateDefaultContext()
+    system.GetInputPort("f_d").FixValue(context, [2.0, G])
+    system.GetInputPort("tau_prime0").FixValue(context, [3 * G, 0.0])
+    system.GetInputPort("tau_prime1").FixValue(context, [3 * G, 0.0])
+    d = qp.solve([2.0, G], [3 * G, 0, 3 * G, 0])
+    np.testing.assert_allclose(system.GetOutputPort("f_d0").Eval(context), d.f[:2], rtol=1e-12)
+    np.testing.assert_allclose(system.GetOutputPort("f_d1").Eval(context), d.f[2:], rtol=1e-12)
+    chi = system.GetOutputPort("chi").Eval(context)
+    # eqs (17)-(18): f_di = F chi_i + Phi_di
+    F = np.diag([2.0, G])
+    np.testing.assert_allclose(F @ chi[:2] + [5, 0], d.f[:2], rtol=1e-12)
+    np.testing.assert_allclose(F @ chi[2:] - [5, 0], d.f[2:], rtol=1e-12)
+    np.testing.assert_allclose(chi[0] + chi[2], 1.0, rtol=1e-12)  # h1
+    np.testing.assert_allclose(chi[1] + chi[3], 1.0, rtol=1e-12)  # h2
+    status = system.GetOutputPort("status").Eval(context)
+    assert status[0] == 1 and status[1] == 1
+    active = system.GetOutputPort("active_set").Eval(context)
+    assert status[3] == sum(1 << j for j in range(6) if active[j] != 0)
+    assert system.GetOutputPort("kkt").Eval(context)[0] <= 1e-8

@@ -1,0 +1,170 @@
+"""Each LeafSystem alone (FixValue + Eval) against hand computation of its
+equations."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from dualarm_drake.control.arm_actuation import ArmActuation
+from dualarm_drake.control.estimator import LeaderObjectEstimator
+from dualarm_drake.control.object_law import ObjectForceLaw
+from dualarm_drake.control.reference import PiecewiseLinearPath, ReferenceTrajectory
+from dualarm_drake.control.sliding import BoundaryLayerSlidingController
+from dualarm_drake.plant.model import J
+
+KP, KV, B, C = np.array([25.0, 16.0]), np.array([10.0, 8.0]), np.array([20.0, 12.0]), np.array([100.0, 36.0])
+ETA, UB, WMAX, T = np.array([0.5, 0.2]), np.array([1.0, 2.0]), np.array([100.0, 50.0]), 1e-3
+
+
+def test_path_is_the_papers_ramp_then_hold():
+    path = PiecewiseLinearPath([[0, 0], [10, 10]], [10.0])
+    x, xd, xdd = path(2.5)
+    np.testing.assert_allclose(x, [2.5, 2.5], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(xd, [1.0, 1.0])
+    np.testing.assert_allclose(xdd, [0.0, 0.0])
+    x, xd, _ = path(11.0)
+    np.testing.assert_allclose(x, [10, 10])
+    np.testing.assert_allclose(xd, [0, 0])
+    # Cross-track: off the line, not lagging or overshooting along it.
+    d = path.distance_to_path(np.array([[1.0, 0.0], [11.0, 11.0], [-1.0, -1.0]]))
+    np.testing.assert_allclose(d, [np.sqrt(0.5), 0.0, 0.0], atol=1e-12)
+
+
+def test_path_waypoints():
+    path = PiecewiseLinearPath([[0, 0], [1, 0], [1, 2]], [1.0, 4.0], start_time=0.5)
+    np.testing.assert_allclose(path(0.25)[0], [0, 0])
+    np.testing.assert_allclose(path(1.0)[0], [0.5, 0])
+    np.testing.assert_allclose(path(3.5)[0], [1.0, 1.0])
+    np.testing.assert_allclose(path(3.5)[1], [0.0, 0.5])
+
+
+def test_reference_trajectory_tirt_starts_at_measurement_and_follows_eq_83():
+    path = PiecewiseLinearPath([[0, 0], [10, 10]], [10.0])
+    system = ReferenceTrajectory(path, KP, KV, T)
+    context = system.CreateDefaultContext()
+    x0 = np.array([0.01, -0.02, 0.3, 0.0])
+    system.GetInputPort("x_measured").FixValue(context, x0)
+    # The initialization event sets the TIRT to the measured state.
+    simulator = Simulator(system, context)
+    simulator.Initialize()
+    np.testing.assert_array_equal(system.GetOutputPort("tirt").Eval(context), x0)
+    np.testing.assert_array_equal(system.GetOutputPort("reference").Eval(context),
+                                  [0, 0, 1, 1, 0, 0])
+    # One period of eq (83), semi-implicit Euler, by hand.
+    simulator.AdvanceTo(T)
+    xdd = 0 + KV * (np.array([1, 1]) - x0[2:]) + KP * (np.zeros(2) - x0[:2])
+    xd1 = x0[2:] + T * xdd
+    x1 = x0[:2] + T * xd1
+    np.testing.assert_allclose(system.GetOutputPort("tirt").Eval(context), np.r_[x1, xd1], rtol=1e-15)
+    np.testing.assert_allclose(system.GetOutputPort("reference").Eval(context),
+                               [T, T, 1, 1, 0, 0], rtol=1e-12)
+
+
+def _sliding(mode):
+    system = BoundaryLayerSlidingController(kp=KP, kv=KV, B=B, C=C, eta=ETA, u_tilde_ub=UB,
+                                            omega_max=WMAX, mode=mode, period=T)
+    context = system.CreateDefaultContext()
+    return system, context
+
+
+@pytest.mark.parametrize("mode", ["sat", "sign", "off"])
+def test_sliding_controller_eqs_87_to_104(mode):
+    system, context = _sliding(mode)
+    tirt = np.array([1.0, 2.0, 0.5, -0.1])
+    x = np.array([1.001, 1.9995, 0.49, -0.1002])
+    integral = np.array([2e-5, -1e-5])
+    system.GetInputPort("tirt").FixValue(context, tirt)
+    system.GetInputPort("x_measured").FixValue(context, x)
+    context.SetDiscreteState(integral)
+    e, ed = tirt[:2] - x[:2], tirt[2:] - x[2:]
+    s = ed + B * e + C * integral
+    phi = (UB + ETA) / WMAX
+    np.testing.assert_allclose(system.GetOutputPort("s").Eval(context), s, rtol=1e-14)
+    rho = {"sat": (UB + ETA) * np.clip(s / phi, -1, 1), "sign": (UB + ETA) * np.sign(s)}
+    u = (np.zeros(2) if mode == "off" else (KP - C) * e + (KV - B) * ed - rho[mode])
+    np.testing.assert_allclose(system.GetOutputPort("u").Eval(context), u, rtol=1e-14, atol=1e-15)
+    # The integral of e advances by T e each control period.
+    simulator = Simulator(system, context)
+    simulator.AdvanceTo(0.5 * T)  # the update at t = 0 only
+    np.testing.assert_allclose(context.get_discrete_state_vector().value(), integral + T * e, rtol=1e-14)
+
+
+def test_boundary_layer_is_linear_inside_and_saturates_outside():
+    system, context = _sliding("sat")
+    phi = (UB + ETA) / WMAX
+    system.GetInputPort("x_measured").FixValue(context, np.zeros(4))
+    for scale, expect in ((0.5, 0.5), (3.0, 1.0), (-3.0, -1.0)):
+        s = scale * phi  # from ed alone: e = 0
+        system.GetInputPort("tirt").FixValue(context, np.r_[0.0, 0.0, s])
+        u = system.GetOutputPort("u").Eval(context)
+        np.testing.assert_allclose(u, (KV - B) * s - (UB + ETA) * expect, rtol=1e-13)
+
+
+def test_object_force_law_eqs_2_3():
+    system = ObjectForceLaw(object_mass=1.7, kp=KP, kv=KV, gravity=9.81)
+    context = system.CreateDefaultContext()
+    ref = np.array([1.0, 2.0, 0.5, 0.6, 0.1, -0.2])
+    x = np.array([0.99, 2.01, 0.45, 0.62])
+    u = np.array([0.3, -0.4])
+    system.GetInputPort("reference").FixValue(context, ref)
+    system.GetInputPort("x_measured").FixValue(context, x)
+    system.GetInputPort("u").FixValue(context, u)
+    a = ref[4:] + KV * (ref[2:4] - x[2:]) + KP * (ref[:2] - x[:2]) - u
+    np.testing.assert_allclose(system.GetOutputPort("f_d").Eval(context),
+                               1.7 * a + 1.7 * np.array([0, 9.81]), rtol=1e-14)
+
+
+def test_leader_estimator():
+    c0 = np.array([-0.88, 0.0])
+    system = LeaderObjectEstimator(J[0], c0)
+    context = system.CreateDefaultContext()
+    system.GetInputPort("arm0_state").FixValue(context, [0.3, 0.9, -0.1, 0.2])
+    np.testing.assert_allclose(system.GetOutputPort("x_measured").Eval(context),
+                               [0.9 - 0.88, 0.3, 0.2, -0.1], rtol=1e-15)
+
+
+@pytest.mark.parametrize("i", [0, 1])
+def test_arm_actuation_eqs_30_31_34_35(i):
+    H = np.diag([3.0, 1.0])
+    g = np.array([3 * 9.81, 0.0])
+    base = np.array([-1.0 if i == 0 else 1.0, 0.0])
+    d = np.array([0.12 if i == 0 else -0.12, 0.0])
+    system = ArmActuation(J=J[i], base=base, grasp_offset=d, H=H, g=g, kp=KP, kv=KV)
+    context = system.CreateDefaultContext()
+    ref = np.array([0.5, 0.4, 1.0, 1.0, 0.2, 0.0])
+    q, v = np.array([0.41, 0.35]), np.array([1.01, 0.98])
+    f = np.array([14.0 if i == 0 else -14.0, 4.9])
+    system.GetInputPort("reference").FixValue(context, ref)
+    system.GetInputPort("arm_state").FixValue(context, np.r_[q, v])
+    system.GetInputPort("f_d").FixValue(context, f)
+    x, xd = J[i] @ q + base, J[i] @ v
+    a = ref[4:] + KV * (ref[2:4] - xd) + KP * (ref[:2] - d - x)
+    tau_prime = H @ np.linalg.solve(J[i], a) + g
+    np.testing.assert_allclose(system.GetOutputPort("tau_prime").Eval(context), tau_prime, rtol=1e-14)
+    np.testing.assert_allclose(system.GetOutputPort("tau_act").Eval(context),
+                               tau_prime + J[i].T @ f, rtol=1e-14)
+    # tau' does not depend on f_d: the distributor can use it without an
+    # algebraic loop.
+    assert not system.HasDirectFeedthrough(
+        system.GetInputPort("f_d").get_index(), system.GetOutputPort("tau_prime").get_index())
+
+
+def test_jacobians_are_orthogonal_as_in_paper_notes():
+    for Ji in J:
+        np.testing.assert_array_equal(Ji @ Ji.T, np.eye(2))
+    np.testing.assert_array_equal(J[1].T, [[0, 1], [-1, 0]])
+
+
+def test_diagram_has_no_algebraic_loop_and_named_ports():
+    from dualarm_drake.diagram import build_diagram
+    from dualarm_drake.scenario import load_scenario
+    handles = build_diagram(load_scenario("paper_ramp"))
+    names = {handles.diagram.GetSubsystemByName(n).get_name() for n in (
+        "reference_trajectory", "boundary_layer_sliding_controller", "object_force_law",
+        "load_distributor", "leader_object_estimator", "arm0_actuation", "arm1_actuation")}
+    assert len(names) == 7
+    # Building a Simulator context and evaluating the actuation exercises
+    # the whole chain; Drake raises on an algebraic loop.
+    context = handles.diagram.CreateDefaultContext()
+    act = handles.systems["arm0_actuation"]
+    act.GetOutputPort("tau_act").Eval(act.GetMyContextFromRoot(context))
