@@ -35,6 +35,7 @@ from dualarm_drake.plant.disturbance import BoxDisturbance, NoisyJointSensor
 from dualarm_drake.plant.model import (ARM_BASE_X, ARMS, J, PlantHandles,
                                        add_plant, arm_inertia,
                                        contact_penetration, fingertip_positions,
+                                       fingertip_positions_from_joints,
                                        set_initial_state)
 from dualarm_drake.scenario import Scenario
 from dualarm_drake.uncertainty import tangential_margin, u_tilde_bound
@@ -103,7 +104,11 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
     normal = (max(f_static[0], 0.0), max(-f_static[2], 0.0))
     pen = [contact_penetration(s, normal[i], i) for i in range(2)]
     box0 = np.asarray(s.object.initial_position, float)
-    tips0 = fingertip_positions(s, box0, pen)
+    tips0 = list(fingertip_positions(s, box0, pen))
+    for i, name in enumerate(ARMS):
+        given = getattr(s, name).initial_joint_positions
+        if given is not None:
+            tips0[i] = fingertip_positions_from_joints(i, given)
     offsets = tuple(box0 - tip for tip in tips0)
 
     # Joint measurements: the plant's state is already held between its

@@ -136,7 +136,8 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         "slip_max": mx(slip),
         "contact_lost_samples": int(np.sum(~in_contact)),
         "grasp_held": bool(len(t) and np.all(in_contact) and (mx(slip) or 0.0) <= max_slip),
-        "kkt_residual_max": float(stats.get("kkt_residual_max", np.nan)),
+        "kkt_residual_max": (None if np.isnan(stats.get("kkt_residual_max", np.nan))
+                             else float(stats["kkt_residual_max"])),
         "infeasible_steps": int(stats.get("infeasible_steps", 0)),
         "uncertified_steps": int(stats.get("uncertified_steps", 0)),
         "refined_steps": int(stats.get("refined_steps", 0)),

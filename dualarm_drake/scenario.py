@@ -99,6 +99,10 @@ class ArmConfig:
     # Viscous friction of each joint in the plant, unknown to the
     # controller [N s/m].
     joint_damping: float = 0.0
+    # Joint positions [q_i1, q_i2] at the start [m]; null means computed so
+    # that the fingertip touches the box pressing the distributor's initial
+    # squeeze. Given, they must put the fingertip on the box's face.
+    initial_joint_positions: typing.Optional[list[float]] = None
     # Largest joint force an actuator can give [N]; null means unlimited.
     # When set, the load distributor adds |tau_act| <= limit rows to its QP.
     effort_limit: typing.Optional[float] = None
@@ -278,7 +282,7 @@ class SafetyConfig:
     # Fingertip-to-box tangential slip beyond which the grasp counts as
     # lost and the run stops [m]; null disables the stop (slip is still
     # logged).
-    max_slip: typing.Optional[float] = 0.05
+    max_slip: typing.Optional[float] = 0.01
 
 
 @dataclass
@@ -530,6 +534,25 @@ def validate_scenario(s: Scenario) -> None:
             _positive(f"{name}.effort_limit", a.effort_limit)
         _positive(f"{name}.model_mass_scale", a.model_mass_scale)
         _nonneg(f"{name}.joint_damping", a.joint_damping)
+
+    from dualarm_drake.plant.model import fingertip_positions_from_joints
+    for i, name in enumerate(("arm0", "arm1")):
+        q = getattr(s, name).initial_joint_positions
+        if q is None:
+            continue
+        _vector(f"{name}.initial_joint_positions", q)
+        tip = fingertip_positions_from_joints(i, q)
+        r = getattr(s, name).fingertip_radius
+        face = o.initial_position[0] + (-0.5 if i == 0 else 0.5) * o.size[0]
+        gap = (face - tip[0]) * (1 if i == 0 else -1) - r  # > 0: apart
+        if not -0.25 * r <= gap <= 1e-9:
+            _fail(f"{name}.initial_joint_positions", q,
+                  f"a pose whose fingertip touches the box: it is {gap:+.4g} m from "
+                  f"the box face (allowed: 0 down to -{0.25 * r:g} m of penetration)")
+        if abs(tip[1] - o.initial_position[1]) > 0.5 * o.size[1]:
+            _fail(f"{name}.initial_joint_positions", q,
+                  f"a pose whose fingertip is on the box face: y = {tip[1]:g} is off "
+                  f"the face (|y - {o.initial_position[1]}| <= {0.5 * o.size[1]})")
 
     c = s.contact
     _nonneg("contact.mu", c.mu)

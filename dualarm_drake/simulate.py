@@ -13,6 +13,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
+from dualarm_drake.control.load_distribution import NonFiniteInput
 from dualarm_drake.diagram import DiagramHandles, build_diagram, set_initial_conditions
 from dualarm_drake.metrics import collect_logs, summarize
 from dualarm_drake.scenario import Scenario, validate_scenario
@@ -142,13 +143,21 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
     status, reason = "completed", ""
     start = time.perf_counter()
     with _Interrupt() as interrupt:
-        simulator.set_monitor(make_monitor(handles, scenario, interrupt))
+        monitor = make_monitor(handles, scenario, interrupt)
+        simulator.set_monitor(monitor)
         try:
             simulator.Initialize()
+            # The simulator monitors after each step: check the initial
+            # state too, before its actuation is applied.
+            first = monitor(root)
+            if first.severity() == EventStatus.Severity.kFailed:
+                raise RuntimeError(first.message())
+            if first.severity() == EventStatus.Severity.kReachedTermination:
+                status, reason = "stopped", first.message()
             chunk = 0.5
             t_next = 0.0
             last_print = start
-            while root.get_time() < scenario.duration - 1e-12:
+            while status == "completed" and root.get_time() < scenario.duration - 1e-12:
                 t_next = min(t_next + chunk, scenario.duration)
                 result = simulator.AdvanceTo(t_next)
                 if result.reason() == result.ReturnReason.kReachedTerminationCondition:
@@ -160,6 +169,10 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
                     print(f"[dualarm-sim] t = {root.get_time():6.2f} / {scenario.duration:g} s "
                           f"({now - start:5.1f} s wall)", file=sys.stderr, flush=True)
                     last_print = now
+        except NonFiniteInput:
+            status = "failed"
+            reason = (f"non-finite value from {_first_nonfinite(handles, root)} "
+                      f"at t = {root.get_time():.3f} s")
         except RuntimeError as e:
             status, reason = "failed", str(e).strip().splitlines()[-1] if str(e).strip() else repr(e)
             if "non-finite" not in reason:

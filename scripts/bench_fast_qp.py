@@ -31,7 +31,7 @@ CONFIGS = {
     "no friction (m=2)": GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0,
                                      friction_constraints=False),
     "grasp + effort (m=10)": GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0,
-                                         effort_limits=[60.0, 60.0, 60.0, 60.0]),
+                                         effort_limits=[100.0, 100.0, 100.0, 100.0]),
 }
 
 
@@ -55,6 +55,17 @@ def median_us(fn, args):
     return statistics.median(times) / 1e3
 
 
+def clarabel_solver(ref, failures):
+    """ref.solve, with Clarabel's give-ups (EnergyQP raises RuntimeError on
+    some infeasible data) counted instead of raised."""
+    def solve(f_d, tau_prime):
+        try:
+            return ref.solve(f_d, tau_prime)
+        except RuntimeError:
+            failures.append((f_d, tau_prime))
+    return solve
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=2000)
@@ -62,13 +73,15 @@ def main():
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     print(f"{'rows':22s} {'sequence':10s} {'fast lists':>11s} {'fast numpy':>11s} "
-          f"{'clarabel':>9s} {'ratio':>6s} {'1 KKT':>6s} {'uncert.':>7s}")
+          f"{'clarabel':>9s} {'ratio':>6s} {'1 KKT':>6s} {'uncert.':>7s} {'cl.fail':>7s}")
     for name, limits in CONFIGS.items():
         for kind in ("trajectory", "random"):
             ref = EnergyQP(limits, solver="clarabel")
             pairs = problems(kind, args.n, rng)
-            arrays = [ref.problem(f_d, tau)[1:2] + ref.problem(f_d, tau)[3:4]
-                      + ref.problem(f_d, tau)[5:7] for f_d, tau in pairs]
+            arrays = []
+            for f_d, tau in pairs:
+                _, b, _, beq, _, lb, ub = ref.problem(f_d, tau)
+                arrays.append((b, beq, lb, ub))
             lists = [tuple(v.tolist() for v in a) for a in arrays]
             fast = ActiveSetQP(ref.A)
             # Certification and iteration counts, outside the timed runs.
@@ -80,13 +93,15 @@ def main():
             t_lists = median_us(fast.solve, lists)
             fast.side = [0] * fast.m
             t_numpy = median_us(fast.solve, arrays)
-            t_clarabel = median_us(ref.solve, pairs)
+            failures = []
+            t_clarabel = median_us(clarabel_solver(ref, failures), pairs)
             print(f"{name:22s} {kind:10s} {t_lists:11.2f} {t_numpy:11.2f} {t_clarabel:9.2f} "
                   f"{t_clarabel / t_lists:6.1f} {one_solve / len(lists):6.1%} "
-                  f"{uncertified:7d}")
+                  f"{uncertified:7d} {len(failures):7d}")
     print("times: median microseconds per solve; ratio = clarabel / fast lists; "
           "1 KKT: calls needing one working-set solve; uncert.: ActiveSetQP returned "
-          "None (infeasible or not certified; EnergyQP then relaxes).")
+          "None (infeasible or not certified; EnergyQP then relaxes); cl.fail: EnergyQP "
+          "raised (Clarabel gave up).")
 
 
 if __name__ == "__main__":

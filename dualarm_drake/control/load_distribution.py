@@ -24,6 +24,10 @@ EFFORT_ROWS = ("tau01", "tau02", "tau11", "tau12")
 SOLVERS = ("clarabel", "osqp", "active_set")
 
 
+class NonFiniteInput(ArithmeticError):
+    """The distributor was asked to split a NaN or infinite force."""
+
+
 @dataclasses.dataclass
 class GraspLimits:
     """The grasp margin and actuator limits the distributor enforces.
@@ -204,6 +208,9 @@ class EnergyQP:
         tau' is cost_tau_prime if given (the paper's eq. 46), else tau_prime;
         min_normal (2) raises each fingertip's minimum normal force for this
         step (the squeeze release limit of LoadDistributor)."""
+        if not (np.all(np.isfinite(f_d)) and np.all(np.isfinite(tau_prime))):
+            raise NonFiniteInput(f"LoadDistributor: non-finite input f_d = {f_d}, "
+                                 f"tau' = {tau_prime}")
         Q, b, Aeq, beq, A, lb, ub = self.problem(f_d, tau_prime, min_normal)
         if cost_tau_prime is not None:
             b = J_BLOCK @ np.asarray(cost_tau_prime, float)

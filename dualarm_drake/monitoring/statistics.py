@@ -16,8 +16,8 @@ class DistributorStatistics(LeafSystem):
     uncertified and refined steps and its largest KKT residual.
 
     Inputs ``status`` and ``kkt`` of the LoadDistributor; output
-    ``statistics`` (see FIELDS; times are NaN until the first infeasible
-    step).
+    ``statistics`` (see FIELDS; kkt_residual_max is NaN until the first
+    feasible step, the times until the first infeasible one).
     """
 
     def __init__(self, period: float):
@@ -25,7 +25,7 @@ class DistributorStatistics(LeafSystem):
         self._status = self.DeclareVectorInputPort("status", 6)
         self._kkt = self.DeclareVectorInputPort("kkt", 5)
         init = np.zeros(len(FIELDS))
-        init[5:] = np.nan
+        init[4:] = np.nan
         self._stats = self.DeclareDiscreteState(init)
         self.DeclareStateOutputPort("statistics", self._stats)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
@@ -44,6 +44,6 @@ class DistributorStatistics(LeafSystem):
             t_last = t
         else:
             uncertified += not certified
-            rmax = max(rmax, residual)
+            rmax = residual if np.isnan(rmax) else max(rmax, residual)
         state.get_mutable_discrete_state(self._stats).SetFromVector(
             [n + 1, infeasible, uncertified, refined + was_refined, rmax, t_first, t_last])

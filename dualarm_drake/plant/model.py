@@ -62,6 +62,11 @@ def fingertip_positions(scenario, box_xy, penetration=(0.0, 0.0)):
             np.array([x + 0.5 * w + r1 - penetration[1], y]))
 
 
+def fingertip_positions_from_joints(i: int, q):
+    """Fingertip centre of arm i at joint positions q = [q_i1, q_i2]."""
+    return J[i] @ np.asarray(q, float) + [ARM_BASE_X[i], 0.0]
+
+
 def joint_positions_for_object(scenario, box_xy, penetration=(0.0, 0.0)):
     """Joint positions {arm: [q_i1, q_i2]} that grasp the box at box_xy."""
     p0, p1 = fingertip_positions(scenario, box_xy, penetration)
@@ -180,6 +185,7 @@ def set_initial_state(handles: PlantHandles, plant_context, scenario, normal_for
     q = joint_positions_for_object(scenario, scenario.object.initial_position, pen)
     plant.SetPositions(plant_context, handles.box, np.asarray(scenario.object.initial_position, float))
     for name, m in zip(ARMS, handles.arms):
-        plant.SetPositions(plant_context, m, q[name])
+        given = getattr(scenario, name).initial_joint_positions
+        plant.SetPositions(plant_context, m, q[name] if given is None else np.asarray(given, float))
     plant.SetVelocities(plant_context, np.zeros(plant.num_velocities()))
     return pen

@@ -1,0 +1,115 @@
+"""What a run leaves behind: files, columns, status; also when it fails or
+is interrupted."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from dualarm_drake.cli import main
+
+REQUIRED_LOGS = ["t", "x_ref", "x_t", "x_obj", "x_obj_est", "x_ee0", "x_ee1", "f_d", "f_d0",
+                 "f_d1", "tau_prime", "tau", "f_contact0", "f_contact1", "chi", "u", "s",
+                 "active_set", "kkt_residual", "feasible", "slip0", "slip1"]
+REQUIRED_SUMMARY = ["scenario", "duration", "object_final_position", "tracking_error_max",
+                    "tracking_error_rms", "cross_track_error_max", "slip_max", "grasp_held",
+                    "kkt_residual_max", "infeasible_steps", "friction_margin_min", "energy",
+                    "wall_time_s", "realtime_factor", "status"]
+
+
+def test_run_writes_logs_summary_and_figures(tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", "paper_ramp", "--out", str(out), "--duration", "0.5"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"log.npz", "log.csv", "summary.json", "fig5_trajectories.png",
+            "time_histories.png", "scenario.yaml"} <= names
+    assert not [n for n in names if n.startswith(".")]  # no temporaries left
+    logs = np.load(out / "log.npz")
+    for key in REQUIRED_LOGS:
+        assert key in logs.files, key
+        assert len(logs[key]) == 501
+    summary = json.loads((out / "summary.json").read_text())
+    for key in REQUIRED_SUMMARY:
+        assert key in summary, key
+    assert summary["status"] == "completed" and summary["duration"] == 0.5
+    header = (out / "log.csv").read_text().splitlines()[0].split(",")
+    assert {"t", "x_obj_x", "x_obj_y", "tau_3", "kkt_residual"} <= set(header)
+    table = np.loadtxt(out / "log.csv", delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(table[:, header.index("x_obj_y")], logs["x_obj"][:, 1])
+    # An earlier run is not overwritten by accident...
+    assert main(["run", "paper_ramp", "--out", str(out), "--duration", "0.1"]) == 2
+    assert json.loads((out / "summary.json").read_text())["duration"] == 0.5
+    # ...only on request.
+    assert main(["run", "paper_ramp", "--out", str(out), "--duration", "0.1",
+                 "--overwrite", "--no-figures"]) == 0
+    assert json.loads((out / "summary.json").read_text())["duration"] == 0.1
+
+
+def test_no_friction_reports_infeasible_and_lost_grasp(tmp_path):
+    out = tmp_path / "mu0"
+    code = main(["run", "paper_ramp", "--set", "contact.mu=0", "--out", str(out), "--no-figures"])
+    assert code == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "stopped"
+    assert summary["reason"].startswith("grasp lost at t = ")
+    assert summary["infeasible_steps"] > 0 and summary["first_infeasible_time"] == 0.0
+    assert not summary["grasp_held"]
+    logs = np.load(out / "log.npz")
+    assert logs["t"][-1] == summary["duration"] > 0
+    assert np.all(logs["feasible"][:-1] == 0)
+
+
+def test_stop_on_infeasible(tmp_path):
+    out = tmp_path / "stop"
+    code = main(["run", "paper_ramp", "--set", "contact.mu=0", "--set",
+                 "distributor.on_infeasible=stop", "--out", str(out), "--no-figures"])
+    assert code == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "stopped" and summary["reason"].startswith("infeasible grasp at t = 0.000")
+
+
+def test_sigint_leaves_readable_logs(tmp_path):
+    out = tmp_path / "int"
+    proc = subprocess.Popen([sys.executable, "-m", "dualarm_drake", "run", "paper_ramp",
+                             "--out", str(out), "--no-figures"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # Wait until it is simulating (its first progress line), then Ctrl-C.
+    deadline = time.time() + 120
+    line = ""
+    while time.time() < deadline and "t =" not in line:
+        line = proc.stderr.readline()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert "SIGINT" in summary["reason"]
+    logs = np.load(out / "log.npz")
+    assert 0 < logs["t"][-1] < 12.0
+    assert len(logs["t"]) == len(logs["x_obj"])
+
+
+def test_nan_stops_the_run_naming_its_system(tmp_path, monkeypatch):
+    """A NaN from any system ends the run, naming that system, with the
+    logs up to there written."""
+    from dualarm_drake.control.object_law import ObjectForceLaw
+    from dualarm_drake.scenario import load_scenario
+    from dualarm_drake.simulate import simulate
+    calc = ObjectForceLaw._calc
+
+    def broken(self, context, output):
+        calc(self, context, output)
+        if context.get_time() >= 0.05:
+            output.SetFromVector([np.nan, 1.0])
+
+    monkeypatch.setattr(ObjectForceLaw, "_calc", broken)
+    run = simulate(scenario=load_scenario("paper_ramp", duration=0.2), out_dir=tmp_path / "nan",
+                   figures=False)
+    assert run.summary["status"] == "failed"
+    assert run.summary["reason"].startswith("non-finite value from object_force_law.f_d at t = 0.05")
+    summary = json.loads((tmp_path / "nan" / "summary.json").read_text())
+    assert summary["status"] == "failed"
+    assert np.load(tmp_path / "nan" / "log.npz")["t"][-1] < 0.06

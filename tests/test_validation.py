@@ -1,0 +1,121 @@
+"""Bad input gets a clear error naming the field and the allowed range,
+before anything is simulated."""
+
+import subprocess
+import sys
+
+import pytest
+
+from dualarm_drake.scenario import ScenarioError, load_scenario
+
+#: (--set overrides, the field the message must name, a word of the range)
+BAD_SETS = [
+    (["object.mass=0"], "object.mass", "> 0"),
+    (["object.mass=-1"], "object.mass", "> 0"),
+    (["object.size=[0, 0.2]"], "object.size[0]", "> 0"),
+    (["object.size=[0.2]"], "object.size", "2 numbers"),
+    (["object.depth=0"], "object.depth", "> 0"),
+    (["arm0.link1_mass=0"], "arm0.link1_mass", "> 0"),
+    (["arm1.link2_mass=-2"], "arm1.link2_mass", "> 0"),
+    (["arm0.fingertip_radius=0"], "arm0.fingertip_radius", "> 0"),
+    (["arm1.fingertip_radius=0.5"], "arm1.fingertip_radius", "half the box"),
+    (["contact.mu=-0.1"], "contact.mu", ">= 0"),
+    (["contact.stiffness=0"], "contact.stiffness", "> 0"),
+    (["contact.model=rigid"], "contact.model", "'point', 'hydroelastic'"),
+    (["controller.B=[0, 20]"], "controller.B[0]", "> 0"),
+    (["controller.C=[100, -1]"], "controller.C[1]", "> 0"),
+    (["controller.eta=[0, 0.5]"], "controller.eta[0]", "> 0"),
+    (["controller.omega_max=[0, 100]"], "controller.omega_max[0]", "> 0"),
+    (["controller.omega_max=[1000, 100]"], "controller.omega_max[0]", "0.5 / control_period"),
+    (["controller.mode=chatter"], "controller.mode", "'sat', 'sign', 'off'"),
+    (["plant.time_step=0"], "plant.time_step", "> 0"),
+    (["plant.time_step=-0.001"], "plant.time_step", "> 0"),
+    (["controller.control_period=0.0005"], "controller.control_period", ">= plant.time_step"),
+    (["controller.control_period=0.0015"], "controller.control_period", "integer multiple"),
+    (["duration=0"], "duration", "> 0"),
+    (["duration=-1"], "duration", "> 0"),
+    (["object.mass=.nan"], "object.mass", "finite"),
+    (["controller.kp=[.inf, 25]"], "controller.kp[0]", "finite"),
+    (["object.mass=abc"], "object.mass", "float"),
+    (["seed=1.5"], "seed", "int"),
+    (["seed=-1"], "seed", ">= 0"),
+    (["controller.gain=3"], "controller.gain", "allowed keys"),
+    (["objects.mass=3"], "objects", "allowed keys"),
+    (["reference.waypoints=[[0, 0], [40, 0]]"], "reference.waypoints[1]", "reachable"),
+    (["reference.waypoints=[[1, 0], [2, 0]]"], "reference.waypoints[0]", "object.initial_position"),
+    (["reference.segment_durations=[0]"], "reference.segment_durations[0]", "> 0"),
+    (["reference.segment_durations=[1, 2]"], "reference.segment_durations", "one per segment"),
+    (["arm0.initial_joint_positions=[0, 0.5]"], "arm0.initial_joint_positions", "touches the box"),
+    (["arm1.initial_joint_positions=[0.5, 0.88]"], "arm1.initial_joint_positions", "on the box face"),
+    (["distributor.friction_safety_factor=0.5"], "distributor.friction_safety_factor", ">= 1"),
+    (["distributor.solver=cplex"], "distributor.solver", "'clarabel'"),
+    (["distributor.on_infeasible=ignore"], "distributor.on_infeasible", "'continue', 'stop'"),
+    (["logging.period=0.0001"], "logging.period", "control period"),
+    (["uncertainty.object_mass_error=1.5"], "uncertainty.object_mass_error", "< 1"),
+    (["disturbance.kind=impulse"], "disturbance.duration", "> 0 for an impulse"),
+    (["arm0.joint_upper=-20"], "arm0.joint_upper", "> arm0.joint_lower"),
+    (["object.mass"], "object.mass", "KEY=VALUE"),
+]
+
+
+@pytest.mark.parametrize("overrides, field, allowed", BAD_SETS,
+                         ids=[" ".join(o) for o, _, _ in BAD_SETS])
+def test_bad_override_names_field_and_range(overrides, field, allowed):
+    with pytest.raises(ScenarioError) as err:
+        load_scenario("paper_ramp", overrides)
+    message = str(err.value)
+    assert field in message and allowed in message, message
+
+
+def test_unknown_yaml_key_in_a_file(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("name: x\nobject:\n  mass: 1.0\n  colour: red\n")
+    with pytest.raises(ScenarioError, match=r"unknown key 'object.colour'.*mass, size"):
+        load_scenario(str(f))
+
+
+def test_wrong_type_in_a_file(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("controller:\n  kp: 25\n")
+    with pytest.raises(ScenarioError, match=r"controller.kp = 25: must be a list"):
+        load_scenario(str(f))
+
+
+def test_yaml_syntax_error(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("object: {mass: 1\n")
+    with pytest.raises(ScenarioError, match="not valid YAML"):
+        load_scenario(str(f))
+
+
+def test_missing_file_and_unknown_name():
+    with pytest.raises(ScenarioError, match="does not exist"):
+        load_scenario("/nonexistent/scenario.yaml")
+    with pytest.raises(ScenarioError, match=r"unknown scenario 'paper_rmap'.*paper_ramp"):
+        load_scenario("paper_rmap")
+
+
+def test_duration_argument_is_validated():
+    with pytest.raises(ScenarioError, match=r"duration = -2.0: must be > 0"):
+        load_scenario("paper_ramp", duration=-2.0)
+
+
+def test_valid_overrides_apply():
+    s = load_scenario("paper_ramp", ["object.mass=3", "controller.mode=off",
+                                     "contact.stiffness=2e5", "controller.u_tilde_ub=null"])
+    assert s.object.mass == 3.0 and s.controller.mode == "off"
+    assert s.contact.stiffness == 2e5 and s.controller.u_tilde_ub is None
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["run", "paper_ramp", "--set", "object.mass=-1"], "object.mass"),
+    (["run", "nope"], "unknown scenario"),
+    (["run", "paper_ramp", "--duration", "0"], "duration"),
+])
+def test_cli_bad_input_is_one_line_exit_2(tmp_path, argv, field):
+    proc = subprocess.run([sys.executable, "-m", "dualarm_drake", *argv, "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and field in lines[0] and "Traceback" not in proc.stderr
+    assert not (tmp_path / "o").exists()  # nothing started
