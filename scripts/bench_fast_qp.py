@@ -89,9 +89,9 @@ def main():
             for a in lists:
                 uncertified += fast.solve(*a) is None
                 one_solve += fast.iterations == 1
-            fast.side = [0] * fast.m
+            fast.reset()
             t_lists = median_us(fast.solve, lists)
-            fast.side = [0] * fast.m
+            fast.reset()
             t_numpy = median_us(fast.solve, arrays)
             failures = []
             t_clarabel = median_us(clarabel_solver(ref, failures), pairs)

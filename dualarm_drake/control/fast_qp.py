@@ -46,9 +46,12 @@ every working set is dual feasible and the cost rises strictly):
   2. add the most violated row p (with the side it violates);
   3. the new working set is the subset S of W + {p} containing p whose
      solution has right-signed multipliers and meets the rows of W + {p}
-     left out of S: first W + {p} (the naive add), then W + {p} minus the
-     row with the most negative-signed multiplier, ...; no such S means
-     W + {p} alone is infeasible, and the solver returns None;
+     left out of S (the optimum over those rows, on which p must be
+     active). Tried in order: with |W| <= 1, W + {p} (the naive add), then
+     {p} (the wrong-signed multiplier dropped); with |W| = 2 (no third row
+     fits in the plane) p with each row of W, the larger |y| first, then
+     {p}. At most three KKT solves; no such S means the rows W + {p} alone
+     cannot all hold, and the solver returns None;
   4. repeat from 2 until no row is violated.
 Each working set's point is the optimum over its own rows, so adding p
 (which that point violates) raises the cost strictly: no set repeats. When
@@ -100,7 +103,8 @@ class ActiveSetQP:
     Attributes:
         A: the rows as tuples of floats.
         side: the working set of the last certified solve (+1 lower bound,
-            -1 upper, 0 free), the default warm start.
+            -1 upper, 0 free); it is the default warm start (reset() clears
+            it, as does a failed solve).
         iterations: KKT (working-set) solves of the last call.
     """
 
@@ -112,9 +116,9 @@ class ActiveSetQP:
         self.m = m = len(self.A)
         self.tol = float(tol)
         self.max_iterations = int(max_iterations)
-        self.side = [0] * m
         self.iterations = 0
         self._rows = range(m)
+        self.reset()
         # Row j in the plane of x = f_0: d_j . x + a_j,1 . beq = a_j . f.
         self._d = tuple((a[0] - a[2], a[1] - a[3]) for a in self.A)
         norms = [math.hypot(*a) for a in self.A]
@@ -178,20 +182,21 @@ class ActiveSetQP:
         e0, e1 = _floats(beq)
         lb = _floats(lb)
         ub = _floats(ub)
-        A, d, m = self.A, self._d, self.m
+        A, m = self.A, self.m
         c0 = 0.5 * (e0 + b2 - b0)
         c1 = 0.5 * (e1 + b3 - b1)
-        eps = _LOOP_EPS * (1.0 + max(abs(b0), abs(b1), abs(b2), abs(b3), abs(e0), abs(e1)))
+        data_max = max(abs(b0), abs(b1), abs(b2), abs(b3), abs(e0), abs(e1))
+        eps = _LOOP_EPS * (1.0 + data_max)
         max_it = self.max_iterations
         inv_nn, pair_inv = self._inv_nn, self._pair_inv
 
         # 1. The warm working set: independent rows with a finite bound.
-        warm = self.side if warm_side is None else _floats(warm_side)
+        if warm_side is None:
+            warm = self._work
+        else:
+            warm = [(j, s) for j, s in enumerate(_floats(warm_side)) if s]
         W, S, T = [], [], []          # rows, their sides, their shifted bounds
-        for j in range(m):
-            s = warm[j]
-            if not s:
-                continue
+        for j, s in warm:
             bound = lb[j] if s > 0 else ub[j]
             if not -_INF < bound < _INF or inv_nn[j] is None:
                 continue
@@ -278,12 +283,14 @@ class ActiveSetQP:
         stat = max(abs(f0 + b0 - ye0 - sy0), abs(f1 + b1 - ye1 - sy1),
                    abs(f2 + b2 - ye0 - sy2), abs(f3 + b3 - ye1 - sy3))
         primal = max(primal, abs(f0 + f2 - e0), abs(f1 + f3 - e1))
-        scale = 1.0 + max(abs(b0), abs(b1), abs(b2), abs(b3), abs(e0), abs(e1),
-                          abs(f0), abs(f1), abs(f2), abs(f3))
-        residual = max(stat / scale, primal / scale, dual / scale, comp / (scale * scale))
+        scale = 1.0 + max(data_max, abs(f0), abs(f1), abs(f2), abs(f3))
+        #: The last solution's (stationarity, primal, dual, complementarity).
+        self.certificate = (stat / scale, primal / scale, dual / scale, comp / (scale * scale))
+        residual = max(self.certificate)
         if not residual <= self.tol:
             return self._fail()
         self.side = side
+        self._work = tuple(zip(W, S))
         return f, [ye0, ye1], y, side[:], residual
 
     def _add(self, p, ps, tp, W, S, T, yW, c0, c1, eps):
@@ -327,6 +334,11 @@ class ActiveSetQP:
                 return x0, x1, y2, W2, S2, T2
         return None
 
-    def _fail(self):
+    def reset(self):
+        """Forgets the last active set: the next default start is cold."""
         self.side = [0] * self.m
+        self._work = ()
+
+    def _fail(self):
+        self.reset()
         return None

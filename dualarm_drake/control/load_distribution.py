@@ -13,6 +13,7 @@ from pydrake.solvers import (ClarabelSolver, MathematicalProgram, OsqpSolver,
                              SolutionResult, SolverOptions)
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
+from dualarm_drake.control.fast_qp import ActiveSetQP
 from dualarm_drake.control.kkt import (Certificate, detect_active,
                                        kkt_certificate, solve_on_active_set)
 from dualarm_drake.plant.model import J
@@ -22,6 +23,7 @@ GRASP_ROWS = ("h3", "h4", "h5", "h6", "h7", "h8")
 #: Names of the optional joint-force rows.
 EFFORT_ROWS = ("tau01", "tau02", "tau11", "tau12")
 SOLVERS = ("clarabel", "osqp", "active_set")
+_INFEASIBLE = (SolutionResult.kInfeasibleConstraints, SolutionResult.kInfeasibleOrUnbounded)
 
 
 class NonFiniteInput(ArithmeticError):
@@ -132,10 +134,13 @@ class EnergyQP:
     Solvers: "clarabel" and "osqp" solve the MathematicalProgram; the
     result's KKT certificate (Drake duals) is checked and, if it misses the
     tolerance, the KKT equations are solved on the detected active set and
-    checked again. "active_set" solves the KKT equations directly, warm
-    started from the previous step's active set (the method of Goldfarb and
-    Idnani the paper cites, in its primal form), and falls back to Clarabel
-    when it does not certify.
+    checked again. "active_set" solves the KKT equations directly
+    (fast_qp.ActiveSetQP: warm started from the previous step's active set,
+    in the order of Goldfarb and Idnani's dual method, which the paper
+    cites, in pure Python floats: a few microseconds), returns only
+    solutions whose own certificate meets the tolerance, and hands every
+    step it cannot certify (infeasible data included) to the
+    MathematicalProgram and Clarabel.
 
     When the constraints cannot all hold, a relaxed program (a slack on
     every inequality row, penalised by weight * |slack|^2) gives the
@@ -169,19 +174,21 @@ class EnergyQP:
         self._ineq = self.prog.AddLinearConstraint(A, lb, ub, f)
         if solver == "osqp":
             self._solver = OsqpSolver()
+            self._options_retry = None
             self._options = SolverOptions()
             for key, v in (("eps_abs", 1e-12), ("eps_rel", 1e-12),
                            ("max_iter", 200000), ("polishing", 1)):
                 self._options.SetOption(OsqpSolver.id(), key, v)
         else:
             self._solver = ClarabelSolver()
+            self._options_retry = SolverOptions()
             self._options = SolverOptions()
             for key, v in (("tol_gap_abs", 1e-12), ("tol_gap_rel", 1e-12),
                            ("tol_feas", 1e-12), ("tol_ktratio", 1e-10)):
                 self._options.SetOption(ClarabelSolver.id(), key, v)
+        self._fast = ActiveSetQP(A, tol=self.tol) if solver == "active_set" else None
         self._relaxed = None
         self._weight = infeasible_weight
-        self._warm_side = np.zeros(len(lb), dtype=int)
 
     # -------------------------------------------------------------- data
     def bounds(self, tau_prime, min_normal=None):
@@ -219,10 +226,17 @@ class EnergyQP:
     def solve_problem(self, data) -> Distribution:
         """Solves explicit data (Q, b, Aeq, beq, A, lb, ub) as given by
         problem(), Q and A unchanged (e.g. with one bound moved)."""
-        if self.solver_name == "active_set":
-            out = self._solve_active_set(data)
-            if out is not None:
-                return out
+        if self._fast is not None:
+            Q, b, Aeq, beq, A, lb, ub = data
+            found = self._fast.solve(b, beq, lb, ub)
+            if found is not None:
+                f, y_eq, y, side, _ = found
+                f = np.array(f)
+                return Distribution(
+                    f=f, y_eq=np.array(y_eq), y=np.array(y), side=np.array(side),
+                    certificate=Certificate(*self._fast.certificate), feasible=True,
+                    certified=True, refined=False, method="active_set",
+                    cost=float(0.5 * f @ f + b @ f), row_names=self.row_names, f_d=beq)
         return self._solve_program(data, method=("osqp" if self.solver_name == "osqp" else "clarabel"))
 
     def _finish(self, data, f, y_eq, y, method, refined, feasible=True, side=None):
@@ -243,8 +257,13 @@ class EnergyQP:
         self._ineq.evaluator().set_bounds(lb, ub)
         result = self._solver.Solve(self.prog, None, self._options)
         status = result.get_solution_result()
-        if status in (SolutionResult.kInfeasibleConstraints,
-                      SolutionResult.kInfeasibleOrUnbounded):
+        if not result.is_success() and status not in _INFEASIBLE and self._options_retry:
+            # Tight tolerances can end in "insufficient progress" on a
+            # problem the defaults solve; the polish below restores the
+            # accuracy.
+            result = self._solver.Solve(self.prog, None, self._options_retry)
+            status = result.get_solution_result()
+        if status in _INFEASIBLE:
             return self._solve_relaxed(data)
         if not result.is_success():
             raise RuntimeError(f"LoadDistributor: {method} failed ({status}) "
@@ -262,39 +281,7 @@ class EnergyQP:
             polished = self._finish(data, *sol, method, refined=not out.certified, side=out.side)
             if polished.certified and polished.certificate.residual <= out.certificate.residual:
                 out = polished
-        self._warm_side = out.side
         return out
-
-    def _solve_active_set(self, data, max_iterations=20):
-        Q, b, Aeq, beq, A, lb, ub = data
-        side = self._warm_side.copy()
-        scale = 1.0 + max(np.max(np.abs(b)), np.max(np.abs(beq)))
-        for _ in range(max_iterations):
-            sol = solve_on_active_set(Q, b, Aeq, beq, A, lb, ub, side)
-            if sol is None:
-                # Dependent working set: restart from the unconstrained one.
-                if not side.any():
-                    return None
-                side[:] = 0
-                continue
-            f, y_eq, y = sol
-            Af = A @ f
-            low, up = lb - Af, Af - ub
-            viol = np.maximum(low, up)
-            viol[side != 0] = -np.inf
-            wrong = np.where(side > 0, -y, np.where(side < 0, y, -np.inf))
-            j_viol, j_wrong = int(np.argmax(viol)), int(np.argmax(wrong))
-            if viol[j_viol] > 1e-12 * scale:
-                side[j_viol] = 1 if low[j_viol] > up[j_viol] else -1
-            elif wrong[j_wrong] > 1e-12 * scale:
-                side[j_wrong] = 0
-            else:
-                out = self._finish(data, f, y_eq, y, "active_set", refined=False, side=side.copy())
-                if out.certified:
-                    self._warm_side = side
-                    return out
-                return None
-        return None
 
     def _solve_relaxed(self, data) -> Distribution:
         """The least-violating distribution: slacks s_l, s_u >= 0 with
@@ -332,7 +319,6 @@ class EnergyQP:
         # The certificate is that of the relaxed problem, which is optimal.
         out.certificate = Certificate(0.0, 0.0, 0.0, 0.0)
         out.certified = False
-        self._warm_side = np.zeros(m, dtype=int)
         return out
 
 

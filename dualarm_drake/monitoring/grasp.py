@@ -42,12 +42,13 @@ class ContactForceMonitor(LeafSystem):
         for k in range(results.num_hydroelastic_contacts()):
             info = results.hydroelastic_contact_info(k)
             surface = info.contact_surface()
+            # F_Ac_W acts on the body of geometry M.
             force_on_m = info.F_Ac_W().translational()[:2]
             for i, tip in enumerate(self._tip_geoms):
                 if surface.id_M() == self._box_geom and surface.id_N() == tip:
-                    f[2 * i:2 * i + 2] -= force_on_m
-                elif surface.id_N() == self._box_geom and surface.id_M() == tip:
                     f[2 * i:2 * i + 2] += force_on_m
+                elif surface.id_N() == self._box_geom and surface.id_M() == tip:
+                    f[2 * i:2 * i + 2] -= force_on_m
         output.SetFromVector(f)
 
 

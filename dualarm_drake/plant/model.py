@@ -42,14 +42,51 @@ def arm_inertia(scenario, i: int, model: bool = False):
 
 
 def contact_penetration(scenario, normal_force: float, i: int) -> float:
-    """Static penetration of fingertip i into the box under normal_force."""
+    """Static penetration of fingertip i into the box under normal_force:
+    f / k for point contact; for hydroelastic contact, solved from the
+    contact surfaces SceneGraph computes (hydroelastic_penetration)."""
     if scenario.contact.model == "point":
         return normal_force / scenario.contact.stiffness
-    # Hydroelastic sphere on a face, both compliant with modulus E: the
-    # pressure at depth d is about E d / r on a contact patch of area
-    # pi r d, so f ~ pi E d^2 (both halves deform: each takes half).
-    E = scenario.contact.hydroelastic_modulus
-    return float(np.sqrt(normal_force / (np.pi * E)))
+    return hydroelastic_penetration(scenario, normal_force, i)
+
+
+def hydroelastic_penetration(scenario, normal_force: float, i: int) -> float:
+    """The depth at which the elastic part of the hydroelastic force of
+    fingertip i on the box, sum over the contact polygons of pressure x
+    area, equals normal_force (bisection on log depth)."""
+    from pydrake.geometry import HydroelasticContactRepresentation
+    from pydrake.systems.framework import DiagramBuilder
+    if normal_force <= 0:
+        return 0.0
+    builder = DiagramBuilder()
+    handles = add_plant(builder, scenario)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = handles.plant.GetMyMutableContextFromRoot(context)
+    sg_context = handles.scene_graph.GetMyContextFromRoot(context)
+    box = np.asarray(scenario.object.initial_position, float)
+    handles.plant.SetPositions(plant_context, handles.box, box)
+    tip = handles.fingertip_geometries[i]
+
+    def force(depth):
+        q = joint_positions_for_object(scenario, box, (depth, depth))
+        handles.plant.SetPositions(plant_context, handles.arms[i], q[ARMS[i]])
+        query = handles.scene_graph.get_query_output_port().Eval(sg_context)
+        total = 0.0
+        for surface in query.ComputeContactSurfaces(HydroelasticContactRepresentation.kPolygon):
+            if tip in (surface.id_M(), surface.id_N()):
+                mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
+                total += sum(mesh.area(f) * field.EvaluateCartesian(f, mesh.element_centroid(f))
+                             for f in range(mesh.num_elements()))
+        return total
+
+    lo, hi = 1e-7, 0.5 * getattr(scenario, ARMS[i]).fingertip_radius
+    if force(hi) < normal_force:
+        return hi
+    for _ in range(40):
+        mid = np.sqrt(lo * hi)
+        lo, hi = (mid, hi) if force(mid) < normal_force else (lo, mid)
+    return float(np.sqrt(lo * hi))
 
 
 def fingertip_positions(scenario, box_xy, penetration=(0.0, 0.0)):

@@ -38,9 +38,17 @@ reference:
   segment_durations: [10.0]
 controller:
   mode: sat
-  # TIRT and PD gains as paper_ramp: s^2 + 10 s + 25 = (s + 5)^2.
-  kp: [25.0, 25.0]
-  kv: [10.0, 10.0]
+  # TIRT and PD gains (eqs 3, 31, 35, 83) [1/s^2, 1/s]: raised from
+  # paper_ramp's 25, 10 ((s + 5)^2) to 100, 20 ((s + 10)^2, still critically
+  # damped). The TIRT answers the path's velocity step at each corner with
+  # the lag x_r - x_t = v t exp(-sqrt(Kp) t): with (s + 5)^2 that is still
+  # 6.7 mm per axis when the steady window opens (metrics.SETTLE_TIME = 1 s
+  # after a corner) and it, not the robust loop, set the steady tracking
+  # error; with (s + 10)^2 it is 0.05 mm. The price: the TIRT's peak
+  # acceleration Kv |v| = 20 m/s^2 enters ut_ub (uncertainty.py), and the
+  # arms' own PD loops are stiffer. Kp = C and Kv = B make eq 93 u = -rho.
+  kp: [100.0, 100.0]
+  kv: [20.0, 20.0]
   # Sliding surface (eq 87) as paper_ramp: s^2 + 20 s + 100 = (s + 10)^2,
   # critically damped. The boundary layer |s| <= phi then bounds the TIRT
   # error by phi / B = phi / 20 in peak frequency gain (dualarm_drake.compare).
@@ -49,12 +57,12 @@ controller:
   # eta, the reaching margin of eq 90 [m/s^2], as paper_ramp.
   eta: [0.5, 0.5]
   # Null: ut_ub is computed from the uncertainty bounds below
-  # (dualarm_drake.uncertainty.u_tilde_bound), about [5.3, 9.5] m/s^2 here.
+  # (dualarm_drake.uncertainty.u_tilde_bound), about [9.6, 13.8] m/s^2 here.
   u_tilde_ub: null
   # omega_max [rad/s] (eq 103): paper_ramp's 100, a fifth of the 500 rad/s
   # the 1 kHz control rate allows, so that the layer's low-pass filter
   # (eq 100) stays well resolved by the sampling (5 ms time constant =
-  # 10 samples). phi = (ut_ub + eta) / omega_max = [0.058, 0.100] m/s.
+  # 10 samples). phi = (ut_ub + eta) / omega_max = [0.101, 0.143] m/s.
   omega_max: [100.0, 100.0]
   # The controller's box mass [kg] (f_d = m^0 (a' + g), eq 2): 0.7, 30 %
   # below the plant's object.mass of 1.0.

@@ -1,0 +1,204 @@
+"""Benchmark the control stack against the physics alone, in one process.
+
+    dualarm-sim bench --out DIR [SCENARIO] [--duration S] [--set KEY=VALUE ...]
+
+These machines are shared and noisy: every figure is reported beside a
+baseline measured in the same run, and the ratios are what to read.
+
+- physics_only_us_per_step: the same plant and contact, stepped with
+  constant actuation (the static-hold joint forces), no Python system;
+- closed_loop_us_per_step: the scenario as the product runs it (all
+  LeafSystems, the KKT certificate every step, logging), wall time of
+  Simulator.AdvanceTo per plant step;
+- closed_loop_over_physics = physics_only / closed_loop (1.0: the control
+  stack costs nothing);
+- distributor_us_median: one certified solve as the diagram does it (new
+  inputs fixed on the LoadDistributor, its f_d0 output evaluated), on the
+  inputs recorded from the closed loop; fresh_program_us_median: a
+  MathematicalProgram built from scratch and solved with Clarabel each
+  call (the naive baseline), on the same inputs; their ratio, and the
+  largest force difference between the two;
+- time_per_sim_second at three durations (linear growth means no hidden
+  per-step growth);
+- sweep_efficiency: a Monte Carlo sweep with 2 workers against 1
+  (T1 / (2 T2); 1.0 is perfect);
+- peak_rss_mb of a run in a fresh process, at two log periods and two
+  durations (how the log period bounds memory).
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def add_arguments(p, scenario_args):
+    scenario_args(p)
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--repeats", type=int, default=3, help="timed repeats of each case (median)")
+    p.add_argument("--no-sweep", action="store_true", help="skip the sweep efficiency case")
+    p.add_argument("--no-memory", action="store_true", help="skip the peak RSS runs")
+
+
+def physics_only_us_per_step(scenario, duration):
+    """The plant alone with the static-hold actuation."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from dualarm_drake.diagram import make_energy_qp, static_hold_forces
+    from dualarm_drake.plant.model import J, add_plant, arm_inertia, set_initial_state
+    builder = DiagramBuilder()
+    h = add_plant(builder, scenario)
+    f = static_hold_forces(scenario, make_energy_qp(scenario))
+    for i, m in enumerate(h.arms):
+        tau = arm_inertia(scenario, i)[1] + J[i].T @ f[2 * i:2 * i + 2]
+        src = builder.AddSystem(ConstantVectorSource(tau))
+        builder.Connect(src.get_output_port(), h.plant.get_actuation_input_port(m))
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    set_initial_state(h, h.plant.GetMyMutableContextFromRoot(sim.get_mutable_context()),
+                      scenario, [f[0], -f[2]])
+    sim.Initialize()
+    start = time.perf_counter()
+    sim.AdvanceTo(duration)
+    return 1e6 * (time.perf_counter() - start) / round(duration / scenario.plant.time_step)
+
+
+def closed_loop_us_per_step(scenario, duration):
+    from dualarm_drake.scenario import replace
+    from dualarm_drake.simulate import simulate
+    run = simulate(scenario=replace(scenario, duration=duration), figures=False)
+    steps = round(duration / scenario.plant.time_step)
+    return 1e6 * run.summary["wall_time_s"] / steps, run
+
+
+def distributor_timings(scenario, run, samples=2000):
+    """Median us of a certified solve through the LeafSystem, and of a
+    fresh MathematicalProgram + Clarabel, on the closed loop's inputs."""
+    from pydrake.solvers import ClarabelSolver, MathematicalProgram
+
+    from dualarm_drake.control.load_distribution import J_BLOCK, LoadDistributor
+    from dualarm_drake.diagram import make_energy_qp
+    L = run.logs
+    idx = np.linspace(0, len(L["t"]) - 1, min(samples, len(L["t"]))).astype(int)
+    f_d, tau_prime = L["f_d"][idx], L["tau_prime"][idx]
+    system = LoadDistributor(make_energy_qp(scenario))
+    context = system.CreateDefaultContext()
+    ports = [system.GetInputPort(n) for n in ("f_d", "tau_prime0", "tau_prime1")]
+    out = system.GetOutputPort("f_d0")
+    certified, forces = [], []
+    for k in range(len(idx)):
+        ports[0].FixValue(context, f_d[k])
+        ports[1].FixValue(context, tau_prime[k, :2])
+        ports[2].FixValue(context, tau_prime[k, 2:])
+        t0 = time.perf_counter()
+        out.Eval(context)
+        certified.append(time.perf_counter() - t0)
+        forces.append(system.solution(context).f)
+
+    solver = ClarabelSolver()
+    fresh, fresh_forces = [], []
+    A = system.qp.A
+    for k in range(len(idx)):
+        t0 = time.perf_counter()
+        prog = MathematicalProgram()
+        f = prog.NewContinuousVariables(4, "f")
+        prog.AddQuadraticCost(np.eye(4), J_BLOCK @ tau_prime[k], f, is_convex=True)
+        prog.AddLinearEqualityConstraint(np.hstack([np.eye(2), np.eye(2)]), f_d[k], f)
+        prog.AddLinearConstraint(A, *system.qp.bounds(tau_prime[k]), f)
+        result = solver.Solve(prog)
+        fresh_forces.append(result.GetSolution(f))
+        fresh.append(time.perf_counter() - t0)
+    diff = np.max(np.abs(np.array(forces) - np.array(fresh_forces)) /
+                  (1.0 + np.abs(np.array(fresh_forces)).max(axis=1, keepdims=True)))
+    return (1e6 * statistics.median(certified), 1e6 * statistics.median(fresh), float(diff),
+            system.qp.solver_name)
+
+
+def peak_rss_mb(scenario_name, overrides, duration, log_period):
+    """Peak resident memory of a run in a fresh process."""
+    code = ("import resource, sys\n"
+            "from dualarm_drake.scenario import load_scenario\n"
+            "from dualarm_drake.simulate import simulate\n"
+            f"s = load_scenario({scenario_name!r}, {list(overrides)!r} + "
+            f"['logging.period={log_period}'], duration={duration})\n"
+            "simulate(scenario=s, figures=False)\n"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def sweep_efficiency(scenario_name, overrides, out_dir, samples=8, duration=1.0):
+    try:
+        from dualarm_drake import sweep
+    except ImportError:
+        return None, "dualarm_drake.sweep is not available"
+    times = {}
+    for workers in (1, 2):
+        folder = out_dir / f"sweep_w{workers}"
+        start = time.perf_counter()
+        sweep.run_sweep(scenario_name, samples=samples, out_dir=folder, workers=workers,
+                        overrides=list(overrides), duration=duration, overwrite=True)
+        times[workers] = time.perf_counter() - start
+    return times[1] / (2.0 * times[2]), times
+
+
+def main(args) -> int:
+    from dualarm_drake.outputs import write_json
+    from dualarm_drake.scenario import load_scenario
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    duration = args.duration or 4.0
+    scenario = load_scenario(args.scenario, args.overrides)
+    physics, closed, runs = [], [], []
+    for _ in range(args.repeats):
+        physics.append(physics_only_us_per_step(scenario, duration))
+        us, run = closed_loop_us_per_step(scenario, duration)
+        closed.append(us)
+        runs.append(run)
+    p, c = statistics.median(physics), statistics.median(closed)
+    dist_us, fresh_us, diff, solver = distributor_timings(scenario, runs[0])
+    per_second = {}
+    for d in (duration / 4, duration / 2, duration):
+        us, _ = closed_loop_us_per_step(scenario, d)
+        per_second[f"{d:g}"] = us * 1e-6 * round(1.0 / scenario.plant.time_step)
+    result = {
+        "scenario": scenario.name,
+        "duration": duration,
+        "solver": solver,
+        "physics_only_us_per_step": p,
+        "closed_loop_us_per_step": c,
+        "closed_loop_over_physics": p / c,
+        "distributor_us_median": dist_us,
+        "fresh_program_us_median": fresh_us,
+        "fresh_over_distributor": fresh_us / dist_us,
+        "distributor_vs_fresh_max_force_difference": diff,
+        "time_per_sim_second": per_second,
+        "repeats": {"physics_only_us_per_step": physics, "closed_loop_us_per_step": closed},
+    }
+    if not args.no_sweep:
+        eff, times = sweep_efficiency(args.scenario, args.overrides, out)
+        result["sweep_efficiency"] = eff
+        result["sweep_wall_times_s"] = times
+    if not args.no_memory:
+        result["peak_rss_mb"] = peak_rss_mb(args.scenario, args.overrides, scenario.duration, 0.001)
+        result["peak_rss_mb_by_log_period"] = {
+            f"duration {d:g} s, log period {lp:g} s": peak_rss_mb(args.scenario, args.overrides, d, lp)
+            for d in (scenario.duration, 4 * scenario.duration) for lp in (0.001, 0.01)}
+    write_json(out / "bench.json", result)
+    width = max(len(k) for k in result)
+    for key, value in result.items():
+        if isinstance(value, float):
+            print(f"{key:<{width}}  {value:12.4g}")
+        elif not isinstance(value, dict):
+            print(f"{key:<{width}}  {value}")
+        else:
+            print(f"{key:<{width}}  {json.dumps(value)}")
+    return 0

@@ -1,0 +1,520 @@
+"""Compare the robust controller's modes sat, sign and off on one scenario.
+
+``dualarm-sim compare [SCENARIO] --out DIR`` runs the scenario three times,
+with controller.mode = "sat" (boundary layer, eq 97), "sign" (exact
+switching, eq 94) and "off" (u = 0, the object law of eq 3 alone), each a
+full run in DIR/<mode>/ (log.npz, summary.json, figures), and writes
+
+- DIR/compare.json: per mode the figures of merit below, the predicted
+  steady error bound of the boundary layer and the checks of GitHub issue 3;
+- DIR/compare.md: the same as a markdown table;
+- DIR/compare_tracking_error.png: |x_r - x| and |x_t - x| against time, log
+  scale, the three modes;
+- DIR/compare_u.png: u(t), whole run and a 0.2 s zoom on steady motion,
+  where sign's chatter shows;
+- DIR/compare_s.png: s(t) per axis against the boundary layer +-phi;
+- with ``--tradeoff``, DIR/tradeoff.json and DIR/tradeoff.png (see
+  :func:`tradeoff`).
+
+"Steady". Every ``*_ss_*`` figure is taken over the samples of
+:func:`dualarm_drake.metrics.steady_mask`: at least metrics.SETTLE_TIME
+(1 s) after the latest corner of the reference path (its start, each
+waypoint, its end). The path's velocity steps at the corners and the TIRT
+(eq 83) turns each step into a transient of its own; the steady samples
+are those where that transient has died out and the robust loop's work
+shows. Two errors are reported: the tracking error |x_r - x| (summary's
+tracking_error_*), what a user sees, and the TIRT error e_t = x_t - x (eq
+85, summary's tirt_error_*), what the sliding controller regulates; their
+difference x_r - x_t is the TIRT's own, designed, response to the path.
+
+The predicted steady error bound. The sliding surface (eq 87) is, per axis,
+s = ed + B e + C int_0^t e. With zero initial integral its Laplace
+transform reads S(p) = (p + B + C/p) E(p), so the error is the sliding
+variable filtered by
+
+    G(p) = E(p) / S(p) = p / (p^2 + B p + C),
+
+stable for B, C > 0 (Routh-Hurwitz, eq 87). Its frequency response obeys
+
+    |G(jw)| = w / sqrt((C - w^2)^2 + B^2 w^2) <= w / (B w) = 1 / B,
+
+with equality at w = sqrt(C) only, so max_w |G(jw)| = 1/B. Inside the
+boundary layer |s| <= phi (eqs 97-98, phi of eq 104) a sliding variable
+oscillating at any frequency therefore gives, once the initial transient
+of G has decayed, the steady error
+
+    |e| <= phi * max_w |G(jw)| = phi / B.
+
+This is the bound the checks test. It is the peak frequency gain; the
+strict worst case over every signal with |s| <= phi (not only sinusoids)
+is phi * ||g||_1, g(t) the impulse response of G: for the critically
+damped B = 2 sqrt(C) of the shipped scenarios, g(t) = (1 - w0 t) exp(-w0
+t), w0 = B/2, and ||g||_1 = 4 / (e B) = 1.47 / B. compare.json gives both
+(:func:`error_bounds`). Both bound the controller's own error x_t - x^
+(x^ the leader's estimate of the box, eq 87 is computed from it);
+the plant's box differs from x^ by the estimator's error (the fingertip's
+penetration into the box), reported as well.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import math
+import multiprocessing
+import sys
+import typing
+from pathlib import Path
+
+import numpy as np
+
+from dualarm_drake import outputs
+from dualarm_drake.scenario import Scenario, ScenarioError, load_scenario, replace
+
+#: The controller modes compared, in table order.
+MODES = ("sat", "sign", "off")
+#: Figures of merit copied from each run's summary.json.
+SUMMARY_FIELDS = ("status", "reason", "tracking_error_ss_max", "tracking_error_rms",
+                  "tirt_error_ss_max", "chatter_index", "boundary_layer_fraction",
+                  "slip_max", "grasp_held", "contact_lost_samples", "energy",
+                  "infeasible_steps", "wall_time_s")
+#: Width of the zoom on u(t) in compare_u.png [s].
+ZOOM_WIDTH = 0.2
+#: The trade-off grid (eqs 101-104): omega_max as fractions of the largest
+#: value the control rate allows (0.5 / control_period), eta as multiples of
+#: the scenario's eta.
+TRADEOFF_OMEGA_FRACTIONS = (0.1, 0.2, 0.4, 0.7, 1.0)
+TRADEOFF_ETA_FACTORS = (0.2, 1.0, 5.0)
+#: Simulated time of a trade-off run unless given [s].
+TRADEOFF_DURATION = 4.0
+
+
+# ------------------------------------------------------------- the bound
+
+
+def error_gains(B, C) -> typing.Dict[str, list]:
+    """Per axis, the gains from s to e of G(p) = p / (p^2 + B p + C):
+    ``peak`` = max_w |G(jw)| = 1/B (at w = sqrt(C)) and ``l1`` = the
+    integral of |g(t)|, g the impulse response (the module docstring)."""
+    peak, l1 = [], []
+    for b, c in zip(np.atleast_1d(B).astype(float), np.atleast_1d(C).astype(float)):
+        peak.append(float(1.0 / b))
+        roots = np.roots([1.0, b, c]).astype(complex)
+        slowest = float(np.min(-roots.real))
+        t = np.linspace(0.0, 40.0 / slowest, 400001)
+        if abs(roots[0] - roots[1]) < 1e-6 * abs(roots[0]):
+            r = roots[0].real
+            g = (1.0 + r * t) * np.exp(r * t)
+        else:
+            r1, r2 = roots
+            g = ((r1 * np.exp(r1 * t) - r2 * np.exp(r2 * t)) / (r1 - r2)).real
+        l1.append(float(np.trapezoid(np.abs(g), t)))
+    return {"peak": peak, "l1": l1}
+
+
+def error_bounds(phi, B, C) -> dict:
+    """The steady error bounds of the boundary layer |s| <= phi, per axis
+    [m]: ``peak_gain`` = phi / B and ``l1`` = phi ||g||_1, with their
+    Euclidean norms (to compare with the norm-valued summary errors)."""
+    gains = error_gains(B, C)
+    phi = np.asarray(phi, float)
+    peak = phi * np.asarray(gains["peak"])
+    l1 = phi * np.asarray(gains["l1"])
+    return {"phi": phi.tolist(), "peak_gain": peak.tolist(), "l1": l1.tolist(),
+            "peak_gain_norm": float(np.linalg.norm(peak)), "l1_norm": float(np.linalg.norm(l1)),
+            "gain_peak": gains["peak"], "gain_l1": gains["l1"]}
+
+
+# ------------------------------------------------------------- running
+
+
+def _finite_or_none(data):
+    """JSON has no NaN: a non-finite number becomes null."""
+    if isinstance(data, dict):
+        return {k: _finite_or_none(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [_finite_or_none(v) for v in data]
+    if isinstance(data, (float, np.floating)) and not math.isfinite(data):
+        return None
+    return data
+
+
+def scenario_text(scenario: Scenario) -> str:
+    """The scenario as YAML text that scenario_from_yaml reads back equal:
+    dump_scenario's, or, where that loses a null (an Optional field set to
+    None whose default is not None, e.g. controller.u_tilde_ub), every
+    field written out."""
+    import yaml
+
+    from dualarm_drake.scenario import dump_scenario, scenario_from_yaml
+    text = dump_scenario(scenario)
+    if scenario_from_yaml(text) != scenario:
+        text = yaml.safe_dump(dataclasses.asdict(scenario), sort_keys=False)
+        if scenario_from_yaml(text) != scenario:
+            raise ScenarioError(f"scenario '{scenario.name}' does not survive a YAML round trip")
+    return text
+
+
+def _run_job(scenario_yaml: str, out_dir: typing.Optional[str], overwrite: bool,
+             figures: bool) -> dict:
+    """One simulate() call from plain data (a top-level function, so that a
+    process pool can run it); returns the run's summary."""
+    from dualarm_drake.scenario import scenario_from_yaml
+    from dualarm_drake.simulate import simulate
+    run = simulate(scenario=scenario_from_yaml(scenario_yaml),
+                   out_dir=None if out_dir is None else Path(out_dir),
+                   overwrite=overwrite, figures=figures)
+    return run.summary
+
+
+def _run_all(jobs: typing.Sequence[tuple], workers: int) -> list:
+    """_run_job(*job) for every job, in order; in this process when
+    workers <= 1, else in a pool of fresh (spawned) processes."""
+    if workers <= 1 or len(jobs) <= 1:
+        return [_run_job(*job) for job in jobs]
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
+                                                mp_context=context) as pool:
+        return list(pool.map(_run_job, *zip(*jobs)))
+
+
+def _steady_axis_max(values, steady):
+    a = np.abs(np.asarray(values, float)[steady])
+    return np.max(a, axis=0).tolist() if len(a) else [None, None]
+
+
+def mode_figures(scenario: Scenario, summary: dict, logs) -> dict:
+    """The figures of merit of one mode: those of SUMMARY_FIELDS and, per
+    axis over the steady samples, the TIRT error of the plant's box
+    (x_t - x), the controller's own error (x_t - x^) and |s|."""
+    from dualarm_drake.control.reference import PiecewiseLinearPath
+    from dualarm_drake.metrics import steady_mask
+    r = scenario.reference
+    path = PiecewiseLinearPath(r.waypoints, r.segment_durations, r.start_time)
+    steady = steady_mask(logs["t"], path)
+    out = {k: summary.get(k) for k in SUMMARY_FIELDS}
+    out["tirt_error_ss_axis_max"] = _steady_axis_max(logs["x_t"] - logs["x_obj"], steady)
+    out["controller_error_ss_axis_max"] = _steady_axis_max(logs["x_t"] - logs["x_obj_est"], steady)
+    out["s_ss_axis_max"] = _steady_axis_max(logs["s"], steady)
+    out["steady_samples"] = int(np.sum(steady))
+    return out
+
+
+def compare(scenario: Scenario, out_dir: Path, *, overwrite: bool = False,
+            workers: int = 1, figures: bool = True) -> dict:
+    """Runs ``scenario`` in the three MODES into out_dir/<mode>/ and writes
+    compare.json, compare.md and the comparison figures; returns
+    compare.json's content."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ScenarioError(f"--out {out_dir}: exists and is not a folder")
+    scenarios = {m: replace(scenario, **{"controller.mode": m}) for m in MODES}
+    for m in MODES:  # refuse before anything runs
+        outputs.prepare_out_dir(out_dir / m, overwrite=overwrite)
+    summaries = _run_all([(scenario_text(scenarios[m]), str(out_dir / m), True, figures)
+                          for m in MODES], workers)
+    logs = {m: dict(np.load(out_dir / m / "log.npz")) for m in MODES}
+    sat = summaries[0]
+    bound = error_bounds(sat["boundary_layer"], scenario.controller.B, scenario.controller.C)
+    modes = {m: mode_figures(scenarios[m], s, logs[m]) for m, s in zip(MODES, summaries)}
+    for m, f in modes.items():
+        f["within_bound"] = bool(all(
+            e is not None and e <= b for e, b in zip(f["tirt_error_ss_axis_max"], bound["peak_gain"])))
+    result = {
+        "scenario": scenario.name,
+        "duration": scenario.duration,
+        "steady": "metrics.steady_mask: >= metrics.SETTLE_TIME after the latest corner of the path",
+        "u_tilde_ub": sat["u_tilde_ub"],
+        "eta": list(scenario.controller.eta),
+        "omega_max": list(scenario.controller.omega_max),
+        "B": list(scenario.controller.B),
+        "C": list(scenario.controller.C),
+        "steady_error_bound": bound,
+        "modes": modes,
+        "checks": checks(modes, bound),
+    }
+    result = _finite_or_none(result)
+    outputs.write_json(out_dir / "compare.json", result)
+    outputs.write_text(out_dir / "compare.md", markdown(result))
+    plot_compare(scenarios, logs, bound, out_dir)
+    return result
+
+
+def _ratio(a, b):
+    return None if a is None or b is None or b == 0 else a / b
+
+
+def checks(modes: dict, bound: dict) -> dict:
+    """The claims of GitHub issue 3 as numbers: sat against off (>= 10x
+    smaller steady error), sat inside phi/B, sign's chatter against sat's
+    (>= 10x), the grasp held in every mode."""
+    sat, sign, off = (modes[m] for m in MODES)
+    return {
+        "off_over_sat_tracking_error_ss": _ratio(off["tracking_error_ss_max"], sat["tracking_error_ss_max"]),
+        "off_over_sat_tirt_error_ss": _ratio(off["tirt_error_ss_max"], sat["tirt_error_ss_max"]),
+        "sat_within_bound": sat["within_bound"],
+        "sat_tirt_error_over_bound": [_ratio(e, b) for e, b in
+                                      zip(sat["tirt_error_ss_axis_max"], bound["peak_gain"])],
+        "sign_over_sat_chatter": _ratio(sign["chatter_index"], sat["chatter_index"]),
+        "grasp_held_all": all(bool(modes[m]["grasp_held"]) for m in MODES),
+    }
+
+
+def _fmt(v, spec=".3g"):
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (list, tuple)):
+        return ", ".join(_fmt(x, spec) for x in v)
+    if isinstance(v, float):
+        return format(v, spec)
+    return str(v)
+
+
+#: compare.md's columns: (key in a mode's figures, heading, scale, unit).
+TABLE = (("tracking_error_ss_max", "steady tracking error max", 1e3, "mm"),
+         ("tracking_error_rms", "tracking error rms", 1e3, "mm"),
+         ("tirt_error_ss_axis_max", "steady TIRT error max x, y", 1e3, "mm"),
+         ("chatter_index", "chatter index", 1.0, "m/s³"),
+         ("boundary_layer_fraction", "in boundary layer", 1.0, ""),
+         ("slip_max", "slip max", 1e3, "mm"),
+         ("grasp_held", "grasp held", None, ""),
+         ("energy", "energy", 1.0, "N²s"),
+         ("status", "status", None, ""))
+
+
+def markdown(result: dict) -> str:
+    """compare.json as markdown: the table, the bound, the checks."""
+    def scaled(v, k):
+        if k is None or v is None or isinstance(v, bool):
+            return v
+        return [None if x is None else x * k for x in v] if isinstance(v, list) else v * k
+
+    head = "| mode | " + " | ".join(f"{h} [{u}]" if u else h for _, h, _, u in TABLE) + " |"
+    rows = [head, "|" + "---|" * (len(TABLE) + 1)]
+    for m, f in result["modes"].items():
+        rows.append(f"| {m} | " + " | ".join(_fmt(scaled(f[k], s)) for k, _, s, _ in TABLE) + " |")
+    b, c = result["steady_error_bound"], result["checks"]
+    lines = [f"# {result['scenario']}: controller modes compared", "",
+             f"{result['duration']:g} s simulated; steady = {result['steady']}.", ""] + rows + [
+        "",
+        f"ut_ub = [{_fmt(result['u_tilde_ub'])}] m/s², eta = [{_fmt(result['eta'])}] m/s², "
+        f"omega_max = [{_fmt(result['omega_max'])}] rad/s, boundary layer "
+        f"phi = [{_fmt(b['phi'])}] m/s.",
+        f"Predicted steady TIRT error bound phi/B = [{_fmt(scaled(b['peak_gain'], 1e3))}] mm "
+        f"(strict L1 bound phi·‖g‖₁ = [{_fmt(scaled(b['l1'], 1e3))}] mm).", "",
+        "| check | value |", "|---|---|",
+        f"| off / sat steady tracking error | {_fmt(c['off_over_sat_tracking_error_ss'])} |",
+        f"| off / sat steady TIRT error | {_fmt(c['off_over_sat_tirt_error_ss'])} |",
+        f"| sat steady TIRT error / (phi/B), x, y | {_fmt(c['sat_tirt_error_over_bound'])} |",
+        f"| sat inside phi/B | {_fmt(c['sat_within_bound'])} |",
+        f"| sign / sat chatter index | {_fmt(c['sign_over_sat_chatter'])} |",
+        f"| grasp held in all modes | {_fmt(c['grasp_held_all'])} |", ""]
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------- figures
+
+
+def _save(fig, path):
+    import matplotlib.pyplot as plt
+    with outputs.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def _zoom_window(t, xd_ref, steady):
+    """[t0, t0 + ZOOM_WIDTH] in the middle of the steady motion (the
+    reference moving), or of the steady samples if it never moves."""
+    moving = steady & (np.linalg.norm(xd_ref, axis=1) > 0)
+    pick = t[moving] if np.any(moving) else t[steady] if np.any(steady) else t
+    mid = float(np.median(pick))
+    return mid - ZOOM_WIDTH / 2, mid + ZOOM_WIDTH / 2
+
+
+def plot_compare(scenarios: dict, logs: dict, bound: dict, out_dir: Path):
+    """compare_tracking_error.png, compare_u.png and compare_s.png."""
+    from dualarm_drake import plots  # noqa: F401  (the Agg backend)
+    import matplotlib.pyplot as plt
+
+    from dualarm_drake.control.reference import PiecewiseLinearPath
+    from dualarm_drake.metrics import steady_mask
+    colors = {"sat": "C0", "sign": "C3", "off": "C7"}
+    name = scenarios["sat"].name
+    r = scenarios["sat"].reference
+    path = PiecewiseLinearPath(r.waypoints, r.segment_durations, r.start_time)
+
+    fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    for m in MODES:
+        L = logs[m]
+        axes[0].semilogy(L["t"], np.maximum(L["tracking_error"], 1e-9), colors[m], lw=1, label=m)
+        axes[1].semilogy(L["t"], np.maximum(L["tirt_error"], 1e-9), colors[m], lw=1, label=m)
+    axes[1].axhline(bound["peak_gain_norm"], color="k", ls="--", lw=0.8, label="|φ/B| (bound)")
+    for ax in axes:
+        for tc in path.corner_times:
+            ax.axvspan(tc, tc + 1.0, color="0.9", lw=0)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(loc="upper right", ncol=4)
+    axes[0].set_ylabel("|x_r − x| [m]")
+    axes[1].set_ylabel("|x_t − x| (TIRT error) [m]")
+    axes[1].set_xlabel("t [s] (grey: settling, not steady)")
+    fig.suptitle(f"{name}: tracking error by controller mode")
+    fig.tight_layout()
+    _save(fig, out_dir / "compare_tracking_error.png")
+
+    L = logs["sat"]
+    t0, t1 = _zoom_window(L["t"], L["xd_ref"], steady_mask(L["t"], path))
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5))
+    for j, axis in enumerate("xy"):
+        for m in ("sign", "sat", "off"):
+            L = logs[m]
+            zoom = (L["t"] >= t0) & (L["t"] <= t1)
+            axes[0, j].plot(L["t"], L["u"][:, j], colors[m], lw=0.6, label=m)
+            axes[1, j].step(L["t"][zoom], L["u"][zoom, j], colors[m], where="post", lw=0.8, label=m)
+        axes[0, j].axvspan(t0, t1, color="gold", alpha=0.4, lw=0)
+        axes[0, j].set_title(f"u_{axis}, whole run (zoom shaded)")
+        axes[1, j].set_title(f"u_{axis}, {ZOOM_WIDTH:g} s of steady motion")
+        axes[1, j].set_xlabel("t [s]")
+        for ax in axes[:, j]:
+            ax.set_ylabel(f"u_{axis} [m/s²]")
+            ax.grid(True, alpha=0.3)
+            ax.legend(loc="upper right", ncol=3)
+    fig.suptitle(f"{name}: u(t); sign switches ±(ut_ub + η) every few samples")
+    fig.tight_layout()
+    _save(fig, out_dir / "compare_u.png")
+
+    fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    for j, axis in enumerate("xy"):
+        phi = bound["phi"][j]
+        ax = axes[j]
+        for m in MODES:
+            ax.plot(logs[m]["t"], logs[m]["s"][:, j], colors[m], lw=0.8, label=m)
+        ax.axhline(phi, color="k", ls="--", lw=0.8, label="±φ")
+        ax.axhline(-phi, color="k", ls="--", lw=0.8)
+        ax.set_ylim(-3 * phi, 3 * phi)
+        ax.set_ylabel(f"s_{axis} [m/s]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", ncol=4)
+    axes[1].set_xlabel("t [s]")
+    fig.suptitle(f"{name}: sliding variable s against the boundary layer (off leaves it)")
+    fig.tight_layout()
+    _save(fig, out_dir / "compare_s.png")
+
+
+# ------------------------------------------------------------- trade-off
+
+
+def tradeoff_grid(scenario: Scenario, omegas=None, etas=None):
+    """(omega_max values, eta values) of the trade-off: by default
+    TRADEOFF_OMEGA_FRACTIONS of 0.5 / control_period (the largest omega_max
+    the validation admits) and TRADEOFF_ETA_FACTORS times the scenario's
+    eta (per axis)."""
+    w_max = 0.5 / scenario.control_period()
+    if omegas is None:
+        omegas = [f * w_max for f in TRADEOFF_OMEGA_FRACTIONS]
+    if etas is None:
+        etas = [[f * e for e in scenario.controller.eta] for f in TRADEOFF_ETA_FACTORS]
+    omegas = [[float(w)] * 2 if np.isscalar(w) else [float(v) for v in w] for w in omegas]
+    etas = [[float(e)] * 2 if np.isscalar(e) else [float(v) for v in e] for e in etas]
+    return omegas, etas
+
+
+def tradeoff(scenario: Scenario, out_dir: Path, *, omegas=None, etas=None,
+             duration: typing.Optional[float] = None, workers: int = 1) -> dict:
+    """The performance/robustness trade-off of eqs (101)-(104): runs mode
+    sat over a grid of omega_max (the break frequency, eq 103) and eta (the
+    reaching margin, eq 90) for ``duration`` (default TRADEOFF_DURATION, at
+    most the scenario's) and writes out_dir/tradeoff.json and
+    out_dir/tradeoff.png (steady tracking and TIRT errors and chatter_index
+    against phi). phi = (ut_ub + eta) / omega_max (eq 104) thins as omega_max
+    grows and thickens with eta (which also raises ut_ub, eq 92 through
+    uncertainty.py when ut_ub is computed). Returns tradeoff.json's content.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    duration = min(scenario.duration, TRADEOFF_DURATION) if duration is None else duration
+    omegas, etas = tradeoff_grid(scenario, omegas, etas)
+    grid = [(w, e) for e in etas for w in omegas]
+    runs = [replace(scenario, **{"controller.mode": "sat", "controller.omega_max": w,
+                                 "controller.eta": e, "duration": duration})
+            for w, e in grid]
+    summaries = _run_all([(scenario_text(s), None, False, False) for s in runs], workers)
+    B, C = scenario.controller.B, scenario.controller.C
+    points = []
+    for (w, e), s in zip(grid, summaries):
+        bound = error_bounds(s["boundary_layer"], B, C)
+        points.append({"omega_max": w, "eta": e, "u_tilde_ub": s["u_tilde_ub"],
+                       "phi": s["boundary_layer"], "phi_norm": float(np.linalg.norm(s["boundary_layer"])),
+                       "bound_peak_gain_norm": bound["peak_gain_norm"],
+                       **{k: s.get(k) for k in ("tracking_error_ss_max", "tirt_error_ss_max",
+                                                "chatter_index", "boundary_layer_fraction",
+                                                "slip_max", "grasp_held", "status")}})
+    result = _finite_or_none({"scenario": scenario.name, "duration": duration,
+                              "mode": "sat", "B": list(B), "C": list(C), "points": points})
+    outputs.write_json(out_dir / "tradeoff.json", result)
+    plot_tradeoff(result, out_dir / "tradeoff.png")
+    return result
+
+
+def plot_tradeoff(result: dict, path: Path):
+    from dualarm_drake import plots  # noqa: F401  (the Agg backend)
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    etas = sorted({tuple(p["eta"]) for p in result["points"]})
+    for k, eta in enumerate(etas):
+        pts = sorted((p for p in result["points"] if tuple(p["eta"]) == eta), key=lambda p: p["phi_norm"])
+        phi = [p["phi_norm"] for p in pts]
+        label = f"η = {eta[0]:g}" if eta[0] == eta[1] else f"η = {list(eta)}"
+        c = f"C{k}"
+        axes[0].loglog(phi, [p["tracking_error_ss_max"] or np.nan for p in pts], c + "o-", label=f"|x_r − x|, {label}")
+        axes[0].loglog(phi, [p["tirt_error_ss_max"] or np.nan for p in pts], c + "s:", label=f"|x_t − x|, {label}")
+        axes[1].loglog(phi, [max(p["chatter_index"] or 0.0, 1e-6) for p in pts], c + "o-", label=label)
+        for p in pts:
+            axes[1].annotate(f"{p['omega_max'][0]:g}", (p["phi_norm"], max(p["chatter_index"] or 0.0, 1e-6)),
+                             fontsize=7, textcoords="offset points", xytext=(3, 3))
+    allphi = np.array(sorted(p["phi_norm"] for p in result["points"]))
+    axes[0].loglog(allphi, allphi / np.asarray(result["B"], float).min(), "k--", lw=0.8, label="|φ|/B (bound)")
+    axes[0].set_ylabel("steady error max [m]")
+    axes[1].set_ylabel("chatter index [m/s³] (labels: ω_max rad/s)")
+    for ax in axes:
+        ax.set_xlabel("|φ| = |(ut_ub + η) / ω_max| [m/s]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{result['scenario']}: boundary-layer trade-off (eqs 101-104), "
+                 f"{result['duration']:g} s runs")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+# ------------------------------------------------------------- command line
+
+
+def add_arguments(parser, scenario_args):
+    scenario_args(parser, default="robust_ramp")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--overwrite", action="store_true", help="replace earlier runs in --out")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="processes running the modes (and the trade-off) at once (default 1)")
+    parser.add_argument("--no-figures", action="store_true", help="skip each run's own figures")
+    parser.add_argument("--tradeoff", action="store_true",
+                        help="also sweep omega_max x eta (eqs 101-104): tradeoff.json, tradeoff.png")
+    parser.add_argument("--tradeoff-duration", type=float, default=None,
+                        help=f"simulated time of a trade-off run [s] (default {TRADEOFF_DURATION:g})")
+
+
+def main(args) -> int:
+    """Exit status 0 when the three runs completed, 1 when one stopped or
+    failed (its summary says why)."""
+    if args.workers < 1:
+        raise ScenarioError(f"--workers {args.workers}: must be >= 1")
+    scenario = load_scenario(args.scenario, args.overrides, args.duration)
+    result = compare(scenario, args.out, overwrite=args.overwrite, workers=args.workers,
+                     figures=not args.no_figures)
+    print(markdown(result))
+    if args.tradeoff:
+        tradeoff(scenario, args.out, duration=args.tradeoff_duration, workers=args.workers)
+        print(f"wrote {args.out}/tradeoff.json, {args.out}/tradeoff.png", file=sys.stderr)
+    print(f"wrote {args.out}/compare.json, compare.md and figures", file=sys.stderr)
+    statuses = [f["status"] for f in result["modes"].values()]
+    return 0 if all(s == "completed" for s in statuses) else 1
