@@ -7,7 +7,8 @@
           ^ x_measured                                        ^ arm states
     LeaderObjectEstimator <-- arm 0's joints <-- MultibodyPlant (arms + box)
 
-Every signal is logged by a VectorLogSink (``DiagramHandles.loggers``);
+Every signal is logged by one VectorLogSink behind a Multiplexer
+(``DiagramHandles.logger``, rows by ``log_layout``);
 the plant's contact results feed a ContactForceMonitor and its state a
 SlipMonitor.
 """
@@ -19,7 +20,7 @@ import typing
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from dualarm_drake.control.arm_actuation import ArmActuation
 from dualarm_drake.control.estimator import LeaderObjectEstimator
@@ -30,7 +31,6 @@ from dualarm_drake.control.reference import PiecewiseLinearPath, ReferenceTrajec
 from dualarm_drake.control.sampling import SampleAndHold
 from dualarm_drake.control.sliding import BoundaryLayerSlidingController
 from dualarm_drake.monitoring.grasp import ContactForceMonitor, SlipMonitor
-from dualarm_drake.monitoring.statistics import DistributorStatistics
 from dualarm_drake.plant.disturbance import BoxDisturbance, NoisyJointSensor
 from dualarm_drake.plant.model import (ARM_BASE_X, ARMS, J, PlantHandles,
                                        add_plant, arm_inertia,
@@ -48,7 +48,8 @@ class DiagramHandles:
     diagram: object
     plant_handles: PlantHandles
     systems: typing.Dict[str, object]
-    loggers: typing.Dict[str, object]
+    logger: object                      # the VectorLogSink of every signal
+    log_layout: typing.Dict[str, slice]  # each signal's rows in its log
     path: PiecewiseLinearPath
     initial_normal_forces: typing.Tuple[float, float]
     grasp_offsets: typing.Tuple[np.ndarray, np.ndarray]
@@ -151,8 +152,6 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
             qp, internal_force=s.distributor.internal_force, paper_g=paper_g,
             release_rate=s.distributor.squeeze_release_rate, period=T,
             initial_forces=f_static))
-    sys["statistics"] = builder.AddNamedSystem(
-        "distributor_statistics", DistributorStatistics(T))
     for i, name in enumerate(ARMS):
         H, g = arm_inertia(s, i, model=True)
         sys[f"{name}_actuation"] = builder.AddNamedSystem(
@@ -171,10 +170,11 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
         "slip_monitor", SlipMonitor(plant, box_y_index=box_y, tip_y_indices=tip_y,
                                     initial_offsets=[tips0[i][1] - box0[1] for i in range(2)]))
 
-    sys["disturbance"] = builder.AddNamedSystem(
-        "box_disturbance", BoxDisturbance(s.disturbance, box_body))
-    builder.Connect(sys["disturbance"].GetOutputPort("spatial_forces"),
-                    plant.get_applied_spatial_force_input_port())
+    if s.disturbance.kind != "none":
+        sys["disturbance"] = builder.AddNamedSystem(
+            "box_disturbance", BoxDisturbance(s.disturbance, box_body))
+        builder.Connect(sys["disturbance"].GetOutputPort("spatial_forces"),
+                        plant.get_applied_spatial_force_input_port())
 
     c = builder.Connect
     est, ref, sl, law, dist = (sys[n] for n in ("estimator", "reference", "sliding", "object_law", "distributor"))
@@ -186,8 +186,6 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
     c(est.GetOutputPort("x_measured"), law.GetInputPort("x_measured"))
     c(sl.GetOutputPort("u"), law.GetInputPort("u"))
     c(law.GetOutputPort("f_d"), dist.GetInputPort("f_d"))
-    c(dist.GetOutputPort("status"), sys["statistics"].GetInputPort("status"))
-    c(dist.GetOutputPort("kkt"), sys["statistics"].GetInputPort("kkt"))
     for i, (name, m) in enumerate(zip(ARMS, ph.arms)):
         act = sys[f"{name}_actuation"]
         c(ref.GetOutputPort("reference"), act.GetInputPort("reference"))
@@ -214,20 +212,28 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
         "tau_act0": sys["arm0_actuation"].GetOutputPort("tau_act"),
         "tau_act1": sys["arm1_actuation"].GetOutputPort("tau_act"),
         "f_contact": sys["contact"].GetOutputPort("f_contact"),
-        "slip": sys["slip"].GetOutputPort("slip"),
-        "statistics": sys["statistics"].GetOutputPort("statistics"),
-        "disturbance": sys["disturbance"].GetOutputPort("force"),
+        "statistics": dist.GetOutputPort("statistics"),
     }
+    if "disturbance" in sys:
+        signals["disturbance"] = sys["disturbance"].GetOutputPort("force")
     for name in ("f_d0", "f_d1", "chi", "active_set", "kkt", "status"):
         signals[name] = dist.GetOutputPort(name)
-    loggers = {}
+    # One VectorLogSink behind a Multiplexer: a single publish event per
+    # logged sample, whatever the number of signals.
+    mux = builder.AddNamedSystem("log_multiplexer", Multiplexer([p.size() for p in signals.values()]))
+    for i, port in enumerate(signals.values()):
+        builder.Connect(port, mux.get_input_port(i))
+    logger = LogVectorOutput(mux.get_output_port(), builder, period)
+    logger.set_name("logger")
+    layout, start = {}, 0
     for name, port in signals.items():
-        loggers[name] = LogVectorOutput(port, builder, period)
-        loggers[name].set_name(f"log_{name}")
+        layout[name] = slice(start, start + port.size())
+        start += port.size()
 
     diagram = builder.Build()
     diagram.set_name("dual_arm_cooperative_manipulator")
-    return DiagramHandles(diagram=diagram, plant_handles=ph, systems=sys, loggers=loggers,
+    return DiagramHandles(diagram=diagram, plant_handles=ph, systems=sys, logger=logger,
+                          log_layout=layout,
                           path=path, initial_normal_forces=normal, grasp_offsets=offsets,
                           u_tilde_ub=u_ub)
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from dualarm_drake.control.sliding import boundary_layer
-from dualarm_drake.monitoring.statistics import FIELDS as STAT_FIELDS
+from dualarm_drake.control.load_distribution import STATISTICS as STAT_FIELDS
 from dualarm_drake.plant.model import ARM_BASE_X, J
 
 #: Seconds after each corner of the reference (and the start) before the
@@ -18,16 +18,11 @@ CONTACT_THRESHOLD = 1e-6
 
 def collect_logs(handles, root_context) -> dict:
     """Named arrays (samples along axis 0) from the diagram's loggers."""
-    raw = {}
-    times = None
-    for name, logger in handles.loggers.items():
-        log = logger.FindLog(root_context)
-        raw[name] = log.data().T.copy()
-        t = log.sample_times().copy()
-        if times is None or len(t) < len(times):
-            times = t
-    n = len(times)
-    raw = {k: v[:n] for k, v in raw.items()}
+    log = handles.logger.FindLog(root_context)
+    times = log.sample_times().copy()
+    data = log.data()
+    raw = {name: data[rows].T.copy() for name, rows in handles.log_layout.items()}
+    slip = handles.systems["slip"]
     ref, tirt = raw["reference"], raw["tirt"]
     logs = {
         "t": times,
@@ -47,9 +42,12 @@ def collect_logs(handles, root_context) -> dict:
         "kkt": raw["kkt"], "kkt_residual": raw["kkt"][:, 0],
         "feasible": raw["status"][:, 0], "certified": raw["status"][:, 1],
         "refined": raw["status"][:, 2], "case_id": raw["status"][:, 3],
-        "slip0": raw["slip"][:, 0], "slip1": raw["slip"][:, 1],
+        # SlipMonitor's slip_i = y_tip,i - y_box - offset_i, from the logged
+        # plant states (y_tip,i = q_i1) rather than a per-step port.
+        "slip0": raw["arm0_state"][:, 0] - raw["box_state"][:, 1] - slip.initial_offsets[0],
+        "slip1": raw["arm1_state"][:, 0] - raw["box_state"][:, 1] - slip.initial_offsets[1],
         "statistics": raw["statistics"],
-        "f_disturbance": raw["disturbance"],
+        "f_disturbance": raw["disturbance"] if "disturbance" in raw else np.zeros((len(times), 2)),
     }
     logs["tracking_error"] = np.linalg.norm(logs["x_ref"] - logs["x_obj"], axis=1)
     logs["tirt_error"] = np.linalg.norm(logs["x_t"] - logs["x_obj"], axis=1)

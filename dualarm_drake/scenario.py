@@ -198,7 +198,7 @@ class DistributorConfig:
     # "clarabel" (Drake MathematicalProgram + Clarabel), "osqp"
     # (MathematicalProgram + OSQP, tight tolerances) or "active_set"
     # (the KKT conditions solved directly on a warm-started active set).
-    solver: str = "clarabel"
+    solver: str = "active_set"
     # Include the friction rows h5-h8 (eqs 25-28). false gives the paper's
     # simplified problem of eqs 64-81.
     friction_constraints: bool = True

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import signal
 import sys
 import time
@@ -85,40 +86,40 @@ def _first_nonfinite(handles: DiagramHandles, root_context):
 
 
 def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interrupt):
-    """The simulator's monitor: ends the run, with a reason, on a lost grasp,
-    an infeasible grasp (on_infeasible = stop), a non-finite signal, or a
-    SIGINT."""
+    """The simulator's monitor, called after every step: ends the run, with
+    a reason, on a SIGINT, a non-finite plant state (naming the system it
+    came from), a lost grasp (slip beyond safety.max_slip) or an infeasible
+    grasp (distributor.on_infeasible = stop). It reads state only (no port
+    evaluation): a non-finite command reaches the plant's state one step
+    later, and the distributor refuses non-finite inputs itself."""
     plant = handles.plant
-    slip_port = handles.systems["slip"].GetOutputPort("slip")
-    status_port = handles.systems["distributor"].GetOutputPort("status")
-    taus = [handles.systems[f"arm{i}_actuation"].GetOutputPort("tau_act") for i in range(2)]
+    slip = handles.systems["slip"]
+    iy, tips, offsets = slip.box_y_index, slip.tip_y_indices, slip.initial_offsets
+    dist = handles.systems["distributor"]
     max_slip = scenario.safety.max_slip
     stop_infeasible = scenario.distributor.on_infeasible == "stop"
     diagram = handles.diagram
-    subsystem = lambda sys_: sys_.GetMyContextFromRoot  # noqa: E731
+    isfinite = math.isfinite
 
     def monitor(root_context):
         t = root_context.get_time()
         if interrupt.requested:
             return EventStatus.ReachedTermination(diagram, f"interrupted by SIGINT at t = {t:.3f} s")
-        state = plant.GetMyContextFromRoot(root_context).get_discrete_state_vector().value()
-        actuation = [p.Eval(subsystem(p.get_system())(root_context)) for p in taus]
-        if not (np.all(np.isfinite(state)) and all(np.all(np.isfinite(a)) for a in actuation)):
+        x = plant.GetMyContextFromRoot(root_context).get_discrete_state_vector().value().tolist()
+        if not all(isfinite(v) for v in x):
             where = _first_nonfinite(handles, root_context)
             return EventStatus.Failed(diagram, f"non-finite value from {where} at t = {t:.3f} s")
         if max_slip is not None:
-            slip = slip_port.Eval(subsystem(slip_port.get_system())(root_context))
-            worst = int(np.argmax(np.abs(slip)))
-            if abs(slip[worst]) > max_slip:
-                return EventStatus.ReachedTermination(
-                    diagram, f"grasp lost at t = {t:.3f} s: arm {worst} slipped "
-                             f"{slip[worst]:+.4f} m (safety.max_slip = {max_slip} m)")
-        if stop_infeasible:
-            status = status_port.Eval(subsystem(status_port.get_system())(root_context))
-            if not status[0]:
-                return EventStatus.ReachedTermination(
-                    diagram, f"infeasible grasp at t = {t:.3f} s: no distribution meets "
-                             "the friction and contact constraints (distributor.on_infeasible = stop)")
+            for i, (tip, offset) in enumerate(zip(tips, offsets)):
+                value = x[tip] - x[iy] - offset
+                if abs(value) > max_slip:
+                    return EventStatus.ReachedTermination(
+                        diagram, f"grasp lost at t = {t:.3f} s: arm {i} slipped "
+                                 f"{value:+.4f} m (safety.max_slip = {max_slip} m)")
+        if stop_infeasible and dist.infeasible_steps(dist.GetMyContextFromRoot(root_context)):
+            return EventStatus.ReachedTermination(
+                diagram, f"infeasible grasp at t = {t:.3f} s: no distribution meets "
+                         "the friction and contact constraints (distributor.on_infeasible = stop)")
         return EventStatus.Succeeded()
 
     return monitor
@@ -154,6 +155,12 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
                 raise RuntimeError(first.message())
             if first.severity() == EventStatus.Severity.kReachedTermination:
                 status, reason = "stopped", first.message()
+            dist = handles.systems["distributor"]
+            if (scenario.distributor.on_infeasible == "stop"
+                    and not dist.solution(dist.GetMyContextFromRoot(root)).feasible):
+                status = "stopped"
+                reason = ("infeasible grasp at t = 0.000 s: no distribution meets the friction "
+                          "and contact constraints (distributor.on_infeasible = stop)")
             chunk = 0.5
             t_next = 0.0
             last_print = start

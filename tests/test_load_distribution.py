@@ -115,11 +115,16 @@ def test_no_friction_rows_equals_the_papers_cases_2_and_3():
         d = qp.solve(f_d, np.r_[g0, g1])
         cf = paper_closed_form(f_d, (m01, m02, m11, m12), G, phi)
         chi, defined = chi_from_forces(d.f, f_d, phi)
-        assert defined.all()
+        assert all(defined)
         np.testing.assert_allclose(chi, cf.chi, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(d.f, cf.f, rtol=1e-9, atol=1e-9 * abs(f_d).max())
-        # The multipliers (eqs 72-74 / 79-81), in force space, match too.
+        # The multipliers (eqs 72-74 / 79-81; v2 corrected) match Drake's
+        # duals: y_eq = (-v1/f_dx, -v2/f_dy), y_h3 = v3, y_h4 = v4.
         assert d.certified
+        v = cf.multipliers
+        np.testing.assert_allclose(d.y_eq, [-v["v1"] / f_d[0], -v["v2"] / f_d[1]], rtol=1e-9)
+        np.testing.assert_allclose(d.y, [v.get("v3", 0.0), v.get("v4", 0.0)],
+                                   rtol=1e-9, atol=1e-9 * abs(f_d).max())
         cases.add(cf.case)
     assert cases == {2, 3}
 
@@ -153,6 +158,7 @@ def test_special_case_fdx_zero_is_well_posed():
     np.testing.assert_allclose(d.f, [1.5 * G, G / 2, -1.5 * G, G / 2], rtol=1e-9)
     chi, defined = chi_from_forces(d.f, [0.0, G], [5.0, 0.0])
     assert not defined[0] and defined[1]
+    chi = np.array(chi)
     assert np.isnan(chi[[0, 2]]).all() and np.isfinite(chi[[1, 3]]).all()
 
 

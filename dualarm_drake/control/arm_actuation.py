@@ -33,6 +33,10 @@ class ArmActuation(LeafSystem):
         self._H = np.asarray(H, float)
         self._g = np.asarray(g, float)
         self._kp, self._kv = np.asarray(kp, float), np.asarray(kv, float)
+        # Plain floats for the per-step arithmetic.
+        self._Jl, self._Jinvl, self._Hl = self._J.tolist(), self._Jinv.tolist(), self._H.tolist()
+        self._gains = (self._kp.tolist(), self._kv.tolist())
+        self._base_l, self._dl, self._gl = self._base.tolist(), self._d.tolist(), self._g.tolist()
         self._ref = self.DeclareVectorInputPort("reference", 6)
         self._state = self.DeclareVectorInputPort("arm_state", 4)
         self._f = self.DeclareVectorInputPort("f_d", 2)
@@ -47,12 +51,22 @@ class ArmActuation(LeafSystem):
         return self._J @ q + self._base
 
     def _calc_tau_prime(self, context, output: BasicVector):
-        ref, state = self._ref.Eval(context), self._state.Eval(context)
-        x_r, xd_r, xdd_r, q, v = ref[0:2], ref[2:4], ref[4:6], state[0:2], state[2:4]
-        x, xd = self._J @ q + self._base, self._J @ v
-        a = xdd_r + self._kv * (xd_r - xd) + self._kp * (x_r - self._d - x)
-        output.SetFromVector(self._H @ (self._Jinv @ a) + self._g)
+        xr0, xr1, vr0, vr1, ar0, ar1 = self._ref.Eval(context).tolist()
+        q0, q1, w0, w1 = self._state.Eval(context).tolist()
+        (j00, j01), (j10, j11) = self._Jl
+        (i00, i01), (i10, i11) = self._Jinvl
+        (h00, h01), (h10, h11) = self._Hl
+        (kp0, kp1), (kv0, kv1) = self._gains
+        (b0, b1), (d0, d1), (g0, g1) = self._base_l, self._dl, self._gl
+        x0, x1 = j00 * q0 + j01 * q1 + b0, j10 * q0 + j11 * q1 + b1
+        v0, v1 = j00 * w0 + j01 * w1, j10 * w0 + j11 * w1
+        a0 = ar0 + kv0 * (vr0 - v0) + kp0 * (xr0 - d0 - x0)
+        a1 = ar1 + kv1 * (vr1 - v1) + kp1 * (xr1 - d1 - x1)
+        qdd0, qdd1 = i00 * a0 + i01 * a1, i10 * a0 + i11 * a1
+        output.SetFromVector([h00 * qdd0 + h01 * qdd1 + g0, h10 * qdd0 + h11 * qdd1 + g1])
 
     def _calc_tau_act(self, context, output: BasicVector):
-        tau_prime = self._tau_prime.Eval(context)
-        output.SetFromVector(tau_prime + self._J.T @ self._f.Eval(context))
+        t0, t1 = self._tau_prime.Eval(context).tolist()
+        f0, f1 = self._f.Eval(context).tolist()
+        (j00, j01), (j10, j11) = self._Jl
+        output.SetFromVector([t0 + j00 * f0 + j10 * f1, t1 + j01 * f0 + j11 * f1])

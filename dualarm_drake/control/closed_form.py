@@ -31,6 +31,16 @@ def paper_closed_form(f_d, masses, g, internal_force) -> ClosedForm:
     (The paper prints z0x / z1x in the l_y formulas; z0y / z1y are meant.)
     Phi_d0 = -Phi_d1 = internal_force = [z0x, z0y].
 
+    Multipliers (the paper's chi-space Lagrangian, eq 60): v1 = -f_dx^2,
+    v4 = f_dx (Case 2) or v3 = -f_dx (Case 3), and
+
+        v2 = -f_dy^2 / 2 - (m01 + m02 + m11 + m12) g f_dy / 2.
+
+    Eqs (73) and (80) print (m11 + m12 - m01 - m02) in v2; stationarity
+    in l0y, f_dy (f_d0y + (m01 + m02) g) + v2 = 0 with f_d0y from eq (70),
+    gives the sum (checked against Drake's duals in the tests). In Drake's
+    force-space duals: y_eq = (-v1 / f_dx, -v2 / f_dy), y_h3 = v3, y_h4 = v4.
+
     Cases 1 and 4 have no KKT point (tests/test_load_distribution.py); a
     degenerate f_dx = 0 or f_dy = 0 raises ValueError: chi is not defined
     there.
@@ -44,7 +54,7 @@ def paper_closed_form(f_d, masses, g, internal_force) -> ClosedForm:
     dm = (m11 + m12 - m01 - m02) * g
     l0y = 0.5 - z0y / f_dy + dm / (2 * f_dy)
     l1y = 0.5 - z1y / f_dy - dm / (2 * f_dy)
-    v2 = -0.5 * f_dy ** 2 - 0.5 * dm * f_dy
+    v2 = -0.5 * f_dy ** 2 - 0.5 * (m01 + m02 + m11 + m12) * g * f_dy
     if f_dx > 0:
         case, l0x, l1x = 2, 1 - z0x / f_dx, -z1x / f_dx
         mult = {"v1": -f_dx ** 2, "v2": v2, "v4": f_dx}

@@ -21,12 +21,15 @@ class LeaderObjectEstimator(LeafSystem):
         super().__init__()
         self._J0 = np.asarray(J0, float)
         self._c0 = np.asarray(c0, float)
+        self._Jl, self._cl = self._J0.tolist(), self._c0.tolist()
         self._arm0 = self.DeclareVectorInputPort("arm0_state", 4)
         self.DeclareVectorOutputPort(
             "x_measured", 4, self._calc,
             prerequisites_of_calc={self._arm0.ticket()})
 
     def _calc(self, context, output: BasicVector):
-        x = self._arm0.Eval(context)
-        q, v = x[0:2], x[2:4]
-        output.SetFromVector(np.concatenate([self._J0 @ q + self._c0, self._J0 @ v]))
+        q0, q1, v0, v1 = self._arm0.Eval(context).tolist()
+        (j00, j01), (j10, j11) = self._Jl
+        c0, c1 = self._cl
+        output.SetFromVector([j00 * q0 + j01 * q1 + c0, j10 * q0 + j11 * q1 + c1,
+                              j00 * v0 + j01 * v1, j10 * v0 + j11 * v1])

@@ -5,6 +5,7 @@ KKT conditions."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 
 import numpy as np
@@ -107,6 +108,7 @@ class Distribution:
     cost: float            # 1/2 |f + b|^2 - 1/2 |b|^2 = 1/2 f^T f + b^T f
     row_names: typing.List[str]
     f_d: np.ndarray        # the distributed force
+    outputs: typing.Optional[dict] = None  # LoadDistributor's port values
 
     @property
     def case_id(self) -> int:
@@ -326,17 +328,22 @@ def chi_from_forces(f, f_d, internal_force, eps=1e-9):
     """chi = [l0x, l0y, l1x, l1y] of eqs (15)-(18), f_di = F chi_i + Phi_di
     with Phi_d0 = -Phi_d1 = internal_force. Where F = diag(f_d) is singular
     (|f_dj| <= eps (1 + |f_d|)) chi is not defined: NaN, and the matching
-    entry of the returned mask is False."""
-    f = np.asarray(f, float)
-    f_d = np.asarray(f_d, float)
-    phi = np.asarray(internal_force, float)
-    defined = np.abs(f_d) > eps * (1.0 + np.max(np.abs(f_d)))
-    chi = np.full(4, np.nan)
-    for i, sign in ((0, 1.0), (1, -1.0)):
-        for j in range(2):
-            if defined[j]:
-                chi[2 * i + j] = (f[2 * i + j] - sign * phi[j]) / f_d[j]
+    entry of the returned mask is False. Plain floats in, lists out."""
+    f0, f1, f2, f3 = (float(v) for v in f)
+    dx, dy = (float(v) for v in f_d)
+    px, py = (float(v) for v in internal_force)
+    limit = eps * (1.0 + max(abs(dx), abs(dy)))
+    defined = [abs(dx) > limit, abs(dy) > limit]
+    nan = math.nan
+    chi = [(f0 - px) / dx if defined[0] else nan, (f1 - py) / dy if defined[1] else nan,
+           (f2 + px) / dx if defined[0] else nan, (f3 + py) / dy if defined[1] else nan]
     return chi, defined
+
+
+#: Layout of LoadDistributor's ``statistics`` output (run-long counters kept
+#: in its Context, so none is lost to a coarse log period).
+STATISTICS = ("steps", "infeasible_steps", "uncertified_steps", "refined_steps",
+              "kkt_residual_max", "first_infeasible_time", "last_infeasible_time")
 
 
 class LoadDistributor(LeafSystem):
@@ -356,11 +363,14 @@ class LoadDistributor(LeafSystem):
         relative (see kkt.Certificate);
       - ``status``: [feasible, certified, refined, case_id, chi_defined_x,
         chi_defined_y]; case_id is the paper's active-set case 0..63 over
-        h3..h8.
+        h3..h8;
+      - ``statistics``: run-long counters (STATISTICS), advanced every
+        control period with the distribution that period applies.
 
     An infeasible step passes on the least-violating distribution with
     feasible = 0; a step whose certificate misses its tolerance has
-    certified = 0. Neither is hidden: DistributorStatistics counts them.
+    certified = 0. Neither is hidden: ``statistics`` counts them
+    (kkt_residual_max is over the feasible steps, NaN before the first).
 
     Squeeze release limit. With ``release_rate`` r [N/s], each fingertip's
     normal force may fall by at most r T per control period: h3, h4 read
@@ -375,40 +385,41 @@ class LoadDistributor(LeafSystem):
     N_ACTIVE = len(GRASP_ROWS) + len(EFFORT_ROWS)
 
     def __init__(self, qp: EnergyQP, *, internal_force=(0.0, 0.0), paper_g=None,
-                 release_rate=None, period=None, initial_forces=None):
+                 release_rate=None, period=1e-3, initial_forces=None):
         super().__init__()
         self.qp = qp
-        self._phi = np.asarray(internal_force, float)
+        self._phi = [float(v) for v in internal_force]
         self._paper_g = None if paper_g is None else np.concatenate(paper_g)
+        self._release = None if release_rate is None else float(release_rate) * float(period)
         self._f_d = self.DeclareVectorInputPort("f_d", 2)
         self._tp0 = self.DeclareVectorInputPort("tau_prime0", 2)
         self._tp1 = self.DeclareVectorInputPort("tau_prime1", 2)
+        f0 = np.zeros(4) if initial_forces is None else np.asarray(initial_forces, float)
+        self._previous = self.DeclareDiscreteState(f0)
+        stats = np.zeros(len(STATISTICS))
+        stats[4:] = np.nan
+        self._stats = self.DeclareDiscreteState(stats)
         prerequisites = {p.ticket() for p in (self._f_d, self._tp0, self._tp1)}
-        self._release = None
-        if release_rate is not None:
-            self._release = float(release_rate) * float(period)
-            f0 = np.zeros(4) if initial_forces is None else np.asarray(initial_forces, float)
-            self._previous = self.DeclareDiscreteState(f0)
+        if self._release is not None:
             prerequisites.add(self.discrete_state_ticket(self._previous))
-            self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._remember)
         self._solution = self.DeclareCacheEntry(
             "certified distribution",
             ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._solve),
             prerequisites_of_calc=prerequisites)
         deps = {self._solution.ticket()}
-        for name, size, calc in (
-                ("f_d0", 2, lambda d: d.f[:2]),
-                ("f_d1", 2, lambda d: d.f[2:]),
-                ("chi", 4, self._chi),
-                ("active_set", self.N_ACTIVE, self._active),
-                ("kkt", 5, lambda d: d.certificate.as_array()),
-                ("status", 6, self._status)):
-            self.DeclareVectorOutputPort(
-                name, size, self._make_calc(calc), prerequisites_of_calc=deps)
+        for name, size in (("f_d0", 2), ("f_d1", 2), ("chi", 4), ("active_set", self.N_ACTIVE),
+                           ("kkt", 5), ("status", 6)):
+            self.DeclareVectorOutputPort(name, size, self._make_calc(name),
+                                         prerequisites_of_calc=deps)
+        self.DeclareStateOutputPort("statistics", self._stats)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
+        rows = [GRASP_ROWS.index(n) if n in GRASP_ROWS else 6 + EFFORT_ROWS.index(n)
+                for n in qp.row_names]
+        self._active_index = rows
 
-    def _make_calc(self, fn):
+    def _make_calc(self, name):
         def calc(context, output: BasicVector):
-            output.SetFromVector(fn(self._solution.Eval(context)))
+            output.SetFromVector(self._solution.Eval(context).outputs[name])
         return calc
 
     def _solve(self, context, value):
@@ -416,28 +427,45 @@ class LoadDistributor(LeafSystem):
         tau_prime = np.concatenate([self._tp0.Eval(context), self._tp1.Eval(context)])
         min_normal = None
         if self._release is not None:
-            prev = context.get_discrete_state(self._previous).value()
-            min_normal = (prev[0] - self._release, -prev[2] - self._release)
-        value.set_value(self.qp.solve(f_d, tau_prime, cost_tau_prime=self._paper_g,
-                                      min_normal=min_normal))
+            p0, _, p2, _ = context.get_discrete_state(self._previous).value().tolist()
+            min_normal = (p0 - self._release, -p2 - self._release)
+        d = self.qp.solve(f_d, tau_prime, cost_tau_prime=self._paper_g, min_normal=min_normal)
+        f = d.f.tolist()
+        chi, defined = chi_from_forces(f, f_d, self._phi)
+        active = [0.0] * self.N_ACTIVE
+        for idx, side in zip(self._active_index, d.side.tolist()):
+            active[idx] = float(side)
+        d.outputs = {
+            "f_d0": f[:2], "f_d1": f[2:], "chi": chi, "active_set": active,
+            "kkt": d.certificate.as_array(),
+            "status": [float(d.feasible), float(d.certified), float(d.refined),
+                       float(d.case_id), float(defined[0]), float(defined[1])]}
+        value.set_value(d)
 
-    def _remember(self, context, state):
-        state.get_mutable_discrete_state(self._previous).SetFromVector(
-            self._solution.Eval(context).f)
-
-    def _chi(self, d):
-        return chi_from_forces(d.f, d.f_d, self._phi)[0]
-
-    def _active(self, d):
-        out = np.zeros(self.N_ACTIVE)
-        for name, side in zip(d.row_names, d.side):
-            idx = GRASP_ROWS.index(name) if name in GRASP_ROWS else 6 + EFFORT_ROWS.index(name)
-            out[idx] = side
-        return out
-
-    def _status(self, d):
-        defined = chi_from_forces(d.f, d.f_d, self._phi)[1]
-        return np.array([d.feasible, d.certified, d.refined, d.case_id, *defined], float)
+    def _update(self, context, state):
+        """Every control period: remember the applied forces (for the
+        release limit) and count the step."""
+        d = self._solution.Eval(context)
+        state.get_mutable_discrete_state(self._previous).SetFromVector(d.f)
+        n, infeasible, uncertified, refined, rmax, t_first, t_last = \
+            context.get_discrete_state(self._stats).value().tolist()
+        t = context.get_time()
+        if not d.feasible:
+            # The relaxed QP's optimality is not the grasp's: the step is
+            # counted here, not in the KKT residual.
+            infeasible += 1
+            t_first = t if math.isnan(t_first) else t_first
+            t_last = t
+        else:
+            uncertified += not d.certified
+            r = d.certificate.residual
+            rmax = r if math.isnan(rmax) else max(rmax, r)
+        state.get_mutable_discrete_state(self._stats).SetFromVector(
+            [n + 1, infeasible, uncertified, refined + d.refined, rmax, t_first, t_last])
 
     def solution(self, context) -> Distribution:
         return self._solution.Eval(context)
+
+    def infeasible_steps(self, context) -> int:
+        """Infeasible steps counted so far (from the statistics state)."""
+        return int(context.get_discrete_state(self._stats).value()[1])

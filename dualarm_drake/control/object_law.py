@@ -25,6 +25,7 @@ class ObjectForceLaw(LeafSystem):
         self._m0 = float(object_mass)
         self._kp, self._kv = np.asarray(kp, float), np.asarray(kv, float)
         self._g = np.array([0.0, gravity])
+        self._kpl, self._kvl = self._kp.tolist(), self._kv.tolist()
         self._ref = self.DeclareVectorInputPort("reference", 6)
         self._x = self.DeclareVectorInputPort("x_measured", 4)
         self._u = self.DeclareVectorInputPort("u", 2)
@@ -33,7 +34,10 @@ class ObjectForceLaw(LeafSystem):
             prerequisites_of_calc={self._ref.ticket(), self._x.ticket(), self._u.ticket()})
 
     def _calc(self, context, output: BasicVector):
-        ref, x = self._ref.Eval(context), self._x.Eval(context)
-        x_r, xd_r, xdd_r, x0, xd0 = ref[0:2], ref[2:4], ref[4:6], x[0:2], x[2:4]
-        a = xdd_r + self._kv * (xd_r - xd0) + self._kp * (x_r - x0) - self._u.Eval(context)
-        output.SetFromVector(self._m0 * (a + self._g))
+        xr0, xr1, vr0, vr1, ar0, ar1 = self._ref.Eval(context).tolist()
+        x0, x1, v0, v1 = self._x.Eval(context).tolist()
+        u0, u1 = self._u.Eval(context).tolist()
+        (kp0, kp1), (kv0, kv1) = self._kpl, self._kvl
+        m, g = self._m0, self._g[1]
+        output.SetFromVector([m * ((ar0 + kv0 * (vr0 - v0) + kp0 * (xr0 - x0) - u0) + 0.0),
+                              m * ((ar1 + kv1 * (vr1 - v1) + kp1 * (xr1 - x1) - u1) + g)])

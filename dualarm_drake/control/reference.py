@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import bisect
+
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
@@ -24,9 +26,25 @@ class PiecewiseLinearPath:
         self.corner_times = start_time + np.concatenate([[0.0], np.cumsum(self.durations)])
         self.velocities = np.diff(self.waypoints, axis=0) / self.durations[:, None]
 
+        # Plain-float copies for sample(), called every control period.
+        self._corners = self.corner_times.tolist()
+        self._points = self.waypoints.tolist()
+        self._vel = self.velocities.tolist()
+
     @property
     def end_time(self) -> float:
         return float(self.corner_times[-1])
+
+    def sample(self, t: float) -> list:
+        """[x_r, xd_r, xdd_r] (6 floats) at time t: the same numbers as
+        __call__, without numpy."""
+        k = bisect.bisect_right(self._corners, t) - 1
+        if k < 0:
+            return [*self._points[0], 0.0, 0.0, 0.0, 0.0]
+        if k >= len(self._vel):
+            return [*self._points[-1], 0.0, 0.0, 0.0, 0.0]
+        (p0, p1), (v0, v1), dt = self._points[k], self._vel[k], t - self._corners[k]
+        return [p0 + v0 * dt, p1 + v1 * dt, v0, v1, 0.0, 0.0]
 
     def __call__(self, t: float):
         """(x_r, xd_r, xdd_r) at time t."""
@@ -78,10 +96,11 @@ class ReferenceTrajectory(LeafSystem):
         self._kp = np.asarray(kp, float)
         self._kv = np.asarray(kv, float)
         self._T = float(period)
+        self._gains = (self._kp.tolist(), self._kv.tolist())
         self._x_measured = self.DeclareVectorInputPort("x_measured", 4)
         # The sampled reference is state (not a function of the context's
         # time), so its consumers' caches survive the simulator's SetTime.
-        self._ref_state = self.DeclareDiscreteState(np.concatenate(path(0.0)))
+        self._ref_state = self.DeclareDiscreteState(path.sample(0.0))
         self._tirt_state = self.DeclareDiscreteState(4)
         self.DeclareStateOutputPort("reference", self._ref_state)
         self.DeclareStateOutputPort("tirt", self._tirt_state)
@@ -93,7 +112,7 @@ class ReferenceTrajectory(LeafSystem):
         return self._path
 
     def _sample(self, t):
-        return np.concatenate(self._path(sample_time(t, self._T)))
+        return self._path.sample(sample_time(t, self._T))
 
     def _initialize(self, context, state):
         state.get_mutable_vector(self._ref_state).SetFromVector(self._sample(context.get_time()))
@@ -102,13 +121,13 @@ class ReferenceTrajectory(LeafSystem):
 
     def _advance(self, context, state):
         """x[k] -> x[k+1]: the path at t_k+1 and one step of eq. (83)."""
-        ref = context.get_discrete_state(self._ref_state).value()
-        x_r, xd_r, xdd_r = ref[0:2], ref[2:4], ref[4:6]
-        tirt = context.get_discrete_state(self._tirt_state).value()
-        x_t, xd_t = tirt[0:2], tirt[2:4]
-        xdd_t = xdd_r + self._kv * (xd_r - xd_t) + self._kp * (x_r - x_t)
-        xd_next = xd_t + self._T * xdd_t
+        xr0, xr1, vr0, vr1, ar0, ar1 = context.get_discrete_state(self._ref_state).value().tolist()
+        xt0, xt1, vt0, vt1 = context.get_discrete_state(self._tirt_state).value().tolist()
+        (kp0, kp1), (kv0, kv1) = self._gains
+        T = self._T
+        v0 = vt0 + T * (ar0 + kv0 * (vr0 - vt0) + kp0 * (xr0 - xt0))
+        v1 = vt1 + T * (ar1 + kv1 * (vr1 - vt1) + kp1 * (xr1 - xt1))
         state.get_mutable_discrete_state(self._tirt_state).SetFromVector(
-            np.concatenate([x_t + self._T * xd_next, xd_next]))
+            [xt0 + T * v0, xt1 + T * v1, v0, v1])
         state.get_mutable_discrete_state(self._ref_state).SetFromVector(
-            self._sample(context.get_time() + self._T))
+            self._sample(context.get_time() + T))

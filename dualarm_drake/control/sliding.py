@@ -46,6 +46,10 @@ class BoundaryLayerSlidingController(LeafSystem):
         self.gain = np.asarray(u_tilde_ub, float) + np.asarray(eta, float)
         self.phi = boundary_layer(u_tilde_ub, eta, omega_max)
         self._T = float(period)
+        # Plain floats for the per-step arithmetic.
+        self._BC = (self._B.tolist(), self._C.tolist())
+        self._u_gains = ((self._kp - self._C).tolist(), (self._kv - self._B).tolist())
+        self._gain, self._phi = self.gain.tolist(), self.phi.tolist()
         self._tirt = self.DeclareVectorInputPort("tirt", 4)
         self._x = self.DeclareVectorInputPort("x_measured", 4)
         self._integral = self.DeclareDiscreteState(2)
@@ -55,30 +59,42 @@ class BoundaryLayerSlidingController(LeafSystem):
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._T, 0.0, self._integrate)
 
     def _errors(self, context):
-        tirt, x = self._tirt.Eval(context), self._x.Eval(context)
-        return tirt[0:2] - x[0:2], tirt[2:4] - x[2:4]
+        """e = x_t - x and ed = xd_t - xd (eq 85), as float pairs."""
+        t0, t1, t2, t3 = self._tirt.Eval(context).tolist()
+        x0, x1, x2, x3 = self._x.Eval(context).tolist()
+        return (t0 - x0, t1 - x1), (t2 - x2, t3 - x3)
 
     def sliding_variable(self, context):
+        """(s, e, ed) of eq. (87)."""
         e, ed = self._errors(context)
-        integral = context.get_discrete_state(self._integral).value()
-        return ed + self._B * e + self._C * integral, e, ed
+        i0, i1 = context.get_discrete_state(self._integral).value().tolist()
+        (B0, B1), (C0, C1) = self._BC
+        return (ed[0] + B0 * e[0] + C0 * i0, ed[1] + B1 * e[1] + C1 * i1), e, ed
 
     def rho(self, s):
-        if self.mode == "sign":
-            return self.gain * np.sign(s)
-        return self.gain * np.clip(s / self.phi, -1.0, 1.0)
+        """(ut_ub + eta) sgn(s) or sat(s / phi), eqs (94), (97)."""
+        out = []
+        for sj, kj, pj in zip(s, self._gain, self._phi):
+            if self.mode == "sign":
+                out.append(kj * ((sj > 0) - (sj < 0)))
+            else:
+                out.append(kj * min(1.0, max(-1.0, sj / pj)))
+        return out
 
     def _calc_u(self, context, output: BasicVector):
         if self.mode == "off":
-            output.SetFromVector(np.zeros(2))
+            output.SetFromVector([0.0, 0.0])
             return
         s, e, ed = self.sliding_variable(context)
-        output.SetFromVector((self._kp - self._C) * e + (self._kv - self._B) * ed - self.rho(s))
+        rho = self.rho(s)
+        (a0, a1), (b0, b1) = self._u_gains
+        output.SetFromVector([a0 * e[0] + b0 * ed[0] - rho[0], a1 * e[1] + b1 * ed[1] - rho[1]])
 
     def _calc_s(self, context, output: BasicVector):
         output.SetFromVector(self.sliding_variable(context)[0])
 
     def _integrate(self, context, state):
-        e, _ = self._errors(context)
-        integral = context.get_discrete_state(self._integral).value()
-        state.get_mutable_discrete_state(self._integral).SetFromVector(integral + self._T * e)
+        (e0, e1), _ = self._errors(context)
+        i0, i1 = context.get_discrete_state(self._integral).value().tolist()
+        state.get_mutable_discrete_state(self._integral).SetFromVector(
+            [i0 + self._T * e0, i1 + self._T * e1])

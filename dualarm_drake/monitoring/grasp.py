@@ -63,9 +63,9 @@ class SlipMonitor(LeafSystem):
 
     def __init__(self, plant, *, box_y_index, tip_y_indices, initial_offsets=(0.0, 0.0)):
         super().__init__()
-        self._iy = int(box_y_index)
-        self._tips = [int(i) for i in tip_y_indices]
-        self._offset = np.asarray(initial_offsets, float)
+        self.box_y_index = int(box_y_index)
+        self.tip_y_indices = [int(i) for i in tip_y_indices]
+        self.initial_offsets = [float(v) for v in initial_offsets]
         self._state = self.DeclareVectorInputPort(
             "plant_state", plant.num_positions() + plant.num_velocities())
         self.DeclareVectorOutputPort(
@@ -73,4 +73,5 @@ class SlipMonitor(LeafSystem):
 
     def _calc(self, context, output: BasicVector):
         x = self._state.Eval(context)
-        output.SetFromVector(np.array([x[t] - x[self._iy] for t in self._tips]) - self._offset)
+        y_box = x[self.box_y_index]
+        output.SetFromVector([x[t] - y_box - o for t, o in zip(self.tip_y_indices, self.initial_offsets)])

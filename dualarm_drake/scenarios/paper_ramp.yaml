@@ -30,7 +30,7 @@ controller:
   u_tilde_ub: [1.0, 1.0]
   omega_max: [100.0, 100.0]
 distributor:
-  solver: clarabel
+  solver: active_set
   friction_safety_factor: 1.5
   min_normal_force: 1.0
   internal_force: [5.0, 0.0]

@@ -1,0 +1,261 @@
+"""The robust controller against a wrong model and a disturbance (GitHub
+issue 3): modes sat / sign / off compared on robust_ramp, the boundary
+layer's error bound and trade-off (eqs 97-104), and the seeded Monte Carlo
+sweep over the uncertainty bounds, locally and on dask."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from dualarm_drake import cli
+from dualarm_drake.compare import MODES, compare, error_bounds, error_gains, scenario_text, tradeoff
+from dualarm_drake.scenario import load_scenario, replace, scenario_from_yaml
+from dualarm_drake.sweep import MissingDependency, draw_sample, make_executor, run_sample, sweep
+
+#: robust_ramp on a 2 m ramp: 2 s of motion, 1.5 s of hold; steady
+#: samples are t in [1, 2) and [3, 3.5].
+SHORT = {"reference.waypoints": [[0.0, 0.0], [2.0, 2.0]],
+         "reference.segment_durations": [2.0], "duration": 3.5}
+
+
+def short_robust_ramp(**changes):
+    return replace(load_scenario("robust_ramp"), **{**SHORT, **changes})
+
+
+# ------------------------------------------------------------- the bound
+
+
+def test_error_gain_of_the_sliding_surface():
+    """max_w |jw / (C - w^2 + jwB)| = 1/B at w = sqrt(C); the L1 norm of
+    the impulse response is 4 / (e B) when critically damped."""
+    for B, C in ((20.0, 100.0), (10.0, 100.0), (4.0, 1.0)):
+        w = np.logspace(-3, 4, 200001)
+        gain = np.abs(1j * w / (C - w ** 2 + 1j * w * B))
+        assert gain.max() == pytest.approx(1.0 / B, rel=1e-6)
+        assert w[np.argmax(gain)] == pytest.approx(math.sqrt(C), rel=1e-3)
+        assert error_gains([B], [C])["peak"] == [pytest.approx(1.0 / B)]
+    assert error_gains([20.0], [100.0])["l1"][0] == pytest.approx(4.0 / (math.e * 20.0), rel=1e-6)
+    b = error_bounds([0.1, 0.2], [20.0, 20.0], [100.0, 100.0])
+    assert b["peak_gain"] == pytest.approx([0.005, 0.01])
+    assert b["peak_gain_norm"] == pytest.approx(math.hypot(0.005, 0.01))
+
+
+def test_robust_ramp_bounds_hold_for_its_true_plant():
+    """ut_ub is computed (null in the file), and the declared bounds hold
+    for the plant's true errors."""
+    s = load_scenario("robust_ramp")
+    assert s.controller.u_tilde_ub is None
+    m_model, m_true = s.model_object_mass(), s.object.mass
+    assert abs(m_model - m_true) / m_true <= s.uncertainty.object_mass_error + 1e-12
+    assert np.all(np.abs(s.disturbance.force) <= np.asarray(s.uncertainty.disturbance_force))
+    assert np.all(np.asarray(s.controller.omega_max) * s.control_period() <= 0.5)
+    assert scenario_from_yaml(scenario_text(s)) == s  # survives the trip to a worker
+
+
+# ------------------------------------------------------------- compare
+
+
+@pytest.fixture(scope="module")
+def comparison(tmp_path_factory):
+    out = tmp_path_factory.mktemp("compare")
+    return out, compare(short_robust_ramp(), out, workers=2, figures=False)
+
+
+@pytest.mark.slow
+def test_compare_writes_every_output(comparison):
+    out, result = comparison
+    for m in MODES:
+        assert (out / m / "log.npz").is_file() and (out / m / "summary.json").is_file()
+        assert json.loads((out / m / "summary.json").read_text())["mode"] == m
+        assert result["modes"][m]["status"] == "completed"
+        for key in ("tracking_error_ss_max", "tracking_error_rms", "chatter_index",
+                    "boundary_layer_fraction", "slip_max", "grasp_held", "energy"):
+            assert key in result["modes"][m]
+    assert json.loads((out / "compare.json").read_text()) == result
+    md = (out / "compare.md").read_text()
+    assert all(f"| {m} |" in md for m in MODES) and "phi/B" in md
+    for fig in ("compare_tracking_error.png", "compare_u.png", "compare_s.png"):
+        assert (out / fig).stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_sat_beats_off_tenfold_and_stays_inside_phi_over_B(comparison):
+    _, result = comparison
+    sat, off = result["modes"]["sat"], result["modes"]["off"]
+    bound = result["steady_error_bound"]
+    assert sat["steady_samples"] > 1000
+    assert 10 * sat["tracking_error_ss_max"] <= off["tracking_error_ss_max"]
+    assert 10 * sat["tirt_error_ss_max"] <= off["tirt_error_ss_max"]
+    # The boundary layer: |s| <= phi all steady long, hence |e| <= phi / B
+    # per axis (the plant's box and the controller's estimate alike).
+    assert sat["boundary_layer_fraction"] == 1.0
+    assert np.all(np.asarray(sat["s_ss_axis_max"]) <= np.asarray(bound["phi"]))
+    assert np.all(np.asarray(sat["tirt_error_ss_axis_max"]) <= np.asarray(bound["peak_gain"]))
+    assert np.all(np.asarray(sat["controller_error_ss_axis_max"]) <= np.asarray(bound["peak_gain"]))
+    assert sat["tracking_error_ss_max"] <= bound["peak_gain_norm"]
+    assert result["checks"]["sat_within_bound"]
+
+
+@pytest.mark.slow
+def test_sign_chatters_tenfold_more_than_sat(comparison):
+    _, result = comparison
+    sat, sign = result["modes"]["sat"], result["modes"]["sign"]
+    assert sign["chatter_index"] >= 10 * sat["chatter_index"]
+    assert result["checks"]["sign_over_sat_chatter"] >= 10
+
+
+@pytest.mark.slow
+def test_grasp_held_in_every_mode(comparison):
+    _, result = comparison
+    for m in MODES:
+        assert result["modes"][m]["grasp_held"], m
+    assert result["checks"]["grasp_held_all"]
+
+
+@pytest.mark.slow
+def test_tradeoff_thinner_layer_tracks_better(tmp_path):
+    """eqs 101-104: a larger omega_max thins phi and the steady error."""
+    s = short_robust_ramp(duration=1.5)
+    result = tradeoff(s, tmp_path, omegas=[50.0, 500.0], etas=[0.5], workers=2)
+    assert (tmp_path / "tradeoff.png").stat().st_size > 10_000
+    assert json.loads((tmp_path / "tradeoff.json").read_text()) == result
+    thick, thin = sorted(result["points"], key=lambda p: p["omega_max"][0])
+    assert thin["phi_norm"] == pytest.approx(thick["phi_norm"] / 10)
+    assert thin["tirt_error_ss_max"] < thick["tirt_error_ss_max"]
+    for p in (thick, thin):
+        assert p["tirt_error_ss_max"] <= p["bound_peak_gain_norm"]
+        assert p["grasp_held"] and p["status"] == "completed"
+
+
+# ------------------------------------------------------------- sweep
+
+
+def test_draw_sample_stays_within_the_bounds():
+    base = replace(load_scenario("robust_ramp"), **{
+        "uncertainty.arm_mass_error": 0.05, "uncertainty.joint_friction": 0.2})
+    u = base.uncertainty
+    draws = [draw_sample(base, i)[1] for i in range(200)]
+    for p in draws:
+        m0, m_model = p["object.mass"], p["controller.model_object_mass"]
+        assert abs(m_model - m0) <= u.object_mass_error * m0 + 1e-12
+        for arm in ("arm0", "arm1"):
+            assert abs(p[f"{arm}.model_mass_scale"] - 1.0) <= u.arm_mass_error
+            # friction force at 1.5 x the path's 1 m/s within the bound
+            assert 0 <= p[f"{arm}.joint_damping"] * 1.5 <= u.joint_friction + 1e-12
+        assert np.all(np.abs(p["disturbance.force"]) <= np.asarray(u.disturbance_force))
+    masses = [p["object.mass"] for p in draws]
+    assert min(masses) < 0.6 and max(masses) > 0.95  # spans [0.54, 1.0]
+    scenario, again = draw_sample(base, 7)
+    assert again == draws[7] and scenario.seed == base.seed + 7
+    assert scenario.object.mass == again["object.mass"]
+
+
+def test_run_sample_records_an_invalid_scenario():
+    record = run_sample("controller: {mode: fast}\n", 3)
+    assert record["index"] == 3 and "summary" not in record
+    assert record["error_kind"] == "run" and "controller.mode" in record["error"]
+
+
+def fail_on_index_4(scenario_yaml, index):
+    """A per-sample function that raises for sample 4 (a forced failure)."""
+    if index == 4:
+        raise RuntimeError("forced failure of sample 4")
+    return run_sample(scenario_yaml, index)
+
+
+def must_not_run(scenario_yaml, index):
+    raise AssertionError(f"sample {index} was run again")
+
+
+def sweep_scenario():
+    return short_robust_ramp(duration=1.5)
+
+
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep")
+    return out, sweep(sweep_scenario(), 4, out, workers=2)
+
+
+@pytest.mark.slow
+def test_sweep_completes_finite(local_sweep):
+    out, result = local_sweep
+    assert result["samples"] == result["runs"] == 4 and result["failures"] == 0
+    assert not result["nan_found"] and result["nan_runs"] == 0
+    assert result["grasp_held_fraction"] == 1.0 and result["statuses"] == {"completed": 4}
+    assert result["workers"] == 2 and result["executor"].startswith("ProcessPoolExecutor")
+    assert json.loads((out / "sweep.json").read_text()) == result
+    assert (out / "sweep_hist.png").stat().st_size > 10_000
+    masses = set()
+    for i in range(4):
+        record = json.loads((out / "runs" / f"{i}.json").read_text())
+        assert record["index"] == i and record["seed"] == i
+        assert record["summary"]["status"] == "completed"
+        masses.add(record["parameters"]["object.mass"])
+        assert record["summary"]["tracking_error_ss_max"] <= result["worst"]["tracking_error_ss_max"]["value"]
+    assert len(masses) == 4
+
+
+@pytest.mark.slow
+def test_sweep_rerun_skips_and_failure_is_recorded(local_sweep):
+    out, _ = local_sweep
+    again = sweep(sweep_scenario(), 4, out, workers=2, work=must_not_run)
+    assert again["ran"] == 0 and again["skipped"] == 4 and again["failures"] == 0
+    # One more sample, forced to fail: recorded, and sweep.json says so.
+    extended = sweep(sweep_scenario(), 5, out, workers=2, work=fail_on_index_4)
+    assert extended["ran"] == 1 and extended["skipped"] == 4
+    assert extended["failures"] == 1 and extended["runs"] == 4
+    assert extended["failed_samples"][0]["index"] == 4
+    record = json.loads((out / "runs" / "4.json").read_text())
+    assert "forced failure" in record["error"] and record["error_kind"] == "run"
+    # An error is final unless retried; retried, sample 4 runs for real.
+    assert sweep(sweep_scenario(), 5, out, workers=1, work=must_not_run)["failures"] == 1
+    retried = sweep(sweep_scenario(), 5, out, workers=1, retry_failed=True)
+    assert retried["ran"] == 1 and retried["failures"] == 0 and retried["runs"] == 5
+
+
+@pytest.mark.slow
+def test_sweep_refuses_another_scenario_in_the_same_folder(local_sweep):
+    from dualarm_drake.scenario import ScenarioError
+    out, _ = local_sweep
+    with pytest.raises(ScenarioError, match="another scenario"):
+        sweep(short_robust_ramp(duration=1.0), 4, out, work=must_not_run)
+
+
+@pytest.mark.slow
+def test_sweep_on_a_dask_cluster_gives_the_same_samples(local_sweep, tmp_path):
+    pytest.importorskip("dask.distributed")
+    from dask.distributed import LocalCluster
+    local_out, _ = local_sweep
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        result = sweep(sweep_scenario(), 2, tmp_path, scheduler=cluster.scheduler_address)
+    assert result["executor"].startswith("dask.distributed") and result["workers"] == 2
+    assert result["runs"] == 2 and result["failures"] == 0 and not result["nan_found"]
+    for i in range(2):
+        here = json.loads((tmp_path / "runs" / f"{i}.json").read_text())
+        there = json.loads((local_out / "runs" / f"{i}.json").read_text())
+        assert here["parameters"] == there["parameters"]
+        assert here["summary"]["tracking_error_ss_max"] == there["summary"]["tracking_error_ss_max"]
+
+
+def test_missing_dask_names_the_cluster_extra(monkeypatch):
+    import sys
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)
+    with pytest.raises(MissingDependency, match=r"pip install -e \.\[cluster\]"):
+        make_executor(1, "tcp://127.0.0.1:1")
+
+
+@pytest.mark.slow
+def test_cli_registers_compare_and_sweep(tmp_path, capsys):
+    args = cli._parser().parse_args(["compare", "--out", str(tmp_path), "--tradeoff"])
+    assert args.scenario == "robust_ramp" and args.tradeoff
+    status = cli.main(["sweep", "robust_ramp", "--samples", "1", "--out", str(tmp_path / "s"),
+                       "--duration", "0.5", "--set", "reference.waypoints=[[0,0],[2,2]]",
+                       "--set", "reference.segment_durations=[2.0]"])
+    assert status == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["runs"] == 1 and printed["failures"] == 0
+    assert cli.main(["sweep", "--samples", "0", "--out", str(tmp_path / "z")]) == cli.EXIT_BAD_INPUT
