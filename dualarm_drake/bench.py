@@ -3,7 +3,9 @@
     dualarm-sim bench --out DIR [SCENARIO] [--duration S] [--set KEY=VALUE ...]
 
 These machines are shared and noisy: every figure is reported beside a
-baseline measured in the same run, and the ratios are what to read.
+baseline measured in the same run, the ratios are what to read, and the
+clock is this process's CPU time (time.process_time), which another
+process's load does not inflate the way it does wall time.
 
 - physics_only_us_per_step: the same plant and contact, stepped with
   constant actuation (the static-hold joint forces), no Python system;
@@ -37,6 +39,10 @@ from pathlib import Path
 
 import numpy as np
 
+#: This process's CPU time: on a shared machine, other processes' load
+#: inflates wall time but not (much) this.
+CLOCK = time.process_time
+
 
 def add_arguments(p, scenario_args):
     scenario_args(p)
@@ -66,17 +72,20 @@ def physics_only_us_per_step(scenario, duration):
     set_initial_state(h, h.plant.GetMyMutableContextFromRoot(sim.get_mutable_context()),
                       scenario, [f[0], -f[2]])
     sim.Initialize()
-    start = time.perf_counter()
+    start = CLOCK()
     sim.AdvanceTo(duration)
-    return 1e6 * (time.perf_counter() - start) / round(duration / scenario.plant.time_step)
+    return 1e6 * (CLOCK() - start) / round(duration / scenario.plant.time_step)
 
 
 def closed_loop_us_per_step(scenario, duration):
+    """simulate() as the product runs it; the clock runs over its
+    Simulator.AdvanceTo calls (monitor, logging and certificate included,
+    building and writing excluded)."""
     from dualarm_drake.scenario import replace
     from dualarm_drake.simulate import simulate
-    run = simulate(scenario=replace(scenario, duration=duration), figures=False)
+    run = simulate(scenario=replace(scenario, duration=duration), figures=False, clock=CLOCK)
     steps = round(duration / scenario.plant.time_step)
-    return 1e6 * run.summary["wall_time_s"] / steps, run
+    return 1e6 * run.summary["cpu_time_s"] / steps, run
 
 
 def distributor_timings(scenario, run, samples=2000):
@@ -98,16 +107,16 @@ def distributor_timings(scenario, run, samples=2000):
         ports[0].FixValue(context, f_d[k])
         ports[1].FixValue(context, tau_prime[k, :2])
         ports[2].FixValue(context, tau_prime[k, 2:])
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         out.Eval(context)
-        certified.append(time.perf_counter() - t0)
+        certified.append(CLOCK() - t0)
         forces.append(system.solution(context).f)
 
     solver = ClarabelSolver()
     fresh, fresh_forces = [], []
     A = system.qp.A
     for k in range(len(idx)):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         prog = MathematicalProgram()
         f = prog.NewContinuousVariables(4, "f")
         prog.AddQuadraticCost(np.eye(4), J_BLOCK @ tau_prime[k], f, is_convex=True)
@@ -115,7 +124,7 @@ def distributor_timings(scenario, run, samples=2000):
         prog.AddLinearConstraint(A, *system.qp.bounds(tau_prime[k]), f)
         result = solver.Solve(prog)
         fresh_forces.append(result.GetSolution(f))
-        fresh.append(time.perf_counter() - t0)
+        fresh.append(CLOCK() - t0)
     diff = np.max(np.abs(np.array(forces) - np.array(fresh_forces)) /
                   (1.0 + np.abs(np.array(fresh_forces)).max(axis=1, keepdims=True)))
     return (1e6 * statistics.median(certified), 1e6 * statistics.median(fresh), float(diff),
@@ -143,7 +152,7 @@ def sweep_efficiency(scenario_name, overrides, out_dir, samples=8, duration=1.0)
     times = {}
     for workers in (1, 2):
         folder = out_dir / f"sweep_w{workers}"
-        start = time.perf_counter()
+        start = time.perf_counter()  # wall time: the workers are other processes
         sweep.run_sweep(scenario_name, samples=samples, out_dir=folder, workers=workers,
                         overrides=list(overrides), duration=duration, overwrite=True)
         times[workers] = time.perf_counter() - start

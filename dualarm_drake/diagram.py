@@ -134,17 +134,16 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
                                s.reference.start_time)
     u_ub = np.asarray(k.u_tilde_ub if k.u_tilde_ub is not None else u_tilde_bound(s), float)
     sys = {}
-    sys["estimator"] = builder.AddNamedSystem(
-        "leader_object_estimator", LeaderObjectEstimator(J[0], np.array([ARM_BASE_X[0], 0.0]) + offsets[0]))
+    sys["estimator"] = builder.AddSystem(
+        LeaderObjectEstimator(J[0], np.array([ARM_BASE_X[0], 0.0]) + offsets[0]))
     sys["reference"] = builder.AddNamedSystem(
         "reference_trajectory", ReferenceTrajectory(path, k.kp, k.kv, T))
     sys["sliding"] = builder.AddNamedSystem(
         "boundary_layer_sliding_controller", BoundaryLayerSlidingController(
             kp=k.kp, kv=k.kv, B=k.B, C=k.C, eta=k.eta, u_tilde_ub=u_ub,
             omega_max=k.omega_max, mode=k.mode, period=T))
-    sys["object_law"] = builder.AddNamedSystem(
-        "object_force_law", ObjectForceLaw(
-            object_mass=s.model_object_mass(), kp=k.kp, kv=k.kv, gravity=s.plant.gravity))
+    sys["object_law"] = builder.AddSystem(ObjectForceLaw(
+        object_mass=s.model_object_mass(), kp=k.kp, kv=k.kv, gravity=s.plant.gravity))
     paper_g = ([arm_inertia(s, i, model=True)[1] for i in range(2)]
                if s.distributor.paper_tau_prime else None)
     sys["distributor"] = builder.AddNamedSystem(
@@ -154,10 +153,9 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
             initial_forces=f_static))
     for i, name in enumerate(ARMS):
         H, g = arm_inertia(s, i, model=True)
-        sys[f"{name}_actuation"] = builder.AddNamedSystem(
-            f"{name}_actuation", ArmActuation(
-                J=J[i], base=[ARM_BASE_X[i], 0.0], grasp_offset=offsets[i],
-                H=H, g=g, kp=k.kp, kv=k.kv))
+        sys[f"{name}_actuation"] = builder.AddSystem(ArmActuation(
+            J=J[i], base=[ARM_BASE_X[i], 0.0], grasp_offset=offsets[i],
+            H=H, g=g, kp=k.kp, kv=k.kv, name=f"{name}_actuation"))
     box_body = plant.GetBodyByName("box", ph.box).index()
     tip_bodies = [plant.GetBodyByName(f"{a}_link2", m).index() for a, m in zip(ARMS, ph.arms)]
     sys["contact"] = builder.AddNamedSystem(

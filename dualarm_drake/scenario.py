@@ -127,7 +127,7 @@ class ContactConfig:
     # SAP dissipation time scale [s].
     relaxation_time: float = 0.002
     # Hydroelastic modulus [Pa] (contact.model = hydroelastic only).
-    hydroelastic_modulus: float = 1.0e6
+    hydroelastic_modulus: float = 1.0e8
 
 
 @dataclass

@@ -127,11 +127,12 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interr
 
 def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
              overwrite: bool = False, progress: bool = False,
-             figures: bool = True) -> RunResult:
+             figures: bool = True, clock=time.process_time) -> RunResult:
     """Builds the diagram for ``scenario``, runs it for scenario.duration and
     returns its logs and summary. With ``out_dir``, writes log.npz, log.csv,
     summary.json and the figures there, also when the run stops early,
-    fails or is interrupted (summary.json's status says which)."""
+    fails or is interrupted (summary.json's status says which). ``clock``
+    times the simulator's AdvanceTo calls (summary's cpu_time_s)."""
     from dualarm_drake import outputs
 
     validate_scenario(scenario)
@@ -143,6 +144,7 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
     set_initial_conditions(handles, root, scenario)
     status, reason = "completed", ""
     start = time.perf_counter()
+    cpu = 0.0
     with _Interrupt() as interrupt:
         monitor = make_monitor(handles, scenario, interrupt)
         simulator.set_monitor(monitor)
@@ -166,7 +168,9 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
             last_print = start
             while status == "completed" and root.get_time() < scenario.duration - 1e-12:
                 t_next = min(t_next + chunk, scenario.duration)
+                c0 = clock()
                 result = simulator.AdvanceTo(t_next)
+                cpu += clock() - c0
                 if result.reason() == result.ReturnReason.kReachedTerminationCondition:
                     status = "interrupted" if interrupt.requested else "stopped"
                     reason = result.message()
@@ -189,6 +193,7 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
     wall = time.perf_counter() - start
     logs = collect_logs(handles, root)
     summary = summarize(scenario, handles, logs, status=status, reason=reason, wall_time=wall)
+    summary["cpu_time_s"] = cpu  # of the simulator's AdvanceTo calls
     run = RunResult(scenario=scenario, logs=logs, summary=summary, handles=handles)
     if out_dir is not None:
         outputs.write_run(run, out_dir, figures=figures)
