@@ -117,7 +117,8 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
     # sensor adds its draws.
     def measured(port, size, stream):
         if abs(T - s.plant.time_step) > 1e-12:
-            hold = builder.AddSystem(SampleAndHold(size, T))
+            hold = builder.AddNamedSystem(f"arm{stream}_sample_and_hold", SampleAndHold(size, T))
+            holds.append(hold)
             builder.Connect(port, hold.get_input_port())
             port = hold.get_output_port()
         if s.sensors.position_noise > 0 or s.sensors.velocity_noise > 0:
@@ -128,12 +129,13 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
             port = sensor.get_output_port()
         return port
 
+    holds = []
     arm_states = [measured(plant.get_state_output_port(m), 4, i) for i, m in enumerate(ph.arms)]
 
     path = PiecewiseLinearPath(s.reference.waypoints, s.reference.segment_durations,
                                s.reference.start_time)
     u_ub = np.asarray(k.u_tilde_ub if k.u_tilde_ub is not None else u_tilde_bound(s), float)
-    sys = {}
+    sys = {f"arm{i}_sample_and_hold": hold for i, hold in enumerate(holds)}
     sys["estimator"] = builder.AddSystem(
         LeaderObjectEstimator(J[0], np.array([ARM_BASE_X[0], 0.0]) + offsets[0]))
     sys["reference"] = builder.AddNamedSystem(
@@ -237,5 +239,10 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
 
 
 def set_initial_conditions(handles: DiagramHandles, root_context, scenario: Scenario):
+    """The plant at rest in static contact, and the measurement holds
+    loaded with that state (before Simulator.Initialize)."""
     plant_context = handles.plant.GetMyMutableContextFromRoot(root_context)
     set_initial_state(handles.plant_handles, plant_context, scenario, handles.initial_normal_forces)
+    for key, system in handles.systems.items():
+        if key.endswith("sample_and_hold"):
+            system.sample_now(system.GetMyMutableContextFromRoot(root_context))

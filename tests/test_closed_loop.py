@@ -104,3 +104,19 @@ def test_paper_ramp_full():
     assert s["slip_max"] < 1e-3
     assert s["grasp_held"] and s["infeasible_steps"] == 0
     assert s["kkt_residual_max"] <= 1e-8
+
+
+def test_controller_slower_than_the_plant():
+    """control_period = 2 plant steps: the measurement is sampled and held
+    (one control period of delay), the TIRT starts at the measured state."""
+    run = simulate(scenario=short_ramp(**{"controller.control_period": 0.002, "duration": 1.0}))
+    L = run.logs
+    np.testing.assert_array_equal(L["x_t"][0], L["x_obj_est"][0])
+    assert np.all(L["s"][0] == 0.0)
+    s = run.summary
+    assert s["status"] == "completed" and s["grasp_held"] and s["slip_max"] < 1e-3
+    assert s["distributor_steps"] == 500
+    # The held measurement lags the box by one control period: at 1 m/s
+    # per axis, about 2 mm, and no more.
+    lag = np.abs(L["x_obj_est"] - L["x_obj"])[L["t"] > 0.5]
+    assert lag.max() < 2.5e-3
