@@ -120,3 +120,19 @@ def test_controller_slower_than_the_plant():
     # per axis, about 2 mm, and no more.
     lag = np.abs(L["x_obj_est"] - L["x_obj"])[L["t"] > 0.5]
     assert lag.max() < 2.5e-3
+
+
+def test_hydroelastic_contact():
+    """contact.model = hydroelastic: the same loop on compliant contact
+    surfaces; the initial squeeze is solved from SceneGraph's surfaces, so
+    the start is static too."""
+    run = simulate(scenario=short_ramp(**{"contact.model": "hydroelastic", "duration": 1.5,
+                                          "reference.start_time": 0.5}))
+    s = run.summary
+    assert s["status"] == "completed" and s["grasp_held"] and s["contact_lost_samples"] == 0
+    assert s["slip_max"] < 1e-3
+    # At rest before the path starts, the first step's measured force is
+    # the planned squeeze and half the weight.
+    L = run.logs
+    np.testing.assert_allclose(L["f_contact0"][1], L["f_d0"][0], rtol=0.02)
+    np.testing.assert_allclose(L["f_contact1"][1], L["f_d1"][0], rtol=0.02)
