@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.common.yaml import yaml_load_typed
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 
@@ -454,7 +454,10 @@ def scenario_from_yaml(text: str) -> Scenario:
 
 
 def dump_scenario(scenario: Scenario) -> str:
-    return yaml_dump_typed(scenario)
+    """The scenario as YAML that scenario_from_yaml reads back equal. (Drake's
+    yaml_dump_typed leaves out a field that is None, which would read back
+    as its default: an explicit null is written instead.)"""
+    return yaml.safe_dump(dataclasses.asdict(scenario), sort_keys=False, default_flow_style=None)
 
 
 def replace(scenario: Scenario, **dotted) -> Scenario:

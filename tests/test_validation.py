@@ -119,3 +119,12 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path, argv, field):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and field in lines[0] and "Traceback" not in proc.stderr
     assert not (tmp_path / "o").exists()  # nothing started
+
+
+def test_scenario_yaml_round_trip_keeps_nulls():
+    from dualarm_drake.scenario import dump_scenario, scenario_from_yaml
+    s = load_scenario("paper_ramp", ["controller.u_tilde_ub=null", "arm0.effort_limit=80",
+                                     "distributor.squeeze_release_rate=null"])
+    again = scenario_from_yaml(dump_scenario(s))
+    assert again == s
+    assert again.controller.u_tilde_ub is None and again.distributor.squeeze_release_rate is None
