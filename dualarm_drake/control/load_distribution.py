@@ -189,6 +189,8 @@ class EnergyQP:
                            ("tol_feas", 1e-12), ("tol_ktratio", 1e-10)):
                 self._options.SetOption(ClarabelSolver.id(), key, v)
         self._fast = ActiveSetQP(A, tol=self.tol) if solver == "active_set" else None
+        self._J_rows = J_BLOCK.tolist()
+        self._lb_list, self._ub_list = lb.tolist(), ub.tolist()
         self._relaxed = None
         self._weight = infeasible_weight
 
@@ -217,9 +219,22 @@ class EnergyQP:
         tau' is cost_tau_prime if given (the paper's eq. 46), else tau_prime;
         min_normal (2) raises each fingertip's minimum normal force for this
         step (the squeeze release limit of LoadDistributor)."""
-        if not (np.all(np.isfinite(f_d)) and np.all(np.isfinite(tau_prime))):
-            raise NonFiniteInput(f"LoadDistributor: non-finite input f_d = {f_d}, "
-                                 f"tau' = {tau_prime}")
+        fd, tp = [float(v) for v in f_d], [float(v) for v in tau_prime]
+        if not all(map(math.isfinite, fd + tp)):
+            raise NonFiniteInput(f"LoadDistributor: non-finite input f_d = {fd}, tau' = {tp}")
+        if self._fast is not None and cost_tau_prime is None:
+            # The hot path, in plain floats: the same b, bounds and result
+            # as problem() + solve_problem().
+            b = [sum(row[c] * tp[c] for c in range(4)) for row in self._J_rows]
+            lb, ub = self._lb_list[:], self._ub_list[:]
+            if min_normal is not None:
+                lb[0], lb[1] = max(lb[0], min_normal[0]), max(lb[1], min_normal[1])
+            for r, t in zip(range(self.n_grasp, len(lb)), tp):
+                lb[r] -= t
+                ub[r] -= t
+            found = self._fast.solve(b, fd, lb, ub)
+            if found is not None:
+                return self._fast_distribution(found, b, fd)
         Q, b, Aeq, beq, A, lb, ub = self.problem(f_d, tau_prime, min_normal)
         if cost_tau_prime is not None:
             b = J_BLOCK @ np.asarray(cost_tau_prime, float)
@@ -232,14 +247,17 @@ class EnergyQP:
             Q, b, Aeq, beq, A, lb, ub = data
             found = self._fast.solve(b, beq, lb, ub)
             if found is not None:
-                f, y_eq, y, side, _ = found
-                f = np.array(f)
-                return Distribution(
-                    f=f, y_eq=np.array(y_eq), y=np.array(y), side=np.array(side),
-                    certificate=Certificate(*self._fast.certificate), feasible=True,
-                    certified=True, refined=False, method="active_set",
-                    cost=float(0.5 * f @ f + b @ f), row_names=self.row_names, f_d=beq)
+                return self._fast_distribution(found, b, beq)
         return self._solve_program(data, method=("osqp" if self.solver_name == "osqp" else "clarabel"))
+
+    def _fast_distribution(self, found, b, f_d) -> Distribution:
+        f, y_eq, y, side, _ = found
+        return Distribution(
+            f=np.array(f), y_eq=np.array(y_eq), y=np.array(y), side=np.array(side),
+            certificate=Certificate(*self._fast.certificate), feasible=True,
+            certified=True, refined=False, method="active_set",
+            cost=sum(0.5 * fi * fi + bi * fi for fi, bi in zip(f, b)),
+            row_names=self.row_names, f_d=np.array(f_d))
 
     def _finish(self, data, f, y_eq, y, method, refined, feasible=True, side=None):
         Q, b, Aeq, beq, A, lb, ub = data
@@ -423,8 +441,8 @@ class LoadDistributor(LeafSystem):
         return calc
 
     def _solve(self, context, value):
-        f_d = self._f_d.Eval(context)
-        tau_prime = np.concatenate([self._tp0.Eval(context), self._tp1.Eval(context)])
+        f_d = self._f_d.Eval(context).tolist()
+        tau_prime = self._tp0.Eval(context).tolist() + self._tp1.Eval(context).tolist()
         min_normal = None
         if self._release is not None:
             p0, _, p2, _ = context.get_discrete_state(self._previous).value().tolist()
@@ -435,9 +453,10 @@ class LoadDistributor(LeafSystem):
         active = [0.0] * self.N_ACTIVE
         for idx, side in zip(self._active_index, d.side.tolist()):
             active[idx] = float(side)
+        c = d.certificate
         d.outputs = {
             "f_d0": f[:2], "f_d1": f[2:], "chi": chi, "active_set": active,
-            "kkt": d.certificate.as_array(),
+            "kkt": [c.residual, c.stationarity, c.primal, c.dual, c.complementarity],
             "status": [float(d.feasible), float(d.certified), float(d.refined),
                        float(d.case_id), float(defined[0]), float(defined[1])]}
         value.set_value(d)
