@@ -59,8 +59,6 @@ penetration into the box), reported as well.
 from __future__ import annotations
 
 import concurrent.futures
-import dataclasses
-import math
 import multiprocessing
 import sys
 import typing
@@ -69,7 +67,8 @@ from pathlib import Path
 import numpy as np
 
 from dualarm_drake import outputs
-from dualarm_drake.scenario import Scenario, ScenarioError, load_scenario, replace
+from dualarm_drake.scenario import (Scenario, ScenarioError, dump_scenario, load_scenario,
+                                    replace)
 
 #: The controller modes compared, in table order.
 MODES = ("sat", "sign", "off")
@@ -128,31 +127,6 @@ def error_bounds(phi, B, C) -> dict:
 # ------------------------------------------------------------- running
 
 
-def _finite_or_none(data):
-    """JSON has no NaN: a non-finite number becomes null."""
-    if isinstance(data, dict):
-        return {k: _finite_or_none(v) for k, v in data.items()}
-    if isinstance(data, (list, tuple)):
-        return [_finite_or_none(v) for v in data]
-    if isinstance(data, (float, np.floating)) and not math.isfinite(data):
-        return None
-    return data
-
-
-def scenario_text(scenario: Scenario) -> str:
-    """The scenario as YAML text that scenario_from_yaml reads back equal:
-    dump_scenario's, or, where that loses a null (an Optional field set to
-    None whose default is not None, e.g. controller.u_tilde_ub), every
-    field written out."""
-    import yaml
-
-    from dualarm_drake.scenario import dump_scenario, scenario_from_yaml
-    text = dump_scenario(scenario)
-    if scenario_from_yaml(text) != scenario:
-        text = yaml.safe_dump(dataclasses.asdict(scenario), sort_keys=False)
-        if scenario_from_yaml(text) != scenario:
-            raise ScenarioError(f"scenario '{scenario.name}' does not survive a YAML round trip")
-    return text
 
 
 def _run_job(scenario_yaml: str, out_dir: typing.Optional[str], overwrite: bool,
@@ -211,7 +185,7 @@ def compare(scenario: Scenario, out_dir: Path, *, overwrite: bool = False,
     scenarios = {m: replace(scenario, **{"controller.mode": m}) for m in MODES}
     for m in MODES:  # refuse before anything runs
         outputs.prepare_out_dir(out_dir / m, overwrite=overwrite)
-    summaries = _run_all([(scenario_text(scenarios[m]), str(out_dir / m), True, figures)
+    summaries = _run_all([(dump_scenario(scenarios[m]), str(out_dir / m), True, figures)
                           for m in MODES], workers)
     logs = {m: dict(np.load(out_dir / m / "log.npz")) for m in MODES}
     sat = summaries[0]
@@ -233,7 +207,7 @@ def compare(scenario: Scenario, out_dir: Path, *, overwrite: bool = False,
         "modes": modes,
         "checks": checks(modes, bound),
     }
-    result = _finite_or_none(result)
+    result = outputs.finite_or_none(result)
     outputs.write_json(out_dir / "compare.json", result)
     outputs.write_text(out_dir / "compare.md", markdown(result))
     plot_compare(scenarios, logs, bound, out_dir)
@@ -339,7 +313,7 @@ def plot_compare(scenarios: dict, logs: dict, bound: dict, out_dir: Path):
     import matplotlib.pyplot as plt
 
     from dualarm_drake.control.reference import PiecewiseLinearPath
-    from dualarm_drake.metrics import steady_mask
+    from dualarm_drake.metrics import SETTLE_TIME, steady_mask
     colors = {"sat": "C0", "sign": "C3", "off": "C7"}
     name = scenarios["sat"].name
     r = scenarios["sat"].reference
@@ -352,8 +326,9 @@ def plot_compare(scenarios: dict, logs: dict, bound: dict, out_dir: Path):
         axes[1].semilogy(L["t"], np.maximum(L["tirt_error"], 1e-9), colors[m], lw=1, label=m)
     axes[1].axhline(bound["peak_gain_norm"], color="k", ls="--", lw=0.8, label="|φ/B| (bound)")
     for ax in axes:
+        ax.set_ylim(bottom=1e-6)
         for tc in path.corner_times:
-            ax.axvspan(tc, tc + 1.0, color="0.9", lw=0)
+            ax.axvspan(tc, tc + SETTLE_TIME, color="0.9", lw=0)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(loc="upper right", ncol=4)
     axes[0].set_ylabel("|x_r − x| [m]")
@@ -439,7 +414,7 @@ def tradeoff(scenario: Scenario, out_dir: Path, *, omegas=None, etas=None,
     runs = [replace(scenario, **{"controller.mode": "sat", "controller.omega_max": w,
                                  "controller.eta": e, "duration": duration})
             for w, e in grid]
-    summaries = _run_all([(scenario_text(s), None, False, False) for s in runs], workers)
+    summaries = _run_all([(dump_scenario(s), None, False, False) for s in runs], workers)
     B, C = scenario.controller.B, scenario.controller.C
     points = []
     for (w, e), s in zip(grid, summaries):
@@ -450,7 +425,7 @@ def tradeoff(scenario: Scenario, out_dir: Path, *, omegas=None, etas=None,
                        **{k: s.get(k) for k in ("tracking_error_ss_max", "tirt_error_ss_max",
                                                 "chatter_index", "boundary_layer_fraction",
                                                 "slip_max", "grasp_held", "status")}})
-    result = _finite_or_none({"scenario": scenario.name, "duration": duration,
+    result = outputs.finite_or_none({"scenario": scenario.name, "duration": duration,
                               "mode": "sat", "B": list(B), "C": list(C), "points": points})
     outputs.write_json(out_dir / "tradeoff.json", result)
     plot_tradeoff(result, out_dir / "tradeoff.png")
@@ -463,21 +438,28 @@ def plot_tradeoff(result: dict, path: Path):
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     etas = sorted({tuple(p["eta"]) for p in result["points"]})
     for k, eta in enumerate(etas):
-        pts = sorted((p for p in result["points"] if tuple(p["eta"]) == eta), key=lambda p: p["phi_norm"])
+        pts = sorted((p for p in result["points"] if tuple(p["eta"]) == eta),
+                     key=lambda p: p["phi_norm"])
         phi = [p["phi_norm"] for p in pts]
         label = f"η = {eta[0]:g}" if eta[0] == eta[1] else f"η = {list(eta)}"
         c = f"C{k}"
-        axes[0].loglog(phi, [p["tracking_error_ss_max"] or np.nan for p in pts], c + "o-", label=f"|x_r − x|, {label}")
-        axes[0].loglog(phi, [p["tirt_error_ss_max"] or np.nan for p in pts], c + "s:", label=f"|x_t − x|, {label}")
-        axes[1].loglog(phi, [max(p["chatter_index"] or 0.0, 1e-6) for p in pts], c + "o-", label=label)
-        for p in pts:
-            axes[1].annotate(f"{p['omega_max'][0]:g}", (p["phi_norm"], max(p["chatter_index"] or 0.0, 1e-6)),
-                             fontsize=7, textcoords="offset points", xytext=(3, 3))
+        tracking = [p["tracking_error_ss_max"] or np.nan for p in pts]
+        tirt = [p["tirt_error_ss_max"] or np.nan for p in pts]
+        chatter = [max(p["chatter_index"] or 0.0, 1e-6) for p in pts]
+        axes[0].loglog(phi, tracking, c + "o-", label=f"|x_r − x|, {label}")
+        axes[0].loglog(phi, tirt, c + "s:", label=f"|x_t − x|, {label}")
+        axes[1].loglog(phi, chatter, c + "o-", label=label)
+        for p, x, y in zip(pts, phi, chatter):
+            axes[1].annotate(f"{p['omega_max'][0]:g}", (x, y), fontsize=7,
+                             textcoords="offset points", xytext=(3, 3))
     allphi = np.array(sorted(p["phi_norm"] for p in result["points"]))
-    axes[0].loglog(allphi, allphi / np.asarray(result["B"], float).min(), "k--", lw=0.8, label="|φ|/B (bound)")
+    axes[0].loglog(allphi, allphi / np.asarray(result["B"], float).min(), "k--", lw=0.8,
+                   label="|φ|/B (bound)")
     axes[0].set_ylabel("steady error max [m]")
     axes[1].set_ylabel("chatter index [m/s³] (labels: ω_max rad/s)")
+    from matplotlib.ticker import NullFormatter
     for ax in axes:
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel("|φ| = |(ut_ub + η) / ω_max| [m/s]")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)

@@ -38,7 +38,7 @@ from dualarm_drake.plant.model import (ARM_BASE_X, ARMS, J, PlantHandles,
                                        fingertip_positions_from_joints,
                                        set_initial_state)
 from dualarm_drake.scenario import Scenario
-from dualarm_drake.uncertainty import tangential_margin, u_tilde_bound
+from dualarm_drake.uncertainty import normal_margin, tangential_margin, u_tilde_bound
 
 
 @dataclasses.dataclass
@@ -60,7 +60,14 @@ class DiagramHandles:
         return self.plant_handles.plant
 
 
-def grasp_limits(scenario: Scenario) -> GraspLimits:
+def u_tilde_ub(scenario: Scenario) -> np.ndarray:
+    """ut_ub as given, or computed from the uncertainty bounds."""
+    given = scenario.controller.u_tilde_ub
+    return np.asarray(given if given is not None else u_tilde_bound(scenario), float)
+
+
+def grasp_limits(scenario: Scenario, u_ub=None) -> GraspLimits:
+    """The distributor's grasp margin; u_ub is ut_ub if already known."""
     d = scenario.distributor
     efforts = None
     if scenario.arm0.effort_limit is not None or scenario.arm1.effort_limit is not None:
@@ -70,16 +77,19 @@ def grasp_limits(scenario: Scenario) -> GraspLimits:
         efforts = [e0, e0, e1, e1]
     margin = (d.tangential_margin if d.tangential_margin is not None
               else tangential_margin(scenario))
+    normal = (d.normal_margin if d.normal_margin is not None
+              else normal_margin(scenario, u_tilde_ub(scenario) if u_ub is None else u_ub))
     return GraspLimits(mu=scenario.controller_mu(),
                        tangential_margin=tuple(float(m) for m in margin),
+                       normal_margin=tuple(float(m) for m in normal),
                        friction_safety_factor=d.friction_safety_factor,
                        min_normal_force=d.min_normal_force,
                        friction_constraints=d.friction_constraints,
                        effort_limits=efforts)
 
 
-def make_energy_qp(scenario: Scenario) -> EnergyQP:
-    return EnergyQP(grasp_limits(scenario), solver=scenario.distributor.solver,
+def make_energy_qp(scenario: Scenario, u_ub=None) -> EnergyQP:
+    return EnergyQP(grasp_limits(scenario, u_ub), solver=scenario.distributor.solver,
                     kkt_tolerance=scenario.distributor.kkt_tolerance)
 
 
@@ -100,7 +110,8 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
     ph = add_plant(builder, s)
     plant = ph.plant
 
-    qp = make_energy_qp(s)
+    u_ub = u_tilde_ub(s)
+    qp = make_energy_qp(s, u_ub)
     f_static = static_hold_forces(s, qp)
     normal = (max(f_static[0], 0.0), max(-f_static[2], 0.0))
     pen = [contact_penetration(s, normal[i], i) for i in range(2)]
@@ -134,7 +145,6 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
 
     path = PiecewiseLinearPath(s.reference.waypoints, s.reference.segment_durations,
                                s.reference.start_time)
-    u_ub = np.asarray(k.u_tilde_ub if k.u_tilde_ub is not None else u_tilde_bound(s), float)
     sys = {f"arm{i}_sample_and_hold": hold for i, hold in enumerate(holds)}
     sys["estimator"] = builder.AddSystem(
         LeaderObjectEstimator(J[0], np.array([ARM_BASE_X[0], 0.0]) + offsets[0]))

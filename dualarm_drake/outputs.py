@@ -71,13 +71,13 @@ def _json_default(o):
     raise TypeError(f"not JSON serialisable: {o!r}")
 
 
-def _finite_or_none(data):
+def finite_or_none(data):
     """JSON has no NaN: a non-finite figure becomes null (never silently a
     number)."""
     if isinstance(data, dict):
-        return {k: _finite_or_none(v) for k, v in data.items()}
+        return {k: finite_or_none(v) for k, v in data.items()}
     if isinstance(data, (list, tuple)):
-        return [_finite_or_none(v) for v in data]
+        return [finite_or_none(v) for v in data]
     if isinstance(data, (float, np.floating)) and not np.isfinite(data):
         return None
     return data
@@ -118,4 +118,4 @@ def write_run(run, out_dir: Path, *, figures: bool = True):
             plots.time_histories(run, out_dir / "time_histories.png")
         except Exception as e:  # a figure must not cost the logs
             summary["figure_error"] = f"{type(e).__name__}: {e}"
-    write_json(out_dir / "summary.json", _finite_or_none(summary))
+    write_json(out_dir / "summary.json", finite_or_none(summary))

@@ -212,10 +212,15 @@ class DistributorConfig:
     # tangential_margin: the arms' own model errors and joint friction,
     # which the object-level loop does not see).
     tangential_margin: typing.Optional[list[float]] = None
-    # Largest rate at which a fingertip's normal force may fall [N/s]; null
-    # means unlimited. Keeps a sudden drop of the friction need (a corner
-    # of the path) from releasing the squeeze faster than the contact can
-    # follow (LoadDistributor, "Squeeze release limit").
+    # Normal force each fingertip keeps in reserve above min_normal_force
+    # [N], per arm; null means computed from ut_ub (dualarm_drake.
+    # uncertainty.normal_margin: what an unrejected perturbation of the
+    # box's acceleration can take from a fingertip).
+    normal_margin: typing.Optional[list[float]] = None
+    # Largest rate at which the squeeze (the smaller normal force) may fall
+    # [N/s]; null means unlimited. Keeps a sudden drop of the friction need
+    # (a corner of the path) from releasing the squeeze faster than the
+    # contact can follow (LoadDistributor, "Squeeze release limit").
     squeeze_release_rate: typing.Optional[float] = 200.0
     # Phi_d0 = -Phi_d1, the internal force of eq 8 [N]; it only changes
     # how the optimum is written as chi, not the optimal forces.
@@ -235,7 +240,7 @@ class UncertaintyConfig:
     disturbance; when controller.u_tilde_ub is null, ut_ub is computed from
     them (dualarm_drake.uncertainty). They bound, they do not cause: the
     true errors are set by controller.model_object_mass,
-    arm*.model_mass_scale, disturbance and plant.joint_friction."""
+    arm*.model_mass_scale, disturbance and arm*.joint_damping."""
 
     # eps0, bound on |m^0 - m0| / m0 of the box mass (< 1).
     object_mass_error: float = 0.0
@@ -610,6 +615,8 @@ def validate_scenario(s: Scenario) -> None:
     _vector("distributor.internal_force", d.internal_force)
     if d.tangential_margin is not None:
         _vector("distributor.tangential_margin", d.tangential_margin, check=_nonneg)
+    if d.normal_margin is not None:
+        _vector("distributor.normal_margin", d.normal_margin, check=_nonneg)
     if d.squeeze_release_rate is not None:
         _positive("distributor.squeeze_release_rate", d.squeeze_release_rate)
     _positive("distributor.kkt_tolerance", d.kkt_tolerance)

@@ -64,7 +64,8 @@ from pathlib import Path
 import numpy as np
 
 from dualarm_drake import outputs
-from dualarm_drake.scenario import Scenario, ScenarioError, load_scenario, replace
+from dualarm_drake.scenario import (Scenario, ScenarioError, dump_scenario, load_scenario,
+                                    replace)
 
 #: The margin on the path's speed used to bound the joint damping (module
 #: docstring).
@@ -76,6 +77,11 @@ SPEED_MARGIN = 1.5
 NAN_ALLOWED_LOGS = ("chi", "statistics")
 #: Summary fields the aggregate reports the worst sample of.
 WORST_FIELDS = ("tracking_error_ss_max", "tirt_error_ss_max", "slip_max", "chatter_index")
+#: Samples a local worker process runs before it is replaced by a fresh
+#: one: a process that has built and run many diagrams keeps ~2 MB more
+#: per run (measured: 200 -> 390 MB over 100 runs), and a fresh process
+#: costs ~2 s of imports.
+MAX_TASKS_PER_CHILD = 25
 #: Executor failures (not the sample's fault): retried on the next run.
 EXECUTOR_ERRORS = ("BrokenProcessPool", "BrokenExecutor", "CancelledError", "KilledWorker",
                    "CommClosedError", "FutureCancelledError")
@@ -83,6 +89,10 @@ EXECUTOR_ERRORS = ("BrokenProcessPool", "BrokenExecutor", "CancelledError", "Kil
 
 class MissingDependency(ImportError):
     """An optional dependency (dask.distributed) is not installed."""
+
+
+class ExecutorError(RuntimeError):
+    """The executor cannot be had (e.g. no scheduler at the address)."""
 
 
 # ------------------------------------------------------------- sampling
@@ -129,15 +139,6 @@ def _nonfinite(data, path=""):
     return []
 
 
-def _finite_or_none(data):
-    if isinstance(data, dict):
-        return {k: _finite_or_none(v) for k, v in data.items()}
-    if isinstance(data, (list, tuple)):
-        return [_finite_or_none(v) for v in data]
-    if isinstance(data, (float, np.floating)) and not math.isfinite(data):
-        return None
-    return data
-
 
 def run_sample(scenario_yaml: str, index: int) -> dict:
     """Draws and simulates sample ``index`` of the scenario given as YAML
@@ -160,7 +161,7 @@ def run_sample(scenario_yaml: str, index: int) -> dict:
         record["nonfinite_logs"] = sorted(
             k for k, v in run.logs.items()
             if k not in NAN_ALLOWED_LOGS and not np.all(np.isfinite(np.asarray(v, float))))
-        record["summary"] = _finite_or_none(run.summary)
+        record["summary"] = outputs.finite_or_none(run.summary)
     except Exception as e:  # recorded, the sweep goes on
         record["error"] = f"{type(e).__name__}: {e}"
         record["error_kind"] = "run"
@@ -177,7 +178,8 @@ def make_executor(workers: int, scheduler: typing.Optional[str] = None):
     pool, or of the dask.distributed cluster at ``scheduler``."""
     if scheduler is None:
         pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+            max_tasks_per_child=MAX_TASKS_PER_CHILD)
         return (pool, f"ProcessPoolExecutor(max_workers={workers})", workers,
                 lambda: pool.shutdown(wait=True, cancel_futures=True))
     try:
@@ -186,7 +188,10 @@ def make_executor(workers: int, scheduler: typing.Optional[str] = None):
         raise MissingDependency(
             f"--scheduler needs dask.distributed, which is not installed ({e}); install the "
             "project's 'cluster' extra: pip install -e .[cluster]") from None
-    client = Client(scheduler)
+    try:
+        client = Client(scheduler, timeout=30)
+    except (OSError, TimeoutError) as e:
+        raise ExecutorError(f"--scheduler {scheduler}: cannot connect ({e})") from None
     executor = client.get_executor(pure=False)
     n = int(sum(client.nthreads().values()))
 
@@ -211,10 +216,13 @@ def _read_record(path: Path):
 
 
 def _finished(record, retry_failed: bool) -> bool:
+    """Whether a recorded sample is final: it ran to its end (an
+    interrupted run, e.g. by a Ctrl-C reaching the workers, is not), or it
+    raised and retry_failed is off (an executor's loss is always retried)."""
     if record is None:
         return False
     if "error" not in record:
-        return True
+        return record.get("summary", {}).get("status") != "interrupted"
     return not retry_failed and record.get("error_kind") == "run"
 
 
@@ -226,7 +234,6 @@ def sweep(scenario: Scenario, samples: int, out_dir: Path, *, workers: int = 1,
     returns sweep.json's content. ``work(scenario_yaml, index) -> record``
     is the per-sample function (run_sample; a test may pass another
     top-level function)."""
-    from dualarm_drake.compare import scenario_text
     if samples < 1:
         raise ScenarioError(f"--samples {samples}: must be >= 1")
     if workers < 1:
@@ -236,7 +243,7 @@ def sweep(scenario: Scenario, samples: int, out_dir: Path, *, workers: int = 1,
         raise ScenarioError(f"--out {out_dir}: exists and is not a folder")
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
-    text = scenario_text(scenario)
+    text = dump_scenario(scenario)
     stored = out_dir / "scenario.yaml"
     if stored.exists() and stored.read_text() != text:
         raise ScenarioError(
@@ -260,7 +267,7 @@ def sweep(scenario: Scenario, samples: int, out_dir: Path, *, workers: int = 1,
                 except Exception as e:
                     record = {"index": i, "seed": scenario.seed + i,
                               "error": f"{type(e).__name__}: {e}", "error_kind": _error_kind(e)}
-                outputs.write_json(runs_dir / f"{i}.json", _finite_or_none(record))
+                outputs.write_json(runs_dir / f"{i}.json", outputs.finite_or_none(record))
                 records[i] = record
                 if progress:
                     print(f"[sweep] {done}/{len(todo)} (sample {i}: "
@@ -272,7 +279,7 @@ def sweep(scenario: Scenario, samples: int, out_dir: Path, *, workers: int = 1,
     result = aggregate(scenario, [records[i] for i in range(samples)])
     result.update({"ran": len(todo), "skipped": skipped, "wall_time_s": wall,
                    "executor": description, "workers": n_workers})
-    outputs.write_json(out_dir / "sweep.json", _finite_or_none(result))
+    outputs.write_json(out_dir / "sweep.json", outputs.finite_or_none(result))
     plot_histograms(scenario, [records[i] for i in range(samples)], out_dir / "sweep_hist.png")
     return result
 
@@ -290,8 +297,8 @@ def aggregate(scenario: Scenario, records: typing.Sequence[dict]) -> dict:
     present = [r for r in records if r is not None]
     runs = [r for r in present if "summary" in r]
     errors = [r for r in present if "error" in r]
-    nan_runs = [r["index"] for r in runs
-                if r.get("nonfinite") or r.get("nonfinite_logs") or "non-finite" in r["summary"].get("reason", "")]
+    nan_runs = [r["index"] for r in runs if r.get("nonfinite") or r.get("nonfinite_logs")
+                or "non-finite" in (r["summary"].get("reason") or "")]
     status = {}
     for r in runs:
         status[r["summary"]["status"]] = status.get(r["summary"]["status"], 0) + 1
@@ -390,7 +397,7 @@ def main(args) -> int:
     try:
         result = sweep(scenario, args.samples, args.out, workers=args.workers,
                        scheduler=args.scheduler, retry_failed=args.retry_failed, progress=True)
-    except MissingDependency as e:
+    except (MissingDependency, ExecutorError) as e:
         print(f"dualarm-sim: error: {e}", file=sys.stderr)
         return 2
     worst = result["worst"]

@@ -95,3 +95,21 @@ def tangential_margin(scenario) -> np.ndarray:
     g = scenario.plant.gravity
     return np.array([u.arm_mass_error * (a.link1_mass + a.link2_mass) * (g + A_y) + u.joint_friction
                      for a in (scenario.arm0, scenario.arm1)])
+
+
+def normal_margin(scenario, u_tilde_ub) -> np.ndarray:
+    """[n_0, n_1]: the normal force fingertip i can lose to a perturbation
+    of the object's acceleration. From eqs (29)-(32), arm i's contact
+    force is f_arm,i = f_di + J_i H_i J_i^T (a_i - xdd), the arm's
+    commanded acceleration a_i against the box's actual one; along x the
+    arm's task-space mass is m_i2 and |a_i - xdd| is the perturbation u~
+    the sliding controller is there to reject, |u~_x| <= ut_ub,x (eq 92).
+    Without that rejection (mode "off", or before s reaches the layer) the
+    fingertip pressing the least can lose
+
+        n_i = m_i2 ut_ub,x,
+
+    which the contact rows keep in reserve above min_normal_force.
+    """
+    ub_x = float(np.asarray(u_tilde_ub, float)[0])
+    return np.array([a.link2_mass * a.model_mass_scale * ub_x for a in (scenario.arm0, scenario.arm1)])

@@ -7,7 +7,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from dualarm_drake.plant.model import (ARMS, J, add_plant, arm_inertia,
+from dualarm_drake.plant.model import (J, add_plant, arm_inertia,
                                        joint_positions_for_object, set_initial_state)
 from dualarm_drake.scenario import load_scenario, replace
 

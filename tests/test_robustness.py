@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from dualarm_drake import cli
-from dualarm_drake.compare import MODES, compare, error_bounds, error_gains, scenario_text, tradeoff
-from dualarm_drake.scenario import load_scenario, replace, scenario_from_yaml
+from dualarm_drake.compare import MODES, compare, error_bounds, error_gains, tradeoff
+from dualarm_drake.scenario import dump_scenario, load_scenario, replace, scenario_from_yaml
 from dualarm_drake.sweep import MissingDependency, draw_sample, make_executor, run_sample, sweep
 
 #: robust_ramp on a 2 m ramp: 2 s of motion, 1.5 s of hold; steady
@@ -51,7 +51,7 @@ def test_robust_ramp_bounds_hold_for_its_true_plant():
     assert abs(m_model - m_true) / m_true <= s.uncertainty.object_mass_error + 1e-12
     assert np.all(np.abs(s.disturbance.force) <= np.asarray(s.uncertainty.disturbance_force))
     assert np.all(np.asarray(s.controller.omega_max) * s.control_period() <= 0.5)
-    assert scenario_from_yaml(scenario_text(s)) == s  # survives the trip to a worker
+    assert scenario_from_yaml(dump_scenario(s)) == s  # survives the trip to a worker
 
 
 # ------------------------------------------------------------- compare
@@ -237,8 +237,12 @@ def test_sweep_on_a_dask_cluster_gives_the_same_samples(local_sweep, tmp_path):
     for i in range(2):
         here = json.loads((tmp_path / "runs" / f"{i}.json").read_text())
         there = json.loads((local_out / "runs" / f"{i}.json").read_text())
+        # The same plant and, bit for bit, the same result: the default
+        # distributor path computes in plain Python floats, whatever the
+        # process's memory layout.
         assert here["parameters"] == there["parameters"]
-        assert here["summary"]["tracking_error_ss_max"] == there["summary"]["tracking_error_ss_max"]
+        for key in ("tracking_error_ss_max", "slip_max", "chatter_index", "energy"):
+            assert here["summary"][key] == there["summary"][key], key
 
 
 def test_missing_dask_names_the_cluster_extra(monkeypatch):

@@ -47,6 +47,10 @@ class GraspLimits:
             this much tangential capacity in reserve, mu f_n - |f_t| >=
             delta_i, for tangential loads the controller cannot see (the
             arms' own model errors, joint friction).
+        normal_margin: [n_0, n_1] [N] added to min_normal_force on each
+            contact row: the normal force a perturbation of the object's
+            acceleration can take from fingertip i (uncertainty.
+            normal_margin).
     """
 
     mu: float
@@ -55,6 +59,7 @@ class GraspLimits:
     friction_constraints: bool = True
     effort_limits: typing.Optional[typing.Sequence[float]] = None
     tangential_margin: typing.Sequence[float] = (0.0, 0.0)
+    normal_margin: typing.Sequence[float] = (0.0, 0.0)
 
     @property
     def mu_eff(self) -> float:
@@ -64,22 +69,23 @@ class GraspLimits:
 def grasp_rows(limits: GraspLimits):
     """(A, lb, ub, names) of the constant grasp rows lb <= A f <= ub.
 
-    h3: f_d0x >= N_min                 (contact, eq 19/21)
-    h4: -f_d1x >= N_min                (contact, eq 20/22)
+    h3: f_d0x >= N_min + n_0           (contact, eq 19/21)
+    h4: -f_d1x >= N_min + n_1          (contact, eq 20/22)
     h5: mu f_d0x + f_d0y >= delta_0    (friction, eq 25)
     h6: mu f_d0x - f_d0y >= delta_0    (eq 26)
     h7: -mu f_d1x + f_d1y >= delta_1   (eq 27)
     h8: -mu f_d1x - f_d1y >= delta_1   (eq 28)
 
-    with mu = limits.mu_eff and delta = limits.tangential_margin (0 in the
-    paper).
+    with mu = limits.mu_eff, n = limits.normal_margin and delta =
+    limits.tangential_margin (N_min = n = delta = 0 in the paper).
     """
     mu, n = limits.mu_eff, limits.min_normal_force
     d0, d1 = limits.tangential_margin
     A = np.array([[1, 0, 0, 0], [0, 0, -1, 0],
                   [mu, 1, 0, 0], [mu, -1, 0, 0],
                   [0, 0, -mu, 1], [0, 0, -mu, -1]], dtype=float)
-    lb = np.array([n, n, d0, d0, d1, d1], dtype=float)
+    n0, n1 = limits.normal_margin
+    lb = np.array([n + n0, n + n1, d0, d0, d1, d1], dtype=float)
     names = list(GRASP_ROWS)
     if not limits.friction_constraints:
         A, lb, names = A[:2], lb[:2], names[:2]
@@ -390,14 +396,18 @@ class LoadDistributor(LeafSystem):
     certified = 0. Neither is hidden: ``statistics`` counts them
     (kkt_residual_max is over the feasible steps, NaN before the first).
 
-    Squeeze release limit. With ``release_rate`` r [N/s], each fingertip's
-    normal force may fall by at most r T per control period: h3, h4 read
-    f_d0x >= max(N_min, f_d0x[k-1] - r T), -f_d1x >= max(N_min,
-    -f_d1x[k-1] - r T), the previous step's forces kept as discrete state.
-    Without it the QP's optimum drops the squeeze the instant the
-    friction need does (e.g. at a corner of the path, where the TIRT's
-    acceleration steps), and the released elastic contact rings through
-    zero: the fingertip leaves the box. Rises are not limited.
+    Squeeze release limit. With ``release_rate`` r [N/s], the squeeze, the
+    smaller normal force sigma = min(f_d0x, -f_d1x), may fall by at most
+    r T per control period: h3, h4 read f_d0x >= max(N_min, sigma[k-1] -
+    r T) and -f_d1x >= max(N_min, sigma[k-1] - r T), the previous step's
+    forces kept as discrete state. Without it the QP's optimum drops the
+    squeeze the instant the friction need does (e.g. at a corner of the
+    path, where the TIRT's acceleration steps), and the released elastic
+    contact rings through zero: the fingertip leaves the box. Rises are
+    not limited, and the net push f_dx = f_d0x + f_d1x is free to change
+    at once: limiting each normal force instead of the squeeze would
+    ratchet both up whenever f_dx alternates (the "sign" mode's
+    chatter).
     """
 
     N_ACTIVE = len(GRASP_ROWS) + len(EFFORT_ROWS)
@@ -446,7 +456,8 @@ class LoadDistributor(LeafSystem):
         min_normal = None
         if self._release is not None:
             p0, _, p2, _ = context.get_discrete_state(self._previous).value().tolist()
-            min_normal = (p0 - self._release, -p2 - self._release)
+            squeeze = min(p0, -p2) - self._release
+            min_normal = (squeeze, squeeze)
         d = self.qp.solve(f_d, tau_prime, cost_tau_prime=self._paper_g, min_normal=min_normal)
         f = d.f.tolist()
         chi, defined = chi_from_forces(f, f_d, self._phi)

@@ -61,14 +61,13 @@ controller:
   u_tilde_ub: null
   # omega_max [rad/s] (eq 103): paper_ramp's 100, a fifth of the 500 rad/s
   # the 1 kHz control rate allows, so that the layer's low-pass filter
-  # (eq 100) stays well resolved by the sampling (5 ms time constant =
+  # (eq 100) stays well resolved by the sampling (10 ms time constant =
   # 10 samples). phi = (ut_ub + eta) / omega_max = [0.101, 0.143] m/s.
   omega_max: [100.0, 100.0]
   # The controller's box mass [kg] (f_d = m^0 (a' + g), eq 2): 0.7, 30 %
   # below the plant's object.mass of 1.0.
   model_object_mass: 0.7
 distributor:
-  solver: clarabel
   friction_safety_factor: 1.5
   min_normal_force: 1.0
   internal_force: [5.0, 0.0]
