@@ -14,9 +14,12 @@ process's load does not inflate the way it does wall time.
   Simulator.AdvanceTo per plant step;
 - closed_loop_over_physics = physics_only / closed_loop (1.0: the control
   stack costs nothing);
-- distributor_us_median: one certified solve as the diagram does it (new
-  inputs fixed on the LoadDistributor, its f_d0 output evaluated), on the
-  inputs recorded from the closed loop; fresh_program_us_median: a
+- distributor_us_median: one certified solve through the LoadDistributor
+  alone (new inputs fixed, its f_d0 output evaluated), on the inputs
+  recorded from the closed loop; distributor_in_loop_us_median: its cache
+  calculation as the running diagram does it, per step; the largest force
+  difference to the certified Clarabel path (EnergyQP(solver="clarabel"));
+  fresh_program_us_median: a
   MathematicalProgram built from scratch and solved with Clarabel each
   call (the naive baseline), on the same inputs; their ratio, and the
   largest force difference between the two;
@@ -31,6 +34,7 @@ process's load does not inflate the way it does wall time.
 from __future__ import annotations
 
 import json
+import shutil
 import statistics
 import subprocess
 import sys
@@ -93,7 +97,7 @@ def distributor_timings(scenario, run, samples=2000):
     fresh MathematicalProgram + Clarabel, on the closed loop's inputs."""
     from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
-    from dualarm_drake.control.load_distribution import J_BLOCK, LoadDistributor
+    from dualarm_drake.control.load_distribution import J_BLOCK, EnergyQP, LoadDistributor
     from dualarm_drake.diagram import make_energy_qp
     L = run.logs
     idx = np.linspace(0, len(L["t"]) - 1, min(samples, len(L["t"]))).astype(int)
@@ -125,36 +129,59 @@ def distributor_timings(scenario, run, samples=2000):
         result = solver.Solve(prog)
         fresh_forces.append(result.GetSolution(f))
         fresh.append(CLOCK() - t0)
-    diff = np.max(np.abs(np.array(forces) - np.array(fresh_forces)) /
-                  (1.0 + np.abs(np.array(fresh_forces)).max(axis=1, keepdims=True)))
-    return (1e6 * statistics.median(certified), 1e6 * statistics.median(fresh), float(diff),
-            system.qp.solver_name)
+    clarabel = EnergyQP(system.qp.limits, solver="clarabel")
+    certified_clarabel = np.array([clarabel.solve(f_d[k], tau_prime[k]).f for k in range(len(idx))])
+
+    def rel(a, b):
+        a, b = np.asarray(a), np.asarray(b)
+        return float(np.max(np.abs(a - b) / (1.0 + np.abs(b).max(axis=1, keepdims=True))))
+    # The same solve inside the running closed loop (its cache calc, per step).
+    from pydrake.systems.analysis import Simulator
+
+    from dualarm_drake.diagram import build_diagram, set_initial_conditions
+    from dualarm_drake.scenario import replace
+    short = replace(scenario, duration=1.0)
+    handles = build_diagram(short)
+    handles.systems["distributor"].solve_times = in_loop = []
+    sim = Simulator(handles.diagram)
+    set_initial_conditions(handles, sim.get_mutable_context(), short)
+    sim.AdvanceTo(short.duration)
+    return {"distributor_us_median": 1e6 * statistics.median(certified),
+            "distributor_in_loop_us_median": 1e6 * statistics.median(in_loop),
+            "fresh_program_us_median": 1e6 * statistics.median(fresh),
+            "fresh_over_distributor": statistics.median(fresh) / statistics.median(certified),
+            "distributor_vs_clarabel_path_max_force_difference": rel(forces, certified_clarabel),
+            "distributor_vs_fresh_max_force_difference": rel(forces, fresh_forces),
+            "solver": system.qp.solver_name}
 
 
 def peak_rss_mb(scenario_name, overrides, duration, log_period):
     """Peak resident memory of a run in a fresh process."""
-    code = ("import resource, sys\n"
-            "from dualarm_drake.scenario import load_scenario\n"
+    # VmHWM, the peak of this process image: getrusage's ru_maxrss would
+    # carry the parent's (the benchmark's) size across fork and exec.
+    code = ("from dualarm_drake.scenario import load_scenario\n"
             "from dualarm_drake.simulate import simulate\n"
             f"s = load_scenario({scenario_name!r}, {list(overrides)!r} + "
             f"['logging.period={log_period}'], duration={duration})\n"
             "simulate(scenario=s, figures=False)\n"
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)\n")
+            "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
+            "print(int(hwm.split()[1]) / 1024)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def sweep_efficiency(scenario_name, overrides, out_dir, samples=8, duration=1.0):
-    try:
-        from dualarm_drake import sweep
-    except ImportError:
-        return None, "dualarm_drake.sweep is not available"
+def sweep_efficiency(scenario, out_dir, samples=10, duration=2.0):
+    """T1 / (2 T2) of the same sweep with 1 and 2 local workers (wall
+    time: the work is in the worker processes)."""
+    from dualarm_drake import sweep
+    from dualarm_drake.scenario import replace
+    short = replace(scenario, duration=duration)
     times = {}
     for workers in (1, 2):
         folder = out_dir / f"sweep_w{workers}"
-        start = time.perf_counter()  # wall time: the workers are other processes
-        sweep.run_sweep(scenario_name, samples=samples, out_dir=folder, workers=workers,
-                        overrides=list(overrides), duration=duration, overwrite=True)
+        shutil.rmtree(folder, ignore_errors=True)  # a sweep skips finished samples
+        start = time.perf_counter()
+        sweep.sweep(short, samples, folder, workers=workers)
         times[workers] = time.perf_counter() - start
     return times[1] / (2.0 * times[2]), times
 
@@ -173,27 +200,23 @@ def main(args) -> int:
         closed.append(us)
         runs.append(run)
     p, c = statistics.median(physics), statistics.median(closed)
-    dist_us, fresh_us, diff, solver = distributor_timings(scenario, runs[0])
+    distributor = distributor_timings(scenario, runs[0])
     per_second = {}
     for d in (duration / 4, duration / 2, duration):
-        us, _ = closed_loop_us_per_step(scenario, d)
+        us = statistics.median(closed_loop_us_per_step(scenario, d)[0] for _ in range(args.repeats))
         per_second[f"{d:g}"] = us * 1e-6 * round(1.0 / scenario.plant.time_step)
     result = {
         "scenario": scenario.name,
         "duration": duration,
-        "solver": solver,
         "physics_only_us_per_step": p,
         "closed_loop_us_per_step": c,
         "closed_loop_over_physics": p / c,
-        "distributor_us_median": dist_us,
-        "fresh_program_us_median": fresh_us,
-        "fresh_over_distributor": fresh_us / dist_us,
-        "distributor_vs_fresh_max_force_difference": diff,
+        **distributor,
         "time_per_sim_second": per_second,
         "repeats": {"physics_only_us_per_step": physics, "closed_loop_us_per_step": closed},
     }
     if not args.no_sweep:
-        eff, times = sweep_efficiency(args.scenario, args.overrides, out)
+        eff, times = sweep_efficiency(scenario, out)
         result["sweep_efficiency"] = eff
         result["sweep_wall_times_s"] = times
     if not args.no_memory:

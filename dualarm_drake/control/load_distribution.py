@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 import typing
 
 import numpy as np
@@ -450,7 +451,19 @@ class LoadDistributor(LeafSystem):
             output.SetFromVector(self._solution.Eval(context).outputs[name])
         return calc
 
+    #: When a list, each certified solve appends its CPU time [s] (the
+    #: benchmark's probe; None costs nothing).
+    solve_times = None
+
     def _solve(self, context, value):
+        if self.solve_times is not None:
+            start = time.process_time()
+            self._solve_untimed(context, value)
+            self.solve_times.append(time.process_time() - start)
+            return
+        self._solve_untimed(context, value)
+
+    def _solve_untimed(self, context, value):
         f_d = self._f_d.Eval(context).tolist()
         tau_prime = self._tp0.Eval(context).tolist() + self._tp1.Eval(context).tolist()
         min_normal = None
