@@ -170,7 +170,7 @@ def peak_rss_mb(scenario_name, overrides, duration, log_period):
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def sweep_efficiency(scenario, out_dir, samples=10, duration=2.0):
+def sweep_efficiency(scenario, out_dir, samples=16, duration=3.0):
     """T1 / (2 T2) of the same sweep with 1 and 2 local workers (wall
     time: the work is in the worker processes)."""
     from dualarm_drake import sweep

@@ -112,6 +112,7 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         return float(np.min(a)) if a.size else None
 
     final = logs["x_obj"][-1] if len(t) else np.full(2, np.nan)
+    why = infeasible_violations(handles, logs)
     summary = {
         "status": status,
         "reason": reason,
@@ -147,6 +148,7 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         # The regularised friction of the discrete solver builds the static
         # friction force from zero in the first steps, sliding on the cone's
         # edge (margin 0) meanwhile: _all includes those steps.
+        "infeasible_violation_max": why,
         "friction_margin_min": mn(np.concatenate([m0[steady], m1[steady]])),
         "friction_margin_min_all": mn(np.concatenate([m0, m1])),
         "contact_force_error_ss_max": mx(f_err[steady]),
@@ -162,3 +164,31 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         "realtime_factor": (float(t[-1]) / wall_time) if len(t) and wall_time > 0 else None,
     }
     return summary
+
+
+def infeasible_violations(handles, logs) -> dict:
+    """Why the infeasible steps were infeasible: the largest violation [N]
+    of each group of the distributor's rows (contact h3-h4, friction h5-h8,
+    effort) by the least-violating distribution it applied, over the
+    logged infeasible samples; {} when there were none."""
+    bad = logs["feasible"] == 0
+    if not np.any(bad):
+        return {}
+    qp = handles.systems["distributor"].qp
+    f = np.hstack([logs["f_d0"], logs["f_d1"]])[bad]
+    lb0 = qp.bounds(np.zeros(4))[0]
+    out = {}
+    groups = {"contact": ("h3", "h4"), "friction": ("h5", "h6", "h7", "h8"),
+              "effort": ("tau01", "tau02", "tau11", "tau12")}
+    for group, names in groups.items():
+        rows = [j for j, n in enumerate(qp.row_names) if n in names]
+        if not rows:
+            continue
+        if group == "effort":
+            tau = logs["tau"][bad]
+            lim = qp.limits.effort_limits
+            viol = np.abs(tau) - np.asarray(lim)
+        else:
+            viol = lb0[rows] - f @ qp.A[rows].T
+        out[group] = float(max(0.0, np.max(viol)))
+    return out

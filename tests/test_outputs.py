@@ -56,6 +56,9 @@ def test_no_friction_reports_infeasible_and_lost_grasp(tmp_path):
     assert summary["status"] == "stopped"
     assert summary["reason"].startswith("grasp lost at t = ")
     assert summary["infeasible_steps"] > 0 and summary["first_infeasible_time"] == 0.0
+    # Why: with mu = 0 no tangential force is allowed, and the weight needs one.
+    why = summary["infeasible_violation_max"]
+    assert why["friction"] > 1.0 and why["contact"] < 1e-6
     assert not summary["grasp_held"]
     logs = np.load(out / "log.npz")
     assert logs["t"][-1] == summary["duration"] > 0
@@ -114,3 +117,19 @@ def test_nan_stops_the_run_naming_its_system(tmp_path, monkeypatch):
     summary = json.loads((tmp_path / "nan" / "summary.json").read_text())
     assert summary["status"] == "failed"
     assert np.load(tmp_path / "nan" / "log.npz")["t"][-1] < 0.06
+
+
+def test_impulse_beyond_friction_loses_the_grasp(tmp_path):
+    """A 60 N downward push on the box for 50 ms, far beyond what the
+    squeeze's friction can hold: the box slips and the run ends, saying
+    when, with the logs up to there."""
+    code = main(["run", "paper_ramp", "--out", str(tmp_path / "kick"), "--no-figures",
+                 "--duration", "2", "--set", "disturbance.kind=impulse",
+                 "--set", "disturbance.force=[0, -60]", "--set", "disturbance.start_time=0.5",
+                 "--set", "disturbance.duration=0.05"])
+    assert code == 1
+    summary = json.loads((tmp_path / "kick" / "summary.json").read_text())
+    assert summary["status"] == "stopped" and summary["reason"].startswith("grasp lost at t = 0.5")
+    logs = np.load(tmp_path / "kick" / "log.npz")
+    assert np.all(logs["f_disturbance"][logs["t"] < 0.5] == 0)
+    assert logs["f_disturbance"][-1][1] == -60
