@@ -178,8 +178,7 @@ def make_executor(workers: int, scheduler: typing.Optional[str] = None):
     pool, or of the dask.distributed cluster at ``scheduler``."""
     if scheduler is None:
         pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-            max_tasks_per_child=MAX_TASKS_PER_CHILD)
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
         return (pool, f"ProcessPoolExecutor(max_workers={workers})", workers,
                 lambda: pool.shutdown(wait=True, cancel_futures=True))
     try:
@@ -256,11 +255,18 @@ def sweep(scenario: Scenario, samples: int, out_dir: Path, *, workers: int = 1,
     skipped = samples - len(todo)
     start = time.perf_counter()
     description, n_workers = "none (every sample already recorded)", 0
-    if todo:
+    # A local pool is replaced by a fresh one every MAX_TASKS_PER_CHILD
+    # samples per worker (not with max_tasks_per_child: on Python 3.11 a
+    # pool that has to replace its workers can hang, as one did here after
+    # its 50th sample).
+    batch = len(todo) if scheduler is not None else MAX_TASKS_PER_CHILD * workers
+    done = 0
+    for first in range(0, len(todo), batch):
         executor, description, n_workers, close = make_executor(workers, scheduler)
         try:
-            futures = {executor.submit(work, text, i): i for i in todo}
-            for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
+            futures = {executor.submit(work, text, i): i for i in todo[first:first + batch]}
+            for future in concurrent.futures.as_completed(futures):
+                done += 1
                 i = futures[future]
                 try:
                     record = future.result()

@@ -20,16 +20,20 @@ def ramp_run():
     return simulate(scenario=short_ramp())
 
 
-def test_ramp_tracks_and_holds(ramp_run):
-    s = ramp_run.summary
+def assert_ramp_claims(s):
+    """Issue 2's figures for a ramp run's summary."""
     assert s["status"] == "completed"
     assert s["final_position_error"] < 1e-3
     assert s["cross_track_error_max"] < 1e-2
     assert s["slip_max"] < 1e-3
     assert s["grasp_held"] and s["contact_lost_samples"] == 0
     assert s["infeasible_steps"] == 0 and s["uncertified_steps"] == 0
-    assert s["distributor_steps"] == 4000
     assert s["kkt_residual_max"] <= 1e-8
+
+
+def test_ramp_tracks_and_holds(ramp_run):
+    assert_ramp_claims(ramp_run.summary)
+    assert ramp_run.summary["distributor_steps"] == 4000
 
 
 def test_measured_contact_forces_follow_the_distribution(ramp_run):
@@ -97,13 +101,7 @@ def test_same_scenario_and_seed_give_identical_logs():
 def test_paper_ramp_full():
     """The paper's experiment as shipped: (0, 0) to (10, 10) in 10 s."""
     run = simulate(scenario=load_scenario("paper_ramp"), figures=False)
-    s = run.summary
-    assert s["status"] == "completed"
-    assert s["final_position_error"] < 1e-3
-    assert s["cross_track_error_max"] < 1e-2
-    assert s["slip_max"] < 1e-3
-    assert s["grasp_held"] and s["infeasible_steps"] == 0
-    assert s["kkt_residual_max"] <= 1e-8
+    assert_ramp_claims(run.summary)
 
 
 def test_controller_slower_than_the_plant():

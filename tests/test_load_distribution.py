@@ -69,27 +69,35 @@ def test_bound_perturbation_moves_the_cost_by_the_dual():
     qp = EnergyQP(LIMITS)
     delta = 1e-4
     checked = 0
+    def slope(data, move):
+        """Central difference of the optimal cost over a bound moved by
+        +-delta (move(data, step) returns the moved data)."""
+        up, down = (qp.solve_problem(move(data, sign * delta)).cost for sign in (1, -1))
+        return (up - down) / (2 * delta)
+
+    def move_lb(j):
+        def move(data, step):
+            Q, b, Aeq, beq, A, lb, ub = data
+            lb = lb.copy()
+            lb[j] += step
+            return Q, b, Aeq, beq, A, lb, ub
+        return move
+
+    def move_beq(k):
+        def move(data, step):
+            Q, b, Aeq, beq, A, lb, ub = data
+            beq = beq.copy()
+            beq[k] += step
+            return Q, b, Aeq, beq, A, lb, ub
+        return move
+
     for f_d, tau_prime in random_problems(60, 4):
         data = qp.problem(f_d, tau_prime)
-        Q, b, Aeq, beq, A, lb, ub = data
         base = qp.solve_problem(data)
-        for j in np.flatnonzero(base.side):
-            costs = []
-            for sign in (1, -1):
-                lb2 = lb.copy()
-                lb2[j] += sign * delta
-                costs.append(qp.solve_problem((Q, b, Aeq, beq, A, lb2, ub)).cost)
-            slope = (costs[0] - costs[1]) / (2 * delta)
-            assert abs(slope - base.y[j]) <= 1e-5 * max(1.0, abs(base.y[j]))
-            checked += 1
-        for k in range(2):
-            costs = []
-            for sign in (1, -1):
-                beq2 = beq.copy()
-                beq2[k] += sign * delta
-                costs.append(qp.solve_problem((Q, b, Aeq, beq2, A, lb, ub)).cost)
-            slope = (costs[0] - costs[1]) / (2 * delta)
-            assert abs(slope - base.y_eq[k]) <= 1e-5 * max(1.0, abs(base.y_eq[k]))
+        cases = [(move_lb(j), base.y[j]) for j in np.flatnonzero(base.side)]
+        cases += [(move_beq(k), base.y_eq[k]) for k in range(2)]
+        for move, dual in cases:
+            assert abs(slope(data, move) - dual) <= 1e-5 * max(1.0, abs(dual))
             checked += 1
     assert checked > 150
 

@@ -263,3 +263,18 @@ def test_cli_registers_compare_and_sweep(tmp_path, capsys):
     printed = json.loads(capsys.readouterr().out)
     assert printed["runs"] == 1 and printed["failures"] == 0
     assert cli.main(["sweep", "--samples", "0", "--out", str(tmp_path / "z")]) == cli.EXIT_BAD_INPUT
+
+
+@pytest.mark.slow
+def test_sweep_replaces_its_pool_and_finishes(tmp_path, monkeypatch, local_sweep):
+    """With one sample per worker before a fresh pool, a sweep of 3 runs on
+    2 pools and finishes with the same records as the single pool."""
+    import dualarm_drake.sweep as sweep_module
+    monkeypatch.setattr(sweep_module, "MAX_TASKS_PER_CHILD", 1)
+    result = sweep(sweep_scenario(), 3, tmp_path, workers=2)
+    assert result["runs"] == 3 and result["failures"] == 0
+    local_out, _ = local_sweep
+    for i in range(3):
+        here = json.loads((tmp_path / "runs" / f"{i}.json").read_text())
+        there = json.loads((local_out / "runs" / f"{i}.json").read_text())
+        assert here["summary"]["energy"] == there["summary"]["energy"]

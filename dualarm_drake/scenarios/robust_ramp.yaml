@@ -4,7 +4,7 @@
 # declared bounds by dualarm_drake.uncertainty instead of being given.
 # `dualarm-sim compare robust_ramp` runs it with controller.mode sat, sign
 # and off; `dualarm-sim sweep robust_ramp` draws true plants within the
-# uncertainty bounds below (docs/robustness.md).
+# uncertainty bounds below (README, "Robustness").
 name: robust_ramp
 # As paper_ramp: 10 s of ramp, then 2 s of hold.
 duration: 12.0
