@@ -77,9 +77,12 @@ def _first_nonfinite(handles: DiagramHandles, root_context):
         ctx = system.GetMyContextFromRoot(root_context)
         for i in range(system.num_output_ports()):
             port = system.get_output_port(i)
-            if port.get_name() == "chi":  # NaN where F is singular, by definition
+            if port.get_name() in ("chi", "statistics"):  # NaN by definition (documented)
                 continue
-            value = port.Eval(ctx)
+            try:
+                value = port.Eval(ctx)
+            except NonFiniteInput:  # the distributor refusing an upstream NaN
+                continue
             if not np.all(np.isfinite(value)):
                 return f"{system.get_name()}.{port.get_name()}"
     return "plant state"

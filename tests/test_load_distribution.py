@@ -69,35 +69,27 @@ def test_bound_perturbation_moves_the_cost_by_the_dual():
     qp = EnergyQP(LIMITS)
     delta = 1e-4
     checked = 0
-    def slope(data, move):
-        """Central difference of the optimal cost over a bound moved by
-        +-delta (move(data, step) returns the moved data)."""
-        up, down = (qp.solve_problem(move(data, sign * delta)).cost for sign in (1, -1))
+    LB, BEQ = 5, 3  # positions of lb and beq in problem()'s tuple
+
+    def moved(data, which, j, step):
+        data = list(data)
+        data[which] = data[which].copy()
+        data[which][j] += step
+        return tuple(data)
+
+    def slope(data, which, j):
+        """Central difference of the optimal cost over entry j of bound
+        `which` moved by +-delta."""
+        up, down = (qp.solve_problem(moved(data, which, j, sign * delta)).cost for sign in (1, -1))
         return (up - down) / (2 * delta)
-
-    def move_lb(j):
-        def move(data, step):
-            Q, b, Aeq, beq, A, lb, ub = data
-            lb = lb.copy()
-            lb[j] += step
-            return Q, b, Aeq, beq, A, lb, ub
-        return move
-
-    def move_beq(k):
-        def move(data, step):
-            Q, b, Aeq, beq, A, lb, ub = data
-            beq = beq.copy()
-            beq[k] += step
-            return Q, b, Aeq, beq, A, lb, ub
-        return move
 
     for f_d, tau_prime in random_problems(60, 4):
         data = qp.problem(f_d, tau_prime)
         base = qp.solve_problem(data)
-        cases = [(move_lb(j), base.y[j]) for j in np.flatnonzero(base.side)]
-        cases += [(move_beq(k), base.y_eq[k]) for k in range(2)]
-        for move, dual in cases:
-            assert abs(slope(data, move) - dual) <= 1e-5 * max(1.0, abs(dual))
+        cases = [(LB, j, base.y[j]) for j in np.flatnonzero(base.side)]
+        cases += [(BEQ, k, base.y_eq[k]) for k in range(2)]
+        for which, j, dual in cases:
+            assert abs(slope(data, which, j) - dual) <= 1e-5 * max(1.0, abs(dual))
             checked += 1
     assert checked > 150
 
