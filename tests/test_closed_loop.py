@@ -134,3 +134,22 @@ def test_hydroelastic_contact():
     L = run.logs
     np.testing.assert_allclose(L["f_contact0"][1], L["f_d0"][0], rtol=0.02)
     np.testing.assert_allclose(L["f_contact1"][1], L["f_d1"][0], rtol=0.02)
+
+
+def test_without_the_release_limit_a_fingertip_leaves_the_box():
+    """At the ramp's end the friction need drops at once; released at once,
+    the squeeze's elastic contact rings through zero."""
+    run = simulate(scenario=short_ramp(**{"distributor.squeeze_release_rate": None,
+                                          "duration": 2.5}))
+    assert run.summary["contact_lost_samples"] > 0 and not run.summary["grasp_held"]
+
+
+def test_sign_chatter_does_not_ratchet_the_squeeze():
+    """mode sign switches f_dx every few samples; the release limit acts on
+    the squeeze, so the normal forces stay near what friction needs instead
+    of climbing (limiting each normal force took them to ~3300 N)."""
+    run = simulate(scenario=short_ramp(**{"controller.mode": "sign", "duration": 2.5}))
+    L = run.logs
+    normal = np.minimum(L["f_d0"][:, 0], -L["f_d1"][:, 0])
+    assert normal.max() < 60.0
+    assert run.summary["grasp_held"]
