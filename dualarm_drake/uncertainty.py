@@ -38,17 +38,26 @@ that the arms' PD terms (eqs 31, 35) also resist the disturbance.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
 def max_tirt_acceleration(scenario) -> np.ndarray:
     """max_t |xdd_t| per axis of eq. (83) run on the reference path from
     rest at its start (the same recursion as ReferenceTrajectory)."""
-    from dualarm_drake.control.reference import PiecewiseLinearPath
     r, k = scenario.reference, scenario.controller
-    path = PiecewiseLinearPath(r.waypoints, r.segment_durations, r.start_time)
-    T = scenario.control_period()
-    kp, kv = np.asarray(k.kp, float), np.asarray(k.kv, float)
+    key = (tuple(map(tuple, r.waypoints)), tuple(r.segment_durations), r.start_time,
+           scenario.control_period(), tuple(k.kp), tuple(k.kv))
+    return np.array(_max_tirt_acceleration(*key))
+
+
+@functools.lru_cache(maxsize=16)
+def _max_tirt_acceleration(waypoints, durations, start_time, T, kp, kv):
+    """(Cached: ut_ub and the tangential reserve both need it.)"""
+    from dualarm_drake.control.reference import PiecewiseLinearPath
+    path = PiecewiseLinearPath(waypoints, durations, start_time)
+    kp, kv = np.asarray(kp, float), np.asarray(kv, float)
     x, xd = path(0.0)[0], np.zeros(2)
     a_max = np.zeros(2)
     for n in range(int(np.ceil((path.end_time + 5.0 * np.max(kv / kp)) / T)) + 1):
@@ -57,7 +66,7 @@ def max_tirt_acceleration(scenario) -> np.ndarray:
         a_max = np.maximum(a_max, np.abs(xdd))
         xd = xd + T * xdd
         x = x + T * xd
-    return a_max
+    return tuple(a_max)
 
 
 def u_tilde_bound(scenario) -> np.ndarray:
