@@ -22,7 +22,9 @@ def collect_logs(handles, root_context) -> dict:
     times = log.sample_times().copy()
     data = log.data()
     raw = {name: data[rows].T.copy() for name, rows in handles.log_layout.items()}
-    slip = handles.systems["slip"]
+    # SlipMonitor's formula on the logged plant states (y_tip,i = q_i1).
+    slips = handles.systems["slip"].slip(
+        [raw["arm0_state"][:, 0], raw["arm1_state"][:, 0]], raw["box_state"][:, 1])
     ref, tirt = raw["reference"], raw["tirt"]
     logs = {
         "t": times,
@@ -42,10 +44,7 @@ def collect_logs(handles, root_context) -> dict:
         "kkt": raw["kkt"], "kkt_residual": raw["kkt"][:, 0],
         "feasible": raw["status"][:, 0], "certified": raw["status"][:, 1],
         "refined": raw["status"][:, 2], "case_id": raw["status"][:, 3],
-        # SlipMonitor's slip_i = y_tip,i - y_box - offset_i, from the logged
-        # plant states (y_tip,i = q_i1) rather than a per-step port.
-        "slip0": raw["arm0_state"][:, 0] - raw["box_state"][:, 1] - slip.initial_offsets[0],
-        "slip1": raw["arm1_state"][:, 0] - raw["box_state"][:, 1] - slip.initial_offsets[1],
+        "slip0": slips[0], "slip1": slips[1],
         "statistics": raw["statistics"],
         "f_disturbance": raw["disturbance"] if "disturbance" in raw else np.zeros((len(times), 2)),
     }

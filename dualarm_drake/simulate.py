@@ -97,7 +97,6 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interr
     later, and the distributor refuses non-finite inputs itself."""
     plant = handles.plant
     slip = handles.systems["slip"]
-    iy, tips, offsets = slip.box_y_index, slip.tip_y_indices, slip.initial_offsets
     dist = handles.systems["distributor"]
     max_slip = scenario.safety.max_slip
     stop_infeasible = scenario.distributor.on_infeasible == "stop"
@@ -113,8 +112,7 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interr
             where = _first_nonfinite(handles, root_context)
             return EventStatus.Failed(diagram, f"non-finite value from {where} at t = {t:.3f} s")
         if max_slip is not None:
-            for i, (tip, offset) in enumerate(zip(tips, offsets)):
-                value = x[tip] - x[iy] - offset
+            for i, value in enumerate(slip.slip_from_state(x)):
                 if abs(value) > max_slip:
                     return EventStatus.ReachedTermination(
                         diagram, f"grasp lost at t = {t:.3f} s: arm {i} slipped "

@@ -72,6 +72,13 @@ class SlipMonitor(LeafSystem):
             "slip", 2, self._calc, prerequisites_of_calc={self._state.ticket()})
 
     def _calc(self, context, output: BasicVector):
-        x = self._state.Eval(context)
-        y_box = x[self.box_y_index]
-        output.SetFromVector([x[t] - y_box - o for t, o in zip(self.tip_y_indices, self.initial_offsets)])
+        output.SetFromVector(self.slip_from_state(self._state.Eval(context)))
+
+    def slip(self, y_tips, y_box):
+        """[slip0, slip1] from the fingertips' and the box's y (floats or
+        arrays of samples)."""
+        return [y - y_box - o for y, o in zip(y_tips, self.initial_offsets)]
+
+    def slip_from_state(self, x):
+        """[slip0, slip1] from the plant's full state vector x."""
+        return self.slip([x[i] for i in self.tip_y_indices], x[self.box_y_index])
