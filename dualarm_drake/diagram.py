@@ -8,9 +8,12 @@
     LeaderObjectEstimator <-- arm 0's joints <-- MultibodyPlant (arms + box)
 
 Every signal is logged by one VectorLogSink behind a Multiplexer
-(``DiagramHandles.logger``, rows by ``log_layout``);
-the plant's contact results feed a ContactForceMonitor and its state a
-SlipMonitor.
+(``DiagramHandles.logger``, rows by ``log_layout``). What the logs derive
+(chi, s, slip) is computed from logged signals by the same formulas as the
+systems' ports, so logging evaluates no Python port that the control loop
+does not need. The arms' generalized contact forces give the measured
+fingertip forces (fingertip_contact_forces, C++ primitives); the plant's
+state feeds a SlipMonitor.
 """
 
 from __future__ import annotations
@@ -24,13 +27,13 @@ from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from dualarm_drake.control.arm_actuation import ArmActuation
 from dualarm_drake.control.estimator import LeaderObjectEstimator
-from dualarm_drake.control.load_distribution import (EnergyQP, GraspLimits,
-                                                     LoadDistributor)
+from dualarm_drake.control.load_distribution import (EnergyQP, GraspLimits, LoadDistributor,
+                                                     certificate_slices)
 from dualarm_drake.control.object_law import ObjectForceLaw
 from dualarm_drake.control.reference import PiecewiseLinearPath, ReferenceTrajectory
 from dualarm_drake.control.sampling import SampleAndHold
 from dualarm_drake.control.sliding import BoundaryLayerSlidingController
-from dualarm_drake.monitoring.grasp import ContactForceMonitor, SlipMonitor
+from dualarm_drake.monitoring.grasp import SlipMonitor, fingertip_contact_forces
 from dualarm_drake.plant.disturbance import BoxDisturbance, NoisyJointSensor
 from dualarm_drake.plant.model import (ARM_BASE_X, ARMS, J, PlantHandles,
                                        add_plant, arm_inertia,
@@ -170,10 +173,7 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
             H=H, g=g, kp=k.kp, kv=k.kv, name=f"{name}_actuation"))
     box_body = plant.GetBodyByName("box", ph.box).index()
     tip_bodies = [plant.GetBodyByName(f"{a}_link2", m).index() for a, m in zip(ARMS, ph.arms)]
-    sys["contact"] = builder.AddNamedSystem(
-        "contact_force_monitor", ContactForceMonitor(
-            plant, box_body=box_body, tip_bodies=tip_bodies,
-            box_geometry=ph.box_geometry, tip_geometries=ph.fingertip_geometries))
+    sys["contact"] = builder.AddSystem(fingertip_contact_forces(J))
     box_y = plant.GetJointByName("box_y", ph.box).position_start()
     tip_y = [plant.GetJointByName(f"{a}_joint1", m).position_start() for a, m in zip(ARMS, ph.arms)]
     sys["slip"] = builder.AddNamedSystem(
@@ -203,7 +203,9 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
         c(act.GetOutputPort("tau_prime"), dist.GetInputPort(f"tau_prime{i}"))
         c(dist.GetOutputPort(f"f_d{i}"), act.GetInputPort("f_d"))
         c(act.GetOutputPort("tau_act"), plant.get_actuation_input_port(m))
-    c(plant.get_contact_results_output_port(), sys["contact"].GetInputPort("contact_results"))
+    for i, m in enumerate(ph.arms):
+        c(plant.get_generalized_contact_forces_output_port(m),
+          sys["contact"].GetInputPort(f"arm{i}_contact_forces"))
     c(plant.get_state_output_port(), sys["slip"].GetInputPort("plant_state"))
 
     period = s.log_period()
@@ -215,7 +217,7 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
         "arm0_state": plant.get_state_output_port(ph.arms[0]),
         "arm1_state": plant.get_state_output_port(ph.arms[1]),
         "u": sl.GetOutputPort("u"),
-        "s": sl.GetOutputPort("s"),
+        "integral": sl.GetOutputPort("integral"),
         "f_d": law.GetOutputPort("f_d"),
         "tau_prime0": sys["arm0_actuation"].GetOutputPort("tau_prime"),
         "tau_prime1": sys["arm1_actuation"].GetOutputPort("tau_prime"),
@@ -226,7 +228,7 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
     }
     if "disturbance" in sys:
         signals["disturbance"] = sys["disturbance"].GetOutputPort("force")
-    for name in ("f_d0", "f_d1", "chi", "active_set", "kkt", "status"):
+    for name in ("f_d0", "f_d1", "certificate"):
         signals[name] = dist.GetOutputPort(name)
     # One VectorLogSink behind a Multiplexer: a single publish event per
     # logged sample, whatever the number of signals.
@@ -239,6 +241,7 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
     for name, port in signals.items():
         layout[name] = slice(start, start + port.size())
         start += port.size()
+    layout.update(certificate_slices(layout.pop("certificate").start))
 
     diagram = builder.Build()
     diagram.set_name("dual_arm_cooperative_manipulator")

@@ -39,7 +39,10 @@ def collect_logs(handles, root_context) -> dict:
         "tau_prime": np.hstack([raw["tau_prime0"], raw["tau_prime1"]]),
         "tau": np.hstack([raw["tau_act0"], raw["tau_act1"]]),
         "f_contact0": raw["f_contact"][:, 0:2], "f_contact1": raw["f_contact"][:, 2:4],
-        "chi": raw["chi"], "u": raw["u"], "s": raw["s"],
+        "chi": handles.systems["distributor"].chi_from_logs(raw["f_d0"], raw["f_d1"], raw["f_d"]),
+        "u": raw["u"], "integral": raw["integral"],
+        "s": handles.systems["sliding"].sliding_variable_from_logs(
+            raw["tirt"], raw["x_measured"], raw["integral"]),
         "active_set": raw["active_set"],
         "kkt": raw["kkt"], "kkt_residual": raw["kkt"][:, 0],
         "feasible": raw["status"][:, 0], "certified": raw["status"][:, 1],

@@ -32,12 +32,15 @@ class RunResult:
         logs: named arrays, samples along axis 0 (see metrics.collect_logs).
         summary: the figures of merit (summary.json).
         handles: the diagram, for further inspection.
+        context: the simulator's root context where the run ended (it
+            keeps its simulator alive).
     """
 
     scenario: Scenario
     logs: typing.Dict[str, np.ndarray]
     summary: dict
     handles: DiagramHandles
+    context: typing.Any = None
 
     @property
     def status(self) -> str:
@@ -88,9 +91,31 @@ def _first_nonfinite(handles: DiagramHandles, root_context):
     return "plant state"
 
 
+#: How often the run is checked [s] (SIGINT, non-finite state, lost or
+#: infeasible grasp). A check every plant step would cost a Python callback
+#: a step (Simulator.set_monitor); between checks the simulator advances in
+#: C++. The reasons give the exact time of the first bad sample, from the
+#: logs and the distributor's statistics, not the time of the check.
+CHECK_PERIOD = 0.01
+
+
+def _first_slip(handles: DiagramHandles, root_context, max_slip):
+    """(t, arm, slip) of the first logged sample beyond max_slip, or None."""
+    log = handles.logger.FindLog(root_context)
+    data, rows = log.data(), handles.log_layout
+    y_box = data[rows["box_state"]][1]
+    slips = handles.systems["slip"].slip(
+        [data[rows["arm0_state"]][0], data[rows["arm1_state"]][0]], y_box)
+    for k in range(len(y_box)):
+        for i in range(2):
+            if abs(slips[i][k]) > max_slip:
+                return float(log.sample_times()[k]), i, float(slips[i][k])
+    return None
+
+
 def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interrupt):
-    """The simulator's monitor, called after every step: ends the run, with
-    a reason, on a SIGINT, a non-finite plant state (naming the system it
+    """The run's check, called every CHECK_PERIOD: ends the run, with a
+    reason, on a SIGINT, a non-finite plant state (naming the system it
     came from), a lost grasp (slip beyond safety.max_slip) or an infeasible
     grasp (distributor.on_infeasible = stop). It reads state only (no port
     evaluation): a non-finite command reaches the plant's state one step
@@ -114,12 +139,14 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interr
         if max_slip is not None:
             for i, value in enumerate(slip.slip_from_state(x)):
                 if abs(value) > max_slip:
+                    t, i, value = _first_slip(handles, root_context, max_slip) or (t, i, value)
                     return EventStatus.ReachedTermination(
                         diagram, f"grasp lost at t = {t:.3f} s: arm {i} slipped "
                                  f"{value:+.4f} m (safety.max_slip = {max_slip} m)")
         if stop_infeasible and dist.infeasible_steps(dist.GetMyContextFromRoot(root_context)):
+            first = dist.first_infeasible_time(dist.GetMyContextFromRoot(root_context))
             return EventStatus.ReachedTermination(
-                diagram, f"infeasible grasp at t = {t:.3f} s: no distribution meets "
+                diagram, f"infeasible grasp at t = {first:.3f} s: no distribution meets "
                          "the friction and contact constraints (distributor.on_infeasible = stop)")
         return EventStatus.Succeeded()
 
@@ -148,11 +175,9 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
     cpu = 0.0
     with _Interrupt() as interrupt:
         monitor = make_monitor(handles, scenario, interrupt)
-        simulator.set_monitor(monitor)
         try:
             simulator.Initialize()
-            # The simulator monitors after each step: check the initial
-            # state too, before its actuation is applied.
+            # Check the initial state too, before its actuation is applied.
             first = monitor(root)
             if first.severity() == EventStatus.Severity.kFailed:
                 raise RuntimeError(first.message())
@@ -164,17 +189,19 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
                 status = "stopped"
                 reason = ("infeasible grasp at t = 0.000 s: no distribution meets the friction "
                           "and contact constraints (distributor.on_infeasible = stop)")
-            chunk = 0.5
-            t_next = 0.0
+            checks = 0
             last_print = start
             while status == "completed" and root.get_time() < scenario.duration - 1e-12:
-                t_next = min(t_next + chunk, scenario.duration)
+                checks += 1
                 c0 = clock()
-                result = simulator.AdvanceTo(t_next)
+                simulator.AdvanceTo(min(checks * CHECK_PERIOD, scenario.duration))
                 cpu += clock() - c0
-                if result.reason() == result.ReturnReason.kReachedTerminationCondition:
+                check = monitor(root)
+                if check.severity() == EventStatus.Severity.kFailed:
+                    raise RuntimeError(check.message())
+                if check.severity() == EventStatus.Severity.kReachedTermination:
                     status = "interrupted" if interrupt.requested else "stopped"
-                    reason = result.message()
+                    reason = check.message()
                     break
                 now = time.perf_counter()
                 if progress and now - last_print > 2.0:
@@ -195,7 +222,7 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
     logs = collect_logs(handles, root)
     summary = summarize(scenario, handles, logs, status=status, reason=reason, wall_time=wall)
     summary["cpu_time_s"] = cpu  # of the simulator's AdvanceTo calls
-    run = RunResult(scenario=scenario, logs=logs, summary=summary, handles=handles)
+    run = RunResult(scenario=scenario, logs=logs, summary=summary, handles=handles, context=root)
     if out_dir is not None:
         outputs.write_run(run, out_dir, figures=figures)
     return run

@@ -129,11 +129,12 @@ def test_hydroelastic_contact():
     s = run.summary
     assert s["status"] == "completed" and s["grasp_held"] and s["contact_lost_samples"] == 0
     assert s["slip_max"] < 1e-3
-    # At rest before the path starts, the first step's measured force is
-    # the planned squeeze and half the weight.
+    # At rest before the path starts, the first step's contact force (logged
+    # with the actuation that produces it) is the planned squeeze and half
+    # the weight.
     L = run.logs
-    np.testing.assert_allclose(L["f_contact0"][1], L["f_d0"][0], rtol=0.02)
-    np.testing.assert_allclose(L["f_contact1"][1], L["f_d1"][0], rtol=0.02)
+    np.testing.assert_allclose(L["f_contact0"][0], L["f_d0"][0], rtol=0.02)
+    np.testing.assert_allclose(L["f_contact1"][0], L["f_d1"][0], rtol=0.02)
 
 
 def test_without_the_release_limit_a_fingertip_leaves_the_box():

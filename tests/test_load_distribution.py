@@ -211,8 +211,9 @@ def test_load_distributor_system_outputs():
     np.testing.assert_allclose(F @ chi[2:] - [5, 0], d.f[2:], rtol=1e-12)
     np.testing.assert_allclose(chi[0] + chi[2], 1.0, rtol=1e-12)  # h1
     np.testing.assert_allclose(chi[1] + chi[3], 1.0, rtol=1e-12)  # h2
-    status = system.GetOutputPort("status").Eval(context)
-    assert status[0] == 1 and status[1] == 1
-    active = system.GetOutputPort("active_set").Eval(context)
+    parts = LoadDistributor.split_certificate(system.GetOutputPort("certificate").Eval(context))
+    status, active, kkt = parts["status"], parts["active_set"], parts["kkt"]
+    assert status[0] == 1 and status[1] == 1 and status[4] == 1 and status[5] == 1
     assert status[3] == sum(1 << j for j in range(6) if active[j] != 0)
-    assert system.GetOutputPort("kkt").Eval(context)[0] <= 1e-8
+    assert kkt[0] == d.certificate.residual and kkt[0] <= 1e-8
+    np.testing.assert_array_equal(active[:len(qp.row_names)], d.side)

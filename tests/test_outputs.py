@@ -133,3 +133,34 @@ def test_impulse_beyond_friction_loses_the_grasp(tmp_path):
     logs = np.load(tmp_path / "kick" / "log.npz")
     assert np.all(logs["f_disturbance"][logs["t"] < 0.5] == 0)
     assert logs["f_disturbance"][-1][1] == -60
+    # The run is checked every CHECK_PERIOD, but the reason gives the first
+    # logged sample beyond safety.max_slip, and the run stops within one
+    # check period of it.
+    from dualarm_drake.scenario import load_scenario
+    from dualarm_drake.simulate import CHECK_PERIOD
+    max_slip = load_scenario("paper_ramp").safety.max_slip
+    beyond = np.flatnonzero((np.abs(logs["slip0"]) > max_slip) | (np.abs(logs["slip1"]) > max_slip))
+    assert summary["reason"].startswith(f"grasp lost at t = {logs['t'][beyond[0]]:.3f} s")
+    assert logs["t"][-1] - logs["t"][beyond[0]] <= CHECK_PERIOD + 1e-9
+
+
+def test_derived_logs_equal_the_ports():
+    """chi, s and the certificate's parts are logged through other signals
+    (so logging evaluates no extra Python port): at the last sample they
+    equal what the systems' own ports give at the final context, bit for
+    bit, and the reported grasp-loss time is that of the first logged
+    sample beyond safety.max_slip."""
+    from dualarm_drake.control.load_distribution import LoadDistributor
+    from dualarm_drake.scenario import load_scenario, replace
+    from dualarm_drake.simulate import simulate
+    run = simulate(scenario=replace(load_scenario("robust_ramp"), duration=0.3), figures=False)
+    L, h, ctx = run.logs, run.handles, run.context
+    dist, sl = h.systems["distributor"], h.systems["sliding"]
+    dctx, sctx = dist.GetMyContextFromRoot(ctx), sl.GetMyContextFromRoot(ctx)
+    np.testing.assert_array_equal(L["s"][-1], sl.GetOutputPort("s").Eval(sctx))
+    chi = dist.GetOutputPort("chi").Eval(dctx)
+    np.testing.assert_array_equal(L["chi"][-1][np.isfinite(chi)], chi[np.isfinite(chi)])
+    parts = LoadDistributor.split_certificate(dist.GetOutputPort("certificate").Eval(dctx))
+    np.testing.assert_array_equal(L["active_set"][-1], parts["active_set"])
+    np.testing.assert_array_equal(L["kkt"][-1], parts["kkt"])
+    assert L["kkt_residual"][-1] == parts["kkt"][0] and L["case_id"][-1] == parts["status"][3]

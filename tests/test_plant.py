@@ -1,6 +1,7 @@
 """The MultibodyPlant: real contact and friction, nothing welded."""
 
 import numpy as np
+import pytest
 from pydrake.geometry import Role
 from pydrake.multibody.tree import JointIndex
 from pydrake.systems.analysis import Simulator
@@ -85,3 +86,56 @@ def test_friction_holds_the_box_when_squeezed_enough():
     # Below what friction needs, the same physics lets it slide down.
     _, _, drop = _open_loop(s, 0.5 * need)
     assert drop < -0.5
+
+
+def _forces_from_contact_results(plant, results, box_body, tip_bodies, box_geometry,
+                                 tip_geometries):
+    """The force each fingertip applies to the box, summed from the plant's
+    ContactResults pair by pair (the independent check of the C++ path)."""
+    f = np.zeros(4)
+    for k in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(k)
+        a, b = info.bodyA_index(), info.bodyB_index()
+        for i, tip in enumerate(tip_bodies):
+            if a == tip and b == box_body:
+                f[2 * i:2 * i + 2] += info.contact_force()[:2]   # on B, by A
+            elif b == tip and a == box_body:
+                f[2 * i:2 * i + 2] -= info.contact_force()[:2]
+    for k in range(results.num_hydroelastic_contacts()):
+        info = results.hydroelastic_contact_info(k)
+        surface = info.contact_surface()
+        on_m = info.F_Ac_W().translational()[:2]                  # on M's body
+        for i, tip in enumerate(tip_geometries):
+            if surface.id_M() == box_geometry and surface.id_N() == tip:
+                f[2 * i:2 * i + 2] += on_m
+            elif surface.id_N() == box_geometry and surface.id_M() == tip:
+                f[2 * i:2 * i + 2] -= on_m
+    return f
+
+
+@pytest.mark.parametrize("contact_model", ["point", "hydroelastic"])
+def test_fingertip_contact_forces_match_the_contact_results(contact_model):
+    """The diagram's measured fingertip forces (generalized contact forces
+    through -J_i^-T, C++ primitives) equal the per-pair sum of the plant's
+    ContactResults, at rest and while the box is carried."""
+    from dualarm_drake.diagram import build_diagram, set_initial_conditions
+    s = replace(load_scenario("paper_ramp"), **{"contact.model": contact_model,
+                                               "reference.waypoints": [[0.0, 0.0], [0.2, 0.1]],
+                                               "reference.segment_durations": [0.3]})
+    h = build_diagram(s)
+    sim = Simulator(h.diagram)
+    set_initial_conditions(h, sim.get_mutable_context(), s)
+    sim.Initialize()
+    plant, ph = h.plant, h.plant_handles
+    box = plant.GetBodyByName("box", ph.box).index()
+    tips = [plant.GetBodyByName(f"{a}_link2", m).index() for a, m in zip(("arm0", "arm1"), ph.arms)]
+    port = h.systems["contact"].GetOutputPort("f_contact")
+    for t in (0.0, 0.05, 0.2):
+        sim.AdvanceTo(t)
+        root = sim.get_context()
+        measured = port.Eval(h.systems["contact"].GetMyContextFromRoot(root))
+        results = plant.get_contact_results_output_port().Eval(plant.GetMyContextFromRoot(root))
+        expected = _forces_from_contact_results(plant, results, box, tips, ph.box_geometry,
+                                                ph.fingertip_geometries)
+        assert expected[0] > 1.0 and expected[2] < -1.0       # both fingertips press
+        np.testing.assert_allclose(measured, expected, rtol=1e-12, atol=1e-12)

@@ -120,9 +120,13 @@ class Distribution:
     @property
     def case_id(self) -> int:
         """The paper's case: bit j set where h_(j+3) is active (0..63)."""
-        return sum(1 << GRASP_ROWS.index(name)
-                   for name, side in zip(self.row_names, self.side)
-                   if name in GRASP_ROWS and side != 0)
+        return case_id(self.row_names, self.side.tolist())
+
+
+def case_id(row_names, side) -> int:
+    """The paper's case of an active set: bit j set where h_(j+3) is active."""
+    return sum(1 << GRASP_ROWS.index(name)
+               for name, s in zip(row_names, side) if name in GRASP_ROWS and s != 0)
 
 
 class EnergyQP:
@@ -226,13 +230,18 @@ class EnergyQP:
         tau' is cost_tau_prime if given (the paper's eq. 46), else tau_prime;
         min_normal (2) raises each fingertip's minimum normal force for this
         step (the squeeze release limit of LoadDistributor)."""
-        fd, tp = [float(v) for v in f_d], [float(v) for v in tau_prime]
-        if not all(map(math.isfinite, fd + tp)):
+        fd = f_d if type(f_d) is list else [float(v) for v in f_d]
+        tp = tau_prime if type(tau_prime) is list else [float(v) for v in tau_prime]
+        # A sum of finite floats is finite unless it overflows; only then
+        # (or for a NaN / inf) are the entries checked one by one.
+        if not math.isfinite(fd[0] + fd[1] + tp[0] + tp[1] + tp[2] + tp[3]) \
+                and not all(map(math.isfinite, fd + tp)):
             raise NonFiniteInput(f"LoadDistributor: non-finite input f_d = {fd}, tau' = {tp}")
         if self._fast is not None and cost_tau_prime is None:
             # The hot path, in plain floats: the same b, bounds and result
             # as problem() + solve_problem().
-            b = [sum(row[c] * tp[c] for c in range(4)) for row in self._J_rows]
+            t0, t1, t2, t3 = tp
+            b = [r0 * t0 + r1 * t1 + r2 * t2 + r3 * t3 for r0, r1, r2, r3 in self._J_rows]
             lb, ub = self._lb_list[:], self._ub_list[:]
             if min_normal is not None:
                 lb[0], lb[1] = max(lb[0], min_normal[0]), max(lb[1], min_normal[1])
@@ -259,12 +268,16 @@ class EnergyQP:
 
     def _fast_distribution(self, found, b, f_d) -> Distribution:
         f, y_eq, y, side, _ = found
+        # One array, sliced: f (4), y_eq (2), y (m), side (m), f_d (2).
+        m = len(y)
+        v = np.array(f + y_eq + y + side + f_d)
         return Distribution(
-            f=np.array(f), y_eq=np.array(y_eq), y=np.array(y), side=np.array(side),
+            f=v[:4], y_eq=v[4:6], y=v[6:6 + m], side=v[6 + m:6 + 2 * m], f_d=v[6 + 2 * m:],
             certificate=Certificate(*self._fast.certificate), feasible=True,
             certified=True, refined=False, method="active_set",
-            cost=sum(0.5 * fi * fi + bi * fi for fi, bi in zip(f, b)),
-            row_names=self.row_names, f_d=np.array(f_d))
+            cost=(0.5 * (f[0] * f[0] + f[1] * f[1] + f[2] * f[2] + f[3] * f[3])
+                  + b[0] * f[0] + b[1] * f[1] + b[2] * f[2] + b[3] * f[3]),
+            row_names=self.row_names)
 
     def _finish(self, data, f, y_eq, y, method, refined, feasible=True, side=None):
         Q, b, Aeq, beq, A, lb, ub = data
@@ -349,6 +362,12 @@ class EnergyQP:
         return out
 
 
+def chi_defined(dx: float, dy: float, eps=1e-9):
+    """[x, y]: is F = diag(f_d) invertible on that axis, |f_dj| > eps (1 + |f_d|)."""
+    limit = eps * (1.0 + max(abs(dx), abs(dy)))
+    return [abs(dx) > limit, abs(dy) > limit]
+
+
 def chi_from_forces(f, f_d, internal_force, eps=1e-9):
     """chi = [l0x, l0y, l1x, l1y] of eqs (15)-(18), f_di = F chi_i + Phi_di
     with Phi_d0 = -Phi_d1 = internal_force. Where F = diag(f_d) is singular
@@ -357,12 +376,24 @@ def chi_from_forces(f, f_d, internal_force, eps=1e-9):
     f0, f1, f2, f3 = (float(v) for v in f)
     dx, dy = (float(v) for v in f_d)
     px, py = (float(v) for v in internal_force)
-    limit = eps * (1.0 + max(abs(dx), abs(dy)))
-    defined = [abs(dx) > limit, abs(dy) > limit]
+    defined = chi_defined(dx, dy, eps)
     nan = math.nan
     chi = [(f0 - px) / dx if defined[0] else nan, (f1 - py) / dy if defined[1] else nan,
            (f2 + px) / dx if defined[0] else nan, (f3 + py) / dy if defined[1] else nan]
     return chi, defined
+
+
+#: Layout of LoadDistributor's ``certificate`` output: (part, size) in order.
+CERTIFICATE = (("kkt", 5), ("status", 6), ("active_set", len(GRASP_ROWS) + len(EFFORT_ROWS)))
+
+
+def certificate_slices(offset: int = 0) -> typing.Dict[str, slice]:
+    """Each part of the ``certificate`` vector, as slices (shifted by offset)."""
+    out, start = {}, offset
+    for name, size in CERTIFICATE:
+        out[name] = slice(start, start + size)
+        start += size
+    return out
 
 
 #: Layout of LoadDistributor's ``statistics`` output (run-long counters kept
@@ -380,15 +411,18 @@ class LoadDistributor(LeafSystem):
     Outputs, all from one certified solve per control step (a cache entry):
       - ``f_d0``, ``f_d1``: each arm's share (eqs 17-18);
       - ``chi``: the load distribution vector of eq (15), NaN on an axis
-        where F is singular (see ``chi_defined`` in ``status``);
-      - ``active_set``: one entry per row h3..h8 then the effort rows
-        tau01..tau12 (+1 lower bound active, -1 upper, 0 inactive or
-        absent);
-      - ``kkt``: [residual, stationarity, primal, dual, complementarity],
-        relative (see kkt.Certificate);
-      - ``status``: [feasible, certified, refined, case_id, chi_defined_x,
-        chi_defined_y]; case_id is the paper's active-set case 0..63 over
-        h3..h8;
+        where F is singular (see ``chi_defined`` in ``certificate``);
+      - ``certificate``: the solve's certificate in one vector (one port,
+        so the logger costs one evaluation a step), laid out by
+        CERTIFICATE (``split_certificate`` names its parts):
+          kkt (5): [residual, stationarity, primal, dual, complementarity],
+            relative (see kkt.Certificate);
+          status (6): [feasible, certified, refined, case_id,
+            chi_defined_x, chi_defined_y]; case_id is the paper's
+            active-set case 0..63 over h3..h8;
+          active_set (10): one entry per row h3..h8 then the effort rows
+            tau01..tau12 (+1 lower bound active, -1 upper, 0 inactive or
+            absent);
       - ``statistics``: run-long counters (STATISTICS), advanced every
         control period with the distribution that period applies.
 
@@ -436,20 +470,28 @@ class LoadDistributor(LeafSystem):
             ValueProducer(allocate=lambda: AbstractValue.Make(None), calc=self._solve),
             prerequisites_of_calc=prerequisites)
         deps = {self._solution.ticket()}
-        for name, size in (("f_d0", 2), ("f_d1", 2), ("chi", 4), ("active_set", self.N_ACTIVE),
-                           ("kkt", 5), ("status", 6)):
+        for name, size in (("f_d0", 2), ("f_d1", 2),
+                           ("certificate", sum(n for _, n in CERTIFICATE))):
             self.DeclareVectorOutputPort(name, size, self._make_calc(name),
                                          prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("chi", 4, self._calc_chi, prerequisites_of_calc=deps)
         self.DeclareStateOutputPort("statistics", self._stats)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         rows = [GRASP_ROWS.index(n) if n in GRASP_ROWS else 6 + EFFORT_ROWS.index(n)
                 for n in qp.row_names]
         self._active_index = rows
+        self._case_bits = [1 << GRASP_ROWS.index(n) if n in GRASP_ROWS else 0
+                           for n in qp.row_names]
 
     def _make_calc(self, name):
         def calc(context, output: BasicVector):
             output.SetFromVector(self._solution.Eval(context).outputs[name])
         return calc
+
+    def _calc_chi(self, context, output: BasicVector):
+        d = self._solution.Eval(context)
+        output.SetFromVector(chi_from_forces(d.outputs["f_d0"] + d.outputs["f_d1"],
+                                             d.f_d.tolist(), self._phi)[0])
 
     #: When a list, each certified solve appends its CPU time [s] (the
     #: benchmark's probe; None costs nothing).
@@ -473,23 +515,26 @@ class LoadDistributor(LeafSystem):
             min_normal = (squeeze, squeeze)
         d = self.qp.solve(f_d, tau_prime, cost_tau_prime=self._paper_g, min_normal=min_normal)
         f = d.f.tolist()
-        chi, defined = chi_from_forces(f, f_d, self._phi)
         active = [0.0] * self.N_ACTIVE
-        for idx, side in zip(self._active_index, d.side.tolist()):
-            active[idx] = float(side)
+        case = 0
+        for idx, bit, side in zip(self._active_index, self._case_bits, d.side.tolist()):
+            if side:
+                active[idx] = float(side)
+                case += bit
+        defined_x, defined_y = chi_defined(f_d[0], f_d[1])
         c = d.certificate
         d.outputs = {
-            "f_d0": f[:2], "f_d1": f[2:], "chi": chi, "active_set": active,
-            "kkt": [c.residual, c.stationarity, c.primal, c.dual, c.complementarity],
-            "status": [float(d.feasible), float(d.certified), float(d.refined),
-                       float(d.case_id), float(defined[0]), float(defined[1])]}
+            "f_d0": f[:2], "f_d1": f[2:],
+            "certificate": [c.residual, c.stationarity, c.primal, c.dual, c.complementarity,
+                            float(d.feasible), float(d.certified), float(d.refined),
+                            float(case), float(defined_x), float(defined_y)] + active}
         value.set_value(d)
 
     def _update(self, context, state):
         """Every control period: remember the applied forces (for the
         release limit) and count the step."""
         d = self._solution.Eval(context)
-        state.get_mutable_discrete_state(self._previous).SetFromVector(d.f)
+        state.get_mutable_vector(self._previous).SetFromVector(d.f)
         n, infeasible, uncertified, refined, rmax, t_first, t_last = \
             context.get_discrete_state(self._stats).value().tolist()
         t = context.get_time()
@@ -503,11 +548,28 @@ class LoadDistributor(LeafSystem):
             uncertified += not d.certified
             r = d.certificate.residual
             rmax = r if math.isnan(rmax) else max(rmax, r)
-        state.get_mutable_discrete_state(self._stats).SetFromVector(
+        state.get_mutable_vector(self._stats).SetFromVector(
             [n + 1, infeasible, uncertified, refined + d.refined, rmax, t_first, t_last])
+
+    def chi_from_logs(self, f_d0, f_d1, f_d) -> np.ndarray:
+        """chi (N x 4) of logged samples, by chi_from_forces as the port."""
+        f = np.hstack([np.asarray(f_d0), np.asarray(f_d1)])
+        return np.array([chi_from_forces(fk, dk, self._phi)[0]
+                         for fk, dk in zip(f.tolist(), np.asarray(f_d).tolist())]).reshape(-1, 4)
+
+    @staticmethod
+    def split_certificate(values) -> typing.Dict[str, np.ndarray]:
+        """{"kkt", "status", "active_set"} of a ``certificate`` value (or of
+        logged samples, parts along the last axis)."""
+        values = np.asarray(values)
+        return {name: values[..., rows] for name, rows in certificate_slices().items()}
 
     def solution(self, context) -> Distribution:
         return self._solution.Eval(context)
+
+    def first_infeasible_time(self, context) -> float:
+        """Time of the first infeasible step (NaN before one)."""
+        return float(context.get_discrete_state(self._stats).value()[5])
 
     def infeasible_steps(self, context) -> int:
         """Infeasible steps counted so far (from the statistics state)."""

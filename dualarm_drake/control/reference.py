@@ -105,7 +105,7 @@ class ReferenceTrajectory(LeafSystem):
         self.DeclareStateOutputPort("reference", self._ref_state)
         self.DeclareStateOutputPort("tirt", self._tirt_state)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(self._T, 0.0, self._advance)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._T, 0.0, self._advance)
 
     @property
     def path(self) -> PiecewiseLinearPath:
@@ -127,7 +127,7 @@ class ReferenceTrajectory(LeafSystem):
         T = self._T
         v0 = vt0 + T * (ar0 + kv0 * (vr0 - vt0) + kp0 * (xr0 - xt0))
         v1 = vt1 + T * (ar1 + kv1 * (vr1 - vt1) + kp1 * (xr1 - xt1))
-        state.get_mutable_discrete_state(self._tirt_state).SetFromVector(
+        state.get_mutable_vector(self._tirt_state).SetFromVector(
             [xt0 + T * v0, xt1 + T * v1, v0, v1])
-        state.get_mutable_discrete_state(self._ref_state).SetFromVector(
+        state.get_mutable_vector(self._ref_state).SetFromVector(
             self._sample(context.get_time() + T))

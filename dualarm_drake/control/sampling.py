@@ -1,14 +1,20 @@
 """The controllers' clock.
 
-Why the controllers' periodic updates are *unrestricted* updates: the
-discrete MultibodyPlant (with sampled output ports) advances its state in
-an unrestricted update, and Drake's simulator runs all unrestricted updates
-of an instant together, before the discrete ones. Updating the controllers'
-states (the TIRT, the sliding integral, the distributor's memory and
-counters) in the same pass makes every update at t_k read the same context
-as the actuation applied at t_k, (plant state x_k, controller states s_k):
-the certified distribution is computed once per step and is the one
-applied, and no update sees a plant state the actuation did not.
+Why the controllers' periodic updates are *discrete* updates, and the
+plant's output ports are not sampled (MultibodyPlantConfig
+use_sampled_output_ports = false): the discrete MultibodyPlant then
+advances its state in a discrete update too, and Drake's simulator computes
+all discrete updates of an instant from one context. Every update at t_k
+reads the same (plant state x_k, controller states s_k) as the actuation
+applied at t_k: the certified distribution is computed once per step and is
+the one applied, and no update sees a plant state the actuation did not.
+The plant's contact outputs are those of the step about to be taken, from
+the same contact solve as that step (cached), so the logged contact force
+at t_k is the one the actuation logged at t_k produces.
+
+(With sampled output ports the plant steps in an unrestricted update, and
+every unrestricted update makes the simulator gather every system's
+witness functions again, a cost per step and per Python system.)
 """
 
 import math
@@ -34,10 +40,10 @@ class SampleAndHold(LeafSystem):
         self._u = self.DeclareVectorInputPort("u", size)
         self._x = self.DeclareDiscreteState(size)
         self.DeclareStateOutputPort("y", self._x)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._sample)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
 
     def sample_now(self, context):
         context.SetDiscreteState(self._x, self._u.Eval(context))
 
     def _sample(self, context, state):
-        state.get_mutable_discrete_state(self._x).SetFromVector(self._u.Eval(context))
+        state.get_mutable_vector(self._x).SetFromVector(self._u.Eval(context))

@@ -8,6 +8,12 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 MODES = ("sat", "sign", "off")
 
 
+def sliding_variable(e, ed, integral, B, C):
+    """s = ed + B e + C int_0^t e dtau, eq. (87): floats per axis, or arrays
+    of logged samples (N x 2) against per-axis gains."""
+    return ed + B * e + C * integral
+
+
 def boundary_layer(u_tilde_ub, eta, omega_max):
     """phi = (ut_ub + eta) / omega_max, eq. (104)."""
     return (np.asarray(u_tilde_ub, float) + np.asarray(eta, float)) / np.asarray(omega_max, float)
@@ -30,10 +36,13 @@ class BoundaryLayerSlidingController(LeafSystem):
     inside the layer a first-order low-pass filter of the perturbation with
     break frequency omega_max (eqs 99-101).
 
-    Inputs ``tirt`` = [x_t, xd_t], ``x_measured`` = [x, xd]; outputs ``u``
-    and ``s`` (2 each). The integral of e is a discrete state advanced every
-    control period (forward Euler); u and s are computed from the sampled
-    inputs and that state, so they are held between control instants.
+    Inputs ``tirt`` = [x_t, xd_t], ``x_measured`` = [x, xd]; outputs ``u``,
+    ``s`` and ``integral`` (2 each). The integral of e is a discrete state
+    advanced every control period (forward Euler) and output as is; u and s
+    are computed from the sampled inputs and that state, so they are held
+    between control instants. (The logs record ``integral``, a state
+    output port with no Python callback, and compute s from it with
+    sliding_variable, the same formula as the port.)
     """
 
     def __init__(self, *, kp, kv, B, C, eta, u_tilde_ub, omega_max, mode: str, period: float):
@@ -56,7 +65,8 @@ class BoundaryLayerSlidingController(LeafSystem):
         deps = {self._tirt.ticket(), self._x.ticket(), self.discrete_state_ticket(self._integral)}
         self.DeclareVectorOutputPort("u", 2, self._calc_u, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("s", 2, self._calc_s, prerequisites_of_calc=deps)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(self._T, 0.0, self._integrate)
+        self.DeclareStateOutputPort("integral", self._integral)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._T, 0.0, self._integrate)
 
     def _errors(self, context):
         """e = x_t - x and ed = xd_t - xd (eq 85), as float pairs."""
@@ -69,7 +79,14 @@ class BoundaryLayerSlidingController(LeafSystem):
         e, ed = self._errors(context)
         i0, i1 = context.get_discrete_state(self._integral).value().tolist()
         (B0, B1), (C0, C1) = self._BC
-        return (ed[0] + B0 * e[0] + C0 * i0, ed[1] + B1 * e[1] + C1 * i1), e, ed
+        return (sliding_variable(e[0], ed[0], i0, B0, C0),
+                sliding_variable(e[1], ed[1], i1, B1, C1)), e, ed
+
+    def sliding_variable_from_logs(self, tirt, x_measured, integral):
+        """s (N x 2) from logged tirt, x_measured and integral samples."""
+        tirt, x = np.asarray(tirt), np.asarray(x_measured)
+        return sliding_variable(tirt[:, :2] - x[:, :2], tirt[:, 2:] - x[:, 2:],
+                                np.asarray(integral), self._B, self._C)
 
     def rho(self, s):
         """(ut_ub + eta) sgn(s) or sat(s / phi), eqs (94), (97)."""
@@ -96,5 +113,5 @@ class BoundaryLayerSlidingController(LeafSystem):
     def _integrate(self, context, state):
         (e0, e1), _ = self._errors(context)
         i0, i1 = context.get_discrete_state(self._integral).value().tolist()
-        state.get_mutable_discrete_state(self._integral).SetFromVector(
+        state.get_mutable_vector(self._integral).SetFromVector(
             [i0 + self._T * e0, i1 + self._T * e1])

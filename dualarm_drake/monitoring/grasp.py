@@ -3,53 +3,31 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from dualarm_drake.control.affine import AffineBlock
 
-class ContactForceMonitor(LeafSystem):
+
+def fingertip_contact_forces(J) -> AffineBlock:
     """The force each fingertip applies to the box, from the plant's
-    contact results (point-pair and hydroelastic contacts alike).
+    generalized contact forces on each arm, in Drake's C++ primitives.
 
-    Input ``contact_results``; output ``f_contact`` = [f_arm0x, f_arm0y,
-    f_arm1x, f_arm1y] in world coordinates (eq. 1's f_arm0, f_arm1), zero
-    for a fingertip that has lost contact.
+    The only contact an arm has is its fingertip on the box, so arm i's
+    generalized contact force is J_i^T f_(box on tip i), and the force the
+    fingertip applies to the box (eq. 1's f_arm,i, world coordinates) is
+    f_arm,i = -J_i^-T tau_c,i. Point-pair and hydroelastic contacts alike;
+    zero for a fingertip that has lost contact.
+
+    Inputs ``arm0_contact_forces``, ``arm1_contact_forces`` (2 each: the
+    plant's generalized_contact_forces output ports of the arms); output
+    ``f_contact`` = [f_arm0x, f_arm0y, f_arm1x, f_arm1y].
     """
-
-    def __init__(self, plant, *, box_body, tip_bodies, box_geometry, tip_geometries):
-        super().__init__()
-        self._box_body = box_body
-        self._tip_bodies = list(tip_bodies)
-        self._box_geom = box_geometry
-        self._tip_geoms = list(tip_geometries)
-        self._results = self.DeclareAbstractInputPort(
-            "contact_results", plant.get_contact_results_output_port().Allocate())
-        self.DeclareVectorOutputPort(
-            "f_contact", 4, self._calc, prerequisites_of_calc={self._results.ticket()})
-
-    def _calc(self, context, output: BasicVector):
-        results: ContactResults = self._results.Eval(context)
-        f = np.zeros(4)
-        for k in range(results.num_point_pair_contacts()):
-            info = results.point_pair_contact_info(k)
-            a, b = info.bodyA_index(), info.bodyB_index()
-            force_on_b = info.contact_force()[:2]
-            for i, tip in enumerate(self._tip_bodies):
-                if a == tip and b == self._box_body:
-                    f[2 * i:2 * i + 2] += force_on_b
-                elif b == tip and a == self._box_body:
-                    f[2 * i:2 * i + 2] -= force_on_b
-        for k in range(results.num_hydroelastic_contacts()):
-            info = results.hydroelastic_contact_info(k)
-            surface = info.contact_surface()
-            # F_Ac_W acts on the body of geometry M.
-            force_on_m = info.F_Ac_W().translational()[:2]
-            for i, tip in enumerate(self._tip_geoms):
-                if surface.id_M() == self._box_geom and surface.id_N() == tip:
-                    f[2 * i:2 * i + 2] += force_on_m
-                elif surface.id_N() == self._box_geom and surface.id_M() == tip:
-                    f[2 * i:2 * i + 2] -= force_on_m
-        output.SetFromVector(f)
+    D = np.zeros((4, 4))
+    for i, Ji in enumerate(J):
+        D[2 * i:2 * i + 2, 2 * i:2 * i + 2] = -np.linalg.inv(np.asarray(Ji, float)).T
+    return AffineBlock("fingertip_contact_forces",
+                       [("arm0_contact_forces", 2), ("arm1_contact_forces", 2)],
+                       "f_contact", D, np.zeros(4))
 
 
 class SlipMonitor(LeafSystem):

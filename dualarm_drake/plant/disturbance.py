@@ -85,15 +85,15 @@ class NoisyJointSensor(LeafSystem):
         self.DeclareVectorOutputPort(
             "measured_state", size, self._calc,
             prerequisites_of_calc={self._u.ticket(), self.discrete_state_ticket(self._noise)})
-        self.DeclareInitializationUnrestrictedUpdateEvent(self._restart)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._draw)
+        self.DeclareInitializationDiscreteUpdateEvent(self._restart)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._draw)
 
     def _restart(self, context, state):
         self._rng = np.random.default_rng(self._seed)
         self._draw(context, state)
 
     def _draw(self, context, state):
-        state.get_mutable_discrete_state(self._noise).SetFromVector(
+        state.get_mutable_vector(self._noise).SetFromVector(
             self._sigma * self._rng.standard_normal(len(self._sigma)))
 
     def _calc(self, context, output: BasicVector):

@@ -199,6 +199,7 @@ def add_plant(builder, scenario) -> PlantHandles:
     """A discrete MultibodyPlant + SceneGraph with the scenario's model."""
     config = MultibodyPlantConfig(
         time_step=scenario.plant.time_step,
+        use_sampled_output_ports=False,  # see control/sampling.py
         discrete_contact_approximation=scenario.plant.discrete_contact_approximation,
         contact_model=("point" if scenario.contact.model == "point"
                        else "hydroelastic_with_fallback"))
