@@ -14,6 +14,13 @@ process's load does not inflate the way it does wall time.
   Simulator.AdvanceTo per plant step;
 - closed_loop_over_physics = physics_only / closed_loop (1.0: the control
   stack costs nothing);
+- physics_replay_us_per_step: the same plant stepping through the closed
+  loop's own motion (its logged actuation replayed by a C++
+  TrajectorySource, which retraces the motion bit for bit: replay.py).
+  A moving, changing contact costs SAP more than the static hold, so this
+  is the physics share of closed_loop; control_stack_us_per_step =
+  closed_loop - physics_replay is what the controller costs, and
+  closed_loop_over_replay = physics_replay / closed_loop;
 - distributor_us_median: one certified solve through the LoadDistributor
   alone (new inputs fixed, its f_d0 output evaluated), on the inputs
   recorded from the closed loop; distributor_in_loop_us_median: its cache
@@ -188,18 +195,22 @@ def sweep_efficiency(scenario, out_dir, samples=16, duration=3.0):
 
 def main(args) -> int:
     from dualarm_drake.outputs import write_json
+    from dualarm_drake.replay import replay_actuation
     from dualarm_drake.scenario import load_scenario
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     duration = args.duration or 4.0
     scenario = load_scenario(args.scenario, args.overrides)
-    physics, closed, runs = [], [], []
+    physics, closed, replay, runs = [], [], [], []
     for _ in range(args.repeats):
         physics.append(physics_only_us_per_step(scenario, duration))
         us, run = closed_loop_us_per_step(scenario, duration)
         closed.append(us)
         runs.append(run)
+        if abs(scenario.log_period() - scenario.plant.time_step) < 1e-12:
+            replay.append(replay_actuation(run, clock=CLOCK)[0])
     p, c = statistics.median(physics), statistics.median(closed)
+    r = statistics.median(replay) if replay else None
     distributor = distributor_timings(scenario, runs[0])
     per_second = {}
     for d in (duration / 4, duration / 2, duration):
@@ -211,9 +222,14 @@ def main(args) -> int:
         "physics_only_us_per_step": p,
         "closed_loop_us_per_step": c,
         "closed_loop_over_physics": p / c,
+        # None when the log period is coarser than the plant step (no replay).
+        "physics_replay_us_per_step": r,
+        "closed_loop_over_replay": None if r is None else r / c,
+        "control_stack_us_per_step": None if r is None else c - r,
         **distributor,
         "time_per_sim_second": per_second,
-        "repeats": {"physics_only_us_per_step": physics, "closed_loop_us_per_step": closed},
+        "repeats": {"physics_only_us_per_step": physics, "closed_loop_us_per_step": closed,
+                    "physics_replay_us_per_step": replay},
     }
     if not args.no_sweep:
         eff, times = sweep_efficiency(scenario, out)

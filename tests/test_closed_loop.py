@@ -154,3 +154,23 @@ def test_sign_chatter_does_not_ratchet_the_squeeze():
     normal = np.minimum(L["f_d0"][:, 0], -L["f_d1"][:, 0])
     assert normal.max() < 60.0
     assert run.summary["grasp_held"]
+
+
+@pytest.mark.parametrize("name", ["paper_ramp", "robust_ramp"])
+def test_logged_actuation_is_the_applied_one(name):
+    """The plant alone, driven open loop by the logged joint forces (and the
+    scenario's disturbance), retraces the closed loop's motion bit for bit:
+    the logs hold exactly what was applied, sample for sample."""
+    from dualarm_drake.replay import replay_actuation
+    run = simulate(scenario=replace(load_scenario(name), duration=0.5))
+    _, x = replay_actuation(run)
+    plant, ph, L = run.handles.plant, run.handles.plant_handles, run.logs
+    n = plant.num_positions()
+    def positions(instance):
+        return np.array([plant.GetPositionsFromArray(instance, row[:n]) for row in x])
+    np.testing.assert_array_equal(positions(ph.box), L["x_obj"])
+    np.testing.assert_array_equal(positions(ph.arms[0]), L["q0"])
+    np.testing.assert_array_equal(positions(ph.arms[1]), L["q1"])
+    np.testing.assert_array_equal(
+        np.array([plant.GetVelocitiesFromArray(ph.box, row[n:]) for row in x]), L["xd_obj"])
+    assert np.abs(L["x_obj"][-1] - L["x_obj"][0]).max() > 1e-3   # the box did move

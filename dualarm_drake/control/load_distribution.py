@@ -510,7 +510,7 @@ class LoadDistributor(LeafSystem):
         tau_prime = self._tp0.Eval(context).tolist() + self._tp1.Eval(context).tolist()
         min_normal = None
         if self._release is not None:
-            p0, _, p2, _ = context.get_discrete_state(self._previous).value().tolist()
+            p0, _, p2, _ = context.get_discrete_state().value(self._previous).tolist()
             squeeze = min(p0, -p2) - self._release
             min_normal = (squeeze, squeeze)
         d = self.qp.solve(f_d, tau_prime, cost_tau_prime=self._paper_g, min_normal=min_normal)
@@ -534,9 +534,9 @@ class LoadDistributor(LeafSystem):
         """Every control period: remember the applied forces (for the
         release limit) and count the step."""
         d = self._solution.Eval(context)
-        state.get_mutable_vector(self._previous).SetFromVector(d.f)
+        state.get_mutable_value(self._previous)[:] = (d.f)
         n, infeasible, uncertified, refined, rmax, t_first, t_last = \
-            context.get_discrete_state(self._stats).value().tolist()
+            context.get_discrete_state().value(self._stats).tolist()
         t = context.get_time()
         if not d.feasible:
             # The relaxed QP's optimality is not the grasp's: the step is
@@ -548,7 +548,7 @@ class LoadDistributor(LeafSystem):
             uncertified += not d.certified
             r = d.certificate.residual
             rmax = r if math.isnan(rmax) else max(rmax, r)
-        state.get_mutable_vector(self._stats).SetFromVector(
+        state.get_mutable_value(self._stats)[:] = (
             [n + 1, infeasible, uncertified, refined + d.refined, rmax, t_first, t_last])
 
     def chi_from_logs(self, f_d0, f_d1, f_d) -> np.ndarray:
@@ -569,8 +569,8 @@ class LoadDistributor(LeafSystem):
 
     def first_infeasible_time(self, context) -> float:
         """Time of the first infeasible step (NaN before one)."""
-        return float(context.get_discrete_state(self._stats).value()[5])
+        return float(context.get_discrete_state().value(self._stats)[5])
 
     def infeasible_steps(self, context) -> int:
         """Infeasible steps counted so far (from the statistics state)."""
-        return int(context.get_discrete_state(self._stats).value()[1])
+        return int(context.get_discrete_state().value(self._stats)[1])

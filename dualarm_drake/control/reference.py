@@ -115,19 +115,21 @@ class ReferenceTrajectory(LeafSystem):
         return self._path.sample(sample_time(t, self._T))
 
     def _initialize(self, context, state):
-        state.get_mutable_vector(self._ref_state).SetFromVector(self._sample(context.get_time()))
-        state.get_mutable_vector(self._tirt_state).SetFromVector(
+        state.get_mutable_value(self._ref_state)[:] = (self._sample(context.get_time()))
+        state.get_mutable_value(self._tirt_state)[:] = (
             self._x_measured.Eval(context))
 
     def _advance(self, context, state):
         """x[k] -> x[k+1]: the path at t_k+1 and one step of eq. (83)."""
-        xr0, xr1, vr0, vr1, ar0, ar1 = context.get_discrete_state(self._ref_state).value().tolist()
-        xt0, xt1, vt0, vt1 = context.get_discrete_state(self._tirt_state).value().tolist()
+        t = context.get_time()
+        # The reference state holds _sample(t_k) (set at t_k-1 or at
+        # initialization); recomputing it is exact and cheaper than reading it.
+        xr0, xr1, vr0, vr1, ar0, ar1 = self._sample(t)
+        xt0, xt1, vt0, vt1 = context.get_discrete_state().value(self._tirt_state).tolist()
         (kp0, kp1), (kv0, kv1) = self._gains
         T = self._T
         v0 = vt0 + T * (ar0 + kv0 * (vr0 - vt0) + kp0 * (xr0 - xt0))
         v1 = vt1 + T * (ar1 + kv1 * (vr1 - vt1) + kp1 * (xr1 - xt1))
-        state.get_mutable_vector(self._tirt_state).SetFromVector(
+        state.get_mutable_value(self._tirt_state)[:] = (
             [xt0 + T * v0, xt1 + T * v1, v0, v1])
-        state.get_mutable_vector(self._ref_state).SetFromVector(
-            self._sample(context.get_time() + T))
+        state.get_mutable_value(self._ref_state)[:] = (self._sample(t + T))

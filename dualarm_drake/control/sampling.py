@@ -46,4 +46,4 @@ class SampleAndHold(LeafSystem):
         context.SetDiscreteState(self._x, self._u.Eval(context))
 
     def _sample(self, context, state):
-        state.get_mutable_vector(self._x).SetFromVector(self._u.Eval(context))
+        state.get_mutable_value(self._x)[:] = (self._u.Eval(context))

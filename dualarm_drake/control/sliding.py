@@ -77,7 +77,7 @@ class BoundaryLayerSlidingController(LeafSystem):
     def sliding_variable(self, context):
         """(s, e, ed) of eq. (87)."""
         e, ed = self._errors(context)
-        i0, i1 = context.get_discrete_state(self._integral).value().tolist()
+        i0, i1 = context.get_discrete_state().value(self._integral).tolist()
         (B0, B1), (C0, C1) = self._BC
         return (sliding_variable(e[0], ed[0], i0, B0, C0),
                 sliding_variable(e[1], ed[1], i1, B1, C1)), e, ed
@@ -112,6 +112,6 @@ class BoundaryLayerSlidingController(LeafSystem):
 
     def _integrate(self, context, state):
         (e0, e1), _ = self._errors(context)
-        i0, i1 = context.get_discrete_state(self._integral).value().tolist()
-        state.get_mutable_vector(self._integral).SetFromVector(
+        i0, i1 = context.get_discrete_state().value(self._integral).tolist()
+        state.get_mutable_value(self._integral)[:] = (
             [i0 + self._T * e0, i1 + self._T * e1])

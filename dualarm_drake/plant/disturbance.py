@@ -93,8 +93,8 @@ class NoisyJointSensor(LeafSystem):
         self._draw(context, state)
 
     def _draw(self, context, state):
-        state.get_mutable_vector(self._noise).SetFromVector(
+        state.get_mutable_value(self._noise)[:] = (
             self._sigma * self._rng.standard_normal(len(self._sigma)))
 
     def _calc(self, context, output: BasicVector):
-        output.SetFromVector(self._u.Eval(context) + context.get_discrete_state(self._noise).value())
+        output.SetFromVector(self._u.Eval(context) + context.get_discrete_state().value(self._noise))
