@@ -33,7 +33,10 @@ process's load does not inflate the way it does wall time.
 - time_per_sim_second at three durations (linear growth means no hidden
   per-step growth);
 - sweep_efficiency: a Monte Carlo sweep with 2 workers against 1
-  (T1 / (2 T2); 1.0 is perfect);
+  (T1 / (2 T2); 1.0 is perfect), with each sample's mean run CPU and
+  wall time at 1 and 2 workers and the machine's steal fraction over each
+  sweep (sweep_run_time_per_sample: on a shared host the wall time can
+  grow with both cores busy while the CPU time does not);
 - peak_rss_mb of a run in a fresh process, at two log periods and two
   durations (how the log period bounds memory).
 """
@@ -177,20 +180,42 @@ def peak_rss_mb(scenario_name, overrides, duration, log_period):
     return float(out.stdout.strip().splitlines()[-1])
 
 
+def _cpu_ticks():
+    """(steal, all) jiffies of this machine from /proc/stat, or None."""
+    try:
+        fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return fields[7] if len(fields) > 7 else 0, sum(fields)
+
+
 def sweep_efficiency(scenario, out_dir, samples=16, duration=3.0):
     """T1 / (2 T2) of the same sweep with 1 and 2 local workers (wall
     time: the work is in the worker processes)."""
     from dualarm_drake import sweep
     from dualarm_drake.scenario import replace
     short = replace(scenario, duration=duration)
-    times = {}
+    times, per_sample = {}, {}
     for workers in (1, 2):
         folder = out_dir / f"sweep_w{workers}"
         shutil.rmtree(folder, ignore_errors=True)  # a sweep skips finished samples
+        ticks = _cpu_ticks()
         start = time.perf_counter()
         sweep.sweep(short, samples, folder, workers=workers)
         times[workers] = time.perf_counter() - start
-    return times[1] / (2.0 * times[2]), times
+        after = _cpu_ticks()
+        runs = [json.loads((folder / "runs" / f"{i}.json").read_text()) for i in range(samples)]
+        # Each sample's own run (AdvanceTo) times: with both cores busy, a
+        # CPU time that stays while the wall time grows is the host giving
+        # each worker less of a core, not the sweep's own overhead.
+        per_sample[workers] = {
+            key: statistics.mean(r["summary"][src] for r in runs if "summary" in r)
+            for key, src in (("cpu_s", "cpu_time_s"), ("wall_s", "wall_time_s"))}
+        if ticks and after and after[1] > ticks[1]:
+            # The hypervisor's "steal": time this VM's CPUs were runnable
+            # but given to another guest.
+            per_sample[workers]["host_steal_fraction"] = (after[0] - ticks[0]) / (after[1] - ticks[1])
+    return times[1] / (2.0 * times[2]), times, per_sample
 
 
 def main(args) -> int:
@@ -232,9 +257,10 @@ def main(args) -> int:
                     "physics_replay_us_per_step": replay},
     }
     if not args.no_sweep:
-        eff, times = sweep_efficiency(scenario, out)
+        eff, times, per_sample = sweep_efficiency(scenario, out)
         result["sweep_efficiency"] = eff
         result["sweep_wall_times_s"] = times
+        result["sweep_run_time_per_sample"] = per_sample
     if not args.no_memory:
         result["peak_rss_mb"] = peak_rss_mb(args.scenario, args.overrides, scenario.duration, 0.001)
         result["peak_rss_mb_by_log_period"] = {

@@ -12,11 +12,14 @@ def fingertip_contact_forces(J) -> AffineBlock:
     """The force each fingertip applies to the box, from the plant's
     generalized contact forces on each arm, in Drake's C++ primitives.
 
-    The only contact an arm has is its fingertip on the box, so arm i's
-    generalized contact force is J_i^T f_(box on tip i), and the force the
-    fingertip applies to the box (eq. 1's f_arm,i, world coordinates) is
-    f_arm,i = -J_i^-T tau_c,i. Point-pair and hydroelastic contacts alike;
-    zero for a fingertip that has lost contact.
+    The model's only collision geometries are the box and the two
+    fingertips, so arm i's generalized contact force is J_i^T f_(box on
+    tip i) (while the fingertips do not touch each other, i.e. while there
+    is a box between them), and the force the fingertip applies to the box
+    (eq. 1's f_arm,i, world coordinates) is f_arm,i = -J_i^-T tau_c,i.
+    Point-pair and hydroelastic contacts alike; zero for a fingertip that
+    has lost contact. (tests/test_plant.py checks it against the plant's
+    ContactResults, pair by pair.)
 
     Inputs ``arm0_contact_forces``, ``arm1_contact_forces`` (2 each: the
     plant's generalized_contact_forces output ports of the arms); output
