@@ -194,7 +194,8 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
             while status == "completed" and root.get_time() < scenario.duration - 1e-12:
                 checks += 1
                 c0 = clock()
-                simulator.AdvanceTo(min(checks * CHECK_PERIOD, scenario.duration))
+                # Rounded: a check lands on a sample time, not an ulp past it.
+                simulator.AdvanceTo(min(round(checks * CHECK_PERIOD, 12), scenario.duration))
                 cpu += clock() - c0
                 check = monitor(root)
                 if check.severity() == EventStatus.Severity.kFailed:
