@@ -93,8 +93,8 @@ def physics_only_us_per_step(scenario, duration):
 
 def closed_loop_us_per_step(scenario, duration):
     """simulate() as the product runs it; the clock runs over its
-    Simulator.AdvanceTo calls (monitor, logging and certificate included,
-    building and writing excluded)."""
+    Simulator.AdvanceTo calls and its checks (logging and certificate
+    included, building and writing excluded)."""
     from dualarm_drake.scenario import replace
     from dualarm_drake.simulate import simulate
     run = simulate(scenario=replace(scenario, duration=duration), figures=False, clock=CLOCK)
@@ -186,7 +186,9 @@ def _cpu_ticks():
         fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
     except (OSError, ValueError):
         return None
-    return fields[7] if len(fields) > 7 else 0, sum(fields)
+    # user nice system idle iowait irq softirq steal (guest and guest_nice
+    # are already counted in user and nice).
+    return fields[7] if len(fields) > 7 else 0, sum(fields[:8])
 
 
 def sweep_efficiency(scenario, out_dir, samples=16, duration=3.0):

@@ -92,9 +92,9 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
     slip = np.maximum(np.abs(logs["slip0"]), np.abs(logs["slip1"]))
     fn0, m0 = friction_margin(logs["f_contact0"], s.contact.mu)
     fn1, m1 = friction_margin(logs["f_contact1"] * [-1.0, 1.0], s.contact.mu)
-    # The plant's contact results are those of the step that led to a
-    # sample: the t = 0 sample has none.
-    in_contact = ((fn0 > CONTACT_THRESHOLD) & (fn1 > CONTACT_THRESHOLD)) | (t <= 0.0)
+    # A sample's contact force is that of the step its actuation produces
+    # (control/sampling.py), so the t = 0 sample has one too.
+    in_contact = (fn0 > CONTACT_THRESHOLD) & (fn1 > CONTACT_THRESHOLD)
     max_slip = s.safety.max_slip if s.safety.max_slip is not None else np.inf
     f_err = np.hstack([np.abs(logs["f_contact0"] - logs["f_d0"]),
                        np.abs(logs["f_contact1"] - logs["f_d1"])])

@@ -288,6 +288,13 @@ class SafetyConfig:
     # lost and the run stops [m]; null disables the stop (slip is still
     # logged).
     max_slip: typing.Optional[float] = 0.01
+    # How often the run is checked for these stops, a non-finite state and
+    # a SIGINT [s of simulated time]; null: after every plant step. Between
+    # checks the simulator runs in C++ (a check every step costs a Python
+    # call a step); a stop reports the first bad sample's time either way,
+    # and the run ends at most check_period after it.
+    # distributor.on_infeasible = stop checks after every step regardless.
+    check_period: typing.Optional[float] = 0.01
 
 
 @dataclass
@@ -644,6 +651,11 @@ def validate_scenario(s: Scenario) -> None:
 
     if s.safety.max_slip is not None:
         _positive("safety.max_slip", s.safety.max_slip)
+    if s.safety.check_period is not None:
+        _positive("safety.check_period", s.safety.check_period)
+        if s.safety.check_period < s.plant.time_step * (1 - 1e-9):
+            _fail("safety.check_period", s.safety.check_period,
+                  f">= plant.time_step ({s.plant.time_step}), or null (every step)")
     if s.logging.period is not None:
         _positive("logging.period", s.logging.period)
         if s.logging.period < T * (1 - 1e-9):

@@ -91,35 +91,63 @@ def _first_nonfinite(handles: DiagramHandles, root_context):
     return "plant state"
 
 
-#: How often the run is checked [s] (SIGINT, non-finite state, lost or
-#: infeasible grasp). A check every plant step would cost a Python callback
-#: a step (Simulator.set_monitor); between checks the simulator advances in
-#: C++. The reasons give the exact time of the first bad sample, from the
-#: logs and the distributor's statistics, not the time of the check.
-CHECK_PERIOD = 0.01
+def check_period(scenario: Scenario) -> float:
+    """How often simulate() checks the run [s] (safety.check_period; every
+    plant step when it is null or when distributor.on_infeasible = stop,
+    so that no relaxed distribution is applied after the first)."""
+    period = scenario.safety.check_period
+    if period is None or scenario.distributor.on_infeasible == "stop":
+        return scenario.plant.time_step
+    return period
+
+
+def _first_logged(handles: DiagramHandles, root_context, bad):
+    """(t, k) of the first logged sample k for which bad(rows of the log,
+    as named arrays along the samples) is true, or None."""
+    log = handles.logger.FindLog(root_context)
+    data = log.data()
+    mask = bad({name: data[rows] for name, rows in handles.log_layout.items()})
+    hits = np.flatnonzero(mask)
+    return (float(log.sample_times()[hits[0]]), int(hits[0])) if len(hits) else None
 
 
 def _first_slip(handles: DiagramHandles, root_context, max_slip):
     """(t, arm, slip) of the first logged sample beyond max_slip, or None."""
+    slip = handles.systems["slip"]
+
+    def slips(L):
+        return np.abs(slip.slip([L["arm0_state"][0], L["arm1_state"][0]], L["box_state"][1]))
+
+    first = _first_logged(handles, root_context, lambda L: np.any(slips(L) > max_slip, axis=0))
+    if first is None:
+        return None
+    t, k = first
     log = handles.logger.FindLog(root_context)
-    data, rows = log.data(), handles.log_layout
-    y_box = data[rows["box_state"]][1]
-    slips = handles.systems["slip"].slip(
-        [data[rows["arm0_state"]][0], data[rows["arm1_state"]][0]], y_box)
-    for k in range(len(y_box)):
-        for i in range(2):
-            if abs(slips[i][k]) > max_slip:
-                return float(log.sample_times()[k]), i, float(slips[i][k])
-    return None
+    data = log.data()
+    values = slip.slip([data[handles.log_layout["arm0_state"]][0][k],
+                        data[handles.log_layout["arm1_state"]][0][k]],
+                       data[handles.log_layout["box_state"]][1][k])
+    i = int(np.argmax(np.abs(values)))
+    return t, i, float(values[i])
+
+
+def _first_nonfinite_time(handles: DiagramHandles, root_context):
+    """Time of the first logged sample with a non-finite plant state, or None."""
+    keys = ("box_state", "arm0_state", "arm1_state")
+    first = _first_logged(handles, root_context, lambda L: ~np.all(
+        np.isfinite(np.vstack([L[k] for k in keys])), axis=0))
+    return None if first is None else first[0]
 
 
 def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interrupt):
-    """The run's check, called every CHECK_PERIOD: ends the run, with a
-    reason, on a SIGINT, a non-finite plant state (naming the system it
-    came from), a lost grasp (slip beyond safety.max_slip) or an infeasible
-    grasp (distributor.on_infeasible = stop). It reads state only (no port
-    evaluation): a non-finite command reaches the plant's state one step
-    later, and the distributor refuses non-finite inputs itself."""
+    """The run's check, called every check_period(scenario): ends the run,
+    with a reason, on a SIGINT, a non-finite plant state (naming the system
+    it came from), a lost grasp (slip beyond safety.max_slip) or an
+    infeasible grasp (distributor.on_infeasible = stop). It reads state
+    only (no port evaluation): a non-finite command reaches the plant's
+    state one step later, and the distributor refuses non-finite inputs
+    itself. The times in its reasons are those of the first bad sample
+    (from the logs, or the distributor's statistics), not of the check."""
     plant = handles.plant
     slip = handles.systems["slip"]
     dist = handles.systems["distributor"]
@@ -135,6 +163,8 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interr
         x = plant.GetMyContextFromRoot(root_context).get_discrete_state_vector().value().tolist()
         if not all(isfinite(v) for v in x):
             where = _first_nonfinite(handles, root_context)
+            first = _first_nonfinite_time(handles, root_context)
+            t = t if first is None else first
             return EventStatus.Failed(diagram, f"non-finite value from {where} at t = {t:.3f} s")
         if max_slip is not None:
             for i, value in enumerate(slip.slip_from_state(x)):
@@ -160,7 +190,8 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
     returns its logs and summary. With ``out_dir``, writes log.npz, log.csv,
     summary.json and the figures there, also when the run stops early,
     fails or is interrupted (summary.json's status says which). ``clock``
-    times the simulator's AdvanceTo calls (summary's cpu_time_s)."""
+    times the simulator's AdvanceTo calls and the run's checks (summary's
+    cpu_time_s)."""
     from dualarm_drake import outputs
 
     validate_scenario(scenario)
@@ -182,22 +213,25 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
             if first.severity() == EventStatus.Severity.kFailed:
                 raise RuntimeError(first.message())
             if first.severity() == EventStatus.Severity.kReachedTermination:
-                status, reason = "stopped", first.message()
+                status = "interrupted" if interrupt.requested else "stopped"
+                reason = first.message()
             dist = handles.systems["distributor"]
             if (scenario.distributor.on_infeasible == "stop"
                     and not dist.solution(dist.GetMyContextFromRoot(root)).feasible):
                 status = "stopped"
                 reason = ("infeasible grasp at t = 0.000 s: no distribution meets the friction "
                           "and contact constraints (distributor.on_infeasible = stop)")
-            checks = 0
+            period, checks = check_period(scenario), 0
             last_print = start
             while status == "completed" and root.get_time() < scenario.duration - 1e-12:
                 checks += 1
                 c0 = clock()
-                # Rounded: a check lands on a sample time, not an ulp past it.
-                simulator.AdvanceTo(min(round(checks * CHECK_PERIOD, 12), scenario.duration))
-                cpu += clock() - c0
-                check = monitor(root)
+                try:
+                    # Rounded: a check lands on a sample time, not an ulp past it.
+                    simulator.AdvanceTo(min(round(checks * period, 12), scenario.duration))
+                    check = monitor(root)
+                finally:
+                    cpu += clock() - c0
                 if check.severity() == EventStatus.Severity.kFailed:
                     raise RuntimeError(check.message())
                 if check.severity() == EventStatus.Severity.kReachedTermination:
@@ -222,7 +256,7 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
     wall = time.perf_counter() - start
     logs = collect_logs(handles, root)
     summary = summarize(scenario, handles, logs, status=status, reason=reason, wall_time=wall)
-    summary["cpu_time_s"] = cpu  # of the simulator's AdvanceTo calls
+    summary["cpu_time_s"] = cpu  # of the simulator's AdvanceTo calls and the checks
     run = RunResult(scenario=scenario, logs=logs, summary=summary, handles=handles, context=root)
     if out_dir is not None:
         outputs.write_run(run, out_dir, figures=figures)

@@ -174,3 +174,26 @@ def test_logged_actuation_is_the_applied_one(name):
     np.testing.assert_array_equal(
         np.array([plant.GetVelocitiesFromArray(ph.box, row[n:]) for row in x]), L["xd_obj"])
     assert np.abs(L["x_obj"][-1] - L["x_obj"][0]).max() > 1e-3   # the box did move
+
+
+def test_tirt_starts_at_the_noisy_measurement():
+    """With joint noise, the TIRT starts at the measured (noisy) object
+    state at t = 0, the sensor's first draw included, bit for bit."""
+    run = simulate(scenario=replace(load_scenario("robust_ramp"), duration=0.05,
+                                    **{"sensors.position_noise": 1e-4,
+                                       "sensors.velocity_noise": 1e-3}))
+    L = run.logs
+    measured = np.hstack([L["x_obj_est"][0], L["xd_obj_est"][0]])
+    assert not np.array_equal(measured, np.hstack([L["x_obj"][0], L["xd_obj"][0]]))
+    np.testing.assert_array_equal(np.hstack([L["x_t"][0], L["xd_t"][0]]), measured)
+
+
+def test_checking_the_run_does_not_change_it():
+    """The run's checks read state only: checked after every step or every
+    0.1 s, the logs are the same, bit for bit."""
+    base = replace(load_scenario("robust_ramp"), duration=0.3)
+    a = simulate(scenario=replace(base, **{"safety.check_period": None})).logs
+    b = simulate(scenario=replace(base, **{"safety.check_period": 0.1})).logs
+    assert a.keys() == b.keys()
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)

@@ -217,3 +217,23 @@ def test_load_distributor_system_outputs():
     assert status[3] == sum(1 << j for j in range(6) if active[j] != 0)
     assert kkt[0] == d.certificate.residual and kkt[0] <= 1e-8
     np.testing.assert_array_equal(active[:len(qp.row_names)], d.side)
+
+
+def test_active_set_takes_numpy_data_and_the_papers_cost():
+    """The active-set path from numpy problem data (solve_problem, as the
+    bound-perturbation and polishing code call it) and with the paper's
+    cost tau' (eq. 46, cost_tau_prime) gives the Clarabel path's forces."""
+    fast, ref = EnergyQP(LIMITS, solver="active_set"), EnergyQP(LIMITS, solver="clarabel")
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        f_d = np.array([rng.uniform(-20, 20), rng.uniform(0, 40)])
+        tp = rng.uniform(-10, 10, 4)
+        g = rng.uniform(-10, 10, 4)
+        a = fast.solve_problem(fast.problem(f_d, tp))
+        assert a.method == "active_set" and a.certified
+        np.testing.assert_array_equal(a.f, fast.solve(f_d.tolist(), tp.tolist()).f)
+        np.testing.assert_allclose(a.f, ref.solve(f_d, tp).f, rtol=0, atol=1e-9 * (1 + np.abs(f_d).max()))
+        b = fast.solve(f_d, tp, cost_tau_prime=g)
+        np.testing.assert_allclose(b.f, ref.solve(f_d, tp, cost_tau_prime=g).f, rtol=0,
+                                   atol=1e-9 * (1 + np.abs(f_d).max()))
+        assert b.side.dtype.kind == "i" and a.side.dtype.kind == "i"

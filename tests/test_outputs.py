@@ -74,6 +74,26 @@ def test_stop_on_infeasible(tmp_path):
     assert summary["status"] == "stopped" and summary["reason"].startswith("infeasible grasp at t = 0.000")
 
 
+def test_stop_on_infeasible_mid_run(tmp_path):
+    """Joint-force limits the grasp can meet at rest but not once the box
+    accelerates (at t = 0.5 s): "stop" checks after every step, so the run
+    ends at the first infeasible step, with that one relaxed distribution
+    applied and logged, however long safety.check_period is."""
+    out = tmp_path / "stop_mid"
+    code = main(["run", "paper_ramp", "--out", str(out), "--no-figures", "--duration", "1",
+                 "--set", "arm0.effort_limit=60", "--set", "arm1.effort_limit=60",
+                 "--set", "reference.start_time=0.5", "--set", "distributor.on_infeasible=stop",
+                 "--set", "safety.check_period=0.1"])
+    assert code == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "stopped"
+    assert summary["reason"].startswith("infeasible grasp at t = 0.500 s")
+    assert summary["infeasible_steps"] == 1 and summary["first_infeasible_time"] == 0.5
+    logs = np.load(out / "log.npz")
+    assert logs["t"][-1] == 0.501
+    assert np.all(logs["feasible"][logs["t"] < 0.5] == 1) and logs["feasible"][logs["t"] == 0.5] == 0
+
+
 def test_sigint_leaves_readable_logs(tmp_path):
     out = tmp_path / "int"
     proc = subprocess.Popen([sys.executable, "-m", "dualarm_drake", "run", "paper_ramp",
@@ -133,15 +153,16 @@ def test_impulse_beyond_friction_loses_the_grasp(tmp_path):
     logs = np.load(tmp_path / "kick" / "log.npz")
     assert np.all(logs["f_disturbance"][logs["t"] < 0.5] == 0)
     assert logs["f_disturbance"][-1][1] == -60
-    # The run is checked every CHECK_PERIOD, but the reason gives the first
-    # logged sample beyond safety.max_slip, and the run stops within one
-    # check period of it.
+    # The run is checked every safety.check_period, but the reason gives the
+    # first logged sample beyond safety.max_slip, and the run stops within
+    # one check period of it.
     from dualarm_drake.scenario import load_scenario
-    from dualarm_drake.simulate import CHECK_PERIOD
-    max_slip = load_scenario("paper_ramp").safety.max_slip
+    from dualarm_drake.simulate import check_period
+    scenario = load_scenario("paper_ramp")
+    max_slip = scenario.safety.max_slip
     beyond = np.flatnonzero((np.abs(logs["slip0"]) > max_slip) | (np.abs(logs["slip1"]) > max_slip))
     assert summary["reason"].startswith(f"grasp lost at t = {logs['t'][beyond[0]]:.3f} s")
-    assert logs["t"][-1] - logs["t"][beyond[0]] <= CHECK_PERIOD + 1e-9
+    assert 0 <= logs["t"][-1] - logs["t"][beyond[0]] <= check_period(scenario) + 1e-9
 
 
 def test_derived_logs_equal_the_ports():

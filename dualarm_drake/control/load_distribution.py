@@ -268,11 +268,12 @@ class EnergyQP:
 
     def _fast_distribution(self, found, b, f_d) -> Distribution:
         f, y_eq, y, side, _ = found
-        # One array, sliced: f (4), y_eq (2), y (m), side (m), f_d (2).
+        # One float array, sliced: f (4), y_eq (2), y (m), f_d (2); f_d may
+        # come as numpy (solve_problem), the rest are lists.
         m = len(y)
-        v = np.array(f + y_eq + y + side + f_d)
+        v = np.array([*f, *y_eq, *y, *(f_d.tolist() if hasattr(f_d, "tolist") else f_d)], float)
         return Distribution(
-            f=v[:4], y_eq=v[4:6], y=v[6:6 + m], side=v[6 + m:6 + 2 * m], f_d=v[6 + 2 * m:],
+            f=v[:4], y_eq=v[4:6], y=v[6:6 + m], side=np.array(side), f_d=v[6 + m:],
             certificate=Certificate(*self._fast.certificate), feasible=True,
             certified=True, refined=False, method="active_set",
             cost=(0.5 * (f[0] * f[0] + f[1] * f[1] + f[2] * f[2] + f[3] * f[3])

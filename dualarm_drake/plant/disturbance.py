@@ -85,12 +85,14 @@ class NoisyJointSensor(LeafSystem):
         self.DeclareVectorOutputPort(
             "measured_state", size, self._calc,
             prerequisites_of_calc={self._u.ticket(), self.discrete_state_ticket(self._noise)})
-        self.DeclareInitializationDiscreteUpdateEvent(self._restart)
+        # Unrestricted, so that it is applied before the initialization
+        # discrete updates: the TIRT starts from the noisy measurement.
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._restart)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._draw)
 
     def _restart(self, context, state):
         self._rng = np.random.default_rng(self._seed)
-        self._draw(context, state)
+        self._draw(context, state.get_mutable_discrete_state())
 
     def _draw(self, context, state):
         state.get_mutable_value(self._noise)[:] = (
