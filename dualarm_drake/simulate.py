@@ -101,42 +101,31 @@ def check_period(scenario: Scenario) -> float:
     return period
 
 
-def _first_logged(handles: DiagramHandles, root_context, bad):
-    """(t, k) of the first logged sample k for which bad(rows of the log,
-    as named arrays along the samples) is true, or None."""
+def _logged_states(handles: DiagramHandles, root_context):
+    """(sample times, {box_state, arm0_state, arm1_state}: rows x samples)."""
     log = handles.logger.FindLog(root_context)
-    data = log.data()
-    mask = bad({name: data[rows] for name, rows in handles.log_layout.items()})
-    hits = np.flatnonzero(mask)
-    return (float(log.sample_times()[hits[0]]), int(hits[0])) if len(hits) else None
+    data, rows = log.data(), handles.log_layout
+    return log.sample_times(), {k: data[rows[k]] for k in ("box_state", "arm0_state", "arm1_state")}
 
 
 def _first_slip(handles: DiagramHandles, root_context, max_slip):
     """(t, arm, slip) of the first logged sample beyond max_slip, or None."""
-    slip = handles.systems["slip"]
-
-    def slips(L):
-        return np.abs(slip.slip([L["arm0_state"][0], L["arm1_state"][0]], L["box_state"][1]))
-
-    first = _first_logged(handles, root_context, lambda L: np.any(slips(L) > max_slip, axis=0))
-    if first is None:
+    times, x = _logged_states(handles, root_context)
+    slips = np.array(handles.systems["slip"].slip(
+        [x["arm0_state"][0], x["arm1_state"][0]], x["box_state"][1]))
+    hits = np.flatnonzero(np.any(np.abs(slips) > max_slip, axis=0))
+    if not len(hits):
         return None
-    t, k = first
-    log = handles.logger.FindLog(root_context)
-    data = log.data()
-    values = slip.slip([data[handles.log_layout["arm0_state"]][0][k],
-                        data[handles.log_layout["arm1_state"]][0][k]],
-                       data[handles.log_layout["box_state"]][1][k])
-    i = int(np.argmax(np.abs(values)))
-    return t, i, float(values[i])
+    k = hits[0]
+    i = int(np.argmax(np.abs(slips[:, k])))
+    return float(times[k]), i, float(slips[i, k])
 
 
 def _first_nonfinite_time(handles: DiagramHandles, root_context):
     """Time of the first logged sample with a non-finite plant state, or None."""
-    keys = ("box_state", "arm0_state", "arm1_state")
-    first = _first_logged(handles, root_context, lambda L: ~np.all(
-        np.isfinite(np.vstack([L[k] for k in keys])), axis=0))
-    return None if first is None else first[0]
+    times, x = _logged_states(handles, root_context)
+    hits = np.flatnonzero(~np.all(np.isfinite(np.vstack(list(x.values()))), axis=0))
+    return float(times[hits[0]]) if len(hits) else None
 
 
 def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interrupt):
