@@ -127,8 +127,6 @@ def error_bounds(phi, B, C) -> dict:
 # ------------------------------------------------------------- running
 
 
-
-
 def _run_job(scenario_yaml: str, out_dir: typing.Optional[str], overwrite: bool,
              figures: bool) -> dict:
     """One simulate() call from plain data (a top-level function, so that a
@@ -163,8 +161,7 @@ def mode_figures(scenario: Scenario, summary: dict, logs) -> dict:
     (x_t - x), the controller's own error (x_t - x^) and |s|."""
     from dualarm_drake.control.reference import PiecewiseLinearPath
     from dualarm_drake.metrics import steady_mask
-    r = scenario.reference
-    path = PiecewiseLinearPath(r.waypoints, r.segment_durations, r.start_time)
+    path = PiecewiseLinearPath.from_config(scenario.reference)
     steady = steady_mask(logs["t"], path)
     out = {k: summary.get(k) for k in SUMMARY_FIELDS}
     out["tirt_error_ss_axis_max"] = _steady_axis_max(logs["x_t"] - logs["x_obj"], steady)
@@ -316,8 +313,7 @@ def plot_compare(scenarios: dict, logs: dict, bound: dict, out_dir: Path):
     from dualarm_drake.metrics import SETTLE_TIME, steady_mask
     colors = {"sat": "C0", "sign": "C3", "off": "C7"}
     name = scenarios["sat"].name
-    r = scenarios["sat"].reference
-    path = PiecewiseLinearPath(r.waypoints, r.segment_durations, r.start_time)
+    path = PiecewiseLinearPath.from_config(scenarios["sat"].reference)
 
     fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
     for m in MODES:

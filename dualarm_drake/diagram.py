@@ -146,8 +146,7 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
     holds = []
     arm_states = [measured(plant.get_state_output_port(m), 4, i) for i, m in enumerate(ph.arms)]
 
-    path = PiecewiseLinearPath(s.reference.waypoints, s.reference.segment_durations,
-                               s.reference.start_time)
+    path = PiecewiseLinearPath.from_config(s.reference)
     sys = {f"arm{i}_sample_and_hold": hold for i, hold in enumerate(holds)}
     sys["estimator"] = builder.AddSystem(
         LeaderObjectEstimator(J[0], np.array([ARM_BASE_X[0], 0.0]) + offsets[0]))

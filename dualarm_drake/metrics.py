@@ -22,9 +22,8 @@ def collect_logs(handles, root_context) -> dict:
     times = log.sample_times().copy()
     data = log.data()
     raw = {name: data[rows].T.copy() for name, rows in handles.log_layout.items()}
-    # SlipMonitor's formula on the logged plant states (y_tip,i = q_i1).
-    slips = handles.systems["slip"].slip(
-        [raw["arm0_state"][:, 0], raw["arm1_state"][:, 0]], raw["box_state"][:, 1])
+    slips = handles.systems["slip"].slip_from_instance_states(
+        raw["box_state"].T, raw["arm0_state"].T, raw["arm1_state"].T)
     ref, tirt = raw["reference"], raw["tirt"]
     logs = {
         "t": times,
@@ -103,15 +102,22 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
     tau = logs["tau"]
     dt = np.diff(t, prepend=t[0]) if len(t) else t
 
-    def mx(a):
+    def extreme(a, pick):
+        """pick (np.max or np.min) of a's finite entries, or None."""
         a = np.asarray(a, float)
-        a = a[np.isfinite(a)] if a.size else a
-        return float(np.max(a)) if a.size else None
+        a = a[np.isfinite(a)]
+        return float(pick(a)) if a.size else None
+
+    def mx(a):
+        return extreme(a, np.max)
 
     def mn(a):
-        a = np.asarray(a, float)
-        a = a[np.isfinite(a)] if a.size else a
-        return float(np.min(a)) if a.size else None
+        return extreme(a, np.min)
+
+    def stat(key):
+        """A statistics entry, None where it is NaN (no such step yet)."""
+        value = stats.get(key, np.nan)
+        return None if np.isnan(value) else float(value)
 
     final = logs["x_obj"][-1] if len(t) else np.full(2, np.nan)
     why = infeasible_violations(handles, logs)
@@ -137,16 +143,13 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         "slip_max": mx(slip),
         "contact_lost_samples": int(np.sum(~in_contact)),
         "grasp_held": bool(len(t) and np.all(in_contact) and (mx(slip) or 0.0) <= max_slip),
-        "kkt_residual_max": (None if np.isnan(stats.get("kkt_residual_max", np.nan))
-                             else float(stats["kkt_residual_max"])),
+        "kkt_residual_max": stat("kkt_residual_max"),
         "infeasible_steps": int(stats.get("infeasible_steps", 0)),
         "uncertified_steps": int(stats.get("uncertified_steps", 0)),
         "refined_steps": int(stats.get("refined_steps", 0)),
         "distributor_steps": int(stats.get("steps", 0)),
-        "first_infeasible_time": (None if np.isnan(stats.get("first_infeasible_time", np.nan))
-                                  else float(stats["first_infeasible_time"])),
-        "last_infeasible_time": (None if np.isnan(stats.get("last_infeasible_time", np.nan))
-                                 else float(stats["last_infeasible_time"])),
+        "first_infeasible_time": stat("first_infeasible_time"),
+        "last_infeasible_time": stat("last_infeasible_time"),
         # The regularised friction of the discrete solver builds the static
         # friction force from zero in the first steps, sliding on the cone's
         # edge (margin 0) meanwhile: _all includes those steps.

@@ -111,8 +111,8 @@ def _logged_states(handles: DiagramHandles, root_context):
 def _first_slip(handles: DiagramHandles, root_context, max_slip):
     """(t, arm, slip) of the first logged sample beyond max_slip, or None."""
     times, x = _logged_states(handles, root_context)
-    slips = np.array(handles.systems["slip"].slip(
-        [x["arm0_state"][0], x["arm1_state"][0]], x["box_state"][1]))
+    slips = np.array(handles.systems["slip"].slip_from_instance_states(
+        x["box_state"], x["arm0_state"], x["arm1_state"]))
     hits = np.flatnonzero(np.any(np.abs(slips) > max_slip, axis=0))
     if not len(hits):
         return None

@@ -139,7 +139,6 @@ def _nonfinite(data, path=""):
     return []
 
 
-
 def run_sample(scenario_yaml: str, index: int) -> dict:
     """Draws and simulates sample ``index`` of the scenario given as YAML
     text; returns its record: index, seed, parameters and summary, with

@@ -31,6 +31,11 @@ class PiecewiseLinearPath:
         self._points = self.waypoints.tolist()
         self._vel = self.velocities.tolist()
 
+    @classmethod
+    def from_config(cls, reference) -> "PiecewiseLinearPath":
+        """The path of a scenario's ``reference`` section (ReferenceConfig)."""
+        return cls(reference.waypoints, reference.segment_durations, reference.start_time)
+
     @property
     def end_time(self) -> float:
         return float(self.corner_times[-1])

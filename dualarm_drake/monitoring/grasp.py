@@ -60,6 +60,12 @@ class SlipMonitor(LeafSystem):
         arrays of samples)."""
         return [y - y_box - o for y, o in zip(y_tips, self.initial_offsets)]
 
+    def slip_from_instance_states(self, box_state, arm0_state, arm1_state):
+        """[slip0, slip1] from the box's and the arms' own states ([q; v]
+        along axis 0: vectors, or rows x samples as logged): y_tip,i =
+        q_i1, y_box = the box's q_y."""
+        return self.slip([arm0_state[0], arm1_state[0]], box_state[1])
+
     def slip_from_state(self, x):
         """[slip0, slip1] from the plant's full state vector x."""
         return self.slip([x[i] for i in self.tip_y_indices], x[self.box_y_index])
