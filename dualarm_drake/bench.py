@@ -72,11 +72,11 @@ def physics_only_us_per_step(scenario, duration):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from dualarm_drake.diagram import make_energy_qp, static_hold_forces
+    from dualarm_drake.design import make_energy_qp, static_hold
     from dualarm_drake.plant.model import J, add_plant, arm_inertia, set_initial_state
     builder = DiagramBuilder()
     h = add_plant(builder, scenario)
-    f = static_hold_forces(scenario, make_energy_qp(scenario))
+    f = static_hold(scenario, make_energy_qp(scenario)).f
     for i, m in enumerate(h.arms):
         tau = arm_inertia(scenario, i)[1] + J[i].T @ f[2 * i:2 * i + 2]
         src = builder.AddSystem(ConstantVectorSource(tau))
@@ -108,7 +108,7 @@ def distributor_timings(scenario, run, samples=2000):
     from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
     from dualarm_drake.control.load_distribution import J_BLOCK, EnergyQP, LoadDistributor
-    from dualarm_drake.diagram import make_energy_qp
+    from dualarm_drake.design import make_energy_qp
     L = run.logs
     idx = np.linspace(0, len(L["t"]) - 1, min(samples, len(L["t"]))).astype(int)
     f_d, tau_prime = L["f_d"][idx], L["tau_prime"][idx]

@@ -7,13 +7,25 @@
           ^ x_measured                                        ^ arm states
     LeaderObjectEstimator <-- arm 0's joints <-- MultibodyPlant (arms + box)
 
-Every signal is logged by one VectorLogSink behind a Multiplexer
-(``DiagramHandles.logger``, rows by ``log_layout``). What the logs derive
-(chi, s, slip) is computed from logged signals by the same formulas as the
-systems' ports, so logging evaluates no Python port that the control loop
-does not need. The arms' generalized contact forces give the measured
-fingertip forces (fingertip_contact_forces, C++ primitives); the plant's
-state feeds a SlipMonitor.
+Every block but the LoadDistributor's solve runs its steps in C++: the
+path is a TrajectorySource, the TIRT and the sliding law are
+SymbolicVectorSystems built from their formulas, the affine laws are
+AffineBlocks, noise comes from RandomSources, the disturbance from a
+SymbolicVectorSystem of time. Every signal is logged by one VectorLogSink
+behind a Multiplexer (``DiagramHandles.logger``, rows by ``log_layout``).
+
+The clock. The plant's output ports are not sampled (MultibodyPlantConfig
+use_sampled_output_ports = false), so the discrete plant advances in a
+discrete update, and every controller update is a discrete update too:
+Drake's simulator computes all discrete updates of an instant t_k from one
+context, so each update at t_k reads the same plant state x_k and
+controller states as the actuation applied at t_k (the certified
+distribution is computed once per step and is the one applied). The
+plant's contact outputs are those of the step about to be taken, so the
+logged contact force at t_k is the one the actuation logged at t_k
+produces. A controller slower than the plant reads its measurements
+through a ZeroOrderHold of its period (at t_k, the state sampled at
+t_k-1).
 """
 
 from __future__ import annotations
@@ -21,27 +33,21 @@ from __future__ import annotations
 import dataclasses
 import typing
 
-import numpy as np
+from pydrake.common import RandomGenerator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, Multiplexer
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer, ZeroOrderHold
 
 from dualarm_drake.control.arm_actuation import ArmActuation
 from dualarm_drake.control.estimator import LeaderObjectEstimator
-from dualarm_drake.control.load_distribution import (EnergyQP, GraspLimits, LoadDistributor,
-                                                     certificate_slices)
+from dualarm_drake.control.load_distribution import LoadDistributor, certificate_slices
 from dualarm_drake.control.object_law import ObjectForceLaw
-from dualarm_drake.control.reference import PiecewiseLinearPath, ReferenceTrajectory
-from dualarm_drake.control.sampling import SampleAndHold
+from dualarm_drake.control.reference import ReferenceTrajectory
 from dualarm_drake.control.sliding import BoundaryLayerSlidingController
-from dualarm_drake.monitoring.grasp import SlipMonitor, fingertip_contact_forces
+from dualarm_drake.design import ControllerDesign, design_controller, leader_offset, make_energy_qp
+from dualarm_drake.monitoring.grasp import SlipGauge, fingertip_contact_forces
 from dualarm_drake.plant.disturbance import BoxDisturbance, NoisyJointSensor
-from dualarm_drake.plant.model import (ARM_BASE_X, ARMS, J, PlantHandles,
-                                       add_plant, arm_inertia,
-                                       contact_penetration, fingertip_positions,
-                                       fingertip_positions_from_joints,
-                                       set_initial_state)
+from dualarm_drake.plant.model import ARM_BASE_X, ARMS, J, PlantHandles, add_plant, set_initial_state
 from dualarm_drake.scenario import Scenario
-from dualarm_drake.uncertainty import normal_margin, tangential_margin, u_tilde_bound
 
 
 @dataclasses.dataclass
@@ -50,145 +56,82 @@ class DiagramHandles:
 
     diagram: object
     plant_handles: PlantHandles
+    design: ControllerDesign
     systems: typing.Dict[str, object]
     logger: object                      # the VectorLogSink of every signal
     log_layout: typing.Dict[str, slice]  # each signal's rows in its log
-    path: PiecewiseLinearPath
-    initial_normal_forces: typing.Tuple[float, float]
-    grasp_offsets: typing.Tuple[np.ndarray, np.ndarray]
-    u_tilde_ub: np.ndarray
+    slip: SlipGauge
 
     @property
     def plant(self):
         return self.plant_handles.plant
 
-
-def u_tilde_ub(scenario: Scenario) -> np.ndarray:
-    """ut_ub as given, or computed from the uncertainty bounds."""
-    given = scenario.controller.u_tilde_ub
-    return np.asarray(given if given is not None else u_tilde_bound(scenario), float)
+    @property
+    def path(self):
+        return self.design.path
 
 
-def grasp_limits(scenario: Scenario, u_ub=None) -> GraspLimits:
-    """The distributor's grasp margin; u_ub is ut_ub if already known."""
-    d = scenario.distributor
-    efforts = None
-    if scenario.arm0.effort_limit is not None or scenario.arm1.effort_limit is not None:
-        big = 1e12
-        e0 = scenario.arm0.effort_limit or big
-        e1 = scenario.arm1.effort_limit or big
-        efforts = [e0, e0, e1, e1]
-    margin = (d.tangential_margin if d.tangential_margin is not None
-              else tangential_margin(scenario))
-    normal = (d.normal_margin if d.normal_margin is not None
-              else normal_margin(scenario, u_tilde_ub(scenario) if u_ub is None else u_ub))
-    return GraspLimits(mu=scenario.controller_mu(),
-                       tangential_margin=tuple(float(m) for m in margin),
-                       normal_margin=tuple(float(m) for m in normal),
-                       friction_safety_factor=d.friction_safety_factor,
-                       min_normal_force=d.min_normal_force,
-                       friction_constraints=d.friction_constraints,
-                       effort_limits=efforts)
+def box_disturbance(plant_handles: PlantHandles, config) -> BoxDisturbance:
+    """The scenario's disturbance as a system for this plant."""
+    plant = plant_handles.plant
+    v = [plant.GetJointByName(n, plant_handles.box).velocity_start() for n in ("box_x", "box_y")]
+    return BoxDisturbance(config, plant.num_velocities(), v)
 
 
-def make_energy_qp(scenario: Scenario, u_ub=None) -> EnergyQP:
-    return EnergyQP(grasp_limits(scenario, u_ub), solver=scenario.distributor.solver,
-                    kkt_tolerance=scenario.distributor.kkt_tolerance)
-
-
-def static_hold_forces(scenario: Scenario, qp: EnergyQP):
-    """The distributor's answer for the box at rest: the initial squeeze."""
-    g = scenario.plant.gravity
-    f_d = np.array([0.0, scenario.model_object_mass() * g])
-    tau_prime = np.concatenate([arm_inertia(scenario, i, model=True)[1] for i in range(2)])
-    d = qp.solve(f_d, tau_prime)
-    return d.f
-
-
-def build_diagram(scenario: Scenario) -> DiagramHandles:
-    """Builds plant, controllers, monitors and loggers for ``scenario``."""
+def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] = None
+                  ) -> DiagramHandles:
+    """Wires plant, controllers and logger for ``scenario`` from its
+    ``design`` (design_controller(scenario) when not given)."""
     s, k = scenario, scenario.controller
+    d = design_controller(s) if design is None else design
     T = s.control_period()
     builder = DiagramBuilder()
     ph = add_plant(builder, s)
     plant = ph.plant
+    sys = {}
 
-    u_ub = u_tilde_ub(s)
-    qp = make_energy_qp(s, u_ub)
-    f_static = static_hold_forces(s, qp)
-    normal = (max(f_static[0], 0.0), max(-f_static[2], 0.0))
-    pen = [contact_penetration(s, normal[i], i) for i in range(2)]
-    box0 = np.asarray(s.object.initial_position, float)
-    tips0 = list(fingertip_positions(s, box0, pen))
-    for i, name in enumerate(ARMS):
-        given = getattr(s, name).initial_joint_positions
-        if given is not None:
-            tips0[i] = fingertip_positions_from_joints(i, given)
-    offsets = tuple(box0 - tip for tip in tips0)
-
-    # Joint measurements: the plant's state is already held between its
-    # steps; a slower controller samples it (SampleAndHold), a noisy
-    # sensor adds its draws.
-    def measured(port, size, stream):
+    # Joint measurements: held at the control period when the controller
+    # is slower than the plant, plus noise when the sensors have any.
+    arm_states = []
+    for i, m in enumerate(ph.arms):
+        port = plant.get_state_output_port(m)
         if abs(T - s.plant.time_step) > 1e-12:
-            hold = builder.AddNamedSystem(f"arm{stream}_sample_and_hold", SampleAndHold(size, T))
-            holds.append(hold)
+            hold = sys[f"arm{i}_hold"] = builder.AddNamedSystem(f"arm{i}_hold", ZeroOrderHold(T, 4))
             builder.Connect(port, hold.get_input_port())
             port = hold.get_output_port()
         if s.sensors.position_noise > 0 or s.sensors.velocity_noise > 0:
-            sensor = builder.AddNamedSystem(f"arm{stream}_joint_sensor", NoisyJointSensor(
-                size=size, period=T, position_noise=s.sensors.position_noise,
-                velocity_noise=s.sensors.velocity_noise, seed=s.seed, stream=stream))
-            builder.Connect(port, sensor.get_input_port())
-            port = sensor.get_output_port()
-        return port
+            sensor = sys[f"arm{i}_sensor"] = builder.AddSystem(NoisyJointSensor(
+                size=4, period=T, position_noise=s.sensors.position_noise,
+                velocity_noise=s.sensors.velocity_noise, name=f"arm{i}_joint_sensor"))
+            builder.Connect(port, sensor.GetInputPort("true_state"))
+            port = sensor.GetOutputPort("measured_state")
+        arm_states.append(port)
 
-    holds = []
-    arm_states = [measured(plant.get_state_output_port(m), 4, i) for i, m in enumerate(ph.arms)]
-
-    path = PiecewiseLinearPath.from_config(s.reference)
-    sys = {f"arm{i}_sample_and_hold": hold for i, hold in enumerate(holds)}
-    sys["estimator"] = builder.AddSystem(
-        LeaderObjectEstimator(J[0], np.array([ARM_BASE_X[0], 0.0]) + offsets[0]))
-    sys["reference"] = builder.AddNamedSystem(
-        "reference_trajectory", ReferenceTrajectory(path, k.kp, k.kv, T))
-    sys["sliding"] = builder.AddNamedSystem(
-        "boundary_layer_sliding_controller", BoundaryLayerSlidingController(
-            kp=k.kp, kv=k.kv, B=k.B, C=k.C, eta=k.eta, u_tilde_ub=u_ub,
-            omega_max=k.omega_max, mode=k.mode, period=T))
-    sys["object_law"] = builder.AddSystem(ObjectForceLaw(
+    est = sys["estimator"] = builder.AddSystem(LeaderObjectEstimator(J[0], leader_offset(d)))
+    ref = sys["reference"] = builder.AddSystem(
+        ReferenceTrajectory(d.path, k.kp, k.kv, T, s.plant.time_step))
+    sl = sys["sliding"] = builder.AddSystem(BoundaryLayerSlidingController(
+        kp=k.kp, kv=k.kv, B=k.B, C=k.C, eta=k.eta, u_tilde_ub=d.u_tilde_ub,
+        omega_max=k.omega_max, mode=k.mode, period=T))
+    law = sys["object_law"] = builder.AddSystem(ObjectForceLaw(
         object_mass=s.model_object_mass(), kp=k.kp, kv=k.kv, gravity=s.plant.gravity))
-    paper_g = ([arm_inertia(s, i, model=True)[1] for i in range(2)]
-               if s.distributor.paper_tau_prime else None)
-    sys["distributor"] = builder.AddNamedSystem(
-        "load_distributor", LoadDistributor(
-            qp, internal_force=s.distributor.internal_force, paper_g=paper_g,
-            release_rate=s.distributor.squeeze_release_rate, period=T,
-            initial_forces=f_static))
+    dist = sys["distributor"] = builder.AddNamedSystem("load_distributor", LoadDistributor(
+        make_energy_qp(s, d.limits), internal_force=s.distributor.internal_force,
+        paper_g=d.paper_g, release_rate=s.distributor.squeeze_release_rate, period=T,
+        initial_forces=d.f_static))
     for i, name in enumerate(ARMS):
-        H, g = arm_inertia(s, i, model=True)
+        H, g = d.arm_models[i]
         sys[f"{name}_actuation"] = builder.AddSystem(ArmActuation(
-            J=J[i], base=[ARM_BASE_X[i], 0.0], grasp_offset=offsets[i],
+            J=J[i], base=[ARM_BASE_X[i], 0.0], grasp_offset=d.grasp_offsets[i],
             H=H, g=g, kp=k.kp, kv=k.kv, name=f"{name}_actuation"))
-    box_body = plant.GetBodyByName("box", ph.box).index()
-    tip_bodies = [plant.GetBodyByName(f"{a}_link2", m).index() for a, m in zip(ARMS, ph.arms)]
-    sys["contact"] = builder.AddSystem(fingertip_contact_forces(J))
-    box_y = plant.GetJointByName("box_y", ph.box).position_start()
-    tip_y = [plant.GetJointByName(f"{a}_joint1", m).position_start() for a, m in zip(ARMS, ph.arms)]
-    sys["slip"] = builder.AddNamedSystem(
-        "slip_monitor", SlipMonitor(plant, box_y_index=box_y, tip_y_indices=tip_y,
-                                    initial_offsets=[tips0[i][1] - box0[1] for i in range(2)]))
-
+    contact = sys["contact"] = builder.AddSystem(fingertip_contact_forces(J))
     if s.disturbance.kind != "none":
-        sys["disturbance"] = builder.AddNamedSystem(
-            "box_disturbance", BoxDisturbance(s.disturbance, box_body))
-        builder.Connect(sys["disturbance"].GetOutputPort("spatial_forces"),
-                        plant.get_applied_spatial_force_input_port())
+        sys["disturbance"] = builder.AddSystem(box_disturbance(ph, s.disturbance))
+        builder.Connect(sys["disturbance"].GetOutputPort("generalized_forces"),
+                        plant.get_applied_generalized_force_input_port())
 
     c = builder.Connect
-    est, ref, sl, law, dist = (sys[n] for n in ("estimator", "reference", "sliding", "object_law", "distributor"))
     c(arm_states[0], est.GetInputPort("arm0_state"))
-    c(est.GetOutputPort("x_measured"), ref.GetInputPort("x_measured"))
     c(ref.GetOutputPort("tirt"), sl.GetInputPort("tirt"))
     c(est.GetOutputPort("x_measured"), sl.GetInputPort("x_measured"))
     c(ref.GetOutputPort("reference"), law.GetInputPort("reference"))
@@ -202,12 +145,9 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
         c(act.GetOutputPort("tau_prime"), dist.GetInputPort(f"tau_prime{i}"))
         c(dist.GetOutputPort(f"f_d{i}"), act.GetInputPort("f_d"))
         c(act.GetOutputPort("tau_act"), plant.get_actuation_input_port(m))
-    for i, m in enumerate(ph.arms):
         c(plant.get_generalized_contact_forces_output_port(m),
-          sys["contact"].GetInputPort(f"arm{i}_contact_forces"))
-    c(plant.get_state_output_port(), sys["slip"].GetInputPort("plant_state"))
+          contact.GetInputPort(f"arm{i}_contact_forces"))
 
-    period = s.log_period()
     signals = {
         "reference": ref.GetOutputPort("reference"),
         "tirt": ref.GetOutputPort("tirt"),
@@ -216,45 +156,59 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
         "arm0_state": plant.get_state_output_port(ph.arms[0]),
         "arm1_state": plant.get_state_output_port(ph.arms[1]),
         "u": sl.GetOutputPort("u"),
+        "s": sl.GetOutputPort("s"),
         "integral": sl.GetOutputPort("integral"),
         "f_d": law.GetOutputPort("f_d"),
         "tau_prime0": sys["arm0_actuation"].GetOutputPort("tau_prime"),
         "tau_prime1": sys["arm1_actuation"].GetOutputPort("tau_prime"),
         "tau_act0": sys["arm0_actuation"].GetOutputPort("tau_act"),
         "tau_act1": sys["arm1_actuation"].GetOutputPort("tau_act"),
-        "f_contact": sys["contact"].GetOutputPort("f_contact"),
+        "f_contact": contact.GetOutputPort("f_contact"),
         "statistics": dist.GetOutputPort("statistics"),
+        "f_d0": dist.GetOutputPort("f_d0"),
+        "f_d1": dist.GetOutputPort("f_d1"),
+        "certificate": dist.GetOutputPort("certificate"),
     }
     if "disturbance" in sys:
         signals["disturbance"] = sys["disturbance"].GetOutputPort("force")
-    for name in ("f_d0", "f_d1", "certificate"):
-        signals[name] = dist.GetOutputPort(name)
     # One VectorLogSink behind a Multiplexer: a single publish event per
     # logged sample, whatever the number of signals.
     mux = builder.AddNamedSystem("log_multiplexer", Multiplexer([p.size() for p in signals.values()]))
-    for i, port in enumerate(signals.values()):
-        builder.Connect(port, mux.get_input_port(i))
-    logger = LogVectorOutput(mux.get_output_port(), builder, period)
-    logger.set_name("logger")
     layout, start = {}, 0
-    for name, port in signals.items():
+    for i, (name, port) in enumerate(signals.items()):
+        builder.Connect(port, mux.get_input_port(i))
         layout[name] = slice(start, start + port.size())
         start += port.size()
     layout.update(certificate_slices(layout.pop("certificate").start))
+    logger = LogVectorOutput(mux.get_output_port(), builder, s.log_period())
+    logger.set_name("logger")
 
     diagram = builder.Build()
     diagram.set_name("dual_arm_cooperative_manipulator")
-    return DiagramHandles(diagram=diagram, plant_handles=ph, systems=sys, logger=logger,
-                          log_layout=layout,
-                          path=path, initial_normal_forces=normal, grasp_offsets=offsets,
-                          u_tilde_ub=u_ub)
+    box_y = plant.GetJointByName("box_y", ph.box).position_start()
+    tip_y = [plant.GetJointByName(f"{a}_joint1", m).position_start() for a, m in zip(ARMS, ph.arms)]
+    gauge = SlipGauge(box_y_index=box_y, tip_y_indices=tuple(tip_y),
+                      initial_offsets=tuple(float(d.tips0[i][1] - d.box0[1]) for i in range(2)))
+    return DiagramHandles(diagram=diagram, plant_handles=ph, design=d, systems=sys,
+                          logger=logger, log_layout=layout, slip=gauge)
 
 
 def set_initial_conditions(handles: DiagramHandles, root_context, scenario: Scenario):
-    """The plant at rest in static contact, and the measurement holds
-    loaded with that state (before Simulator.Initialize)."""
+    """The whole initial state of a run, in ``root_context`` (before
+    Simulator.Initialize): the plant at rest in static contact, the
+    sensors' first noise draws from scenario.seed, the measurement holds
+    at the initial state, and the TIRT at the measured object state."""
     plant_context = handles.plant.GetMyMutableContextFromRoot(root_context)
-    set_initial_state(handles.plant_handles, plant_context, scenario, handles.initial_normal_forces)
-    for key, system in handles.systems.items():
-        if key.endswith("sample_and_hold"):
-            system.sample_now(system.GetMyMutableContextFromRoot(root_context))
+    set_initial_state(handles.plant_handles, plant_context, scenario,
+                      handles.design.initial_normal_forces)
+    generator = RandomGenerator(scenario.seed)
+    sys = handles.systems
+    for i, m in enumerate(handles.plant_handles.arms):
+        if f"arm{i}_hold" in sys:
+            sys[f"arm{i}_hold"].GetMyMutableContextFromRoot(root_context).SetDiscreteState(
+                handles.plant.GetPositionsAndVelocities(plant_context, m))
+        if f"arm{i}_sensor" in sys:
+            sys[f"arm{i}_sensor"].set_random_state(root_context, generator)
+    est = sys["estimator"]
+    x0 = est.GetOutputPort("x_measured").Eval(est.GetMyContextFromRoot(root_context))
+    sys["reference"].set_initial_state(root_context, x0)

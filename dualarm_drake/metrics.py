@@ -22,7 +22,7 @@ def collect_logs(handles, root_context) -> dict:
     times = log.sample_times().copy()
     data = log.data()
     raw = {name: data[rows].T.copy() for name, rows in handles.log_layout.items()}
-    slips = handles.systems["slip"].slip_from_instance_states(
+    slips = handles.slip.from_instance_states(
         raw["box_state"].T, raw["arm0_state"].T, raw["arm1_state"].T)
     ref, tirt = raw["reference"], raw["tirt"]
     logs = {
@@ -39,9 +39,7 @@ def collect_logs(handles, root_context) -> dict:
         "tau": np.hstack([raw["tau_act0"], raw["tau_act1"]]),
         "f_contact0": raw["f_contact"][:, 0:2], "f_contact1": raw["f_contact"][:, 2:4],
         "chi": handles.systems["distributor"].chi_from_logs(raw["f_d0"], raw["f_d1"], raw["f_d"]),
-        "u": raw["u"], "integral": raw["integral"],
-        "s": handles.systems["sliding"].sliding_variable_from_logs(
-            raw["tirt"], raw["x_measured"], raw["integral"]),
+        "u": raw["u"], "integral": raw["integral"], "s": raw["s"],
         "active_set": raw["active_set"],
         "kkt": raw["kkt"], "kkt_residual": raw["kkt"][:, 0],
         "feasible": raw["status"][:, 0], "certified": raw["status"][:, 1],
@@ -98,7 +96,7 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
     f_err = np.hstack([np.abs(logs["f_contact0"] - logs["f_d0"]),
                        np.abs(logs["f_contact1"] - logs["f_d1"])])
     f_ref = np.hstack([np.abs(logs["f_d0"]), np.abs(logs["f_d1"])])
-    phi = boundary_layer(handles.u_tilde_ub, s.controller.eta, s.controller.omega_max)
+    phi = boundary_layer(handles.design.u_tilde_ub, s.controller.eta, s.controller.omega_max)
     tau = logs["tau"]
     dt = np.diff(t, prepend=t[0]) if len(t) else t
 
@@ -163,8 +161,8 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         "boundary_layer": [float(v) for v in phi],
         "boundary_layer_fraction": (float(np.mean(np.all(np.abs(logs["s"][steady]) <= phi, axis=1)))
                                     if np.any(steady) else None),
-        "u_tilde_ub": [float(v) for v in handles.u_tilde_ub],
-        "initial_normal_forces": [float(v) for v in handles.initial_normal_forces],
+        "u_tilde_ub": [float(v) for v in handles.design.u_tilde_ub],
+        "initial_normal_forces": [float(v) for v in handles.design.initial_normal_forces],
         "wall_time_s": wall_time,
         "realtime_factor": (float(t[-1]) / wall_time) if len(t) and wall_time > 0 else None,
     }

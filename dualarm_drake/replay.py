@@ -16,7 +16,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from dualarm_drake.plant.disturbance import BoxDisturbance
+from dualarm_drake.diagram import box_disturbance
 from dualarm_drake.plant.model import add_plant, set_initial_state
 
 
@@ -45,16 +45,15 @@ def replay_actuation(run, clock=time.process_time):
     for i, m in enumerate(h.arms):
         builder.Connect(split.get_output_port(i), h.plant.get_actuation_input_port(m))
     if s.disturbance.kind != "none":
-        push = builder.AddSystem(BoxDisturbance(
-            s.disturbance, h.plant.GetBodyByName("box", h.box).index()))
-        builder.Connect(push.GetOutputPort("spatial_forces"),
-                        h.plant.get_applied_spatial_force_input_port())
+        push = builder.AddSystem(box_disturbance(h, s.disturbance))
+        builder.Connect(push.GetOutputPort("generalized_forces"),
+                        h.plant.get_applied_generalized_force_input_port())
     logger = LogVectorOutput(h.plant.get_state_output_port(), builder, h_step)
     diagram = builder.Build()
     simulator = Simulator(diagram)
     root = simulator.get_mutable_context()
     set_initial_state(h, h.plant.GetMyMutableContextFromRoot(root), s,
-                      run.handles.initial_normal_forces)
+                      run.handles.design.initial_normal_forces)
     simulator.Initialize()
     c0 = clock()
     simulator.AdvanceTo(t[-1])

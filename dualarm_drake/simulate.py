@@ -73,10 +73,12 @@ class _Interrupt:
 def _first_nonfinite(handles: DiagramHandles, root_context):
     """Names the first system (in the controller's data-flow order) whose
     output is not finite."""
-    order = ["estimator", "reference", "sliding", "object_law", "arm0_actuation",
+    order = ["disturbance", "estimator", "reference", "sliding", "object_law", "arm0_actuation",
              "arm1_actuation", "distributor"]
     for key in order:
-        system = handles.systems[key]
+        system = handles.systems.get(key)
+        if system is None:
+            continue
         ctx = system.GetMyContextFromRoot(root_context)
         for i in range(system.num_output_ports()):
             port = system.get_output_port(i)
@@ -86,9 +88,19 @@ def _first_nonfinite(handles: DiagramHandles, root_context):
                 value = port.Eval(ctx)
             except NonFiniteInput:  # the distributor refusing an upstream NaN
                 continue
+            except RuntimeError as e:
+                # A SymbolicVectorSystem refuses to compute a NaN: the first
+                # one that does (in data-flow order) is where it came from.
+                if _SYMBOLIC_NAN not in str(e):
+                    raise
+                return f"{system.get_name()}.{port.get_name()}"
             if not np.all(np.isfinite(value)):
                 return f"{system.get_name()}.{port.get_name()}"
     return "plant state"
+
+
+#: What Drake's symbolic evaluation raises on a NaN.
+_SYMBOLIC_NAN = "NaN is detected during Symbolic computation"
 
 
 def check_period(scenario: Scenario) -> float:
@@ -111,7 +123,7 @@ def _logged_states(handles: DiagramHandles, root_context):
 def _first_slip(handles: DiagramHandles, root_context, max_slip):
     """(t, arm, slip) of the first logged sample beyond max_slip, or None."""
     times, x = _logged_states(handles, root_context)
-    slips = np.array(handles.systems["slip"].slip_from_instance_states(
+    slips = np.array(handles.slip.from_instance_states(
         x["box_state"], x["arm0_state"], x["arm1_state"]))
     hits = np.flatnonzero(np.any(np.abs(slips) > max_slip, axis=0))
     if not len(hits):
@@ -138,7 +150,7 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interr
     itself. The times in its reasons are those of the first bad sample
     (from the logs, or the distributor's statistics), not of the check."""
     plant = handles.plant
-    slip = handles.systems["slip"]
+    slip = handles.slip
     dist = handles.systems["distributor"]
     max_slip = scenario.safety.max_slip
     stop_infeasible = scenario.distributor.on_infeasible == "stop"
@@ -156,7 +168,7 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interr
             t = t if first is None else first
             return EventStatus.Failed(diagram, f"non-finite value from {where} at t = {t:.3f} s")
         if max_slip is not None:
-            for i, value in enumerate(slip.slip_from_state(x)):
+            for i, value in enumerate(slip.from_state(x)):
                 if abs(value) > max_slip:
                     t, i, value = _first_slip(handles, root_context, max_slip) or (t, i, value)
                     return EventStatus.ReachedTermination(
@@ -238,7 +250,10 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
                       f"at t = {root.get_time():.3f} s")
         except RuntimeError as e:
             status, reason = "failed", str(e).strip().splitlines()[-1] if str(e).strip() else repr(e)
-            if "non-finite" not in reason:
+            if _SYMBOLIC_NAN in reason:
+                reason = (f"non-finite value from {_first_nonfinite(handles, root)} "
+                          f"at t = {root.get_time():.3f} s")
+            elif "non-finite" not in reason:
                 reason = f"simulation failed at t = {root.get_time():.3f} s: {reason}"
         except KeyboardInterrupt:
             status, reason = "interrupted", f"interrupted at t = {root.get_time():.3f} s"

@@ -45,7 +45,8 @@ import numpy as np
 
 def max_tirt_acceleration(scenario) -> np.ndarray:
     """max_t |xdd_t| per axis of eq. (83) run on the reference path from
-    rest at its start (the same recursion as ReferenceTrajectory)."""
+    rest at its start (reference.tirt_step, the formula ReferenceTrajectory
+    is built from)."""
     r, k = scenario.reference, scenario.controller
     key = (tuple(map(tuple, r.waypoints)), tuple(r.segment_durations), r.start_time,
            scenario.control_period(), tuple(k.kp), tuple(k.kv))
@@ -54,19 +55,12 @@ def max_tirt_acceleration(scenario) -> np.ndarray:
 
 @functools.lru_cache(maxsize=16)
 def _max_tirt_acceleration(waypoints, durations, start_time, T, kp, kv):
-    """(Cached: ut_ub and the tangential reserve both need it.)"""
-    from dualarm_drake.control.reference import PiecewiseLinearPath
+    """(Cached: ut_ub and the tangential reserve both need it.) Run until
+    the TIRT has settled after the path's end."""
+    from dualarm_drake.control.reference import PiecewiseLinearPath, tirt_accelerations
     path = PiecewiseLinearPath(waypoints, durations, start_time)
-    kp, kv = np.asarray(kp, float), np.asarray(kv, float)
-    x, xd = path(0.0)[0], np.zeros(2)
-    a_max = np.zeros(2)
-    for n in range(int(np.ceil((path.end_time + 5.0 * np.max(kv / kp)) / T)) + 1):
-        x_r, xd_r, xdd_r = path(n * T)
-        xdd = xdd_r + kv * (xd_r - xd) + kp * (x_r - x)
-        a_max = np.maximum(a_max, np.abs(xdd))
-        xd = xd + T * xdd
-        x = x + T * xd
-    return tuple(a_max)
+    horizon = path.end_time + 5.0 * float(np.max(np.asarray(kv) / np.asarray(kp))) + T
+    return tuple(np.max(np.abs(tirt_accelerations(path, kp, kv, T, horizon)), axis=0))
 
 
 def u_tilde_bound(scenario) -> np.ndarray:

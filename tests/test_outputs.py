@@ -117,23 +117,25 @@ def test_sigint_leaves_readable_logs(tmp_path):
 
 def test_nan_stops_the_run_naming_its_system(tmp_path, monkeypatch):
     """A NaN from any system ends the run, naming that system, with the
-    logs up to there written."""
-    from dualarm_drake.control.sliding import BoundaryLayerSlidingController
+    logs up to there written. (The disturbance's C++ system is built from
+    disturbance_force: patched, it turns NaN from t = 0.05 s.)"""
+    import pydrake.symbolic as sym
+
+    from dualarm_drake.plant import disturbance
     from dualarm_drake.scenario import load_scenario
     from dualarm_drake.simulate import simulate
-    calc = BoundaryLayerSlidingController._calc_u
+    force = disturbance.disturbance_force
 
-    def broken(self, context, output):
-        calc(self, context, output)
-        if context.get_time() >= 0.05:
-            output.SetFromVector([np.nan, 0.0])
+    def broken(config, t):
+        return force(config, t) + sym.if_then_else(t >= 0.05, np.nan, 0.0)
 
-    monkeypatch.setattr(BoundaryLayerSlidingController, "_calc_u", broken)
-    run = simulate(scenario=load_scenario("paper_ramp", duration=0.2), out_dir=tmp_path / "nan",
-                   figures=False)
+    monkeypatch.setattr(disturbance, "disturbance_force", broken)
+    run = simulate(scenario=load_scenario("paper_ramp", duration=0.2,
+                                          overrides=["disturbance.kind=constant"]),
+                   out_dir=tmp_path / "nan", figures=False)
     assert run.summary["status"] == "failed"
     assert run.summary["reason"].startswith(
-        "non-finite value from boundary_layer_sliding_controller.u at t = 0.05"), run.summary["reason"]
+        "non-finite value from box_disturbance.generalized_forces at t = 0.05"), run.summary["reason"]
     summary = json.loads((tmp_path / "nan" / "summary.json").read_text())
     assert summary["status"] == "failed"
     assert np.load(tmp_path / "nan" / "log.npz")["t"][-1] < 0.06

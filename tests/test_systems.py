@@ -8,7 +8,7 @@ from pydrake.systems.analysis import Simulator
 from dualarm_drake.control.arm_actuation import ArmActuation
 from dualarm_drake.control.estimator import LeaderObjectEstimator
 from dualarm_drake.control.object_law import ObjectForceLaw
-from dualarm_drake.control.reference import PiecewiseLinearPath, ReferenceTrajectory
+from dualarm_drake.control.reference import PiecewiseLinearPath, ReferenceTrajectory, tirt_step
 from dualarm_drake.control.sliding import BoundaryLayerSlidingController
 from dualarm_drake.plant.model import J
 
@@ -40,11 +40,11 @@ def test_path_waypoints():
 
 def test_reference_trajectory_tirt_starts_at_measurement_and_follows_eq_83():
     path = PiecewiseLinearPath([[0, 0], [10, 10]], [10.0])
-    system = ReferenceTrajectory(path, KP, KV, T)
+    system = ReferenceTrajectory(path, KP, KV, T, plant_step=T)
     context = system.CreateDefaultContext()
     x0 = np.array([0.01, -0.02, 0.3, 0.0])
-    system.GetInputPort("x_measured").FixValue(context, x0)
-    # The initialization event sets the TIRT to the measured state.
+    # The TIRT starts at the measured state, set in the context.
+    system.set_initial_state(context, x0)
     simulator = Simulator(system, context)
     simulator.Initialize()
     np.testing.assert_array_equal(system.GetOutputPort("tirt").Eval(context), x0)
@@ -55,9 +55,30 @@ def test_reference_trajectory_tirt_starts_at_measurement_and_follows_eq_83():
     xdd = 0 + KV * (np.array([1, 1]) - x0[2:]) + KP * (np.zeros(2) - x0[:2])
     xd1 = x0[2:] + T * xdd
     x1 = x0[:2] + T * xd1
-    np.testing.assert_allclose(system.GetOutputPort("tirt").Eval(context), np.r_[x1, xd1], rtol=1e-15)
+    np.testing.assert_allclose(system.GetOutputPort("tirt").Eval(context), np.r_[x1, xd1],
+                               rtol=1e-14, atol=1e-16)
     np.testing.assert_allclose(system.GetOutputPort("reference").Eval(context),
                                [T, T, 1, 1, 0, 0], rtol=1e-12)
+    # The same step by the formula the system is built from.
+    x_next, xd_next, _ = tirt_step(x0[:2], x0[2:], np.zeros(2), np.ones(2), np.zeros(2), KP, KV, T)
+    np.testing.assert_allclose(np.r_[x_next, xd_next], np.r_[x1, xd1], rtol=1e-15)
+
+
+def test_reference_held_at_a_slower_control_period():
+    """With the controller at 4 plant steps, the reference changes at the
+    control instants only: the update at t_k loads x_r(t_k+1), which the
+    controllers' updates at t_k+1 read (as they read x_r(t_k) at t_k)."""
+    path = PiecewiseLinearPath([[0, 0], [10, 10]], [10.0])
+    system = ReferenceTrajectory(path, KP, KV, 4 * T, plant_step=T)
+    context = system.CreateDefaultContext()
+    system.set_initial_state(context, np.zeros(4))
+    simulator = Simulator(system, context)
+    simulator.Initialize()
+    for k in range(1, 9):
+        simulator.AdvanceTo(k * T)
+        held = 4 * T * -(-k // 4)
+        np.testing.assert_allclose(system.GetOutputPort("reference").Eval(context),
+                                   [held, held, 1, 1, 0, 0], rtol=1e-12, atol=1e-15)
 
 
 def _sliding(mode):

@@ -5,6 +5,7 @@ same named ports as a LeafSystem, no Python callback per step."""
 from __future__ import annotations
 
 import numpy as np
+import pydrake.symbolic as sym
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import AffineSystem, Multiplexer
 
@@ -15,6 +16,18 @@ def static_affine(D, y0) -> AffineSystem:
     m, n = D.shape
     return AffineSystem(A=np.zeros((0, 0)), B=np.zeros((0, n)), f0=np.zeros(0),
                         C=np.zeros((m, 0)), D=D, y0=np.asarray(y0, float))
+
+
+def affine_map(fn, sizes):
+    """(D, y0) with fn(u_1, ..., u_k) = D [u_1; ...; u_k] + y0, read off
+    fn evaluated on pydrake symbolic variables (fn must be affine in its
+    arguments, which are numpy vectors of the given sizes)."""
+    args = [sym.MakeVectorVariable(n, f"u{i}") for i, n in enumerate(sizes)]
+    with np.errstate(all="ignore"):  # numpy's object loops read stale FP flags
+        y = np.asarray(fn(*args), dtype=object).ravel()
+    y = np.array([v if isinstance(v, sym.Expression) else sym.Expression(v) for v in y])
+    D, y0 = sym.DecomposeAffineExpressions(y, np.concatenate(args))
+    return D, y0
 
 
 class AffineBlock(Diagram):

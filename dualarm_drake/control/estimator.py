@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from dualarm_drake.control.affine import AffineBlock
+from dualarm_drake.control.affine import AffineBlock, affine_map
+
+
+def leader_estimate(arm0_state, *, J0, c0):
+    """x0 = J0 q0 + c0, xd0 = J0 qd0 (section 2): floats, arrays or symbolic."""
+    J0 = np.asarray(J0, float)
+    return np.concatenate([J0 @ arm0_state[:2] + np.asarray(c0, float), J0 @ arm0_state[2:]])
 
 
 class LeaderObjectEstimator(AffineBlock):
@@ -19,7 +25,5 @@ class LeaderObjectEstimator(AffineBlock):
     """
 
     def __init__(self, J0, c0):
-        J0 = np.asarray(J0, float)
-        Z = np.zeros((2, 2))
-        super().__init__("leader_object_estimator", [("arm0_state", 4)], "x_measured",
-                         D=np.block([[J0, Z], [Z, J0]]), y0=np.r_[np.asarray(c0, float), 0.0, 0.0])
+        D, y0 = affine_map(lambda x: leader_estimate(x, J0=J0, c0=c0), [4])
+        super().__init__("leader_object_estimator", [("arm0_state", 4)], "x_measured", D=D, y0=y0)

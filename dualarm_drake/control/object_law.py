@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from dualarm_drake.control.affine import AffineBlock
+from dualarm_drake.control.affine import AffineBlock, affine_map
 
 
-class ObjectForceLaw(AffineBlock):
+def object_force(reference, x_measured, u, *, object_mass, kp, kv, gravity):
     """The force the box needs from both arms together:
 
         f_d = M0 a' + M0 g,                                         (2)
@@ -15,18 +15,21 @@ class ObjectForceLaw(AffineBlock):
 
     with M0 = m0 I (m0 the controller's model of the box mass) and
     g = [0, g]. (The paper prints Kp (xd_r - xd0); the position error is
-    meant.)
+    meant: docs/theory.md, "Corrections".) reference = [x_r, xd_r, xdd_r],
+    x_measured = [x0, xd0]; floats, arrays or symbolic expressions."""
+    r, x = reference, x_measured
+    kp, kv = np.asarray(kp, float), np.asarray(kv, float)
+    a = r[4:6] + kv * (r[2:4] - x[2:4]) + kp * (r[0:2] - x[0:2]) - u
+    return float(object_mass) * (a + np.array([0.0, float(gravity)]))
 
-    Inputs ``reference`` = [x_r, xd_r, xdd_r], ``x_measured`` = [x0, xd0],
-    ``u``; output ``f_d`` (2). An AffineBlock (C++): f_d = D [reference;
-    x_measured; u] + m0 g with the columns of D read off eq (3).
-    """
+
+class ObjectForceLaw(AffineBlock):
+    """object_force (eqs 2-3) as an AffineBlock (C++): inputs
+    ``reference`` = [x_r, xd_r, xdd_r], ``x_measured`` = [x0, xd0], ``u``;
+    output ``f_d`` (2)."""
 
     def __init__(self, *, object_mass: float, kp, kv, gravity: float):
-        m0 = float(object_mass)
-        Kp, Kv, I = np.diag(kp), np.diag(kv), np.eye(2)
-        #             x_r    xd_r   xdd_r  x0      xd0     u
-        D = m0 * np.hstack([Kp, Kv, I, -Kp, -Kv, -I])
-        super().__init__("object_force_law",
-                         [("reference", 6), ("x_measured", 4), ("u", 2)], "f_d",
-                         D=D, y0=[0.0, m0 * gravity])
+        inputs = [("reference", 6), ("x_measured", 4), ("u", 2)]
+        D, y0 = affine_map(lambda r, x, u: object_force(
+            r, x, u, object_mass=object_mass, kp=kp, kv=kv, gravity=gravity), [6, 4, 2])
+        super().__init__("object_force_law", inputs, "f_d", D=D, y0=y0)

@@ -1,14 +1,17 @@
 """The reference path x_r(t) and the target impedance reference trajectory
-(TIRT) x_t of eq. (83)."""
+(TIRT) x_t of eq. (83), as Drake C++ systems built from the formulas here."""
 
 from __future__ import annotations
 
-import bisect
-
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+import pydrake.symbolic as sym
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import SymbolicVectorSystem, TrajectorySource, ZeroOrderHold
+from pydrake.trajectories import PiecewisePolynomial
 
-from dualarm_drake.control.sampling import sample_time
+#: How long the path's hold segment after the last waypoint lasts [s]; past
+#: it the polynomial holds its last value with zero slope anyway.
+_HOLD = 1.0
 
 
 class PiecewiseLinearPath:
@@ -16,20 +19,30 @@ class PiecewiseLinearPath:
 
     The paper's ramp is ``PiecewiseLinearPath([[0, 0], [10, 10]], [10])``.
     The velocity steps at each corner (xdd_r = 0 everywhere); the TIRT turns
-    those steps into smooth motion.
+    those steps into smooth motion. The path is one first-order-hold
+    PiecewisePolynomial (``polynomial``), with hold segments before the
+    start time and after the last waypoint; it is the only evaluation of
+    x_r(t): the C++ TrajectorySource of ReferenceTrajectory and
+    ``__call__`` both read it (right-continuous at the corners: the
+    velocity at a corner is the next segment's).
     """
 
     def __init__(self, waypoints, segment_durations, start_time=0.0):
         self.waypoints = np.asarray(waypoints, dtype=float)
         self.durations = np.asarray(segment_durations, dtype=float)
         assert self.waypoints.shape == (len(self.durations) + 1, 2)
-        self.corner_times = start_time + np.concatenate([[0.0], np.cumsum(self.durations)])
-        self.velocities = np.diff(self.waypoints, axis=0) / self.durations[:, None]
+        self.start_time = float(start_time)
+        self.corner_times = self.start_time + np.concatenate([[0.0], np.cumsum(self.durations)])
+        points, breaks = self.waypoints, self.corner_times
+        if self.start_time > 0.0:
+            points, breaks = np.vstack([points[:1], points]), np.r_[0.0, breaks]
+        self._points = np.vstack([points, points[-1:]])
+        self._breaks = np.r_[breaks, breaks[-1] + _HOLD]
+        self.polynomial = self.ahead(0.0)
 
-        # Plain-float copies for sample(), called every control period.
-        self._corners = self.corner_times.tolist()
-        self._points = self.waypoints.tolist()
-        self._vel = self.velocities.tolist()
+    def ahead(self, dt: float) -> PiecewisePolynomial:
+        """The polynomial of x_r(t + dt)."""
+        return PiecewisePolynomial.FirstOrderHold(self._breaks - dt, self._points.T)
 
     @classmethod
     def from_config(cls, reference) -> "PiecewiseLinearPath":
@@ -40,27 +53,10 @@ class PiecewiseLinearPath:
     def end_time(self) -> float:
         return float(self.corner_times[-1])
 
-    def sample(self, t: float) -> list:
-        """[x_r, xd_r, xdd_r] (6 floats) at time t: the same numbers as
-        __call__, without numpy."""
-        k = bisect.bisect_right(self._corners, t) - 1
-        if k < 0:
-            return [*self._points[0], 0.0, 0.0, 0.0, 0.0]
-        if k >= len(self._vel):
-            return [*self._points[-1], 0.0, 0.0, 0.0, 0.0]
-        (p0, p1), (v0, v1), dt = self._points[k], self._vel[k], t - self._corners[k]
-        return [p0 + v0 * dt, p1 + v1 * dt, v0, v1, 0.0, 0.0]
-
     def __call__(self, t: float):
         """(x_r, xd_r, xdd_r) at time t."""
-        k = int(np.searchsorted(self.corner_times, t, side="right")) - 1
-        zero = np.zeros(2)
-        if k < 0:
-            return self.waypoints[0].copy(), zero, zero
-        if k >= len(self.durations):
-            return self.waypoints[-1].copy(), zero, zero.copy()
-        v = self.velocities[k]
-        return self.waypoints[k] + v * (t - self.corner_times[k]), v.copy(), zero
+        pp = self.polynomial
+        return pp.value(t).ravel(), pp.EvalDerivative(t, 1).ravel(), np.zeros(2)
 
     def distance_to_path(self, points):
         """Cross-track error: distance of each point (N x 2) from the
@@ -78,63 +74,91 @@ class PiecewiseLinearPath:
         return best
 
 
-class ReferenceTrajectory(LeafSystem):
-    """The object's reference and its target impedance reference trajectory.
-
-    Output ``reference`` = [x_r, xd_r, xdd_r] (6), the path sampled at the
-    control instants t_k = k T (a discrete state holding x_r(t_k)).
-
-    Output ``tirt`` = [x_t, xd_t] (4), the TIRT of eq. (83),
+def tirt_step(x_t, xd_t, x_r, xd_r, xdd_r, kp, kv, T):
+    """One control period of the TIRT, eq. (83),
 
         xdd_t = xdd_r + Kv (xd_r - xd_t) + Kp (x_r - x_t),
 
-    a discrete state advanced each control period by semi-implicit Euler and
-    started, by an initialization event, at the measured object state read
-    from input ``x_measured`` = [x0, xd0] (4), so an initial error or a
-    velocity step of the path is absorbed smoothly (PAPER_NOTES, "Robust
-    controller").
+    by semi-implicit Euler: xd_t+ = xd_t + T xdd_t, x_t+ = x_t + T xd_t+.
+    Returns (x_t+, xd_t+, xdd_t). Generic: per-axis floats, numpy arrays
+    (of floats, or of pydrake symbolic expressions)."""
+    xdd_t = xdd_r + kv * (xd_r - xd_t) + kp * (x_r - x_t)
+    xd_next = xd_t + T * xdd_t
+    return x_t + T * xd_next, xd_next, xdd_t
+
+
+def tirt_accelerations(path: PiecewiseLinearPath, kp, kv, T, duration, x0=None, xd0=None):
+    """xdd_t at every control instant k T < duration of eq. (83) run on
+    ``path`` from (x0, xd0) (default: at rest at the path's start), by
+    tirt_step, the recursion ReferenceTrajectory runs in C++."""
+    kp, kv = np.asarray(kp, float), np.asarray(kv, float)
+    x = path(0.0)[0] if x0 is None else np.asarray(x0, float)
+    xd = np.zeros(2) if xd0 is None else np.asarray(xd0, float)
+    n = int(np.ceil(duration / T - 1e-9))
+    out = np.empty((n, 2))
+    pp = path.polynomial
+    for k in range(n):
+        t = k * T
+        x, xd, out[k] = tirt_step(x, xd, pp.value(t).ravel(), pp.EvalDerivative(t, 1).ravel(),
+                                  0.0, kp, kv, T)
+    return out
+
+
+class ReferenceTrajectory(Diagram):
+    """The object's reference and its target impedance reference trajectory.
+
+    Output ``reference`` = [x_r, xd_r, xdd_r] (6): the path, a C++
+    TrajectorySource of PiecewiseLinearPath.polynomial; with a control
+    period T longer than the plant step it is held between control
+    instants (a ZeroOrderHold fed the path T ahead, so at t_k it holds
+    x_r(t_k)).
+
+    Output ``tirt`` = [x_t, xd_t] (4): the TIRT of eq. (83), a discrete
+    SymbolicVectorSystem (period T) built from tirt_step. It starts at the
+    measured object state: set_initial_state() writes it into the context
+    before the simulator initialises, so an initial error or a velocity
+    step of the path is absorbed smoothly (docs/theory.md, "Reference and
+    TIRT").
     """
 
-    def __init__(self, path: PiecewiseLinearPath, kp, kv, period: float):
+    def __init__(self, path: PiecewiseLinearPath, kp, kv, period: float, plant_step: float):
         super().__init__()
         self._path = path
-        self._kp = np.asarray(kp, float)
-        self._kv = np.asarray(kv, float)
         self._T = float(period)
-        self._gains = (self._kp.tolist(), self._kv.tolist())
-        self._x_measured = self.DeclareVectorInputPort("x_measured", 4)
-        # The sampled reference is state (not a function of the context's
-        # time), so its consumers' caches survive the simulator's SetTime.
-        self._ref_state = self.DeclareDiscreteState(path.sample(0.0))
-        self._tirt_state = self.DeclareDiscreteState(4)
-        self.DeclareStateOutputPort("reference", self._ref_state)
-        self.DeclareStateOutputPort("tirt", self._tirt_state)
-        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._T, 0.0, self._advance)
+        builder = DiagramBuilder()
+        held = abs(self._T - plant_step) > 1e-12
+        pp = path.ahead(self._T) if held else path.polynomial
+        source = builder.AddNamedSystem("path", TrajectorySource(pp, output_derivative_order=2))
+        reference = source.get_output_port()
+        self._hold = None
+        if held:
+            self._hold = builder.AddNamedSystem("path_hold", ZeroOrderHold(self._T, 6))
+            builder.Connect(reference, self._hold.get_input_port())
+            reference = self._hold.get_output_port()
+
+        x = sym.MakeVectorVariable(4, "x_t")
+        r = sym.MakeVectorVariable(6, "r")
+        with np.errstate(all="ignore"):  # numpy's object loops read stale FP flags
+            x_next, xd_next, _ = tirt_step(x[:2], x[2:], r[:2], r[2:4], r[4:],
+                                           np.asarray(kp, float), np.asarray(kv, float), self._T)
+        self._tirt = builder.AddNamedSystem("tirt", SymbolicVectorSystem(
+            state=x, input=r, dynamics=np.r_[x_next, xd_next], output=x, time_period=self._T))
+        builder.Connect(reference, self._tirt.get_input_port())
+        builder.ExportOutput(reference, "reference")
+        builder.ExportOutput(self._tirt.get_output_port(), "tirt")
+        builder.BuildInto(self)
+        self.set_name("reference_trajectory")
 
     @property
     def path(self) -> PiecewiseLinearPath:
         return self._path
 
-    def _sample(self, t):
-        return self._path.sample(sample_time(t, self._T))
-
-    def _initialize(self, context, state):
-        state.get_mutable_value(self._ref_state)[:] = (self._sample(context.get_time()))
-        state.get_mutable_value(self._tirt_state)[:] = (
-            self._x_measured.Eval(context))
-
-    def _advance(self, context, state):
-        """x[k] -> x[k+1]: the path at t_k+1 and one step of eq. (83)."""
-        t = context.get_time()
-        # The reference state holds _sample(t_k) (set at t_k-1 or at
-        # initialization); recomputing it is exact and cheaper than reading it.
-        xr0, xr1, vr0, vr1, ar0, ar1 = self._sample(t)
-        xt0, xt1, vt0, vt1 = context.get_discrete_state().value(self._tirt_state).tolist()
-        (kp0, kp1), (kv0, kv1) = self._gains
-        T = self._T
-        v0 = vt0 + T * (ar0 + kv0 * (vr0 - vt0) + kp0 * (xr0 - xt0))
-        v1 = vt1 + T * (ar1 + kv1 * (vr1 - vt1) + kp1 * (xr1 - xt1))
-        state.get_mutable_value(self._tirt_state)[:] = (
-            [xt0 + T * v0, xt1 + T * v1, v0, v1])
-        state.get_mutable_value(self._ref_state)[:] = (self._sample(t + T))
+    def set_initial_state(self, context, x_measured):
+        """The TIRT at the measured object state [x0, xd0], and the path's
+        hold (if any) at x_r(0), in this system's context (before
+        Simulator.Initialize)."""
+        self._tirt.GetMyMutableContextFromRoot(context).SetDiscreteState(
+            np.asarray(x_measured, float))
+        if self._hold is not None:
+            x_r, xd_r, xdd_r = self._path(0.0)
+            self._hold.GetMyMutableContextFromRoot(context).SetDiscreteState(np.r_[x_r, xd_r, xdd_r])

@@ -1,16 +1,48 @@
-"""The robust controller of section 6: sliding mode with a boundary layer."""
+"""The robust controller of section 6: sliding mode with a boundary layer,
+as a Drake C++ system built from the formulas here."""
 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+import pydrake.symbolic as sym
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer, SymbolicVectorSystem
+
+from dualarm_drake.control.affine import AffineBlock
 
 MODES = ("sat", "sign", "off")
 
 
+def _symbolic(x) -> bool:
+    return isinstance(x, (sym.Expression, sym.Variable))
+
+
+def sat(x):
+    """min(1, max(-1, x)): a float, a numpy array or a symbolic expression."""
+    if _symbolic(x):
+        return sym.min(1.0, sym.max(-1.0, x))
+    return np.clip(x, -1.0, 1.0)
+
+
+def sgn(x):
+    """The sign function (0 at 0): a float, a numpy array or a symbolic
+    expression (nested if_then_else: pydrake.symbolic has no sign)."""
+    if _symbolic(x):
+        return sym.if_then_else(x > 0.0, 1.0, sym.if_then_else(x < 0.0, -1.0, 0.0))
+    return np.sign(x)
+
+
+def _per_axis(f, x):
+    """f applied to each axis of x (an array of floats or expressions)."""
+    x = np.asarray(x)
+    if x.dtype == object:
+        return np.array([f(v) for v in x.ravel()], dtype=object).reshape(x.shape)
+    return f(x)
+
+
 def sliding_variable(e, ed, integral, B, C):
-    """s = ed + B e + C int_0^t e dtau, eq. (87): floats per axis, or arrays
-    of logged samples (N x 2) against per-axis gains."""
+    """s = ed + B e + C int_0^t e dtau, eq. (87): per axis, floats, arrays
+    (N x 2 logged samples against per-axis gains) or symbolic."""
     return ed + B * e + C * integral
 
 
@@ -19,10 +51,8 @@ def boundary_layer(u_tilde_ub, eta, omega_max):
     return (np.asarray(u_tilde_ub, float) + np.asarray(eta, float)) / np.asarray(omega_max, float)
 
 
-class BoundaryLayerSlidingController(LeafSystem):
-    """u of eqs (87)-(104), per task axis (x and y decoupled, eq. 82).
-
-    With the TIRT error e = x_t - x (eq 85):
+def sliding_law(e, ed, integral, *, kp, kv, B, C, eta, u_tilde_ub, omega_max, mode):
+    """u of eqs (87)-(104) per task axis (x and y decoupled, eq. 82):
 
         s   = ed + B e + C int_0^t e dtau                      (87)
         u   = (Kp - C) e + (Kv - B) ed - rho                    (93)
@@ -30,19 +60,41 @@ class BoundaryLayerSlidingController(LeafSystem):
         rho = (ut_ub + eta) sat(s / phi)           mode "sat"   (97)
         phi = (ut_ub + eta) / omega_max                         (104)
 
-    and u = 0 in mode "off". (eq 94 as printed gives +(ut_ub + eta) for
-    s < 0; the sign function, -(ut_ub + eta), is meant.) With u in the
-    object law (eq 3) the sliding variable obeys sd = u~ - rho (eq 95):
-    inside the layer a first-order low-pass filter of the perturbation with
-    break frequency omega_max (eqs 99-101).
+    and u = 0 in mode "off". (Eq 94 as printed gives +(ut_ub + eta) for
+    s < 0; the sign function is meant: docs/theory.md, "Corrections".)
+    Arguments per axis (arrays of 2, or N x 2 samples), floats or pydrake
+    symbolic expressions. Returns (u, s)."""
+    if mode not in MODES:
+        raise ValueError(f"mode = {mode!r}: must be one of {MODES}")
+    kp, kv, B, C = (np.asarray(v, float) for v in (kp, kv, B, C))
+    gain = np.asarray(u_tilde_ub, float) + np.asarray(eta, float)
+    s = sliding_variable(e, ed, integral, B, C)
+    if mode == "off":
+        return 0.0 * s, s
+    if mode == "sign":
+        rho = gain * _per_axis(sgn, s)
+    else:
+        rho = gain * _per_axis(sat, s / boundary_layer(u_tilde_ub, eta, omega_max))
+    return (kp - C) * e + (kv - B) * ed - rho, s
+
+
+class BoundaryLayerSlidingController(Diagram):
+    """The sliding law of eqs (87)-(104) (see sliding_law), in C++:
+
+        tirt, x_measured -> [e; ed] = [x_t - x; xd_t - xd]   (eq 85, AffineBlock)
+                         -> SymbolicVectorSystem (period T): state int e,
+                            advanced by forward Euler, int+ = int + T e;
+                            output [u; s; int] from sliding_law
+                         -> Demultiplexer -> u, s, integral.
+
+    The errors are formed by the affine primitive before the symbolic
+    system, so that x_t - x is not expanded into a difference of two ~10 m
+    numbers. With u in the object law (eq 3) the sliding variable obeys
+    sd = u~ - rho (eq 95): inside the layer a first-order low-pass filter
+    of the perturbation with break frequency omega_max (eqs 99-101).
 
     Inputs ``tirt`` = [x_t, xd_t], ``x_measured`` = [x, xd]; outputs ``u``,
-    ``s`` and ``integral`` (2 each). The integral of e is a discrete state
-    advanced every control period (forward Euler) and output as is; u and s
-    are computed from the sampled inputs and that state, so they are held
-    between control instants. (The logs record ``integral``, a state
-    output port with no Python callback, and compute s from it with
-    sliding_variable, the same formula as the port.)
+    ``s`` and ``integral`` (2 each), held between control instants.
     """
 
     def __init__(self, *, kp, kv, B, C, eta, u_tilde_ub, omega_max, mode: str, period: float):
@@ -50,68 +102,28 @@ class BoundaryLayerSlidingController(LeafSystem):
         if mode not in MODES:
             raise ValueError(f"mode = {mode!r}: must be one of {MODES}")
         self.mode = mode
-        self._kp, self._kv = np.asarray(kp, float), np.asarray(kv, float)
-        self._B, self._C = np.asarray(B, float), np.asarray(C, float)
         self.gain = np.asarray(u_tilde_ub, float) + np.asarray(eta, float)
         self.phi = boundary_layer(u_tilde_ub, eta, omega_max)
-        self._T = float(period)
-        # Plain floats for the per-step arithmetic.
-        self._BC = (self._B.tolist(), self._C.tolist())
-        self._u_gains = ((self._kp - self._C).tolist(), (self._kv - self._B).tolist())
-        self._gain, self._phi = self.gain.tolist(), self.phi.tolist()
-        self._tirt = self.DeclareVectorInputPort("tirt", 4)
-        self._x = self.DeclareVectorInputPort("x_measured", 4)
-        self._integral = self.DeclareDiscreteState(2)
-        deps = {self._tirt.ticket(), self._x.ticket(), self.discrete_state_ticket(self._integral)}
-        self.DeclareVectorOutputPort("u", 2, self._calc_u, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("s", 2, self._calc_s, prerequisites_of_calc=deps)
-        self.DeclareStateOutputPort("integral", self._integral)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._T, 0.0, self._integrate)
-
-    def _errors(self, context):
-        """e = x_t - x and ed = xd_t - xd (eq 85), as float pairs."""
-        t0, t1, t2, t3 = self._tirt.Eval(context).tolist()
-        x0, x1, x2, x3 = self._x.Eval(context).tolist()
-        return (t0 - x0, t1 - x1), (t2 - x2, t3 - x3)
-
-    def sliding_variable(self, context):
-        """(s, e, ed) of eq. (87)."""
-        e, ed = self._errors(context)
-        i0, i1 = context.get_discrete_state().value(self._integral).tolist()
-        (B0, B1), (C0, C1) = self._BC
-        return (sliding_variable(e[0], ed[0], i0, B0, C0),
-                sliding_variable(e[1], ed[1], i1, B1, C1)), e, ed
-
-    def sliding_variable_from_logs(self, tirt, x_measured, integral):
-        """s (N x 2) from logged tirt, x_measured and integral samples."""
-        tirt, x = np.asarray(tirt), np.asarray(x_measured)
-        return sliding_variable(tirt[:, :2] - x[:, :2], tirt[:, 2:] - x[:, 2:],
-                                np.asarray(integral), self._B, self._C)
-
-    def rho(self, s):
-        """(ut_ub + eta) sgn(s) or sat(s / phi), eqs (94), (97)."""
-        out = []
-        for sj, kj, pj in zip(s, self._gain, self._phi):
-            if self.mode == "sign":
-                out.append(kj * ((sj > 0) - (sj < 0)))
-            else:
-                out.append(kj * min(1.0, max(-1.0, sj / pj)))
-        return out
-
-    def _calc_u(self, context, output: BasicVector):
-        if self.mode == "off":
-            output.SetFromVector([0.0, 0.0])
-            return
-        s, e, ed = self.sliding_variable(context)
-        rho = self.rho(s)
-        (a0, a1), (b0, b1) = self._u_gains
-        output.SetFromVector([a0 * e[0] + b0 * ed[0] - rho[0], a1 * e[1] + b1 * ed[1] - rho[1]])
-
-    def _calc_s(self, context, output: BasicVector):
-        output.SetFromVector(self.sliding_variable(context)[0])
-
-    def _integrate(self, context, state):
-        (e0, e1), _ = self._errors(context)
-        i0, i1 = context.get_discrete_state().value(self._integral).tolist()
-        state.get_mutable_value(self._integral)[:] = (
-            [i0 + self._T * e0, i1 + self._T * e1])
+        T = float(period)
+        I, Z = np.eye(4), np.zeros(4)
+        builder = DiagramBuilder()
+        errors = builder.AddSystem(AffineBlock(
+            "tracking_errors", [("tirt", 4), ("x_measured", 4)], "errors",
+            D=np.hstack([I, -I]), y0=Z))
+        e = sym.MakeVectorVariable(4, "e")
+        integral = sym.MakeVectorVariable(2, "int_e")
+        with np.errstate(all="ignore"):  # numpy's object loops read stale FP flags
+            u, s = sliding_law(e[:2], e[2:], integral, kp=kp, kv=kv, B=B, C=C, eta=eta,
+                               u_tilde_ub=u_tilde_ub, omega_max=omega_max, mode=mode)
+        law = builder.AddNamedSystem("sliding_law", SymbolicVectorSystem(
+            state=integral, input=e, dynamics=integral + T * e[:2],
+            output=np.r_[u, s, integral], time_period=T))
+        split = builder.AddNamedSystem("sliding_outputs", Demultiplexer([2, 2, 2]))
+        builder.Connect(errors.get_output_port(), law.get_input_port())
+        builder.Connect(law.get_output_port(), split.get_input_port())
+        builder.ExportInput(errors.GetInputPort("tirt"), "tirt")
+        builder.ExportInput(errors.GetInputPort("x_measured"), "x_measured")
+        for i, name in enumerate(("u", "s", "integral")):
+            builder.ExportOutput(split.get_output_port(i), name)
+        builder.BuildInto(self)
+        self.set_name("boundary_layer_sliding_controller")

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+import typing
+
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
 
 from dualarm_drake.control.affine import AffineBlock
 
@@ -33,39 +35,36 @@ def fingertip_contact_forces(J) -> AffineBlock:
                        "f_contact", D, np.zeros(4))
 
 
-class SlipMonitor(LeafSystem):
-    """Tangential displacement of each fingertip on the box face,
+def slip(y_tips, y_box, initial_offsets):
+    """Tangential displacement of each fingertip on its box face,
 
         slip_i = (y_tip,i - y_box) - (y_tip,i - y_box)|_(t=0),
 
-    from the plant's own state (not the controller's estimate). Input
-    ``plant_state``; output ``slip`` = [slip0, slip1].
+    from the plant's own state (not the controller's estimate): floats, or
+    arrays of logged samples. Returns [slip0, slip1]."""
+    return [y - y_box - o for y, o in zip(y_tips, initial_offsets)]
+
+
+@dataclasses.dataclass(frozen=True)
+class SlipGauge:
+    """Where slip() reads the plant's state, and the offsets at t = 0.
+
+    Args:
+        box_y_index: the box's y in the plant's state vector.
+        tip_y_indices: each fingertip's y (joint 1 of each arm, y_tip,i =
+            q_i1) in the plant's state vector.
+        initial_offsets: (y_tip,i - y_box) at t = 0.
     """
 
-    def __init__(self, plant, *, box_y_index, tip_y_indices, initial_offsets=(0.0, 0.0)):
-        super().__init__()
-        self.box_y_index = int(box_y_index)
-        self.tip_y_indices = [int(i) for i in tip_y_indices]
-        self.initial_offsets = [float(v) for v in initial_offsets]
-        self._state = self.DeclareVectorInputPort(
-            "plant_state", plant.num_positions() + plant.num_velocities())
-        self.DeclareVectorOutputPort(
-            "slip", 2, self._calc, prerequisites_of_calc={self._state.ticket()})
+    box_y_index: int
+    tip_y_indices: typing.Tuple[int, int]
+    initial_offsets: typing.Tuple[float, float]
 
-    def _calc(self, context, output: BasicVector):
-        output.SetFromVector(self.slip_from_state(self._state.Eval(context)))
+    def from_state(self, x):
+        """[slip0, slip1] of the plant's full state vector x."""
+        return slip([x[i] for i in self.tip_y_indices], x[self.box_y_index], self.initial_offsets)
 
-    def slip(self, y_tips, y_box):
-        """[slip0, slip1] from the fingertips' and the box's y (floats or
-        arrays of samples)."""
-        return [y - y_box - o for y, o in zip(y_tips, self.initial_offsets)]
-
-    def slip_from_instance_states(self, box_state, arm0_state, arm1_state):
-        """[slip0, slip1] from the box's and the arms' own states ([q; v]
-        along axis 0: vectors, or rows x samples as logged): y_tip,i =
-        q_i1, y_box = the box's q_y."""
-        return self.slip([arm0_state[0], arm1_state[0]], box_state[1])
-
-    def slip_from_state(self, x):
-        """[slip0, slip1] from the plant's full state vector x."""
-        return self.slip([x[i] for i in self.tip_y_indices], x[self.box_y_index])
+    def from_instance_states(self, box_state, arm0_state, arm1_state):
+        """[slip0, slip1] of the box's and the arms' own states ([q; v]
+        along axis 0: vectors, or rows x samples as logged)."""
+        return slip([arm0_state[0], arm1_state[0]], box_state[1], self.initial_offsets)

@@ -1,25 +1,42 @@
 """What the controller does not know about: an external force on the box and
-noise on the joint readings."""
+noise on the joint readings, as Drake C++ systems."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.multibody.math import SpatialForce
-from pydrake.multibody.plant import ExternallyAppliedSpatialForce
-from pydrake.systems.framework import BasicVector, LeafSystem
+import pydrake.symbolic as sym
+from pydrake.common import RandomDistribution
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import MatrixGain, RandomSource, SymbolicVectorSystem
+
+from dualarm_drake.control.affine import AffineBlock
+
+KINDS = ("none", "constant", "step", "sinusoid", "impulse")
 
 
-def disturbance_force(config, t: float) -> np.ndarray:
+def _on(t, t0):
+    """1 from time t0 on, else 0 (t a float or a symbolic expression)."""
+    if isinstance(t, (sym.Expression, sym.Variable)):
+        return sym.if_then_else(t >= t0, 1.0, 0.0)
+    return 1.0 if t >= t0 else 0.0
+
+
+def _sin(x):
+    return sym.sin(x) if isinstance(x, (sym.Expression, sym.Variable)) else math.sin(x)
+
+
+def disturbance_force(config, t) -> np.ndarray:
     """The force [fx, fy] on the box at time t for a DisturbanceConfig:
 
     - constant: force, always;
     - step:     force from start_time on (for duration, if > 0);
     - sinusoid: force sin(2 pi frequency (t - start_time)) from start_time on;
     - impulse:  force for duration from start_time (a rectangular pulse).
-    """
+
+    t is a float, or a pydrake symbolic variable (BoxDisturbance builds its
+    C++ system from this formula)."""
     kind = config.kind
     f = np.asarray(config.force, float)
     t0, width = config.start_time, config.duration
@@ -27,76 +44,76 @@ def disturbance_force(config, t: float) -> np.ndarray:
         return np.zeros(2)
     if kind == "constant":
         return f.copy()
-    if t < t0:
-        return np.zeros(2)
     if kind == "step":
-        return f.copy() if width <= 0 or t < t0 + width else np.zeros(2)
+        return f * (_on(t, t0) - _on(t, t0 + width)) if width > 0 else f * _on(t, t0)
     if kind == "impulse":
-        return f.copy() if t < t0 + width else np.zeros(2)
+        return f * (_on(t, t0) - _on(t, t0 + width))
     if kind == "sinusoid":
-        return f * math.sin(2.0 * math.pi * config.frequency * (t - t0))
-    raise ValueError(f"disturbance.kind = {kind!r}")
+        return f * (_on(t, t0) * _sin(2.0 * math.pi * config.frequency * (t - t0)))
+    raise ValueError(f"disturbance.kind = {kind!r}: must be one of {KINDS}")
 
 
-class BoxDisturbance(LeafSystem):
-    """Applies disturbance_force(config, t) at the box's centre of mass
-    through the plant's ``applied_spatial_force`` input. Outputs
-    ``spatial_forces`` (for the plant) and ``force`` [fx, fy] (for the log).
+class BoxDisturbance(Diagram):
+    """disturbance_force(config, t) on the box, as a SymbolicVectorSystem of
+    time (C++). The box's joints are the plant's translations box_x, box_y,
+    so the force at its centre of mass is the generalized force on those
+    joints: output ``generalized_forces`` (the plant's
+    applied_generalized_force input, zero on the arms' joints) and
+    ``force`` [fx, fy] (for the log).
+
+    Args:
+        config: the scenario's DisturbanceConfig.
+        num_velocities: the plant's number of generalized velocities.
+        box_velocity_indices: the plant's velocity indices of box_x, box_y.
     """
 
-    def __init__(self, config, box_body_index):
+    def __init__(self, config, num_velocities: int, box_velocity_indices):
         super().__init__()
-        self._config = config
-        self._body = box_body_index
-        self.DeclareAbstractOutputPort(
-            "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
-            self._calc_spatial, prerequisites_of_calc={self.time_ticket()})
-        self.DeclareVectorOutputPort(
-            "force", 2, self._calc_force, prerequisites_of_calc={self.time_ticket()})
-
-    def _calc_force(self, context, output: BasicVector):
-        output.SetFromVector(disturbance_force(self._config, context.get_time()))
-
-    def _calc_spatial(self, context, output):
-        fx, fy = disturbance_force(self._config, context.get_time())
-        applied = ExternallyAppliedSpatialForce()
-        applied.body_index = self._body
-        applied.p_BoBq_B = np.zeros(3)
-        applied.F_Bq_W = SpatialForce(tau=np.zeros(3), f=np.array([fx, fy, 0.0]))
-        output.set_value([applied])
+        builder = DiagramBuilder()
+        t = sym.Variable("t")
+        force = builder.AddNamedSystem("disturbance_force", SymbolicVectorSystem(
+            time=t, output=np.array([v if isinstance(v, sym.Expression) else sym.Expression(v)
+                                     for v in disturbance_force(config, t)])))
+        S = np.zeros((num_velocities, 2))
+        for j, k in enumerate(box_velocity_indices):
+            S[k, j] = 1.0
+        onto = builder.AddNamedSystem("onto_box_joints", MatrixGain(S))
+        builder.Connect(force.get_output_port(), onto.get_input_port())
+        builder.ExportOutput(onto.get_output_port(), "generalized_forces")
+        builder.ExportOutput(force.get_output_port(), "force")
+        builder.BuildInto(self)
+        self.set_name("box_disturbance")
 
 
-class NoisyJointSensor(LeafSystem):
+class NoisyJointSensor(Diagram):
     """A joint reading [q, v] + white noise of standard deviations
-    (position_noise, velocity_noise), a new draw every sample period and
-    held in between. The draws come from numpy's PCG64 seeded with
-    (seed, stream) and restarted at initialization, so the same scenario
-    and seed give the same readings, bit for bit."""
+    (position_noise, velocity_noise): a C++ RandomSource draws N(0, 1)
+    every sample period and holds it in between (its generator is state of
+    the Context), an AffineBlock adds [q, v] + diag(sigma) w. The draws are
+    seeded by set_random_state(), so the same scenario and seed give the
+    same readings, bit for bit, from any context of the diagram.
+
+    Input ``true_state``; output ``measured_state``.
+    """
 
     def __init__(self, *, size: int, period: float, position_noise: float,
-                 velocity_noise: float, seed: int, stream: int):
+                 velocity_noise: float, name: str = "joint_sensor"):
         super().__init__()
         n = size // 2
-        self._sigma = np.array([position_noise] * n + [velocity_noise] * n)
-        self._seed = (int(seed), int(stream))
-        self._rng = np.random.default_rng(self._seed)
-        self._u = self.DeclareVectorInputPort("true_state", size)
-        self._noise = self.DeclareDiscreteState(size)
-        self.DeclareVectorOutputPort(
-            "measured_state", size, self._calc,
-            prerequisites_of_calc={self._u.ticket(), self.discrete_state_ticket(self._noise)})
-        # Unrestricted, so that it is applied before the initialization
-        # discrete updates: the TIRT starts from the noisy measurement.
-        self.DeclareInitializationUnrestrictedUpdateEvent(self._restart)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._draw)
+        sigma = np.diag([position_noise] * n + [velocity_noise] * n)
+        builder = DiagramBuilder()
+        self._source = builder.AddNamedSystem(
+            "noise", RandomSource(RandomDistribution.kGaussian, size, period))
+        add = builder.AddSystem(AffineBlock(
+            f"{name}_reading", [("true_state", size), ("noise", size)], "measured_state",
+            D=np.hstack([np.eye(size), sigma]), y0=np.zeros(size)))
+        builder.Connect(self._source.get_output_port(), add.GetInputPort("noise"))
+        builder.ExportInput(add.GetInputPort("true_state"), "true_state")
+        builder.ExportOutput(add.get_output_port(), "measured_state")
+        builder.BuildInto(self)
+        self.set_name(name)
 
-    def _restart(self, context, state):
-        self._rng = np.random.default_rng(self._seed)
-        self._draw(context, state.get_mutable_discrete_state())
-
-    def _draw(self, context, state):
-        state.get_mutable_value(self._noise)[:] = (
-            self._sigma * self._rng.standard_normal(len(self._sigma)))
-
-    def _calc(self, context, output: BasicVector):
-        output.SetFromVector(self._u.Eval(context) + context.get_discrete_state().value(self._noise))
+    def set_random_state(self, root_context, generator):
+        """Draws the first sample from ``generator`` (a RandomGenerator)."""
+        self._source.SetRandomContext(self._source.GetMyMutableContextFromRoot(root_context),
+                                      generator)

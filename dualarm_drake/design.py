@@ -1,0 +1,128 @@
+"""The controller design a scenario implies: everything derived from the
+scenario once, in one pure function, before anything is wired.
+
+    scenario --design_controller()--> ControllerDesign --build_diagram()--> Diagram
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+
+import numpy as np
+
+from dualarm_drake.control.load_distribution import EnergyQP, GraspLimits
+from dualarm_drake.control.reference import PiecewiseLinearPath
+from dualarm_drake.plant.model import (ARM_BASE_X, ARMS, arm_inertia, contact_penetration,
+                                       fingertip_positions, fingertip_positions_from_joints)
+from dualarm_drake.scenario import Scenario
+from dualarm_drake.uncertainty import normal_margin, tangential_margin, u_tilde_bound
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerDesign:
+    """The derived parameters of one scenario's controller and start.
+
+    Args:
+        path: the reference path x_r(t).
+        u_tilde_ub: ut_ub per axis (eq 92), as given or computed from the
+            uncertainty bounds (uncertainty.u_tilde_bound).
+        limits: the distributor's grasp margins (GraspLimits).
+        f_static: the distribution of the box at rest, [f_d0; f_d1]: the
+            initial squeeze, and the distributor's "previous step" at t = 0.
+        static_side: the active set of that distribution.
+        initial_normal_forces: the fingertips' normal forces at t = 0 [N].
+        penetrations: each fingertip's static penetration into the box [m].
+        box0: the box centre at t = 0.
+        tips0: the fingertip centres at t = 0.
+        grasp_offsets: d_i = box centre - fingertip centre at t = 0.
+        arm_models: the controller's (H_i, g_i) of each arm (eq 29).
+        paper_g: the g_i the cost uses instead of tau'_i
+            (distributor.paper_tau_prime), or None.
+    """
+
+    path: PiecewiseLinearPath
+    u_tilde_ub: np.ndarray
+    limits: GraspLimits
+    f_static: np.ndarray
+    static_side: np.ndarray
+    initial_normal_forces: typing.Tuple[float, float]
+    penetrations: typing.Tuple[float, float]
+    box0: np.ndarray
+    tips0: typing.Tuple[np.ndarray, np.ndarray]
+    grasp_offsets: typing.Tuple[np.ndarray, np.ndarray]
+    arm_models: typing.Tuple[tuple, tuple]
+    paper_g: typing.Optional[typing.List[np.ndarray]]
+
+
+def u_tilde_ub(scenario: Scenario) -> np.ndarray:
+    """ut_ub as given, or computed from the uncertainty bounds."""
+    given = scenario.controller.u_tilde_ub
+    return np.asarray(given if given is not None else u_tilde_bound(scenario), float)
+
+
+def grasp_limits(scenario: Scenario, u_ub) -> GraspLimits:
+    """The distributor's grasp margins, given ut_ub."""
+    d = scenario.distributor
+    efforts = None
+    if scenario.arm0.effort_limit is not None or scenario.arm1.effort_limit is not None:
+        big = 1e12
+        e0 = scenario.arm0.effort_limit or big
+        e1 = scenario.arm1.effort_limit or big
+        efforts = [e0, e0, e1, e1]
+    margin = (d.tangential_margin if d.tangential_margin is not None
+              else tangential_margin(scenario))
+    normal = d.normal_margin if d.normal_margin is not None else normal_margin(scenario, u_ub)
+    return GraspLimits(mu=scenario.controller_mu(),
+                       tangential_margin=tuple(float(m) for m in margin),
+                       normal_margin=tuple(float(m) for m in normal),
+                       friction_safety_factor=d.friction_safety_factor,
+                       min_normal_force=d.min_normal_force,
+                       friction_constraints=d.friction_constraints,
+                       effort_limits=efforts)
+
+
+def make_energy_qp(scenario: Scenario, limits: typing.Optional[GraspLimits] = None) -> EnergyQP:
+    """The scenario's distributor QP (limits: its grasp margins, computed
+    when not given)."""
+    if limits is None:
+        limits = grasp_limits(scenario, u_tilde_ub(scenario))
+    return EnergyQP(limits, solver=scenario.distributor.solver,
+                    kkt_tolerance=scenario.distributor.kkt_tolerance)
+
+
+def static_hold(scenario: Scenario, qp: EnergyQP):
+    """The distributor's answer for the box at rest: the initial squeeze."""
+    f_d = np.array([0.0, scenario.model_object_mass() * scenario.plant.gravity])
+    tau_prime = np.concatenate([arm_inertia(scenario, i, model=True)[1] for i in range(2)])
+    return qp.solve(f_d, tau_prime)
+
+
+def design_controller(scenario: Scenario) -> ControllerDesign:
+    """Everything build_diagram needs that follows from the scenario."""
+    s = scenario
+    u_ub = u_tilde_ub(s)
+    limits = grasp_limits(s, u_ub)
+    static = static_hold(s, make_energy_qp(s, limits))
+    f = np.asarray(static.f, float)
+    normal = (max(f[0], 0.0), max(-f[2], 0.0))
+    pen = tuple(contact_penetration(s, normal[i], i) for i in range(2))
+    box0 = np.asarray(s.object.initial_position, float)
+    tips0 = list(fingertip_positions(s, box0, pen))
+    for i, name in enumerate(ARMS):
+        given = getattr(s, name).initial_joint_positions
+        if given is not None:
+            tips0[i] = fingertip_positions_from_joints(i, given)
+    models = tuple(arm_inertia(s, i, model=True) for i in range(2))
+    return ControllerDesign(
+        path=PiecewiseLinearPath.from_config(s.reference),
+        u_tilde_ub=u_ub, limits=limits, f_static=f, static_side=np.asarray(static.side),
+        initial_normal_forces=normal, penetrations=pen, box0=box0, tips0=tuple(tips0),
+        grasp_offsets=tuple(box0 - tip for tip in tips0), arm_models=models,
+        paper_g=[g for _, g in models] if s.distributor.paper_tau_prime else None)
+
+
+def leader_offset(design: ControllerDesign) -> np.ndarray:
+    """c0 of the leader estimate x0 = J0 q0 + c0 (estimator.py): arm 0's
+    task-frame origin shifted by its grasp offset."""
+    return np.array([ARM_BASE_X[0], 0.0]) + design.grasp_offsets[0]
