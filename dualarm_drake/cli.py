@@ -2,7 +2,8 @@
 
 Exit status: 0 the run completed with the grasp held and every distributor
 step feasible and certified; 1 it completed with infeasible or uncertified
-steps or a lost grasp, or it stopped or failed (the summary says why);
+steps or a lost grasp, or it stopped or failed (the summary says why), or
+run --animate could not write its animation (stderr says why);
 2 bad input (one line on stderr, nothing simulated); 130 interrupted.
 """
 
@@ -35,6 +36,7 @@ def _parser():
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier run in --out")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--animate", action="store_true", help="also write animation.gif (dualarm-sim animate)")
 
     p = sub.add_parser("diagram", help="write the diagram's Graphviz source (and PNG/SVG)")
     _scenario_args(p)
@@ -42,7 +44,8 @@ def _parser():
 
     p = sub.add_parser("scenarios", help="list the shipped scenarios")
 
-    for name, module in (("compare", "compare"), ("sweep", "sweep"), ("bench", "bench")):
+    for name, module in (("compare", "compare"), ("sweep", "sweep"), ("bench", "bench"),
+                         ("animate", "animate")):
         try:
             mod = __import__(f"dualarm_drake.{module}", fromlist=["add_arguments"])
         except ImportError:
@@ -63,6 +66,13 @@ def _run(args) -> int:
         "status", "reason", "final_position_error", "cross_track_error_max", "slip_max",
         "grasp_held", "infeasible_steps", "kkt_residual_max", "realtime_factor")}, indent=2))
     print(f"wrote {args.out}/", file=sys.stderr)
+    if args.animate:
+        from dualarm_drake.animate import animate
+        try:
+            animate(args.out)
+        except Exception as e:  # the run's files are written; say so and exit 1
+            print(f"dualarm-sim: animation failed: {type(e).__name__}: {e}", file=sys.stderr)
+            return max(run_exit_status(s), EXIT_PROBLEM)
     return run_exit_status(s)
 
 

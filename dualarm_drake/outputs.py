@@ -18,9 +18,11 @@ from dualarm_drake.scenario import ScenarioError, dump_scenario
 #: Files a run writes; an output folder holding any of them is not
 #: overwritten without overwrite=True.
 RUN_FILES = ("log.npz", "log.csv", "summary.json", "scenario.yaml",
-             "fig5_trajectories.png", "time_histories.png")
+             "fig5_trajectories.png", "time_histories.png", "animation.gif")
 #: Columns of log.csv, with their components.
 AXES = ("x", "y")
+#: Prefix of log.npz's keys that are not time series (log_metadata); log.csv skips them.
+META = "meta_"
 
 
 def prepare_out_dir(out_dir: Path, *, overwrite: bool) -> Path:
@@ -88,6 +90,8 @@ def csv_columns(logs: dict):
     component: x_ref_x, x_ref_y, tau_0 ... tau_3, t."""
     names, cols = [], []
     for key, arr in logs.items():
+        if key.startswith(META):
+            continue
         arr = np.asarray(arr, float)
         if arr.ndim == 1:
             names.append(key)
@@ -100,11 +104,31 @@ def csv_columns(logs: dict):
     return names, np.hstack(cols) if cols else np.zeros((0, 0))
 
 
+def log_metadata(scenario) -> dict:
+    """log.npz's geometry keys (prefixed META), so that a run can be drawn
+    from log.npz alone (animate.py):
+        meta_arm_base_x (2,) [m]: x of each arm's joint-1 axis (plant.model.ARM_BASE_X)
+        meta_link1_size (2,) [m]: the joint-1 carriage's visual box, x by y (models/dual_arm.sdf)
+        meta_fingertip_radius (2,) [m]: arm0, arm1 fingertip radii
+        meta_box_size (2,) [m]: the box's width (x) and height (y), object.size
+        meta_mu () : the plant's Coulomb friction coefficient contact.mu (eqs 23-24)
+    """
+    import xml.etree.ElementTree as ET
+    from dualarm_drake.plant.model import ARM_BASE_X, MODEL_FILE
+    link1 = ET.parse(MODEL_FILE).getroot().find(".//link[@name='arm0_link1']/visual/geometry/box/size")
+    return {f"{META}arm_base_x": np.array(ARM_BASE_X, float),
+            f"{META}link1_size": np.array(link1.text.split()[:2], float),
+            f"{META}fingertip_radius": np.array([scenario.arm0.fingertip_radius,
+                                                 scenario.arm1.fingertip_radius], float),
+            f"{META}box_size": np.array(scenario.object.size, float),
+            f"{META}mu": np.array(scenario.contact.mu, float)}
+
+
 def write_run(run, out_dir: Path, *, figures: bool = True):
     out_dir = Path(out_dir)
     with atomic_path(out_dir / "log.npz") as tmp:
         with open(tmp, "wb") as f:
-            np.savez(f, **run.logs)
+            np.savez(f, **run.logs, **log_metadata(run.scenario))
     names, table = csv_columns(run.logs)
     buf = io.StringIO()
     np.savetxt(buf, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")

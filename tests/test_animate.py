@@ -1,0 +1,142 @@
+"""dualarm-sim animate: a run drawn from its log.npz alone."""
+
+import math
+import shutil
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from dualarm_drake import animate as anim
+from dualarm_drake.cli import main
+from dualarm_drake.outputs import csv_columns
+from dualarm_drake.scenario import load_scenario
+from dualarm_drake.simulate import simulate
+
+BOX_RGB = np.array([0xD9, 0x82, 0x2B])  # the box's face colour in animate.Scene
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ramp2")
+    simulate(scenario=load_scenario("paper_ramp", duration=2.0), out_dir=out, figures=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def gif(run_dir):
+    return anim.animate(run_dir)
+
+
+def _frames(path):
+    im = Image.open(path)
+    for k in range(im.n_frames):
+        im.seek(k)
+        yield np.asarray(im.convert("RGB"), int)
+
+
+def _box_centroid(frame, width):
+    """Mean pixel (col, row) of the box's colour in the left (workspace) panel."""
+    left = frame[:, : width // 2]
+    rows, cols = np.nonzero(np.all(np.abs(left - BOX_RGB) < 30, axis=2))
+    return np.array([cols.mean(), rows.mean()]), len(rows)
+
+
+def test_log_holds_the_geometry_and_csv_skips_it(run_dir):
+    s = load_scenario("paper_ramp")
+    with np.load(run_dir / "log.npz") as f:
+        logs = dict(f)
+    np.testing.assert_array_equal(logs["meta_box_size"], s.object.size)
+    np.testing.assert_array_equal(logs["meta_fingertip_radius"], [0.02, 0.02])
+    np.testing.assert_array_equal(logs["meta_arm_base_x"], [-1.0, 1.0])
+    np.testing.assert_array_equal(logs["meta_link1_size"], [0.1, 0.1])
+    assert float(logs["meta_mu"]) == s.contact.mu
+    header = (run_dir / "log.csv").read_text().splitlines()[0].split(",")
+    assert not [h for h in header if h.startswith("meta")]
+    assert csv_columns(logs)[0] == header  # also when read back from log.npz
+
+
+def test_gif_frames_follow_fps_and_speed(run_dir, gif):
+    assert gif == run_dir / "animation.gif" and gif.is_file()
+    im = Image.open(gif)
+    assert im.n_frames == math.floor(2.0 * 20 / 1.0) + 1 == 41
+    assert im.info["duration"] == 50  # ms, 20 fps
+    out = anim.animate(run_dir, run_dir.parent / "slow" / "a.gif", fps=10, speed=3.0)
+    im = Image.open(out)
+    assert im.n_frames == math.floor(2.0 * 10 / 3.0) + 1 == 7 and im.info["duration"] == 100
+    t = np.load(run_dir / "log.npz")["t"]
+    k = anim.frame_indices(t, 10, 3.0)
+    np.testing.assert_allclose(t[k], 0.3 * np.arange(7), atol=0.5e-3)  # nearest 1 ms sample
+
+
+def test_box_moves_along_the_logged_path(run_dir, gif):
+    """The box's drawing in the workspace panel moves up and right by equal
+    amounts, as the logged box does (0, 0) -> (2, 2)."""
+    frames = list(_frames(gif))
+    width = frames[0].shape[1]
+    (c0, n0), (c1, n1) = _box_centroid(frames[0], width), _box_centroid(frames[-1], width)
+    assert n0 > 100 and abs(n1 - n0) < 0.2 * n0  # the same box, drawn to scale
+    dx, dy = c1 - c0
+    assert dx > 100 and dy < -100 and abs(dx + dy) < 0.05 * dx  # image rows grow downwards
+    assert all(np.any(a != b) for a, b in zip(frames, frames[1:]))
+
+
+def test_contacts_on_the_faces_and_arrows_to_scale(run_dir):
+    L = anim.load_log(run_dir)
+    w = L["meta_box_size"][0]
+    for k in (0, 1000, 2000):
+        points, normals, theta = anim.contacts(L, k)
+        assert theta == 0.0
+        # Penetration f_n / k is 0.2 mm at most (20 N, k = 1e5 N/m).
+        assert abs(points[0][0] - (L["x_obj"][k, 0] - w / 2)) < 5e-4
+        assert abs(points[1][0] - (L["x_obj"][k, 0] + w / 2)) < 5e-4
+        tri = anim.cone_polygon(points[0], normals[0], float(L["meta_mu"]), w)
+        e1, e2 = tri[1] - tri[0], tri[2] - tri[0]
+        angle = math.acos(e1 @ e2 / (np.linalg.norm(e1) * np.linalg.norm(e2)))
+        assert angle == pytest.approx(2 * math.atan(0.5), rel=1e-12)
+    m_per_n, legend = anim.force_scale(L)
+    f_max = np.max(np.hypot(*np.vstack([L["f_contact0"], L["f_contact1"]]).T))
+    assert 0.8 * w <= m_per_n * f_max <= 2.0 * w  # longest arrow: 1-2 box sizes
+    assert (m_per_n, legend) == (0.01, 10.0)  # 100 N/m; f_max = 39 N here
+
+
+@pytest.mark.parametrize("extra, names", [
+    (["--fps", "0"], "--fps"), (["--fps", "-5"], "--fps"), (["--fps", "nan"], "--fps"),
+    (["--fps", "inf"], "--fps"), (["--speed", "0"], "--speed"), (["--speed", "-1"], "--speed"),
+    (["--speed", "nan"], "--speed"), (["--out", "{run}/a.png"], "--out"),
+    (["--speed", "1e-6"], "--speed"),
+])
+def test_bad_arguments_exit_2_writing_nothing(run_dir, capsys, extra, names):
+    before = sorted(p.name for p in run_dir.iterdir())
+    argv = ["animate", str(run_dir)] + [a.format(run=run_dir) for a in extra]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and names in err and "must" in err
+    assert sorted(p.name for p in run_dir.iterdir()) == before
+
+
+def test_mp4_needs_ffmpeg(run_dir, capsys):
+    if shutil.which("ffmpeg"):
+        pytest.skip("ffmpeg is installed")
+    assert main(["animate", str(run_dir), "--out", str(run_dir / "a.mp4")]) == 2
+    assert "ffmpeg" in capsys.readouterr().err and not (run_dir / "a.mp4").exists()
+
+
+def test_missing_folder_log_or_meta_exit_2(tmp_path, run_dir, capsys):
+    assert main(["animate", str(tmp_path / "nowhere")]) == 2
+    assert "RUN_DIR" in capsys.readouterr().err and not (tmp_path / "nowhere").exists()
+    assert main(["animate", str(tmp_path)]) == 2
+    assert "no log.npz" in capsys.readouterr().err and not list(tmp_path.iterdir())
+    with np.load(run_dir / "log.npz") as f:  # a log from before the meta_ keys
+        np.savez(tmp_path / "log.npz", **{k: f[k] for k in f.files if not k.startswith("meta_")})
+    assert main(["animate", str(tmp_path)]) == 2
+    assert "lacks meta_arm_base_x" in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["log.npz"]
+
+
+def test_run_animate_writes_animation_beside_figures(tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", "paper_ramp", "--duration", "0.3", "--out", str(out), "--animate"]) == 0
+    assert (out / "fig5_trajectories.png").is_file()
+    assert Image.open(out / "animation.gif").n_frames == 7  # t = 0, 0.05, ..., 0.3
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
