@@ -7,54 +7,28 @@ paper's Fig. 5 experiment. Units are SI (m, kg, s, N); vectors given as
 ``[x, y]`` are per task-space axis (x horizontal, y vertical).
 
 :func:`load_scenario` resolves a name or a file, applies ``--set`` overrides
-by dotted path, and :func:`validate_scenario` checks every field before a
-simulation starts, raising :class:`ScenarioError` that names the field, the
-value and the allowed range.
+by dotted path (each a small YAML document merged by ``yaml_load_typed``),
+and ``dualarm_drake.validation.validate_scenario`` checks every field before
+a simulation starts, raising :class:`ScenarioError` that names the field,
+the value and the allowed range.
 """
 
 
+import copy
 import dataclasses
-import math
-import re
+import functools
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_load, yaml_load_typed
+
+# validate_scenario is re-exported: `from dualarm_drake.scenario import
+# validate_scenario` keeps working.
+from dualarm_drake.validation import ScenarioError, validate_scenario
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
-
-
-class _Loader(yaml.SafeLoader):
-    """PyYAML's SafeLoader reading YAML 1.2 scalars, as Drake's loader does:
-    "1e5" is a float, and only true/false are booleans ("off", the
-    controller mode, stays a string)."""
-
-
-_Loader.yaml_implicit_resolvers = {
-    first: [(tag, regex) for tag, regex in resolvers if tag != "tag:yaml.org,2002:bool"]
-    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:bool", re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$"),
-    list("tTfF"))
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-                  |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-                  |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-                  |[-+]?\.(?:inf|Inf|INF)
-                  |\.(?:nan|NaN|NAN))$""", re.X),
-    list("-+0123456789."))
-
-
-def _yaml_load(text: str):
-    return yaml.load(text, Loader=_Loader)
-
-
-class ScenarioError(ValueError):
-    """A scenario field is missing, unknown, of the wrong type or out of range."""
 
 
 def _pair(x: float, y: float):
@@ -71,8 +45,11 @@ class ObjectConfig:
     size: list[float] = _pair(0.2, 0.2)
     # Box depth along z [m]; only its inertia and look depend on it.
     depth: float = 0.1
-    # Initial position of the box centre in the world [m]. The paper's ramp
-    # starts at (0, 0).
+    # Initial position of the box centre in the world [m], where the box
+    # starts at rest; both arms must reach it within their joint limits.
+    # It may lie off reference.waypoints[0]: the TIRT starts at the
+    # measured box state and absorbs the error (eq 83). The paper's ramp
+    # starts at (0, 0), on its first waypoint.
     initial_position: list[float] = _pair(0.0, 0.0)
 
 
@@ -146,9 +123,10 @@ class PlantConfig:
 class ReferenceConfig:
     """The object's reference path x_r(t) (paper section 6, Fig. 5)."""
 
-    # Corners of a piecewise-linear path [[x, y], ...] [m]. The first
-    # waypoint must equal object.initial_position; the paper's ramp is
-    # [[0, 0], [10, 10]].
+    # Corners of a piecewise-linear path [[x, y], ...] [m], each within
+    # both arms' reach. The path starts at the first waypoint, which may
+    # differ from object.initial_position (the TIRT absorbs the initial
+    # error); the paper's ramp is [[0, 0], [10, 10]].
     waypoints: list[list[float]] = field(
         default_factory=lambda: [[0.0, 0.0], [10.0, 10.0]])
     # Time to travel each segment at constant velocity [s]; one per segment.
@@ -368,91 +346,122 @@ def _resolve(name_or_file: str) -> Path:
     return shipped
 
 
-def _type_name(t) -> str:
-    return getattr(t, "__name__", None) or str(t).replace("typing.", "")
+def _field_hint(key: str, origin: str):
+    """The type hint of Scenario's field at the dotted path ``key``; an
+    unknown name raises ScenarioError naming the path and the keys allowed
+    there (Drake's own error names only the leaf)."""
+    hint, done = Scenario, []
+    for part in key.split("."):
+        fields = typing.get_type_hints(hint) if dataclasses.is_dataclass(hint) else {}
+        if part not in fields:
+            where = ".".join(done) or "top level"
+            allowed = (f"are {', '.join(fields)}" if fields
+                       else f"are none ('{where}' is a value, not a section)")
+            raise ScenarioError(f"{origin}unknown key '{'.'.join(done + [part])}': "
+                                f"allowed keys at '{where}' {allowed}")
+        hint = fields[part]
+        done.append(part)
+    return hint
 
 
-def _check_value(value, hint, path: str):
-    """Names the full dotted path of an unknown key or a wrongly typed value
-    (yaml_load_typed would name only the leaf)."""
-    origin = typing.get_origin(hint)
-    if origin is typing.Union:  # Optional[X]
-        if value is None:
-            return
-        (hint,) = [a for a in typing.get_args(hint) if a is not type(None)]
-        origin = typing.get_origin(hint)
-    if dataclasses.is_dataclass(hint):
-        if not isinstance(value, dict):
-            raise ScenarioError(
-                f"{path or 'scenario'}: expected a mapping with keys "
-                f"{', '.join(f.name for f in dataclasses.fields(hint))}, got {value!r}")
-        hints = typing.get_type_hints(hint)
-        for key, item in value.items():
-            if key not in hints:
-                raise ScenarioError(
-                    f"unknown key '{path + '.' if path else ''}{key}': allowed keys at "
-                    f"'{path or 'top level'}' are {', '.join(hints)}")
-            _check_value(item, hints[key], f"{path + '.' if path else ''}{key}")
-        return
-    if origin is list:
-        if not isinstance(value, list):
-            raise ScenarioError(f"{path} = {value!r}: must be a list of {_type_name(typing.get_args(hint)[0])}")
-        for i, item in enumerate(value):
-            _check_value(item, typing.get_args(hint)[0], f"{path}[{i}]")
-        return
-    ok = {float: lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
-          int: lambda v: isinstance(v, int) and not isinstance(v, bool),
-          bool: lambda v: isinstance(v, bool),
-          str: lambda v: isinstance(v, str)}[hint](value)
-    if not ok:
-        raise ScenarioError(f"{path} = {value!r}: must be of type {_type_name(hint)}")
+def _without_optional(hint):
+    args = [a for a in typing.get_args(hint) if a is not type(None)]
+    return args[0] if typing.get_origin(hint) is typing.Union else hint
 
 
-def _parse_overrides(overrides: typing.Sequence[str]) -> dict:
-    tree: dict = {}
-    for item in overrides:
-        if "=" not in item:
-            raise ScenarioError(
-                f"--set '{item}': expected KEY=VALUE, e.g. object.mass=3")
-        key, text = item.split("=", 1)
-        parts = key.strip().split(".")
-        if not all(parts):
-            raise ScenarioError(f"--set '{item}': empty name in '{key}'")
-        try:
-            value = _yaml_load(text)
-        except yaml.YAMLError as e:
-            raise ScenarioError(f"--set {key}: cannot parse value '{text}': {e}")
-        node = tree
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-            if not isinstance(node, dict):
-                raise ScenarioError(f"--set {key}: '{p}' is set twice")
-        node[parts[-1]] = value
-    return tree
+def _describe(hint, article=True) -> str:
+    """'a float', 'a list of float', 'null or a list of float', ..."""
+    if _without_optional(hint) is not hint:
+        return "null or " + _describe(_without_optional(hint))
+    if typing.get_origin(hint) is list:
+        text = "list of " + _describe(typing.get_args(hint)[0], article=False)
+    elif dataclasses.is_dataclass(hint):
+        text = "mapping with keys " + ", ".join(typing.get_type_hints(hint))
+    else:
+        text = {bool: "boolean (true or false)", str: "string"}.get(hint, hint.__name__)
+    return ("an " if text[0] in "aeiou" else "a ") + text if article else text
 
 
-def _load_dict(data: dict, defaults: Scenario, origin: str) -> Scenario:
-    _check_value(data, Scenario, "")
+def _loads(text: str, section, key: str, hint) -> bool:
+    """Whether Drake's yaml_load_typed reads the document's field ``key``
+    (of top-level ``section``, or None) as ``hint``, ignoring its other
+    fields (a one-field schema)."""
+    probe = dataclasses.make_dataclass("Probe", [(key, hint, field(default=None))])
     try:
-        return yaml_load_typed(
-            schema=Scenario, data=yaml.safe_dump(data), defaults=defaults)
-    except (RuntimeError, ValueError, TypeError) as e:
-        raise ScenarioError(f"{origin}: {e}") from None
+        yaml_load_typed(schema=probe, data=text, child_name=section,
+                        allow_yaml_with_no_schema=True)
+        return True
+    except (RuntimeError, ValueError, TypeError, AssertionError):
+        return False
+
+
+def _first_bad_field(text: str, node: dict, origin: str, section=None):
+    """'path = value: must be ...' for the first field of the document
+    (parsed as ``node``) that Drake cannot read, or None."""
+    for key, value in node.items():
+        path = f"{section}.{key}" if section else str(key)
+        hint = _field_hint(path, origin)
+        if dataclasses.is_dataclass(hint) and isinstance(value, dict):
+            bad = _first_bad_field(text, value, origin, key)
+            if bad:
+                return bad
+        elif not _loads(text, section, key, hint):
+            quote = (" (YAML reads on/off/yes/no as booleans: quote the word, e.g. 'off')"
+                     if isinstance(value, bool) and _without_optional(hint) is str else "")
+            return f"{path} = {value!r}: must be {_describe(hint)}{quote}"
+    return None
+
+
+def _merge(defaults: Scenario, text: str, origin: str, where=True) -> Scenario:
+    """``defaults`` updated by the YAML document ``text`` through Drake's
+    yaml_load_typed (unknown keys rejected, fields it leaves out kept).
+    Its errors become one line naming the full dotted path (and, if
+    ``where``, a syntax error's line and column)."""
+    text = text if text.strip() else "{}"  # (Drake takes data="" for no data)
+    try:
+        return yaml_load_typed(schema=Scenario, data=text, defaults=defaults)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None) if where else None
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ScenarioError(f"{origin}: not valid YAML: {getattr(e, 'problem', None) or e}{at}") from None
+    except (RuntimeError, ValueError, TypeError, AssertionError) as e:
+        error = e
+    document = yaml_load(data=text)
+    if document is None:  # only comments
+        return copy.deepcopy(defaults)
+    bad = isinstance(document, dict) and _first_bad_field(text, document, f"{origin}: ")
+    raise ScenarioError(f"{origin}: {bad or error}")
+
+
+def _override_document(item: str) -> str:
+    """The YAML document of one ``--set KEY=VALUE``: the dotted KEY as nested
+    mappings, VALUE as YAML text ("3", "[0.3, -0.2]", "null", "{mass: 3}").
+    For a string field VALUE is the string itself, quoted unless it already
+    is, so that off stays the word (YAML reads a bare off as false)."""
+    if "=" not in item:
+        raise ScenarioError(f"--set '{item}': expected KEY=VALUE, e.g. object.mass=3")
+    key, value = item.split("=", 1)
+    parts = key.strip().split(".")
+    if not all(parts):
+        raise ScenarioError(f"--set '{item}': empty name in '{key}'")
+    value = value.strip()
+    if _without_optional(_field_hint(key.strip(), f"--set {item}: ")) is str \
+            and value[:1] not in ("'", '"'):
+        value = "'" + value.replace("'", "''") + "'"
+    lines = [f"{'  ' * i}{p}:" for i, p in enumerate(parts)]
+    return "\n".join(lines) + f" {value}\n"
 
 
 def load_scenario(name_or_file: str = "paper_ramp",
                   overrides: typing.Sequence[str] = (),
                   duration: typing.Optional[float] = None) -> Scenario:
     """Loads a shipped scenario by name, or a YAML file, then applies
-    ``overrides`` ("object.mass=3") and ``duration``, then validates."""
+    ``overrides`` ("object.mass=3", each a YAML document merged into the
+    scenario by yaml_load_typed) and ``duration``, then validates."""
     path = _resolve(name_or_file)
-    try:
-        data = _yaml_load(path.read_text()) or {}
-    except yaml.YAMLError as e:
-        raise ScenarioError(f"scenario file '{path}': not valid YAML: {e}")
-    scenario = _load_dict(data, Scenario(), f"scenario '{path.name}'")
+    scenario = _merge(Scenario(), path.read_text(), f"scenario '{path.name}'")
     for item in overrides:
-        scenario = _load_dict(_parse_overrides([item]), scenario, f"--set {item}")
+        scenario = _merge(scenario, _override_document(item), f"--set {item}", where=False)
     if duration is not None:
         scenario.duration = duration
     validate_scenario(scenario)
@@ -460,7 +469,7 @@ def load_scenario(name_or_file: str = "paper_ramp",
 
 
 def scenario_from_yaml(text: str) -> Scenario:
-    scenario = _load_dict(_yaml_load(text) or {}, Scenario(), "scenario")
+    scenario = _merge(Scenario(), text, "scenario")
     validate_scenario(scenario)
     return scenario
 
@@ -475,216 +484,12 @@ def dump_scenario(scenario: Scenario) -> str:
 def replace(scenario: Scenario, **dotted) -> Scenario:
     """A validated copy with fields replaced by dotted path,
     e.g. ``replace(s, **{"contact.mu": 0.2})``."""
-    overrides = [f"{k}={yaml.safe_dump(v, default_flow_style=True).strip().removesuffix('...').strip()}"
-                 for k, v in dotted.items()]
-    out = _load_dict(_parse_overrides(overrides), dataclasses.replace(scenario), "replace")
+    out = copy.deepcopy(scenario)
+    for key, value in dotted.items():
+        hint = _field_hint(key, "replace: ")
+        if dataclasses.is_dataclass(hint) and not isinstance(value, hint):
+            raise ScenarioError(f"replace: {key} = {value!r}: must be an instance of {hint.__name__}")
+        *parents, leaf = key.split(".")
+        setattr(functools.reduce(getattr, parents, out), leaf, copy.deepcopy(value))
     validate_scenario(out)
     return out
-
-
-# ------------------------------------------------------------- validation
-
-
-def _fail(path: str, value, allowed: str):
-    raise ScenarioError(f"{path} = {value!r}: must be {allowed}")
-
-
-def _finite(path, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        _fail(path, value, "a number")
-    if not math.isfinite(value):
-        _fail(path, value, "a finite number")
-
-
-def _positive(path, value):
-    _finite(path, value)
-    if value <= 0:
-        _fail(path, value, "> 0")
-
-
-def _nonneg(path, value):
-    _finite(path, value)
-    if value < 0:
-        _fail(path, value, ">= 0")
-
-
-def _vector(path, value, n=2, check=_finite):
-    if not isinstance(value, list) or len(value) != n:
-        _fail(path, value, f"a list of {n} numbers")
-    for i, v in enumerate(value):
-        check(f"{path}[{i}]", v)
-
-
-def _choice(path, value, allowed):
-    if value not in allowed:
-        _fail(path, value, "one of " + ", ".join(repr(a) for a in allowed))
-
-
-def validate_scenario(s: Scenario) -> None:
-    """Checks every field; raises ScenarioError naming the first bad one."""
-    _positive("duration", s.duration)
-    if not isinstance(s.seed, int) or s.seed < 0:
-        _fail("seed", s.seed, "an integer >= 0")
-
-    o = s.object
-    _positive("object.mass", o.mass)
-    _vector("object.size", o.size, check=_positive)
-    _positive("object.depth", o.depth)
-    _vector("object.initial_position", o.initial_position)
-
-    for name in ("arm0", "arm1"):
-        a: ArmConfig = getattr(s, name)
-        _positive(f"{name}.link1_mass", a.link1_mass)
-        _positive(f"{name}.link2_mass", a.link2_mass)
-        _positive(f"{name}.fingertip_radius", a.fingertip_radius)
-        if a.fingertip_radius > 0.5 * min(o.size):
-            _fail(f"{name}.fingertip_radius", a.fingertip_radius,
-                  f"<= half the box's smaller side ({0.5 * min(o.size)})")
-        _finite(f"{name}.joint_lower", a.joint_lower)
-        _finite(f"{name}.joint_upper", a.joint_upper)
-        if a.joint_upper <= a.joint_lower:
-            _fail(f"{name}.joint_upper", a.joint_upper,
-                  f"> {name}.joint_lower ({a.joint_lower})")
-        if a.effort_limit is not None:
-            _positive(f"{name}.effort_limit", a.effort_limit)
-        _positive(f"{name}.model_mass_scale", a.model_mass_scale)
-        _nonneg(f"{name}.joint_damping", a.joint_damping)
-
-    from dualarm_drake.plant.model import fingertip_positions_from_joints
-    for i, name in enumerate(("arm0", "arm1")):
-        q = getattr(s, name).initial_joint_positions
-        if q is None:
-            continue
-        _vector(f"{name}.initial_joint_positions", q)
-        tip = fingertip_positions_from_joints(i, q)
-        r = getattr(s, name).fingertip_radius
-        face = o.initial_position[0] + (-0.5 if i == 0 else 0.5) * o.size[0]
-        gap = (face - tip[0]) * (1 if i == 0 else -1) - r  # > 0: apart
-        if not -0.25 * r <= gap <= 1e-9:
-            _fail(f"{name}.initial_joint_positions", q,
-                  f"a pose whose fingertip touches the box: it is {gap:+.4g} m from "
-                  f"the box face (allowed: 0 down to -{0.25 * r:g} m of penetration)")
-        if abs(tip[1] - o.initial_position[1]) > 0.5 * o.size[1]:
-            _fail(f"{name}.initial_joint_positions", q,
-                  f"a pose whose fingertip is on the box face: y = {tip[1]:g} is off "
-                  f"the face (|y - {o.initial_position[1]}| <= {0.5 * o.size[1]})")
-
-    c = s.contact
-    _nonneg("contact.mu", c.mu)
-    if c.controller_mu is not None:
-        _nonneg("contact.controller_mu", c.controller_mu)
-    _choice("contact.model", c.model, ("point", "hydroelastic"))
-    _positive("contact.stiffness", c.stiffness)
-    _nonneg("contact.dissipation", c.dissipation)
-    _positive("contact.relaxation_time", c.relaxation_time)
-    _positive("contact.hydroelastic_modulus", c.hydroelastic_modulus)
-
-    p = s.plant
-    _positive("plant.time_step", p.time_step)
-    if p.time_step > 0.01:
-        _fail("plant.time_step", p.time_step, "<= 0.01 s for stiff contact")
-    _choice("plant.discrete_contact_approximation",
-            p.discrete_contact_approximation, ("sap", "similar", "lagged"))
-    _positive("plant.gravity", p.gravity)
-
-    k = s.controller
-    _choice("controller.mode", k.mode, ("sat", "sign", "off"))
-    for key in ("kp", "kv", "B", "C", "eta", "omega_max"):
-        _vector(f"controller.{key}", getattr(k, key), check=_positive)
-    if k.u_tilde_ub is not None:
-        _vector("controller.u_tilde_ub", k.u_tilde_ub, check=_nonneg)
-    if k.control_period is not None:
-        _positive("controller.control_period", k.control_period)
-        ratio = k.control_period / p.time_step
-        if ratio < 1 - 1e-9:
-            _fail("controller.control_period", k.control_period,
-                  f">= plant.time_step ({p.time_step})")
-        if abs(ratio - round(ratio)) > 1e-9:
-            _fail("controller.control_period", k.control_period,
-                  f"an integer multiple of plant.time_step ({p.time_step})")
-    T = s.control_period()
-    for i, w in enumerate(k.omega_max):
-        if w * T > 0.5:
-            _fail(f"controller.omega_max[{i}]", w,
-                  f"<= 0.5 / control_period = {0.5 / T:g} rad/s (the control "
-                  "rate cannot realise a faster boundary layer)")
-    if k.model_object_mass is not None:
-        _positive("controller.model_object_mass", k.model_object_mass)
-
-    d = s.distributor
-    _choice("distributor.solver", d.solver, ("clarabel", "osqp", "active_set"))
-    if not isinstance(d.friction_constraints, bool):
-        _fail("distributor.friction_constraints", d.friction_constraints, "true or false")
-    _finite("distributor.friction_safety_factor", d.friction_safety_factor)
-    if d.friction_safety_factor < 1:
-        _fail("distributor.friction_safety_factor", d.friction_safety_factor, ">= 1")
-    _nonneg("distributor.min_normal_force", d.min_normal_force)
-    _vector("distributor.internal_force", d.internal_force)
-    if d.tangential_margin is not None:
-        _vector("distributor.tangential_margin", d.tangential_margin, check=_nonneg)
-    if d.normal_margin is not None:
-        _vector("distributor.normal_margin", d.normal_margin, check=_nonneg)
-    if d.squeeze_release_rate is not None:
-        _positive("distributor.squeeze_release_rate", d.squeeze_release_rate)
-    _positive("distributor.kkt_tolerance", d.kkt_tolerance)
-    _choice("distributor.on_infeasible", d.on_infeasible, ("continue", "stop"))
-
-    u = s.uncertainty
-    for key in ("object_mass_error", "arm_mass_error"):
-        _nonneg(f"uncertainty.{key}", getattr(u, key))
-        if getattr(u, key) >= 1:
-            _fail(f"uncertainty.{key}", getattr(u, key), "< 1")
-    _vector("uncertainty.disturbance_force", u.disturbance_force, check=_nonneg)
-    _nonneg("uncertainty.joint_friction", u.joint_friction)
-
-    dist = s.disturbance
-    _choice("disturbance.kind", dist.kind, ("none", "constant", "step", "sinusoid", "impulse"))
-    _vector("disturbance.force", dist.force)
-    _nonneg("disturbance.start_time", dist.start_time)
-    _nonneg("disturbance.duration", dist.duration)
-    if dist.kind == "impulse" and dist.duration <= 0:
-        _fail("disturbance.duration", dist.duration, "> 0 for an impulse")
-    _positive("disturbance.frequency", dist.frequency)
-
-    _nonneg("sensors.position_noise", s.sensors.position_noise)
-    _nonneg("sensors.velocity_noise", s.sensors.velocity_noise)
-
-    if s.safety.max_slip is not None:
-        _positive("safety.max_slip", s.safety.max_slip)
-    if s.safety.check_period is not None:
-        _positive("safety.check_period", s.safety.check_period)
-        if s.safety.check_period < s.plant.time_step * (1 - 1e-9):
-            _fail("safety.check_period", s.safety.check_period,
-                  f">= plant.time_step ({s.plant.time_step}), or null (every step)")
-    if s.logging.period is not None:
-        _positive("logging.period", s.logging.period)
-        if s.logging.period < T * (1 - 1e-9):
-            _fail("logging.period", s.logging.period,
-                  f">= the control period ({T})")
-
-    r = s.reference
-    if not isinstance(r.waypoints, list) or len(r.waypoints) < 2:
-        _fail("reference.waypoints", r.waypoints, "a list of at least 2 [x, y] points")
-    for i, w in enumerate(r.waypoints):
-        _vector(f"reference.waypoints[{i}]", w)
-    if len(r.segment_durations) != len(r.waypoints) - 1:
-        _fail("reference.segment_durations", r.segment_durations,
-              f"a list of {len(r.waypoints) - 1} durations (one per segment)")
-    for i, t in enumerate(r.segment_durations):
-        _positive(f"reference.segment_durations[{i}]", t)
-    _nonneg("reference.start_time", r.start_time)
-    if any(abs(a - b) > 1e-9 for a, b in zip(r.waypoints[0], o.initial_position)):
-        _fail("reference.waypoints[0]", r.waypoints[0],
-              f"equal to object.initial_position {o.initial_position}")
-
-    # The reference must stay inside both arms' joint travel.
-    from dualarm_drake.plant.model import joint_positions_for_object
-    for i, w in enumerate(r.waypoints):
-        for arm, q in joint_positions_for_object(s, w).items():
-            lim = getattr(s, arm)
-            for j, qj in enumerate(q):
-                if not lim.joint_lower <= qj <= lim.joint_upper:
-                    _fail(f"reference.waypoints[{i}]", w,
-                          f"reachable: {arm} joint {j + 1} would need "
-                          f"q = {qj:.3f} m, outside [{lim.joint_lower}, "
-                          f"{lim.joint_upper}] ({arm}.joint_lower/upper)")

@@ -45,20 +45,22 @@ import numpy as np
 
 def max_tirt_acceleration(scenario) -> np.ndarray:
     """max_t |xdd_t| per axis of eq. (83) run on the reference path from
-    rest at its start (the same recursion as ReferenceTrajectory)."""
+    rest at object.initial_position, where the TIRT starts (the same
+    recursion as ReferenceTrajectory)."""
     r, k = scenario.reference, scenario.controller
     key = (tuple(map(tuple, r.waypoints)), tuple(r.segment_durations), r.start_time,
-           scenario.control_period(), tuple(k.kp), tuple(k.kv))
+           scenario.control_period(), tuple(k.kp), tuple(k.kv),
+           tuple(scenario.object.initial_position))
     return np.array(_max_tirt_acceleration(*key))
 
 
 @functools.lru_cache(maxsize=16)
-def _max_tirt_acceleration(waypoints, durations, start_time, T, kp, kv):
+def _max_tirt_acceleration(waypoints, durations, start_time, T, kp, kv, x0):
     """(Cached: ut_ub and the tangential reserve both need it.)"""
     from dualarm_drake.control.reference import PiecewiseLinearPath
     path = PiecewiseLinearPath(waypoints, durations, start_time)
     kp, kv = np.asarray(kp, float), np.asarray(kv, float)
-    x, xd = path(0.0)[0], np.zeros(2)
+    x, xd = np.asarray(x0, float), np.zeros(2)
     a_max = np.zeros(2)
     for n in range(int(np.ceil((path.end_time + 5.0 * np.max(kv / kp)) / T)) + 1):
         x_r, xd_r, xdd_r = path(n * T)

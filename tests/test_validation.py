@@ -42,7 +42,8 @@ BAD_SETS = [
     (["controller.gain=3"], "controller.gain", "allowed keys"),
     (["objects.mass=3"], "objects", "allowed keys"),
     (["reference.waypoints=[[0, 0], [40, 0]]"], "reference.waypoints[1]", "reachable"),
-    (["reference.waypoints=[[1, 0], [2, 0]]"], "reference.waypoints[0]", "object.initial_position"),
+    (["object.initial_position=[40, 0]"], "object.initial_position", "reachable"),
+    (["object.initial_position=[0, -16]"], "object.initial_position", "outside [-15.0, 15.0]"),
     (["reference.segment_durations=[0]"], "reference.segment_durations[0]", "> 0"),
     (["reference.segment_durations=[1, 2]"], "reference.segment_durations", "one per segment"),
     (["arm0.initial_joint_positions=[0, 0.5]"], "arm0.initial_joint_positions", "touches the box"),
@@ -83,6 +84,17 @@ def test_wrong_type_in_a_file(tmp_path):
         load_scenario(str(f))
 
 
+def test_yaml_boolean_word_for_a_string_field(tmp_path):
+    """YAML reads a bare off as false: in a file that is an error saying to
+    quote it; on --set a string field's VALUE is the word itself."""
+    f = tmp_path / "s.yaml"
+    f.write_text("controller:\n  mode: off\n")
+    with pytest.raises(ScenarioError, match=r"controller.mode = False: must be a string.*quote"):
+        load_scenario(str(f))
+    f.write_text("controller:\n  mode: 'off'\n")
+    assert load_scenario(str(f)).controller.mode == "off"
+
+
 def test_yaml_syntax_error(tmp_path):
     f = tmp_path / "s.yaml"
     f.write_text("object: {mass: 1\n")
@@ -121,6 +133,45 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path, argv, field):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and field in lines[0] and "Traceback" not in proc.stderr
     assert not (tmp_path / "o").exists()  # nothing started
+
+
+def test_initial_position_off_the_first_waypoint_is_accepted():
+    """The TIRT absorbs an initial error (eq 83): the box may start off
+    reference.waypoints[0], within the arms' reach."""
+    s = load_scenario("paper_ramp", ["object.initial_position=[0.3,-0.2]"])
+    assert s.object.initial_position == [0.3, -0.2] and s.reference.waypoints[0] == [0.0, 0.0]
+
+
+def test_unbounded_u_tilde_is_bad_input_before_anything_is_built(tmp_path, capsys):
+    """ut_ub computed from the uncertainty bounds (u_tilde_ub = null) does not
+    exist for eps0 + eps_a (arm mass)/(box mass) >= 1 (uncertainty.py): a
+    one-line error naming the fields, exit 2, no output folder."""
+    from dualarm_drake.cli import EXIT_BAD_INPUT, main
+    out = tmp_path / "o"
+    code = main(["run", "paper_ramp", "--set", "controller.u_tilde_ub=null",
+                 "--set", "uncertainty.arm_mass_error=0.2", "--out", str(out)])
+    assert code == EXIT_BAD_INPUT == 2
+    assert not out.exists()
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    for name in ("controller.u_tilde_ub", "uncertainty.object_mass_error",
+                 "uncertainty.arm_mass_error", "< 1"):
+        assert name in lines[0], lines[0]
+    # Inside the range it loads: 0.2 * 6 kg / 1 kg = 1.2 >= 1, 0.15 * 6 = 0.9 < 1.
+    s = load_scenario("paper_ramp", ["controller.u_tilde_ub=null", "uncertainty.arm_mass_error=0.15"])
+    assert s.controller.u_tilde_ub is None
+
+
+def test_replace_rejects_unknown_paths_and_wrong_types():
+    from dualarm_drake.scenario import replace
+    s = load_scenario("paper_ramp")
+    with pytest.raises(ScenarioError, match=r"unknown key 'controller.gain': allowed keys at 'controller' are mode, kp"):
+        replace(s, **{"controller.gain": 3})
+    with pytest.raises(ScenarioError, match=r"distributor.paper_tau_prime = 'yes': must be true or false"):
+        replace(s, **{"distributor.paper_tau_prime": "yes"})
+    r = replace(s, **{"contact.mu": 0.2, "controller.kp": [30.0, 30.0]})
+    assert r.contact.mu == 0.2 and r.controller.kp == [30.0, 30.0]
+    assert s.contact.mu == 0.5 and s.controller.kp == [25.0, 25.0]  # the original is untouched
 
 
 def test_scenario_yaml_round_trip_keeps_nulls():
