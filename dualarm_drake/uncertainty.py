@@ -45,22 +45,23 @@ import numpy as np
 
 def max_tirt_acceleration(scenario) -> np.ndarray:
     """max_t |xdd_t| per axis of eq. (83) run on the reference path from
-    rest at its start (reference.tirt_step, the formula ReferenceTrajectory
-    is built from)."""
+    rest at object.initial_position, where the TIRT starts (reference.
+    tirt_step, the formula ReferenceTrajectory is built from)."""
     r, k = scenario.reference, scenario.controller
     key = (tuple(map(tuple, r.waypoints)), tuple(r.segment_durations), r.start_time,
-           scenario.control_period(), tuple(k.kp), tuple(k.kv))
+           scenario.control_period(), tuple(k.kp), tuple(k.kv),
+           tuple(scenario.object.initial_position))
     return np.array(_max_tirt_acceleration(*key))
 
 
 @functools.lru_cache(maxsize=16)
-def _max_tirt_acceleration(waypoints, durations, start_time, T, kp, kv):
+def _max_tirt_acceleration(waypoints, durations, start_time, T, kp, kv, x0):
     """(Cached: ut_ub and the tangential reserve both need it.) Run until
     the TIRT has settled after the path's end."""
     from dualarm_drake.control.reference import PiecewiseLinearPath, tirt_accelerations
     path = PiecewiseLinearPath(waypoints, durations, start_time)
     horizon = path.end_time + 5.0 * float(np.max(np.asarray(kv) / np.asarray(kp))) + T
-    return tuple(np.max(np.abs(tirt_accelerations(path, kp, kv, T, horizon)), axis=0))
+    return tuple(np.max(np.abs(tirt_accelerations(path, kp, kv, T, horizon, x0=x0)), axis=0))
 
 
 def u_tilde_bound(scenario) -> np.ndarray:
