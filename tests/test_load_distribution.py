@@ -100,7 +100,7 @@ def _paper_masses(rng):
 
 def test_no_friction_rows_equals_the_papers_cases_2_and_3():
     """Friction rows removed, N_min = 0, tau'_i = g_i (eq 46): the QP equals
-    Cases 2 / 3 (eqs 68-81, PAPER_NOTES corrections) to 1e-9 relative, for
+    Cases 2 / 3 (eqs 68-81, docs/theory.md §10) to 1e-9 relative, for
     1000 random non-degenerate (f_d, masses, Phi_d)."""
     qp = EnergyQP(GraspLimits(mu=0.5, min_normal_force=0.0, friction_constraints=False))
     rng = np.random.default_rng(5)

@@ -170,7 +170,8 @@ def test_arm_actuation_eqs_30_31_34_35(i):
         system.GetInputPort("f_d").get_index(), system.GetOutputPort("tau_prime").get_index())
 
 
-def test_jacobians_are_orthogonal_as_in_paper_notes():
+def test_jacobians_are_orthogonal():
+    """docs/theory.md §1: J_i constant and orthogonal."""
     for Ji in J:
         np.testing.assert_array_equal(Ji @ Ji.T, np.eye(2))
     np.testing.assert_array_equal(J[1].T, [[0, 1], [-1, 0]])

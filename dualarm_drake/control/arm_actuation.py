@@ -16,9 +16,9 @@ def fingertip_position(q, *, J, base):
 
 def arm_feedforward(reference, arm_state, *, J, base, grasp_offset, H, g, kp, kv):
     """tau'_i = H_i J_i^-1 [xdd_r + Kv (xd_r - xd_i) + Kp (x_r - d_i - x_i)] + g_i
-    (eqs 31, 35 with the PD terms inside H_i J_i^-1; docs/theory.md, "Arm
-    actuation"), x_i = J_i q_i + b_i, xd_i = J_i qd_i. reference = [x_r,
-    xd_r, xdd_r], arm_state = [q_i, qd_i]; floats, arrays or symbolic."""
+    (eqs 31, 35 with the PD terms inside H_i J_i^-1; docs/theory.md §7),
+    x_i = J_i q_i + b_i, xd_i = J_i qd_i. reference = [x_r, xd_r, xdd_r],
+    arm_state = [q_i, qd_i]; floats, arrays or symbolic."""
     J = np.asarray(J, float)
     r, q, qd = reference, arm_state[:2], arm_state[2:]
     kp, kv = np.asarray(kp, float), np.asarray(kv, float)
@@ -28,8 +28,7 @@ def arm_feedforward(reference, arm_state, *, J, base, grasp_offset, H, g, kp, kv
 
 
 class ArmActuation(Diagram):
-    """tau_act,i = tau'_i + J_i^T f_di (eqs 30, 34), with (PAPER_NOTES,
-    "Arm actuation")
+    """tau_act,i = tau'_i + J_i^T f_di (eqs 30, 34), with (docs/theory.md §7)
 
         tau'_i = H_i J_i^-1 [xdd_r + Kv (xd_r,i - xd_i) + Kp (x_r,i - x_i)] + g_i,
 

@@ -1,5 +1,5 @@
 """The paper's closed-form load distribution without friction (eqs 64-81),
-with PAPER_NOTES' corrections; used to check the QP."""
+with the corrections of docs/theory.md §10; used to check the QP."""
 
 from __future__ import annotations
 

@@ -5,7 +5,7 @@ The QP, in the forces f = [f_d0; f_d1] (4):
     minimise    1/2 f^T Q f + b^T f
     subject to  Aeq f = beq,        lb <= A f <= ub.
 
-Multipliers follow Drake's convention (PAPER_NOTES): a dual is
+Multipliers follow Drake's convention (docs/theory.md §9): a dual is
 d(optimal cost)/d(bound), >= 0 where a lower bound is active, <= 0 where an
 upper bound is active, and stationarity reads
 

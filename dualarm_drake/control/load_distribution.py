@@ -140,7 +140,7 @@ class EnergyQP:
 
     (J_i orthogonal turns eq. 38 into a projection, strictly convex in f for
     every f_d, so the paper's "special case" f_dx f_dy = 0 needs nothing
-    special; PAPER_NOTES, "Energy QP".) One MathematicalProgram is built at
+    special; docs/theory.md §8.) One MathematicalProgram is built at
     construction; each solve only updates the cost's linear term, the
     equality's right-hand side and the effort rows' bounds.
 

@@ -15,7 +15,7 @@ def object_force(reference, x_measured, u, *, object_mass, kp, kv, gravity):
 
     with M0 = m0 I (m0 the controller's model of the box mass) and
     g = [0, g]. (The paper prints Kp (xd_r - xd0); the position error is
-    meant: docs/theory.md, "Corrections".) reference = [x_r, xd_r, xdd_r],
+    meant: docs/theory.md §10.) reference = [x_r, xd_r, xdd_r],
     x_measured = [x0, xd0]; floats, arrays or symbolic expressions."""
     r, x = reference, x_measured
     kp, kv = np.asarray(kp, float), np.asarray(kv, float)

@@ -117,8 +117,7 @@ class ReferenceTrajectory(Diagram):
     SymbolicVectorSystem (period T) built from tirt_step. It starts at the
     measured object state: set_initial_state() writes it into the context
     before the simulator initialises, so an initial error or a velocity
-    step of the path is absorbed smoothly (docs/theory.md, "Reference and
-    TIRT").
+    step of the path is absorbed smoothly (docs/theory.md §3).
     """
 
     def __init__(self, path: PiecewiseLinearPath, kp, kv, period: float, plant_step: float):

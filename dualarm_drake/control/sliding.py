@@ -61,7 +61,7 @@ def sliding_law(e, ed, integral, *, kp, kv, B, C, eta, u_tilde_ub, omega_max, mo
         phi = (ut_ub + eta) / omega_max                         (104)
 
     and u = 0 in mode "off". (Eq 94 as printed gives +(ut_ub + eta) for
-    s < 0; the sign function is meant: docs/theory.md, "Corrections".)
+    s < 0; the sign function is meant: docs/theory.md §10.)
     Arguments per axis (arrays of 2, or N x 2 samples), floats or pydrake
     symbolic expressions. Returns (u, s)."""
     if mode not in MODES:

@@ -4,7 +4,7 @@
 rewrites its masses, sizes, joint limits and contact properties from a
 scenario, and :func:`add_plant` parses the result into a discrete SAP plant.
 
-Kinematics (PAPER_NOTES, "Frames and bodies"), fingertip centres:
+Kinematics (docs/theory.md §1), fingertip centres:
     arm 0: x = ARM_BASE_X[0] + q02, y = q01     J0 = [[0, 1], [1, 0]]
     arm 1: x = ARM_BASE_X[1] - q12, y = q11     J1 = [[0, -1], [1, 0]]
 Each J_i is constant and orthogonal (J_i J_i^T = I).
