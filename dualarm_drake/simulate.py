@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 import signal
 import sys
@@ -227,11 +228,19 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
             while status == "completed" and root.get_time() < scenario.duration - 1e-12:
                 checks += 1
                 c0 = clock()
+                # Python's cyclic collector is paused inside the simulator
+                # (the distributor's callback makes no cycles; the pause
+                # spares the collector's scans of the build's many objects
+                # every few steps) and runs between chunks.
+                collecting = gc.isenabled()
+                gc.disable()
                 try:
                     # Rounded: a check lands on a sample time, not an ulp past it.
                     simulator.AdvanceTo(min(round(checks * period, 12), scenario.duration))
                     check = monitor(root)
                 finally:
+                    if collecting:
+                        gc.enable()
                     cpu += clock() - c0
                 if check.severity() == EventStatus.Severity.kFailed:
                     raise RuntimeError(check.message())
