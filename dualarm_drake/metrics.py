@@ -14,6 +14,15 @@ from dualarm_drake.plant.model import ARM_BASE_X, J
 SETTLE_TIME = 1.0
 #: A fingertip whose measured normal force is below this has lost contact [N].
 CONTACT_THRESHOLD = 1e-6
+#: Seconds after a step of the commanded or applied force (the start, each
+#: corner of the path, each edge of a step or impulse disturbance) before
+#: the realised perturbation u~ counts against ut_ub: the compliant contact
+#: needs a few milliseconds to build a step of f_d, which uncertainty.py's
+#: rigid-grasp model does not see. Measured on robust_ramp and paper_ramp:
+#: from 20 ms after the start and the corner on, the rigid model predicts
+#: the logged u~ to 0.1 m/s^2 (0.6 m/s^2 at 10 ms; in the first step after
+#: the corner u~_x is 11.9 m/s^2 against its rigid value of 2.4).
+CONTACT_SETTLE_TIME = 0.02
 
 
 def collect_logs(handles, root_context) -> dict:
@@ -50,14 +59,90 @@ def collect_logs(handles, root_context) -> dict:
         "statistics": raw["statistics"],
         "f_disturbance": raw["disturbance"] if "disturbance" in raw else np.zeros((len(times), 2)),
     }
+    law = handles.systems["object_law"]
+    m_model = float(law.D[0, 4])  # f_d = m^0 a' + m^0 g: m^0 I multiplies xdd_r in eq 3
+    logs["u_tilde"] = realized_perturbation(
+        times, logs["xd_obj"], logs["f_d"], m_model, float(law.y0[1]) / m_model,
+        handles.systems["reference"].GetUniquePeriodicDiscreteUpdateAttribute().period_sec())
     logs["tracking_error"] = np.linalg.norm(logs["x_ref"] - logs["x_obj"], axis=1)
     logs["tirt_error"] = np.linalg.norm(logs["x_t"] - logs["x_obj"], axis=1)
     return logs
 
 
+def realized_perturbation(t, xd_obj, f_d, model_mass, gravity, control_period):
+    """The realised perturbation u~ (N x 2) of eq (82), xdd = a' - u~:
+
+        u~_k = a'_k - (xd_k+1 - xd_k) / (t_k+1 - t_k),   a'_k = f_d,k / m^0 - g,
+
+    the box's true acceleration against the one the controller's model
+    predicts from its command. a' is eq (2) solved for the commanded
+    acceleration of eq (3): f_d is what the object law computed from
+    a' (f_d = m^0 (a' + g)), so this is the controller's own prediction,
+    read from one logged signal rather than recomputing eq 3 from the
+    reference, the measurement and u (the same number, up to rounding).
+    xd is the box's true velocity (plant state, ``xd_obj``).
+
+    Why a forward difference: a log row at t_k holds the plant state at
+    t_k and the command computed from it, which the discrete plant then
+    applies over [t_k, t_k+1] (control/sampling.py): its step is
+    v_k+1 = v_k + h vdot_k, so (v_k+1 - v_k) / h is exactly the
+    acceleration that command produced (m0 (xdd + g) equals the logged
+    contact forces plus the disturbance to 3e-8 N with it on paper_ramp,
+    3 mN on robust_ramp; a backward difference is off by 3-20 N). A
+    central difference would mix two commands.
+    With a control period of several plant steps the command is held
+    over them and the difference over one control period is the mean
+    acceleration under that held command, which is what a' predicts.
+
+    Defined only between consecutive control instants: where two
+    samples are further apart than control_period (a logging.period
+    coarser than the control period averages the acceleration over
+    commands the log does not hold, so u~ is not observable) the row is
+    NaN, as is the last row (no next state). m^0 is the controller's box
+    mass, g the gravity magnitude (along -y) [m/s^2]."""
+    t = np.asarray(t, float)
+    a_cmd = np.asarray(f_d, float) / model_mass - np.array([0.0, gravity])
+    out = np.full(a_cmd.shape, np.nan)
+    if len(t) < 2:
+        return out
+    dt = np.diff(t)
+    ok = np.abs(dt - control_period) <= 1e-6 * control_period
+    xdd = np.diff(np.asarray(xd_obj, float), axis=0)[ok] / dt[ok, None]
+    out[:-1][ok] = a_cmd[:-1][ok] - xdd
+    return out
+
+
+def force_step_times(path, disturbance) -> np.ndarray:
+    """Times where the commanded or applied force steps: t = 0 (the
+    contact's static friction builds from zero), each corner of the path
+    (a velocity step makes a' jump by Kv dv) and each edge of a step or
+    impulse disturbance (a DisturbanceConfig)."""
+    times = [0.0, *path.corner_times]
+    if disturbance.kind in ("step", "impulse"):
+        times.append(disturbance.start_time)
+        if disturbance.duration > 0:
+            times.append(disturbance.start_time + disturbance.duration)
+    return np.unique(np.asarray(times, float))
+
+
+def u_tilde_counted(t, step_times, f_disturbance, disturbance_bound, settle=CONTACT_SETTLE_TIME):
+    """N x 2 mask of the samples where eq (92)'s assumption is checked:
+    not within `settle` seconds after a force step (force_step_times),
+    and, per axis, the logged disturbance within its declared bound
+    (uncertainty.disturbance_force; a fault beyond it is outside the
+    assumption)."""
+    t = np.asarray(t, float)
+    near = np.zeros(len(t), bool)
+    for s in np.asarray(step_times, float):
+        near |= (t >= s - 1e-9) & (t < s + settle - 1e-9)
+    inside = np.abs(np.asarray(f_disturbance, float)) <= np.asarray(disturbance_bound, float) + 1e-12
+    return ~near[:, None] & inside
+
+
 def steady_mask(t, path, settle=SETTLE_TIME):
-    """Samples at least `settle` seconds after the latest corner of the path."""
-    corners = path.corner_times
+    """Samples at least `settle` seconds after the latest corner of the
+    path or the start (t = 0), whichever is later."""
+    corners = np.concatenate([[0.0], path.corner_times])
     last = corners[np.clip(np.searchsorted(corners, t, side="right") - 1, 0, None)]
     return (t - last) >= settle
 
@@ -67,9 +152,10 @@ def chatter_index(t, u):
     axes: sum_j sum_k |u_j(t_k+1) - u_j(t_k)| / (t_end - t_0) [m/s^3].
     A smooth u that tracks a smooth path has a small index whatever its
     size; a u that switches sign every sample has an index of about
-    2 |u| / T."""
+    2 |u| / T. NaN (summary: null) for fewer than two samples or no
+    elapsed time: nothing was measured."""
     if len(t) < 2 or t[-1] <= t[0]:
-        return 0.0
+        return float("nan")
     return float(np.sum(np.abs(np.diff(u, axis=0))) / (t[-1] - t[0]))
 
 
@@ -120,6 +206,19 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         return None if np.isnan(value) else float(value)
 
     final = logs["x_obj"][-1] if len(t) else np.full(2, np.nan)
+    final_ref = logs["x_ref"][-1] if len(t) else np.full(2, np.nan)
+    ub = np.asarray(handles.u_tilde_ub, float)
+    ut_abs = np.abs(logs["u_tilde"])
+    counted = u_tilde_counted(t, force_step_times(handles.path, s.disturbance),
+                              logs["f_disturbance"], s.uncertainty.disturbance_force)
+    ut_max = [mx(ut_abs[counted[:, j], j]) for j in range(2)]
+    ut_max_all = [mx(ut_abs[:, j]) for j in range(2)]
+
+    def ratio(values):
+        """max |u~_j| / ut_ub,j; None where either is missing or ut_ub,j = 0."""
+        return [None if v is None or ub[j] <= 0 else v / float(ub[j]) for j, v in enumerate(values)]
+
+    chatter = chatter_index(t, logs["u"])
     why = infeasible_violations(handles, logs)
     summary = {
         "status": status,
@@ -131,7 +230,10 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         "duration_requested": s.duration,
         "samples": int(len(t)),
         "object_final_position": [float(v) for v in final],
-        "final_position_error": float(np.linalg.norm(final - np.asarray(s.reference.waypoints[-1]))),
+        # Against the reference at the run's end (the logged x_r's last
+        # sample, the path at the final time), not the path's last waypoint:
+        # a --duration shorter than the path stops before it ends.
+        "final_position_error": float(np.linalg.norm(final - final_ref)),
         "tracking_error_max": mx(logs["tracking_error"]),
         "tracking_error_rms": float(np.sqrt(np.mean(logs["tracking_error"] ** 2))) if len(t) else None,
         "tracking_error_ss_max": mx(logs["tracking_error"][steady]),
@@ -159,11 +261,25 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         "contact_force_error_ss_max": mx(f_err[steady]),
         "contact_force_error_ss_rel": mx((f_err[steady] / np.maximum(f_ref[steady], 1.0))),
         "energy": float(np.sum(0.5 * np.sum(tau ** 2, axis=1) * dt)) if len(t) else 0.0,
-        "chatter_index": chatter_index(t, logs["u"]),
+        "chatter_index": None if np.isnan(chatter) else chatter,
         "boundary_layer": [float(v) for v in phi],
         "boundary_layer_fraction": (float(np.mean(np.all(np.abs(logs["s"][steady]) <= phi, axis=1)))
                                     if np.any(steady) else None),
         "u_tilde_ub": [float(v) for v in handles.u_tilde_ub],
+        # The realised perturbation u~ of eq 82 (log u_tilde, metrics.
+        # realized_perturbation) against eq 92's |u~| <= ut_ub, per axis:
+        # max |u~_j| over the samples the bound's rigid-grasp model covers,
+        # i.e. without the first CONTACT_SETTLE_TIME = 20 ms after the start,
+        # each corner of the path and each edge of a step or impulse
+        # disturbance (the compliant contact still building a step of f_d),
+        # and without samples whose disturbance exceeds
+        # uncertainty.disturbance_force (metrics.u_tilde_counted); _all over
+        # every sample where u~ is defined. The ratios divide by ut_ub
+        # (null where ut_ub = 0): <= 1 means the assumption held.
+        "u_tilde_realized_max": ut_max,
+        "u_tilde_realized_max_all": ut_max_all,
+        "u_tilde_ratio": ratio(ut_max),
+        "u_tilde_ratio_all": ratio(ut_max_all),
         "initial_normal_forces": [float(v) for v in handles.initial_normal_forces],
         "wall_time_s": wall_time,
         "realtime_factor": (float(t[-1]) / wall_time) if len(t) and wall_time > 0 else None,

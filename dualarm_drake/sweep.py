@@ -73,8 +73,10 @@ SPEED_MARGIN = 1.5
 #: Logged signals allowed to hold NaN: chi is undefined where F is
 #: singular, and the distributor's statistics use NaN for "not yet"
 #: (kkt_residual_max before the first feasible step, the infeasible times
-#: before the first infeasible one).
-NAN_ALLOWED_LOGS = ("chi", "statistics")
+#: before the first infeasible one); u_tilde is undefined in its last row
+#: (no next state) and between samples further apart than the control
+#: period (metrics.realized_perturbation).
+NAN_ALLOWED_LOGS = ("chi", "statistics", "u_tilde")
 #: Summary fields the aggregate reports the worst sample of.
 WORST_FIELDS = ("tracking_error_ss_max", "tirt_error_ss_max", "slip_max", "chatter_index")
 #: Samples a local worker process runs before it is replaced by a fresh
@@ -297,6 +299,17 @@ def _worst(runs, key):
     return {"value": value, "index": r["index"], "parameters": r.get("parameters")}
 
 
+def _axis_max(runs, key):
+    """[max over the runs of summary[key][j] for each axis j], None for an
+    axis no run reports."""
+    out = []
+    for j in range(2):
+        values = [r["summary"][key][j] for r in runs
+                  if r["summary"].get(key) is not None and r["summary"][key][j] is not None]
+        out.append(max(values) if values else None)
+    return out
+
+
 def aggregate(scenario: Scenario, records: typing.Sequence[dict]) -> dict:
     """sweep.json's figures over the records of one sweep."""
     present = [r for r in records if r is not None]
@@ -332,6 +345,10 @@ def aggregate(scenario: Scenario, records: typing.Sequence[dict]) -> dict:
                    "disturbance_force": list(u.disturbance_force),
                    "joint_friction": u.joint_friction},
         "u_tilde_ub": runs[0]["summary"]["u_tilde_ub"] if runs else None,
+        # The worst sample's realised |u~_j| / ut_ub,j per axis (eq 92 held
+        # in every sample where <= 1; metrics.summarize's u_tilde_ratio).
+        "u_tilde_ratio_max": _axis_max(runs, "u_tilde_ratio"),
+        "u_tilde_ratio_all_max": _axis_max(runs, "u_tilde_ratio_all"),
         "run_wall_time_s_total": float(sum(r.get("wall_time_s", 0.0) for r in present)),
     }
 

@@ -4,36 +4,69 @@ difficulty).
 
 Derivation. Write m0 for the true box mass, m^0 for the controller's model
 (|m^0 - m0| <= eps0 m0), f_ext for the external force on the box
-(|f_ext,j| <= F_j) and assume the arms deliver f_arm0 + f_arm1 = f_d up to
-the arms' own model error (below). Eq (1) with f_d = m^0 (a' + g) (eq 2):
+(|f_ext,j| <= F_j). Arm i applies (eqs 29-31, PAPER_NOTES "Arm actuation")
 
-    m0 xdd = m^0 (a' + g) - m0 g + f_ext + df_arm
-    xdd    = a' + (m^0 - m0)/m0 (a' + g) + (f_ext + df_arm)/m0.
+    tau_act,i = H^_i J_i^-1 a_i + g^_i + J_i^T f_di,
+    a_i       = xdd_r + Kv (xd_r,i - xd_i) + Kp (x_r,i - x_i),
+
+its own PD acceleration command, which does not contain u. In task space
+(J_i orthogonal; M_i = J_i H_i J_i^T = diag(m_i2, m_i1 + m_i2) the arm's
+task-space mass, dM_i = M^_i - M_i its model's error) and with the grasp
+rigid (the fingertips move with the box, xdd_i = xdd, and a_i equals the
+box's a_pd = xdd_r + Kv (xd_r - xd) + Kp (x_r - x) = a' + u, eq 3), arm i
+puts on the box
+
+    f_arm,i = f_di + M_i (a_pd - xdd) + dM_i (a_pd + g) - f_fric,i:
+
+it delivers f_di only when it accelerates as its own loop asks. Eq (1),
+with f_d0 + f_d1 = f_d = m^0 (a' + g) (eq 2), M = M_0 + M_1, dM = dM_0 +
+dM_1 and f_fric the joints' unmodelled friction along the axis, gives
+
+    (m0 + M) xdd = m^0 a' + (M + dM) a_pd + (m^0 - m0 + dM) g + f_ext - f_fric.
 
 Eq (82) defines u~ by xdd = a' - u~ (u enters a' with a minus sign), so
 
-    |u~_j| <= eps0 (|a'_j| + g_j) + (F_j + |df_arm,j|)/m0.
+    u~ = [(m0 - m^0 - dM)(a_pd + g) - (m0 - m^0 + M) u + f_fric - f_ext] / (m0 + M).
 
-a' = xdd_t + B ed + C e + rho (sections 2 and 6 combined) and, once the
-error is on the sliding surface, |a'_j| <= A_j + ut_ub,j + eta_j with A_j
-the largest TIRT acceleration |xdd_t,j| on the path (computed by running
-eq 83 on the path). Arm i's model error (|H^_i - H_i| <= eps_a H_i,
-|g^_i - g_i| <= eps_a g_i) adds, through eqs (29)-(31),
+The u term is the arms' PD loops (eqs 31, 35) resisting, with their whole
+task-space mass, the change of the box's acceleration that u asks for:
+only m^0 / (m0 + M) of u reaches xdd. (This derivation's first version
+took f_arm0 + f_arm1 = f_d up to the arms' model error and divided by m0
+alone; it missed that term and the arms' inertia. On robust_ramp, from
+20 ms after the start and the corner on, its model is off the logged u~
+by up to 5.3 m/s^2, this one by 0.1 m/s^2; its ut_ub = [9.58, 13.79]
+could be exceeded by the true plant, this one is [10.64, 17.70].)
 
-    |df_arm,j| <= sum_i eps_a M_ij (A_j + ut_ub,j + eta_j + g_j [j = y]),
+Once the error is on the sliding surface (e, ed ~ 0), a_pd = xdd_t +
+Kv ed + Kp e ~ xdd_t, so |a_pd,j| <= A_j, the largest TIRT acceleration
+|xdd_t,j| on the path (computed by running eq 83 on the path), and
+|u_j| <= ut_ub,j + eta_j (u = (Kp - C) e + (Kv - B) ed - rho, eq 93).
+With d = m0 - m^0, |dM_j| <= eps_a M_j (|H^_i - H_i| <= eps_a H_i,
+|g^_i - g_i| <= eps_a g_i) and at most f_fric of unmodelled friction per
+joint (two joints per axis):
 
-M_i = J_i H_i J_i^T = diag(m_i2, m_i1 + m_i2) the arm's task-space mass;
-unmodelled joint friction adds at most its bound per joint, summed over
-the two arms. Collecting the ut_ub terms (a fixed point, finite for
-eps0 + sum_i eps_a M_ij / m0 < 1):
+    |u~_j| <= [(|d| + eps_a M_j)(A_j + g_j) + |d + M_j| (ut_ub,j + eta_j)
+               + F_j + 2 f_fric] / (m0 + M_j).
 
-    ut_ub,j = [k_j (A_j + eta_j) + eps0 g_j + G_j + (F_j + 2 f_fric) / m0_min]
-              / (1 - k_j),
-    k_j     = eps0 + eps_a sum_i M_ij / m0_min,   G_j = eps_a sum_i M_ij g_j / m0_min,
+ut_ub,j is the least value that bounds this for every admitted box mass
+(a fixed point: u~ depends on ut_ub through u),
 
-with m0_min = m^0 / (1 + eps0) the smallest box mass the bound admits.
-The bound is conservative: it adds worst cases axis by axis and ignores
-that the arms' PD terms (eqs 31, 35) also resist the disturbance.
+    ut_ub,j = max over m0 of [(|d| + eps_a M_j)(A_j + g_j) + |d + M_j| eta_j
+                              + F_j + 2 f_fric] / (m0 + M_j - |d + M_j|),
+
+m0 in [m^0/(1+eps0), m^0/(1-eps0)] (the masses |m^0 - m0| <= eps0 m0
+admits). The denominator is m^0 where d >= -M_j and 2 (m0 + M_j) - m^0 > 0
+below (eps0 < 1), so the bound is always finite; the ratio is monotone in
+m0 between the breakpoints d = 0 and d = -M_j, so the max is at an end of
+the interval or at m0 = m^0 - M_j. The bound is attained by the worst
+admitted plant (every error at its bound, a_pd = +-A, u = -+(ut_ub + eta)
+with matching signs) and is conservative otherwise: it adds worst cases
+axis by axis and takes u and a_pd at their bounds together. It assumes a
+rigid grasp: within a few milliseconds of a step of f_d (the start, a
+corner of the path, the edge of a step disturbance) the compliant contact
+has not yet built the new force and u~ can exceed it (robust_ramp's corner
+at t = 10 s: |u~_x| = 11.9 m/s^2 for one 1 ms step; metrics.
+CONTACT_SETTLE_TIME).
 """
 
 from __future__ import annotations
@@ -74,19 +107,20 @@ def u_tilde_bound(scenario) -> np.ndarray:
     u = scenario.uncertainty
     g = np.array([0.0, scenario.plant.gravity])
     eps0, eps_a = u.object_mass_error, u.arm_mass_error
-    m0_min = scenario.model_object_mass() / (1.0 + eps0)
+    m_model = scenario.model_object_mass()
     M = sum(np.array([a.link2_mass, a.link1_mass + a.link2_mass])
             for a in (scenario.arm0, scenario.arm1))
-    k = eps0 + eps_a * M / m0_min
-    if np.any(k >= 1.0):
-        raise ValueError(
-            f"uncertainty.object_mass_error = {eps0}, uncertainty.arm_mass_error = "
-            f"{eps_a}: the bound needs eps0 + eps_a (arm mass)/(box mass) < 1 per axis "
-            f"(got {k.max():.3f}); the sliding controller cannot dominate such errors")
     A = max_tirt_acceleration(scenario)
     eta = np.asarray(scenario.controller.eta, float)
     F = np.asarray(u.disturbance_force, float) + 2.0 * u.joint_friction
-    return (k * (A + eta) + eps0 * g + eps_a * M * g / m0_min + F / m0_min) / (1.0 - k)
+    lo, hi = m_model / (1.0 + eps0), m_model / (1.0 - eps0)
+    bound = np.zeros(2)
+    for j in range(2):
+        for m0 in (lo, hi, min(max(m_model - M[j], lo), hi)):
+            d = m0 - m_model
+            num = (abs(d) + eps_a * M[j]) * (A[j] + g[j]) + abs(d + M[j]) * eta[j] + F[j]
+            bound[j] = max(bound[j], num / (m0 + M[j] - abs(d + M[j])))
+    return bound
 
 
 def tangential_margin(scenario) -> np.ndarray:

@@ -57,12 +57,12 @@ controller:
   # eta, the reaching margin of eq 90 [m/s^2], as paper_ramp.
   eta: [0.5, 0.5]
   # Null: ut_ub is computed from the uncertainty bounds below
-  # (dualarm_drake.uncertainty.u_tilde_bound), about [9.6, 13.8] m/s^2 here.
+  # (dualarm_drake.uncertainty.u_tilde_bound), about [10.6, 17.7] m/s^2 here.
   u_tilde_ub: null
   # omega_max [rad/s] (eq 103): paper_ramp's 100, a fifth of the 500 rad/s
   # the 1 kHz control rate allows, so that the layer's low-pass filter
   # (eq 100) stays well resolved by the sampling (10 ms time constant =
-  # 10 samples). phi = (ut_ub + eta) / omega_max = [0.101, 0.143] m/s.
+  # 10 samples). phi = (ut_ub + eta) / omega_max = [0.111, 0.182] m/s.
   omega_max: [100.0, 100.0]
   # The controller's box mass [kg] (f_d = m^0 (a' + g), eq 2): 0.7, 30 %
   # below the plant's object.mass of 1.0.

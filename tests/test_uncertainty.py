@@ -1,0 +1,211 @@
+"""The bound ut_ub on the perturbation u~ (eq 92, dualarm_drake.uncertainty)
+against a brute-force worst case over the bounded parameters, against the
+u~ a run realises, and the grasp reserves against hand computation."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from dualarm_drake.metrics import CONTACT_SETTLE_TIME, force_step_times, u_tilde_counted
+from dualarm_drake.plant.model import J, arm_inertia
+from dualarm_drake.scenario import load_scenario, replace
+from dualarm_drake.simulate import simulate
+from dualarm_drake.uncertainty import (max_tirt_acceleration, normal_margin, tangential_margin,
+                                       u_tilde_bound)
+
+#: robust_ramp on a 2 m ramp (corner at t = 2 s, where the TIRT's
+#: acceleration peaks at Kv |v| = 20 m/s^2), 3 s in all.
+SHORT = {"reference.waypoints": [[0.0, 0.0], [2.0, 2.0]],
+         "reference.segment_durations": [2.0], "duration": 3.0}
+
+
+def rigid_grasp_u_tilde(s, *, m0, scales, f_ext, friction, a_pd, u):
+    """u~ = a' - xdd (eq 82) of the box and the two arms as rigid bodies,
+    solved from the force balances themselves, not from uncertainty.py's
+    closed form. Unknowns xdd, f_arm0, f_arm1 (6):
+
+        box (eq 1):     m0 (xdd + g) = f_arm0 + f_arm1 + f_ext
+        arm i (29-31):  M_i (xdd + g) = M^_i (a_pd + g) + f_di - f_arm,i - fric_i
+
+    (M_i = J_i H_i J_i^T the arm's true task-space mass, M^_i its model,
+    the arm's commanded acceleration a_pd = a' + u, eq 3 without u), with
+    f_d0 + f_d1 = f_d = m^0 (a' + g) (eq 2) split with an internal force
+    (it cancels) and the fingertips moving with the box."""
+    g = np.array([0.0, s.plant.gravity])
+    m_model = s.model_object_mass()
+    a_cmd = a_pd - u
+    f_d = m_model * (a_cmd + g)
+    f_di = [0.5 * f_d + [5.0, 0.0], 0.5 * f_d - [5.0, 0.0]]
+    A = np.zeros((6, 6))
+    b = np.zeros(6)
+    I2 = np.eye(2)
+    A[0:2, 0:2] = m0 * I2
+    A[0:2, 2:4] = A[0:2, 4:6] = -I2
+    b[0:2] = f_ext - m0 * g
+    for i in range(2):
+        H = arm_inertia(s, i)[0]
+        M = J[i] @ H @ J[i].T
+        rows = slice(2 + 2 * i, 4 + 2 * i)
+        A[rows, 0:2] = M
+        A[rows, 2 + 2 * i:4 + 2 * i] = I2
+        b[rows] = scales[i] * M @ (a_pd + g) - M @ g + f_di[i] - friction[i]
+    xdd = np.linalg.solve(A, b)[0:2]
+    return a_cmd - xdd
+
+
+def brute_force_max(s, ub, n_random=200, seed=0):
+    """max |u~_j| over the corners of the parameter box (and random
+    interior points) for |a_pd,j| <= A_j, |u_j| <= ut_ub,j + eta_j: the
+    accelerations the bound assumes (|a'_j| = |a_pd,j - u_j| up to
+    A_j + ut_ub,j + eta_j)."""
+    unc = s.uncertainty
+    m_model = s.model_object_mass()
+    eps0, eps_a = unc.object_mass_error, unc.arm_mass_error
+    masses = [m_model / (1 + eps0), m_model / (1 - eps0)]
+    M_total = np.array([sum(a.link2_mass for a in (s.arm0, s.arm1)),
+                        sum(a.link1_mass + a.link2_mass for a in (s.arm0, s.arm1))])
+    masses += [m for m in m_model - M_total if masses[0] < m < masses[1]]  # the breakpoints
+    A = max_tirt_acceleration(s)
+    U = ub + np.asarray(s.controller.eta)
+    F, fr = np.asarray(unc.disturbance_force), unc.joint_friction
+    worst = np.zeros(2)
+    pm = (-1.0, 1.0)
+    for m0, s0, s1, fx, fy, f0x, f0y, f1x, f1y, ax, ay, ux, uy in itertools.product(
+            masses, *[(1 - eps_a, 1 + eps_a)] * 2, *[pm] * 10):
+        ut = rigid_grasp_u_tilde(
+            s, m0=m0, scales=(s0, s1), f_ext=F * [fx, fy],
+            friction=(fr * np.array([f0x, f0y]), fr * np.array([f1x, f1y])),
+            a_pd=A * [ax, ay], u=U * [ux, uy])
+        worst = np.maximum(worst, np.abs(ut))
+    rng = np.random.default_rng(seed)
+    for _ in range(n_random):
+        ut = rigid_grasp_u_tilde(
+            s, m0=rng.uniform(masses[0], masses[1]), scales=rng.uniform(1 - eps_a, 1 + eps_a, 2),
+            f_ext=rng.uniform(-F, F), friction=rng.uniform(-fr, fr, (2, 2)),
+            a_pd=rng.uniform(-A, A), u=rng.uniform(-U, U))
+        assert np.all(np.abs(ut) <= ub * (1 + 1e-12))
+    return worst
+
+
+CASES = {
+    "robust_ramp": {},
+    "only_object_mass_error": {"disturbance.kind": "none", "uncertainty.disturbance_force": [0.0, 0.0]},
+    "every_error": {"uncertainty.arm_mass_error": 0.1, "uncertainty.joint_friction": 0.2,
+                    "uncertainty.disturbance_force": [0.5, 0.4], "controller.eta": [0.3, 0.7]},
+    # m^0 - M_x = 8 kg lies inside the admitted masses [6.67, 20]: the
+    # breakpoint d = -M_x of the bound's maximisation.
+    "heavy_box": {"object.mass": 10.0, "controller.model_object_mass": 10.0,
+                  "uncertainty.object_mass_error": 0.5},
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bound_is_the_brute_force_worst_case(case):
+    """ut_ub bounds u~ for every admitted plant and is attained: equal to
+    the worst corner to 1e-9 (the closed form of uncertainty.py is the
+    exact worst case of its rigid-grasp model)."""
+    s = replace(load_scenario("robust_ramp"), **CASES[case])
+    ub = u_tilde_bound(s)
+    worst = brute_force_max(s, ub)
+    np.testing.assert_allclose(worst, ub, rtol=1e-9)
+
+
+def test_only_object_mass_error_by_hand():
+    """robust_ramp's numbers (A = Kv |v| = 20, M = [2, 6] kg, m^0 = 0.7,
+    eps0 = 0.3, F = 0.3 N, eta = 0.5): the worst plant is the heaviest box
+    m0 = m^0/(1 - eps0) = 1 kg, d = 0.3 kg, and the fixed point's
+    denominator is m^0 (d >= -M):
+
+        ut_ub,x = (0.3 * 20 + 2.3 * 0.5 + 0.3) / 0.7           = 10.642857...
+        ut_ub,y = (0.3 * (20 + 9.81) + 6.3 * 0.5 + 0.3) / 0.7  = 17.704285...
+
+    and that plant at a_pd = +A, u = -(ut_ub + eta) attains it exactly.
+    Without the disturbance only the mass error is left."""
+    s = load_scenario("robust_ramp")
+    np.testing.assert_array_equal(max_tirt_acceleration(s), [20.0, 20.0])
+    ub = u_tilde_bound(s)
+    np.testing.assert_allclose(ub, [7.45 / 0.7, 12.393 / 0.7], rtol=1e-12)
+    s0 = replace(s, **CASES["only_object_mass_error"])
+    ub0 = u_tilde_bound(s0)
+    np.testing.assert_allclose(ub0, [(6.0 + 1.15) / 0.7, (8.943 + 3.15) / 0.7], rtol=1e-12)
+    U = ub0 + 0.5
+    corner = rigid_grasp_u_tilde(s0, m0=1.0, scales=(1.0, 1.0), f_ext=np.zeros(2),
+                                 friction=(np.zeros(2), np.zeros(2)),
+                                 a_pd=np.array([20.0, 20.0]), u=-U)
+    np.testing.assert_allclose(np.abs(corner), ub0, rtol=1e-12)
+
+
+def test_bound_before_the_fix_is_broken():
+    """The first derivation (f_arm0 + f_arm1 = f_d, divided by m0 alone)
+    gave [9.58, 13.79] on robust_ramp; its true plant (m0 = 1 kg) at the
+    TIRT's peak with rho saturated exceeds that along y."""
+    s = load_scenario("robust_ramp")
+    old = np.array([9.581632653061224, 13.78591836734694])
+    ut = rigid_grasp_u_tilde(s, m0=1.0, scales=(1.0, 1.0), f_ext=np.array([0.3, -0.3]),
+                             friction=(np.zeros(2), np.zeros(2)),
+                             a_pd=np.array([20.0, 20.0]), u=-(old + 0.5))
+    assert abs(ut[1]) > 1.02 * old[1]
+
+
+def test_tangential_margin_by_hand():
+    """delta_i = eps_a (m_i1 + m_i2)(g + A_y) + f_fric."""
+    s = replace(load_scenario("robust_ramp"), **{
+        "uncertainty.arm_mass_error": 0.05, "uncertainty.joint_friction": 0.2,
+        "arm1.link1_mass": 3.0, "arm1.link2_mass": 1.5})
+    A_y = 20.0
+    expected = [0.05 * 3.0 * (9.81 + A_y) + 0.2, 0.05 * 4.5 * (9.81 + A_y) + 0.2]
+    np.testing.assert_allclose(tangential_margin(s), expected, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(tangential_margin(load_scenario("robust_ramp")), [0.0, 0.0])
+
+
+def test_normal_margin_by_hand():
+    """n_i = m^_i2 ut_ub,x with the model's fingertip mass."""
+    s = replace(load_scenario("robust_ramp"), **{
+        "arm0.model_mass_scale": 1.1, "arm1.link2_mass": 1.5})
+    np.testing.assert_allclose(normal_margin(s, [4.0, 99.0]), [1.1 * 4.0, 1.5 * 4.0],
+                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(normal_margin(s, [0.0, 5.0]), [0.0, 0.0], rtol=0, atol=1e-9)
+
+
+# ------------------------------------------------------------- against a run
+
+
+@pytest.fixture(scope="module")
+def short_run():
+    return simulate(scenario=replace(load_scenario("robust_ramp"), **SHORT), figures=False)
+
+
+def test_run_realises_the_rigid_grasp_model(short_run):
+    """The u~ the plant realises (log u_tilde) is the bound's model
+    evaluated on the run's own a', u and true parameters, to 0.15 m/s^2
+    once the contact has settled (CONTACT_SETTLE_TIME after the start
+    and the corner; measured 0.10), while the perturbation itself reaches
+    4.5 m/s^2: the derivation is the physics, not a fit."""
+    run = short_run
+    s, L = run.scenario, run.logs
+    g = np.array([0.0, s.plant.gravity])
+    a_cmd = L["f_d"] / s.model_object_mass() - g
+    M = np.array([2.0, 6.0])
+    d = s.object.mass - s.model_object_mass()
+    model = (d * (a_cmd + g) - M * L["u"] - L["f_disturbance"]) / (s.object.mass + M)
+    counted = u_tilde_counted(L["t"], force_step_times(run.handles.path, s.disturbance),
+                              L["f_disturbance"], s.uncertainty.disturbance_force)
+    ok = counted[:, 0] & np.isfinite(L["u_tilde"][:, 0])
+    assert ok.sum() == len(L["t"]) - 1 - 2 * round(CONTACT_SETTLE_TIME / s.plant.time_step)
+    err = np.abs(L["u_tilde"][ok] - model[ok])
+    assert err.max() < 0.15
+    assert np.abs(L["u_tilde"][ok]).max(axis=0)[0] > 4.0
+
+
+def test_bound_holds_on_the_run(short_run):
+    """|u~| <= ut_ub (eq 92) over the counted samples; the corner's first
+    millisecond (contact compliance) exceeds it along x."""
+    S = short_run.summary
+    # (The corner at 2 s comes before the TIRT has quite caught up with the
+    # ramp: A = 20 + 3e-7.)
+    np.testing.assert_allclose(S["u_tilde_ub"], [7.45 / 0.7, 12.393 / 0.7], rtol=1e-7)
+    assert max(S["u_tilde_ratio"]) <= 0.5  # measured [0.43, 0.32]
+    assert S["u_tilde_ratio_all"][0] > 1.05  # measured 1.12, the corner's first step
+    for j in range(2):
+        assert S["u_tilde_realized_max"][j] == pytest.approx(S["u_tilde_ratio"][j] * S["u_tilde_ub"][j])
