@@ -24,6 +24,9 @@ class ControllerDesign:
     """The derived parameters of one scenario's controller and start.
 
     Args:
+        control_period: T, the controllers' period [s].
+        model_object_mass: m^0, the box mass the controller believes in.
+        gravity: g [m/s^2].
         path: the reference path x_r(t).
         u_tilde_ub: ut_ub per axis (eq 92), as given or computed from the
             uncertainty bounds (uncertainty.u_tilde_bound).
@@ -41,6 +44,9 @@ class ControllerDesign:
             (distributor.paper_tau_prime), or None.
     """
 
+    control_period: float
+    model_object_mass: float
+    gravity: float
     path: PiecewiseLinearPath
     u_tilde_ub: np.ndarray
     limits: GraspLimits
@@ -115,7 +121,8 @@ def design_controller(scenario: Scenario) -> ControllerDesign:
             tips0[i] = fingertip_positions_from_joints(i, given)
     models = tuple(arm_inertia(s, i, model=True) for i in range(2))
     return ControllerDesign(
-        path=PiecewiseLinearPath.from_config(s.reference),
+        control_period=s.control_period(), model_object_mass=s.model_object_mass(),
+        gravity=s.plant.gravity, path=PiecewiseLinearPath.from_config(s.reference),
         u_tilde_ub=u_ub, limits=limits, f_static=f, static_side=np.asarray(static.side),
         initial_normal_forces=normal, penetrations=pen, box0=box0, tips0=tuple(tips0),
         grasp_offsets=tuple(box0 - tip for tip in tips0), arm_models=models,
