@@ -218,9 +218,6 @@ def validate_scenario(s: Scenario) -> None:
     for i, w in enumerate(r.waypoints):
         _reachable(s, f"reference.waypoints[{i}]", w)
 
-    if k.u_tilde_ub is None:
-        _u_tilde_bound_exists(s)
-
 
 def _reachable(s: Scenario, path: str, box_xy) -> None:
     """Both arms can grasp the box centred at box_xy within their joint
@@ -234,17 +231,3 @@ def _reachable(s: Scenario, path: str, box_xy) -> None:
                       f"reachable: {arm} joint {j + 1} would need "
                       f"q = {qj:.3f} m, outside [{lim.joint_lower}, "
                       f"{lim.joint_upper}] ({arm}.joint_lower/upper)")
-
-
-def _u_tilde_bound_exists(s: Scenario) -> None:
-    """controller.u_tilde_ub = null asks uncertainty.u_tilde_bound for ut_ub
-    (eq 92), which exists only for model errors the sliding controller can
-    dominate; its condition is checked here, before anything is built."""
-    from dualarm_drake.uncertainty import u_tilde_bound
-    try:
-        u_tilde_bound(s)
-    except ValueError as e:
-        raise ScenarioError(
-            f"controller.u_tilde_ub = null asks for ut_ub computed from "
-            f"uncertainty.object_mass_error and uncertainty.arm_mass_error, but {e}; "
-            f"lower those bounds or give controller.u_tilde_ub = [x, y]") from None

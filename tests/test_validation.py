@@ -1,9 +1,11 @@
 """Bad input gets a clear error naming the field and the allowed range,
 before anything is simulated."""
 
+import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from dualarm_drake.scenario import ScenarioError, load_scenario
@@ -142,24 +144,37 @@ def test_initial_position_off_the_first_waypoint_is_accepted():
     assert s.object.initial_position == [0.3, -0.2] and s.reference.waypoints[0] == [0.0, 0.0]
 
 
-def test_unbounded_u_tilde_is_bad_input_before_anything_is_built(tmp_path, capsys):
-    """ut_ub computed from the uncertainty bounds (u_tilde_ub = null) does not
-    exist for eps0 + eps_a (arm mass)/(box mass) >= 1 (uncertainty.py): a
-    one-line error naming the fields, exit 2, no output folder."""
-    from dualarm_drake.cli import EXIT_BAD_INPUT, main
+def test_computed_u_tilde_bound_runs_for_large_arm_mass_errors(tmp_path):
+    """ut_ub computed from the bounds (u_tilde_ub = null) exists for every
+    admitted model error (uncertainty.py: the arms' inertia is in the
+    balance), so arm_mass_error = 0.2 runs, with the bound in its summary."""
+    from dualarm_drake.cli import EXIT_OK, main
     out = tmp_path / "o"
     code = main(["run", "paper_ramp", "--set", "controller.u_tilde_ub=null",
-                 "--set", "uncertainty.arm_mass_error=0.2", "--out", str(out)])
+                 "--set", "uncertainty.arm_mass_error=0.2", "--duration", "0.3",
+                 "--no-figures", "--out", str(out)])
+    assert code == EXIT_OK
+    summary = json.loads((out / "summary.json").read_text())
+    np.testing.assert_allclose(summary["u_tilde_ub"], [5.0, 26.772], rtol=1e-4)
+
+
+def test_design_failure_is_bad_input_before_anything_is_written(tmp_path, capsys, monkeypatch):
+    """A scenario the controller design cannot serve (a ValueError while
+    the design is derived) is a one-line error, exit 2, no output folder:
+    the design is computed before the folder is made."""
+    from dualarm_drake import design
+    from dualarm_drake.cli import EXIT_BAD_INPUT, main
+
+    def refuse(scenario):
+        raise ValueError("uncertainty.arm_mass_error = 0.2: out of range")
+
+    monkeypatch.setattr(design, "u_tilde_bound", refuse)
+    out = tmp_path / "o"
+    code = main(["run", "paper_ramp", "--set", "controller.u_tilde_ub=null", "--out", str(out)])
     assert code == EXIT_BAD_INPUT == 2
     assert not out.exists()
     lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1, lines
-    for name in ("controller.u_tilde_ub", "uncertainty.object_mass_error",
-                 "uncertainty.arm_mass_error", "< 1"):
-        assert name in lines[0], lines[0]
-    # Inside the range it loads: 0.2 * 6 kg / 1 kg = 1.2 >= 1, 0.15 * 6 = 0.9 < 1.
-    s = load_scenario("paper_ramp", ["controller.u_tilde_ub=null", "uncertainty.arm_mass_error=0.15"])
-    assert s.controller.u_tilde_ub is None
+    assert len(lines) == 1 and "uncertainty.arm_mass_error" in lines[0], lines
 
 
 def test_replace_rejects_unknown_paths_and_wrong_types():
