@@ -51,6 +51,16 @@ class ObjectConfig:
     # measured box state and absorbs the error (eq 83). The paper's ramp
     # starts at (0, 0), on its first waypoint.
     initial_position: list[float] = _pair(0.0, 0.0)
+    # "locked": the box rides on two prismatic joints (x, y) and cannot
+    # turn, the paper's model (section 2: "the object will not undergo any
+    # rotational motion"); the world absorbs every moment. "free": the box
+    # also turns about z (a planar joint x, y, theta), held by contact and
+    # friction alone.
+    rotation: str = "locked"
+    # I_0, the box's moment of inertia about z through its centre
+    # [kg m^2], in the plant and the controller's model; null means a
+    # uniform box, mass (width^2 + height^2) / 12.
+    inertia: typing.Optional[float] = None
 
 
 @dataclass
@@ -134,6 +144,31 @@ class ReferenceConfig:
         default_factory=lambda: [10.0])
     # Time the reference waits at the first waypoint before moving [s].
     start_time: float = 0.0
+    # The box's orientation theta_r at each waypoint [rad], interpolated
+    # linearly along each segment like the position; null means 0 at
+    # every waypoint. Only a free box (object.rotation = free) turns.
+    orientations: typing.Optional[list[float]] = None
+
+
+@dataclass
+class OrientationControllerConfig:
+    """The third task axis, the box's orientation theta: its TIRT (eq 83),
+    object law (m_d = I_0 a'_theta, eq 3's third row) and boundary-layer
+    sliding controller (eqs 87-104), with gains of their own."""
+
+    # Kp [1/s^2], Kv [1/s] of eq 3's and eq 83's theta rows.
+    kp: float = 100.0
+    kv: float = 20.0
+    # B [1/s], C [1/s^2] of the theta sliding surface (eq 87).
+    B: float = 20.0
+    C: float = 100.0
+    # eta, the reaching margin [rad/s^2].
+    eta: float = 0.5
+    # ut_ub of the theta axis [rad/s^2]; null means computed from the
+    # uncertainty bounds (uncertainty.disturbance_torque among them).
+    u_tilde_ub: typing.Optional[float] = 1.0
+    # omega_max, the theta boundary layer's break frequency [rad/s].
+    omega_max: float = 100.0
 
 
 @dataclass
@@ -167,6 +202,8 @@ class ControllerConfig:
     # Mass of the box the controller believes in [kg]; null means the true
     # object.mass.
     model_object_mass: typing.Optional[float] = None
+    # The orientation axis (used when the box is free to turn).
+    orientation: OrientationControllerConfig = field(default_factory=OrientationControllerConfig)
 
 
 @dataclass
@@ -207,6 +244,11 @@ class DistributorConfig:
     paper_tau_prime: bool = False
     # Relative tolerance of the KKT certificate.
     kkt_tolerance: float = 1.0e-8
+    # Balance the moment too: the equality G f = w_d = [f_d; m_d] with the
+    # grasp matrix G of the contact points about the box's centre. false
+    # keeps the paper's two force rows f_d0 + f_d1 = f_d (eqs 13-14); null
+    # means true when object.rotation = free, false when locked.
+    moment_balance: typing.Optional[bool] = None
     # What to do at a step whose QP is infeasible: "continue" (apply the
     # least-violating distribution, flagged) or "stop" (end the run).
     on_infeasible: str = "continue"
@@ -228,6 +270,9 @@ class UncertaintyConfig:
     disturbance_force: list[float] = _pair(0.0, 0.0)
     # Bound on each joint's unmodelled friction force [N].
     joint_friction: float = 0.0
+    # Bound on |tau_ext| of the external torque on the box [N m] (theta
+    # axis's ut_ub).
+    disturbance_torque: float = 0.0
 
 
 @dataclass
@@ -246,6 +291,9 @@ class DisturbanceConfig:
     duration: float = 0.0
     # Frequency of the sinusoid [Hz].
     frequency: float = 1.0
+    # Torque about z on the box [N m], with the same kind and timing as
+    # the force (a free box only).
+    torque: float = 0.0
 
 
 @dataclass
@@ -256,6 +304,14 @@ class SensorConfig:
     position_noise: float = 0.0
     # Standard deviation of white noise on each joint velocity [m/s].
     velocity_noise: float = 0.0
+    # The object pose sensor (motion-capture-like: the box's x, y, theta
+    # and their rates, read from the plant): standard deviations of its
+    # white noise [position m, angle rad, velocity m/s, angular rate rad/s].
+    object_pose_noise: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
+    # Where the controller reads the box's x, y from: "leader" (the
+    # paper's estimate from arm 0's joints, section 2) or "pose_sensor".
+    # theta always comes from the pose sensor.
+    object_position: str = "leader"
 
 
 @dataclass
@@ -319,6 +375,17 @@ class Scenario:
     def controller_mu(self) -> float:
         cm = self.contact.controller_mu
         return self.contact.mu if cm is None else cm
+
+    def moment_balance(self) -> bool:
+        mb = self.distributor.moment_balance
+        return self.object.rotation == "free" if mb is None else mb
+
+    def object_inertia(self) -> float:
+        """I_0 about z [kg m^2] (object.inertia, or a uniform box)."""
+        o = self.object
+        if o.inertia is not None:
+            return o.inertia
+        return o.mass * (o.size[0] ** 2 + o.size[1] ** 2) / 12.0
 
     def model_object_mass(self) -> float:
         m = self.controller.model_object_mass
