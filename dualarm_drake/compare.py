@@ -166,7 +166,7 @@ def mode_figures(scenario: Scenario, summary: dict, logs) -> dict:
     out = {k: summary.get(k) for k in SUMMARY_FIELDS}
     out["tirt_error_ss_axis_max"] = _steady_axis_max(logs["x_t"] - logs["x_obj"], steady)
     out["controller_error_ss_axis_max"] = _steady_axis_max(logs["x_t"] - logs["x_obj_est"], steady)
-    out["s_ss_axis_max"] = _steady_axis_max(logs["s"], steady)
+    out["s_ss_axis_max"] = _steady_axis_max(logs["s"][:, :2], steady)
     out["steady_samples"] = int(np.sum(steady))
     return out
 
@@ -186,7 +186,8 @@ def compare(scenario: Scenario, out_dir: Path, *, overwrite: bool = False,
                           for m in MODES], workers)
     logs = {m: dict(np.load(out_dir / m / "log.npz")) for m in MODES}
     sat = summaries[0]
-    bound = error_bounds(sat["boundary_layer"], scenario.controller.B, scenario.controller.C)
+    # The x, y axes (the summary's lists run over [x, y, theta]).
+    bound = error_bounds(sat["boundary_layer"][:2], scenario.controller.B, scenario.controller.C)
     modes = {m: mode_figures(scenarios[m], s, logs[m]) for m, s in zip(MODES, summaries)}
     for m, f in modes.items():
         f["within_bound"] = bool(all(
@@ -195,7 +196,7 @@ def compare(scenario: Scenario, out_dir: Path, *, overwrite: bool = False,
         "scenario": scenario.name,
         "duration": scenario.duration,
         "steady": "metrics.steady_mask: >= metrics.SETTLE_TIME after the latest corner of the path",
-        "u_tilde_ub": sat["u_tilde_ub"],
+        "u_tilde_ub": sat["u_tilde_ub"][:2],
         "eta": list(scenario.controller.eta),
         "omega_max": list(scenario.controller.omega_max),
         "B": list(scenario.controller.B),
@@ -414,9 +415,10 @@ def tradeoff(scenario: Scenario, out_dir: Path, *, omegas=None, etas=None,
     B, C = scenario.controller.B, scenario.controller.C
     points = []
     for (w, e), s in zip(grid, summaries):
-        bound = error_bounds(s["boundary_layer"], B, C)
-        points.append({"omega_max": w, "eta": e, "u_tilde_ub": s["u_tilde_ub"],
-                       "phi": s["boundary_layer"], "phi_norm": float(np.linalg.norm(s["boundary_layer"])),
+        phi = s["boundary_layer"][:2]  # x, y
+        bound = error_bounds(phi, B, C)
+        points.append({"omega_max": w, "eta": e, "u_tilde_ub": s["u_tilde_ub"][:2],
+                       "phi": phi, "phi_norm": float(np.linalg.norm(phi)),
                        "bound_peak_gain_norm": bound["peak_gain_norm"],
                        **{k: s.get(k) for k in ("tracking_error_ss_max", "tirt_error_ss_max",
                                                 "chatter_index", "boundary_layer_fraction",

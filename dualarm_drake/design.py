@@ -13,7 +13,7 @@ import numpy as np
 
 from dualarm_drake.control.load_distribution import EnergyQP, GraspLimits
 from dualarm_drake.control.reference import PiecewiseLinearPath
-from dualarm_drake.plant.model import (ARM_BASE_X, ARMS, arm_inertia, contact_penetration,
+from dualarm_drake.plant.model import (ARMS, arm_inertia, contact_penetration,
                                        fingertip_positions, fingertip_positions_from_joints)
 from dualarm_drake.scenario import Scenario
 from dualarm_drake.uncertainty import normal_margin, tangential_margin, u_tilde_bound
@@ -26,10 +26,16 @@ class ControllerDesign:
     Args:
         control_period: T, the controllers' period [s].
         model_object_mass: m^0, the box mass the controller believes in.
+        model_object_inertia: I^0, the box's inertia about z the controller
+            believes in: Scenario.object_inertia() scaled by m^0 / m0.
         gravity: g [m/s^2].
+        rotation_free: the box can turn (object.rotation = free).
+        moment_balance: the distributor balances the moment too.
+        gains: the per-axis gains [x, y, theta] of the TIRT, the object law
+            and the sliding controller: kp, kv, B, C, eta, omega_max.
         path: the reference path x_r(t).
-        u_tilde_ub: ut_ub per axis (eq 92), as given or computed from the
-            uncertainty bounds (uncertainty.u_tilde_bound).
+        u_tilde_ub: ut_ub per axis [x, y, theta] (eq 92), as given or
+            computed from the uncertainty bounds (uncertainty.py).
         limits: the distributor's grasp margins (GraspLimits).
         f_static: the distribution of the box at rest, [f_d0; f_d1]: the
             initial squeeze, and the distributor's "previous step" at t = 0.
@@ -46,7 +52,11 @@ class ControllerDesign:
 
     control_period: float
     model_object_mass: float
+    model_object_inertia: float
     gravity: float
+    rotation_free: bool
+    moment_balance: bool
+    gains: typing.Dict[str, np.ndarray]
     path: PiecewiseLinearPath
     u_tilde_ub: np.ndarray
     limits: GraspLimits
@@ -62,9 +72,21 @@ class ControllerDesign:
 
 
 def u_tilde_ub(scenario: Scenario) -> np.ndarray:
-    """ut_ub as given, or computed from the uncertainty bounds."""
+    """ut_ub [x, y, theta] as given, or computed from the uncertainty bounds."""
     given = scenario.controller.u_tilde_ub
-    return np.asarray(given if given is not None else u_tilde_bound(scenario), float)
+    xy = np.asarray(given if given is not None else u_tilde_bound(scenario), float)
+    theta = scenario.controller.orientation.u_tilde_ub
+    if theta is None:
+        from dualarm_drake.uncertainty import u_tilde_bound_theta
+        theta = u_tilde_bound_theta(scenario)
+    return np.r_[xy, float(theta)]
+
+
+def axis_gains(scenario: Scenario) -> typing.Dict[str, np.ndarray]:
+    """kp, kv, B, C, eta, omega_max per axis [x, y, theta]."""
+    k, o = scenario.controller, scenario.controller.orientation
+    return {key: np.r_[np.asarray(getattr(k, key), float), float(getattr(o, key))]
+            for key in ("kp", "kv", "B", "C", "eta", "omega_max")}
 
 
 def grasp_limits(scenario: Scenario, u_ub) -> GraspLimits:
@@ -78,7 +100,8 @@ def grasp_limits(scenario: Scenario, u_ub) -> GraspLimits:
         efforts = [e0, e0, e1, e1]
     margin = (d.tangential_margin if d.tangential_margin is not None
               else tangential_margin(scenario))
-    normal = d.normal_margin if d.normal_margin is not None else normal_margin(scenario, u_ub)
+    normal = (d.normal_margin if d.normal_margin is not None
+              else normal_margin(scenario, u_ub[:2]))
     return GraspLimits(mu=scenario.controller_mu(),
                        tangential_margin=tuple(float(m) for m in margin),
                        normal_margin=tuple(float(m) for m in normal),
@@ -122,14 +145,10 @@ def design_controller(scenario: Scenario) -> ControllerDesign:
     models = tuple(arm_inertia(s, i, model=True) for i in range(2))
     return ControllerDesign(
         control_period=s.control_period(), model_object_mass=s.model_object_mass(),
-        gravity=s.plant.gravity, path=PiecewiseLinearPath.from_config(s.reference),
+        model_object_inertia=s.object_inertia() * s.model_object_mass() / s.object.mass,
+        gravity=s.plant.gravity, rotation_free=s.object.rotation == "free",
+        moment_balance=s.moment_balance(), gains=axis_gains(s), path=PiecewiseLinearPath.from_config(s.reference),
         u_tilde_ub=u_ub, limits=limits, f_static=f, static_side=np.asarray(static.side),
         initial_normal_forces=normal, penetrations=pen, box0=box0, tips0=tuple(tips0),
         grasp_offsets=tuple(box0 - tip for tip in tips0), arm_models=models,
         paper_g=[g for _, g in models] if s.distributor.paper_tau_prime else None)
-
-
-def leader_offset(design: ControllerDesign) -> np.ndarray:
-    """c0 of the leader estimate x0 = J0 q0 + c0 (estimator.py): arm 0's
-    task-frame origin shifted by its grasp offset."""
-    return np.array([ARM_BASE_X[0], 0.0]) + design.grasp_offsets[0]

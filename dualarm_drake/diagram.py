@@ -33,9 +33,10 @@ from __future__ import annotations
 import dataclasses
 import typing
 
+import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, Multiplexer, ZeroOrderHold
+from pydrake.systems.primitives import LogVectorOutput, MatrixGain, Multiplexer, ZeroOrderHold
 
 from dualarm_drake.control.arm_actuation import ArmActuation
 from dualarm_drake.control.estimator import LeaderObjectEstimator
@@ -43,7 +44,7 @@ from dualarm_drake.control.load_distribution import LoadDistributor, certificate
 from dualarm_drake.control.object_law import ObjectForceLaw
 from dualarm_drake.control.reference import ReferenceTrajectory
 from dualarm_drake.control.sliding import BoundaryLayerSlidingController
-from dualarm_drake.design import ControllerDesign, design_controller, leader_offset, make_energy_qp
+from dualarm_drake.design import ControllerDesign, design_controller, make_energy_qp
 from dualarm_drake.monitoring.grasp import SlipGauge, fingertip_contact_forces
 from dualarm_drake.plant.disturbance import BoxDisturbance, NoisyJointSensor
 from dualarm_drake.plant.model import ARM_BASE_X, ARMS, J, PlantHandles, add_plant, set_initial_state
@@ -107,14 +108,23 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
             port = sensor.GetOutputPort("measured_state")
         arm_states.append(port)
 
-    est = sys["estimator"] = builder.AddSystem(LeaderObjectEstimator(J[0], leader_offset(d)))
+    # The object pose sensor: [x, y, theta, xd, yd, thetad] of the box.
+    pose = sys["pose_sensor"] = builder.AddNamedSystem("object_pose_sensor", MatrixGain(
+        np.eye(6)[:, [0, 1, 3, 4]]))
+    builder.Connect(plant.get_state_output_port(ph.box), pose.get_input_port())
+
+    G = d.gains
+    est = sys["estimator"] = builder.AddSystem(LeaderObjectEstimator(
+        J[0], [ARM_BASE_X[0], 0.0], d.grasp_offsets[0], source=s.sensors.object_position,
+        turning=d.rotation_free))
     ref = sys["reference"] = builder.AddSystem(
-        ReferenceTrajectory(d.path, k.kp, k.kv, T, s.plant.time_step))
+        ReferenceTrajectory(d.path, G["kp"], G["kv"], T, s.plant.time_step))
     sl = sys["sliding"] = builder.AddSystem(BoundaryLayerSlidingController(
-        kp=k.kp, kv=k.kv, B=k.B, C=k.C, eta=k.eta, u_tilde_ub=d.u_tilde_ub,
-        omega_max=k.omega_max, mode=k.mode, period=T))
+        kp=G["kp"], kv=G["kv"], B=G["B"], C=G["C"], eta=G["eta"], u_tilde_ub=d.u_tilde_ub,
+        omega_max=G["omega_max"], mode=k.mode, period=T))
     law = sys["object_law"] = builder.AddSystem(ObjectForceLaw(
-        object_mass=s.model_object_mass(), kp=k.kp, kv=k.kv, gravity=s.plant.gravity))
+        object_mass=d.model_object_mass, object_inertia=d.model_object_inertia,
+        kp=G["kp"], kv=G["kv"], gravity=d.gravity))
     dist = sys["distributor"] = builder.AddNamedSystem("load_distributor", LoadDistributor(
         make_energy_qp(s, d.limits), internal_force=s.distributor.internal_force,
         paper_g=d.paper_g, release_rate=s.distributor.squeeze_release_rate, period=T,
@@ -123,7 +133,7 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
         H, g = d.arm_models[i]
         sys[f"{name}_actuation"] = builder.AddSystem(ArmActuation(
             J=J[i], base=[ARM_BASE_X[i], 0.0], grasp_offset=d.grasp_offsets[i],
-            H=H, g=g, kp=k.kp, kv=k.kv, name=f"{name}_actuation"))
+            H=H, g=g, kp=k.kp, kv=k.kv, turning=d.path.turns, name=f"{name}_actuation"))
     contact = sys["contact"] = builder.AddSystem(fingertip_contact_forces(J))
     if s.disturbance.kind != "none":
         sys["disturbance"] = builder.AddSystem(box_disturbance(ph, s.disturbance))
@@ -132,6 +142,7 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
 
     c = builder.Connect
     c(arm_states[0], est.GetInputPort("arm0_state"))
+    c(pose.get_output_port(), est.GetInputPort("pose"))
     c(ref.GetOutputPort("tirt"), sl.GetInputPort("tirt"))
     c(est.GetOutputPort("x_measured"), sl.GetInputPort("x_measured"))
     c(ref.GetOutputPort("reference"), law.GetInputPort("reference"))
@@ -159,6 +170,7 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
         "s": sl.GetOutputPort("s"),
         "integral": sl.GetOutputPort("integral"),
         "f_d": law.GetOutputPort("f_d"),
+        "m_d": law.GetOutputPort("m_d"),
         "tau_prime0": sys["arm0_actuation"].GetOutputPort("tau_prime"),
         "tau_prime1": sys["arm1_actuation"].GetOutputPort("tau_prime"),
         "tau_act0": sys["arm0_actuation"].GetOutputPort("tau_act"),

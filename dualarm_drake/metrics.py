@@ -33,17 +33,21 @@ def collect_logs(handles, root_context) -> dict:
     raw = {name: data[rows].T.copy() for name, rows in handles.log_layout.items()}
     slips = handles.slip.from_instance_states(
         raw["box_state"].T, raw["arm0_state"].T, raw["arm1_state"].T)
-    ref, tirt = raw["reference"], raw["tirt"]
+    ref, tirt, box = raw["reference"], raw["tirt"], raw["box_state"]
+    nq = box.shape[1] // 2  # 2 (locked box) or 3 (free: x, y, theta)
     logs = {
         "t": times,
-        "x_ref": ref[:, 0:2], "xd_ref": ref[:, 2:4], "xdd_ref": ref[:, 4:6],
-        "x_t": tirt[:, 0:2], "xd_t": tirt[:, 2:4],
-        "x_obj": raw["box_state"][:, 0:2], "xd_obj": raw["box_state"][:, 2:4],
-        "x_obj_est": raw["x_measured"][:, 0:2], "xd_obj_est": raw["x_measured"][:, 2:4],
+        "x_ref": ref[:, 0:2], "xd_ref": ref[:, 3:5], "xdd_ref": ref[:, 6:8],
+        "theta_ref": ref[:, 2], "thetad_ref": ref[:, 5],
+        "x_t": tirt[:, 0:2], "xd_t": tirt[:, 3:5], "theta_t": tirt[:, 2],
+        "x_obj": box[:, 0:2], "xd_obj": box[:, nq:nq + 2],
+        "theta_obj": box[:, 2] if nq == 3 else np.zeros(len(times)),
+        "x_obj_est": raw["x_measured"][:, 0:2], "xd_obj_est": raw["x_measured"][:, 3:5],
+        "theta_est": raw["x_measured"][:, 2],
         "q0": raw["arm0_state"][:, 0:2], "q1": raw["arm1_state"][:, 0:2],
         "x_ee0": raw["arm0_state"][:, 0:2] @ J[0].T + [ARM_BASE_X[0], 0.0],
         "x_ee1": raw["arm1_state"][:, 0:2] @ J[1].T + [ARM_BASE_X[1], 0.0],
-        "f_d": raw["f_d"], "f_d0": raw["f_d0"], "f_d1": raw["f_d1"],
+        "f_d": raw["f_d"], "m_d": raw["m_d"][:, 0], "f_d0": raw["f_d0"], "f_d1": raw["f_d1"],
         "tau_prime": np.hstack([raw["tau_prime0"], raw["tau_prime1"]]),
         "tau": np.hstack([raw["tau_act0"], raw["tau_act1"]]),
         "f_contact0": raw["f_contact"][:, 0:2], "f_contact1": raw["f_contact"][:, 2:4],
@@ -56,20 +60,28 @@ def collect_logs(handles, root_context) -> dict:
         "slip0": slips[0], "slip1": slips[1],
         "statistics": raw["statistics"],
         "f_disturbance": raw["disturbance"] if "disturbance" in raw else np.zeros((len(times), 2)),
+        "torque_disturbance": (raw["disturbance_torque"][:, 0] if "disturbance_torque" in raw
+                               else np.zeros(len(times))),
     }
     d = handles.design
+    logs["thetad_obj"] = box[:, nq + 2] if nq == 3 else np.zeros(len(times))
     logs["u_tilde"] = realized_perturbation(
-        times, logs["xd_obj"], logs["f_d"], d.model_object_mass, d.gravity, d.control_period)
+        times, np.column_stack([logs["xd_obj"], logs["thetad_obj"]]),
+        np.column_stack([logs["f_d"], logs["m_d"]]),
+        [d.model_object_mass, d.model_object_mass, d.model_object_inertia], d.gravity,
+        d.control_period)
     logs["tracking_error"] = np.linalg.norm(logs["x_ref"] - logs["x_obj"], axis=1)
     logs["tirt_error"] = np.linalg.norm(logs["x_t"] - logs["x_obj"], axis=1)
     return logs
 
 
 def realized_perturbation(t, xd_obj, f_d, model_mass, gravity, control_period):
-    """The realised perturbation u~ (N x 2) of eq (82), xdd = a' - u~:
+    """The realised perturbation u~ (N x n) of eq (82), xdd = a' - u~:
 
         u~_k = a'_k - (xd_k+1 - xd_k) / (t_k+1 - t_k),   a'_k = f_d,k / m^0 - g,
 
+    per task axis: n = 2 (x, y: f_d, m^0) or 3 (and theta: the moment
+    m_d and the inertia I^0, model_mass = [m^0, m^0, I^0]).
     the box's true acceleration against the one the controller's model
     predicts from its command. a' is eq (2) solved for the commanded
     acceleration of eq (3): f_d is what the object law computed from
@@ -97,7 +109,10 @@ def realized_perturbation(t, xd_obj, f_d, model_mass, gravity, control_period):
     NaN, as is the last row (no next state). m^0 is the controller's box
     mass, g the gravity magnitude (along -y) [m/s^2]."""
     t = np.asarray(t, float)
-    a_cmd = np.asarray(f_d, float) / model_mass - np.array([0.0, gravity])
+    f_d = np.asarray(f_d, float)
+    g = np.zeros(f_d.shape[1] if f_d.ndim == 2 else len(f_d))
+    g[1] = gravity
+    a_cmd = f_d / np.asarray(model_mass, float) - g
     out = np.full(a_cmd.shape, np.nan)
     if len(t) < 2:
         return out
@@ -180,7 +195,8 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
     f_err = np.hstack([np.abs(logs["f_contact0"] - logs["f_d0"]),
                        np.abs(logs["f_contact1"] - logs["f_d1"])])
     f_ref = np.hstack([np.abs(logs["f_d0"]), np.abs(logs["f_d1"])])
-    phi = boundary_layer(handles.design.u_tilde_ub, s.controller.eta, s.controller.omega_max)
+    gains = handles.design.gains
+    phi = boundary_layer(handles.design.u_tilde_ub, gains["eta"], gains["omega_max"])
     tau = logs["tau"]
     dt = np.diff(t, prepend=t[0]) if len(t) else t
 
@@ -205,10 +221,12 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
     final_ref = logs["x_ref"][-1] if len(t) else np.full(2, np.nan)
     ub = np.asarray(handles.design.u_tilde_ub, float)
     ut_abs = np.abs(logs["u_tilde"])
-    counted = u_tilde_counted(t, force_step_times(handles.path, s.disturbance),
-                              logs["f_disturbance"], s.uncertainty.disturbance_force)
-    ut_max = [mx(ut_abs[counted[:, j], j]) for j in range(2)]
-    ut_max_all = [mx(ut_abs[:, j]) for j in range(2)]
+    counted = u_tilde_counted(
+        t, force_step_times(handles.path, s.disturbance),
+        np.column_stack([logs["f_disturbance"], logs["torque_disturbance"]]),
+        [*s.uncertainty.disturbance_force, s.uncertainty.disturbance_torque])
+    ut_max = [mx(ut_abs[counted[:, j], j]) for j in range(3)]
+    ut_max_all = [mx(ut_abs[:, j]) for j in range(3)]
 
     def ratio(values):
         """max |u~_j| / ut_ub,j; None where either is missing or ut_ub,j = 0."""

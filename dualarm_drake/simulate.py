@@ -19,7 +19,7 @@ from dualarm_drake.control.load_distribution import NonFiniteInput
 from dualarm_drake.design import design_controller
 from dualarm_drake.diagram import DiagramHandles, build_diagram, set_initial_conditions
 from dualarm_drake.metrics import collect_logs, summarize
-from dualarm_drake.scenario import Scenario, ScenarioError, validate_scenario
+from dualarm_drake.scenario import Scenario, validate_scenario
 
 #: Run outcomes written as summary.json's "status".
 STATUSES = ("completed", "stopped", "failed", "interrupted")
@@ -198,10 +198,7 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
     from dualarm_drake import outputs
 
     validate_scenario(scenario)
-    try:
-        design = design_controller(scenario)
-    except ValueError as e:  # before anything is written
-        raise ScenarioError(f"controller design from this scenario: {e}") from None
+    design = design_controller(scenario)  # before anything is written
     if out_dir is not None:
         out_dir = outputs.prepare_out_dir(Path(out_dir), overwrite=overwrite)
     handles = build_diagram(scenario, design)

@@ -77,22 +77,24 @@ import numpy as np
 
 
 def max_tirt_acceleration(scenario) -> np.ndarray:
-    """max_t |xdd_t| per axis of eq. (83) run on the reference path from
-    rest at object.initial_position, where the TIRT starts (reference.
-    tirt_step, the formula ReferenceTrajectory is built from)."""
-    r, k = scenario.reference, scenario.controller
+    """max_t |xdd_t| per axis [x, y, theta] of eq. (83) run on the
+    reference path from rest at object.initial_position (orientation 0),
+    where the TIRT starts (reference.tirt_step, the formula
+    ReferenceTrajectory is built from)."""
+    r, k, o = scenario.reference, scenario.controller, scenario.controller.orientation
     key = (tuple(map(tuple, r.waypoints)), tuple(r.segment_durations), r.start_time,
-           scenario.control_period(), tuple(k.kp), tuple(k.kv),
-           tuple(scenario.object.initial_position))
+           None if r.orientations is None else tuple(r.orientations),
+           scenario.control_period(), (*k.kp, o.kp), (*k.kv, o.kv),
+           (*scenario.object.initial_position, 0.0))
     return np.array(_max_tirt_acceleration(*key))
 
 
 @functools.lru_cache(maxsize=16)
-def _max_tirt_acceleration(waypoints, durations, start_time, T, kp, kv, x0):
+def _max_tirt_acceleration(waypoints, durations, start_time, orientations, T, kp, kv, x0):
     """(Cached: ut_ub and the tangential reserve both need it.) Run until
     the TIRT has settled after the path's end."""
     from dualarm_drake.control.reference import PiecewiseLinearPath, tirt_accelerations
-    path = PiecewiseLinearPath(waypoints, durations, start_time)
+    path = PiecewiseLinearPath(waypoints, durations, start_time, orientations)
     horizon = path.end_time + 5.0 * float(np.max(np.asarray(kv) / np.asarray(kp))) + T
     return tuple(np.max(np.abs(tirt_accelerations(path, kp, kv, T, horizon, x0=x0)), axis=0))
 

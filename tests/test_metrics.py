@@ -188,11 +188,11 @@ def test_u_tilde_log_uses_the_controllers_commanded_acceleration(ramp_2s):
     k = s.controller
     g = np.array([0.0, s.plant.gravity])
     eq3 = (L["xdd_ref"] + np.asarray(k.kv) * (L["xd_ref"] - L["xd_obj_est"])
-           + np.asarray(k.kp) * (L["x_ref"] - L["x_obj_est"]) - L["u"])
+           + np.asarray(k.kp) * (L["x_ref"] - L["x_obj_est"]) - L["u"][:, :2])
     a_cmd = L["f_d"] / s.model_object_mass() - g
     np.testing.assert_allclose(a_cmd, eq3, rtol=0, atol=1e-11)
     xdd = np.diff(L["xd_obj"], axis=0) / s.plant.time_step
-    np.testing.assert_allclose(L["u_tilde"][:-1], a_cmd[:-1] - xdd, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(L["u_tilde"][:-1, :2], a_cmd[:-1] - xdd, rtol=0, atol=1e-9)
     assert np.all(np.isnan(L["u_tilde"][-1]))
     S = ramp_2s.summary
     # paper_ramp gives ut_ub = 1 (not computed); measured [0.39, 6.5e-5]
@@ -208,5 +208,5 @@ def test_coarse_log_leaves_u_tilde_undefined():
     s = replace(load_scenario("paper_ramp"), **{"duration": 0.1, "logging.period": 0.002})
     run = simulate(scenario=s, figures=False)
     assert np.all(np.isnan(run.logs["u_tilde"]))
-    assert run.summary["u_tilde_realized_max"] == [None, None]
-    assert run.summary["u_tilde_ratio_all"] == [None, None]
+    assert run.summary["u_tilde_realized_max"] == [None, None, None]
+    assert run.summary["u_tilde_ratio_all"] == [None, None, None]

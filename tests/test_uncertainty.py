@@ -66,7 +66,7 @@ def brute_force_max(s, ub, n_random=200, seed=0):
     M_total = np.array([sum(a.link2_mass for a in (s.arm0, s.arm1)),
                         sum(a.link1_mass + a.link2_mass for a in (s.arm0, s.arm1))])
     masses += [m for m in m_model - M_total if masses[0] < m < masses[1]]  # the breakpoints
-    A = max_tirt_acceleration(s)
+    A = max_tirt_acceleration(s)[:2]
     U = ub + np.asarray(s.controller.eta)
     F, fr = np.asarray(unc.disturbance_force), unc.joint_friction
     worst = np.zeros(2)
@@ -123,7 +123,7 @@ def test_only_object_mass_error_by_hand():
     and that plant at a_pd = +A, u = -(ut_ub + eta) attains it exactly.
     Without the disturbance only the mass error is left."""
     s = load_scenario("robust_ramp")
-    np.testing.assert_array_equal(max_tirt_acceleration(s), [20.0, 20.0])
+    np.testing.assert_array_equal(max_tirt_acceleration(s), [20.0, 20.0, 0.0])
     ub = u_tilde_bound(s)
     np.testing.assert_allclose(ub, [7.45 / 0.7, 12.393 / 0.7], rtol=1e-12)
     s0 = replace(s, **CASES["only_object_mass_error"])
@@ -188,12 +188,12 @@ def test_run_realises_the_rigid_grasp_model(short_run):
     a_cmd = L["f_d"] / s.model_object_mass() - g
     M = np.array([2.0, 6.0])
     d = s.object.mass - s.model_object_mass()
-    model = (d * (a_cmd + g) - M * L["u"] - L["f_disturbance"]) / (s.object.mass + M)
+    model = (d * (a_cmd + g) - M * L["u"][:, :2] - L["f_disturbance"]) / (s.object.mass + M)
     counted = u_tilde_counted(L["t"], force_step_times(run.handles.path, s.disturbance),
                               L["f_disturbance"], s.uncertainty.disturbance_force)
     ok = counted[:, 0] & np.isfinite(L["u_tilde"][:, 0])
     assert ok.sum() == len(L["t"]) - 1 - 2 * round(CONTACT_SETTLE_TIME / s.plant.time_step)
-    err = np.abs(L["u_tilde"][ok] - model[ok])
+    err = np.abs(L["u_tilde"][ok, :2] - model[ok])
     assert err.max() < 0.15
     assert np.abs(L["u_tilde"][ok]).max(axis=0)[0] > 4.0
 
@@ -204,8 +204,8 @@ def test_bound_holds_on_the_run(short_run):
     S = short_run.summary
     # (The corner at 2 s comes before the TIRT has quite caught up with the
     # ramp: A = 20 + 3e-7.)
-    np.testing.assert_allclose(S["u_tilde_ub"], [7.45 / 0.7, 12.393 / 0.7], rtol=1e-7)
-    assert max(S["u_tilde_ratio"]) <= 0.5  # measured [0.43, 0.32]
+    np.testing.assert_allclose(S["u_tilde_ub"][:2], [7.45 / 0.7, 12.393 / 0.7], rtol=1e-7)
+    assert max(S["u_tilde_ratio"][:2]) <= 0.5  # measured [0.43, 0.32]
     assert S["u_tilde_ratio_all"][0] > 1.05  # measured 1.12, the corner's first step
     for j in range(2):
         assert S["u_tilde_realized_max"][j] == pytest.approx(S["u_tilde_ratio"][j] * S["u_tilde_ub"][j])

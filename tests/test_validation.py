@@ -155,18 +155,18 @@ def test_computed_u_tilde_bound_runs_for_large_arm_mass_errors(tmp_path):
                  "--no-figures", "--out", str(out)])
     assert code == EXIT_OK
     summary = json.loads((out / "summary.json").read_text())
-    np.testing.assert_allclose(summary["u_tilde_ub"], [5.0, 26.772], rtol=1e-4)
+    np.testing.assert_allclose(summary["u_tilde_ub"][:2], [5.0, 26.772], rtol=1e-4)
 
 
 def test_design_failure_is_bad_input_before_anything_is_written(tmp_path, capsys, monkeypatch):
-    """A scenario the controller design cannot serve (a ValueError while
+    """A scenario the controller design cannot serve (a ScenarioError while
     the design is derived) is a one-line error, exit 2, no output folder:
     the design is computed before the folder is made."""
     from dualarm_drake import design
     from dualarm_drake.cli import EXIT_BAD_INPUT, main
 
     def refuse(scenario):
-        raise ValueError("uncertainty.arm_mass_error = 0.2: out of range")
+        raise ScenarioError("uncertainty.arm_mass_error = 0.2: out of range")
 
     monkeypatch.setattr(design, "u_tilde_bound", refuse)
     out = tmp_path / "o"

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pydrake.symbolic as sym
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import AffineSystem, Multiplexer
+from pydrake.systems.primitives import AffineSystem, Multiplexer, SymbolicVectorSystem
 
 
 def static_affine(D, y0) -> AffineSystem:
@@ -54,3 +54,43 @@ class AffineBlock(Diagram):
         builder.BuildInto(self)
         self.set_name(name)
         self.D, self.y0 = np.asarray(D, float), np.asarray(y0, float)
+
+
+class FormulaBlock(Diagram):
+    """y = fn(u_1, ..., u_k) for a formula that is not affine (e.g. a
+    rotation by a measured angle): a Multiplexer and a stateless
+    SymbolicVectorSystem (C++), with the same named ports as AffineBlock."""
+
+    def __init__(self, name, inputs, output, fn):
+        super().__init__()
+        u = sym.MakeVectorVariable(sum(n for _, n in inputs), "u")
+        args, start = [], 0
+        for _, n in inputs:
+            args.append(u[start:start + n])
+            start += n
+        with np.errstate(all="ignore"):  # numpy's object loops read stale FP flags
+            y = np.asarray(fn(*args), dtype=object).ravel()
+        y = np.array([v if isinstance(v, sym.Expression) else sym.Expression(v) for v in y])
+        builder = DiagramBuilder()
+        law = builder.AddNamedSystem(f"{name}_formula", SymbolicVectorSystem(input=u, output=y))
+        if len(inputs) == 1:
+            builder.ExportInput(law.get_input_port(), inputs[0][0])
+        else:
+            mux = builder.AddNamedSystem(f"{name}_inputs", Multiplexer([n for _, n in inputs]))
+            builder.Connect(mux.get_output_port(), law.get_input_port())
+            for i, (port, _) in enumerate(inputs):
+                builder.ExportInput(mux.get_input_port(i), port)
+        builder.ExportOutput(law.get_output_port(), output)
+        builder.BuildInto(self)
+        self.set_name(name)
+
+
+def formula_block(name, inputs, output, fn):
+    """The C++ block of the formula y = fn(u_1, ..., u_k) (written once,
+    generic over floats, arrays and symbolic expressions): an AffineBlock
+    where fn is affine in its inputs, else a FormulaBlock."""
+    try:
+        D, y0 = affine_map(fn, [n for _, n in inputs])
+    except RuntimeError:  # not affine: DecomposeAffineExpressions refuses
+        return FormulaBlock(name, inputs, output, fn)
+    return AffineBlock(name, inputs, output, D, y0)

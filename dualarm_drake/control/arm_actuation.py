@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pydrake.symbolic as sym
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, MatrixGain
 
-from dualarm_drake.control.affine import AffineBlock, affine_map
+from dualarm_drake.control.affine import formula_block
 
 
 def fingertip_position(q, *, J, base):
@@ -14,16 +15,43 @@ def fingertip_position(q, *, J, base):
     return np.asarray(J, float) @ q + np.asarray(base, float)
 
 
-def arm_feedforward(reference, arm_state, *, J, base, grasp_offset, H, g, kp, kv):
-    """tau'_i = H_i J_i^-1 [xdd_r + Kv (xd_r - xd_i) + Kp (x_r - d_i - x_i)] + g_i
+def rotate(theta, d, turning=True):
+    """R(theta) d and S R(theta) d (S = [[0, -1], [1, 0]], d/dtheta R = S R):
+    theta a float or symbolic expression; turning=False is theta = 0."""
+    if not turning:
+        return np.asarray(d, float), np.array([-d[1], d[0]], float)
+    c, s = (sym.cos(theta), sym.sin(theta)) if isinstance(theta, (sym.Expression, sym.Variable)) \
+        else (np.cos(theta), np.sin(theta))
+    Rd = np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+    return Rd, np.array([-Rd[1], Rd[0]])
+
+
+def fingertip_target(reference, grasp_offset, turning=True):
+    """Arm i's fingertip reference (position, velocity, acceleration): the
+    point of the box reference x_r carried by the box, x_r - R(theta_r) d_i,
+    d_i = box centre - fingertip centre at the start (box frame, theta =
+    0). Differentiated: - omega S R d_i and - alpha S R d_i + omega^2 R d_i.
+    reference = [x_r, xd_r, xdd_r] per axis [x, y, theta]."""
+    r = reference
+    Rd, SRd = rotate(r[2], grasp_offset, turning)
+    if not turning:
+        return r[0:2] - Rd, r[3:5], r[6:8]
+    omega, alpha = r[5], r[8]
+    return r[0:2] - Rd, r[3:5] - omega * SRd, r[6:8] - alpha * SRd + omega * omega * Rd
+
+
+def arm_feedforward(reference, arm_state, *, J, base, grasp_offset, H, g, kp, kv, turning):
+    """tau'_i = H_i J_i^-1 [xdd_r,i + Kv (xd_r,i - xd_i) + Kp (x_r,i - x_i)] + g_i
     (eqs 31, 35 with the PD terms inside H_i J_i^-1; docs/theory.md §7),
-    x_i = J_i q_i + b_i, xd_i = J_i qd_i. reference = [x_r, xd_r, xdd_r],
-    arm_state = [q_i, qd_i]; floats, arrays or symbolic."""
+    x_i = J_i q_i + b_i, xd_i = J_i qd_i, and (x_r,i, xd_r,i, xdd_r,i) the
+    fingertip target (fingertip_target; turning=False: the box reference
+    never turns). reference (9), arm_state = [q_i, qd_i]; kp, kv of the x,
+    y axes; floats, arrays or symbolic."""
     J = np.asarray(J, float)
-    r, q, qd = reference, arm_state[:2], arm_state[2:]
+    q, qd = arm_state[:2], arm_state[2:]
     kp, kv = np.asarray(kp, float), np.asarray(kv, float)
-    x_r = r[0:2] - np.asarray(grasp_offset, float)
-    a = r[4:6] + kv * (r[2:4] - J @ qd) + kp * (x_r - fingertip_position(q, J=J, base=base))
+    x_r, xd_r, xdd_r = fingertip_target(reference, np.asarray(grasp_offset, float), turning)
+    a = xdd_r + kv * (xd_r - J @ qd) + kp * (x_r - fingertip_position(q, J=J, base=base))
     return np.asarray(H, float) @ np.linalg.inv(J) @ a + np.asarray(g, float)
 
 
@@ -32,28 +60,31 @@ class ArmActuation(Diagram):
 
         tau'_i = H_i J_i^-1 [xdd_r + Kv (xd_r,i - xd_i) + Kp (x_r,i - x_i)] + g_i,
 
-    x_i = J_i q_i + b_i the fingertip position, x_r,i = x_r - d_i the
-    reference shifted to arm i's task frame by the grasp offset d_i (box
+    x_i = J_i q_i + b_i the fingertip position, x_r,i = x_r - R(theta_r) d_i
+    the reference carried to arm i's fingertip by the grasp offset d_i (box
     centre minus fingertip centre at the start). With the PD terms inside
     H_i J_i^-1 the arm's task-space error dynamics are eq. (32)/(36):
     xdd_r,i - xdd_i + Kv (.) + Kp (.) = J_i H_i^-1 J_i^T (f_arm,i - f_di).
 
-    Inputs ``reference`` = [x_r, xd_r, xdd_r], ``arm_state`` = [q_i, qd_i],
-    ``f_d`` = f_di. Outputs ``tau_prime`` (needs only the reference and the
-    state, so the distributor can use it without an algebraic loop) and
-    ``tau_act``. H_i and g_i are the controller's model of the arm.
-    Built from Drake's C++ primitives: tau' is the AffineBlock of
+    Inputs ``reference`` = [x_r, xd_r, xdd_r] (9: [x, y, theta] each),
+    ``arm_state`` = [q_i, qd_i], ``f_d`` = f_di. With ``turning`` the
+    fingertip follows its contact point on the turning box
+    (fingertip_target), a FormulaBlock; else an AffineBlock. Outputs
+    ``tau_prime`` (needs only the reference and the state, so the
+    distributor can use it without an algebraic loop) and ``tau_act``. H_i and g_i are the controller's model of the arm.
+    Built from Drake's C++ primitives: tau' is the block of
     arm_feedforward, tau_act an Adder of tau' and MatrixGain(J_i^T) f_di.
     """
 
-    def __init__(self, *, J, base, grasp_offset, H, g, kp, kv, name="arm_actuation"):
+    def __init__(self, *, J, base, grasp_offset, H, g, kp, kv, turning=False,
+                 name="arm_actuation"):
         super().__init__()
         J = np.asarray(J, float)
-        D, y0 = affine_map(lambda r, x: arm_feedforward(
-            r, x, J=J, base=base, grasp_offset=grasp_offset, H=H, g=g, kp=kp, kv=kv), [6, 4])
         builder = DiagramBuilder()
-        tau_prime = builder.AddSystem(AffineBlock(
-            f"{name}_tau_prime", [("reference", 6), ("arm_state", 4)], "tau_prime", D=D, y0=y0))
+        tau_prime = builder.AddSystem(formula_block(
+            f"{name}_tau_prime", [("reference", 9), ("arm_state", 4)], "tau_prime",
+            lambda r, x: arm_feedforward(r, x, J=J, base=base, grasp_offset=grasp_offset,
+                                         H=H, g=g, kp=kp, kv=kv, turning=turning)))
         share = builder.AddNamedSystem(f"{name}_JT", MatrixGain(J.T))
         total = builder.AddNamedSystem(f"{name}_sum", Adder(2, 2))
         builder.Connect(tau_prime.get_output_port(), total.get_input_port(0))

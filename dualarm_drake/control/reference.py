@@ -15,25 +15,30 @@ _HOLD = 1.0
 
 
 class PiecewiseLinearPath:
-    """x_r(t) through waypoints at constant velocity per segment, then hold.
+    """The object's reference pose x_r(t) = [x, y, theta] through waypoints
+    at constant velocity per segment, then hold.
 
-    The paper's ramp is ``PiecewiseLinearPath([[0, 0], [10, 10]], [10])``.
-    The velocity steps at each corner (xdd_r = 0 everywhere); the TIRT turns
-    those steps into smooth motion. The path is one first-order-hold
-    PiecewisePolynomial (``polynomial``), with hold segments before the
-    start time and after the last waypoint; it is the only evaluation of
-    x_r(t): the C++ TrajectorySource of ReferenceTrajectory and
-    ``__call__`` both read it (right-continuous at the corners: the
-    velocity at a corner is the next segment's).
+    The paper's ramp is ``PiecewiseLinearPath([[0, 0], [10, 10]], [10])``
+    (orientation 0 throughout). The velocity steps at each corner (xdd_r =
+    0 everywhere); the TIRT turns those steps into smooth motion. The path
+    is one first-order-hold PiecewisePolynomial (``polynomial``, 3 rows),
+    with hold segments before the start time and after the last waypoint;
+    it is the only evaluation of x_r(t): the C++ TrajectorySource of
+    ReferenceTrajectory and ``__call__`` both read it (right-continuous at
+    the corners: the velocity at a corner is the next segment's).
     """
 
-    def __init__(self, waypoints, segment_durations, start_time=0.0):
+    def __init__(self, waypoints, segment_durations, start_time=0.0, orientations=None):
         self.waypoints = np.asarray(waypoints, dtype=float)
         self.durations = np.asarray(segment_durations, dtype=float)
         assert self.waypoints.shape == (len(self.durations) + 1, 2)
+        self.orientations = (np.zeros(len(self.waypoints)) if orientations is None
+                             else np.asarray(orientations, dtype=float))
+        assert self.orientations.shape == (len(self.waypoints),)
         self.start_time = float(start_time)
         self.corner_times = self.start_time + np.concatenate([[0.0], np.cumsum(self.durations)])
-        points, breaks = self.waypoints, self.corner_times
+        points = np.column_stack([self.waypoints, self.orientations])
+        breaks = self.corner_times
         if self.start_time > 0.0:
             points, breaks = np.vstack([points[:1], points]), np.r_[0.0, breaks]
         self._points = np.vstack([points, points[-1:]])
@@ -47,16 +52,22 @@ class PiecewiseLinearPath:
     @classmethod
     def from_config(cls, reference) -> "PiecewiseLinearPath":
         """The path of a scenario's ``reference`` section (ReferenceConfig)."""
-        return cls(reference.waypoints, reference.segment_durations, reference.start_time)
+        return cls(reference.waypoints, reference.segment_durations, reference.start_time,
+                   reference.orientations)
+
+    @property
+    def turns(self) -> bool:
+        """Does the reference orientation ever leave 0?"""
+        return bool(np.any(self.orientations != 0.0))
 
     @property
     def end_time(self) -> float:
         return float(self.corner_times[-1])
 
     def __call__(self, t: float):
-        """(x_r, xd_r, xdd_r) at time t."""
+        """(x_r, xd_r, xdd_r) at time t, each [x, y, theta]."""
         pp = self.polynomial
-        return pp.value(t).ravel(), pp.EvalDerivative(t, 1).ravel(), np.zeros(2)
+        return pp.value(t).ravel(), pp.EvalDerivative(t, 1).ravel(), np.zeros(3)
 
     def distance_to_path(self, points):
         """Cross-track error: distance of each point (N x 2) from the
@@ -88,14 +99,15 @@ def tirt_step(x_t, xd_t, x_r, xd_r, xdd_r, kp, kv, T):
 
 
 def tirt_accelerations(path: PiecewiseLinearPath, kp, kv, T, duration, x0=None, xd0=None):
-    """xdd_t at every control instant k T < duration of eq. (83) run on
-    ``path`` from (x0, xd0) (default: at rest at the path's start), by
-    tirt_step, the recursion ReferenceTrajectory runs in C++."""
+    """xdd_t ([x, y, theta] per row) at every control instant k T <
+    duration of eq. (83) run on ``path`` from the pose x0 and rate xd0
+    (default: at rest at the path's start), by tirt_step, the recursion
+    ReferenceTrajectory runs in C++. kp, kv: per axis (3)."""
     kp, kv = np.asarray(kp, float), np.asarray(kv, float)
     x = path(0.0)[0] if x0 is None else np.asarray(x0, float)
-    xd = np.zeros(2) if xd0 is None else np.asarray(xd0, float)
+    xd = np.zeros(3) if xd0 is None else np.asarray(xd0, float)
     n = int(np.ceil(duration / T - 1e-9))
-    out = np.empty((n, 2))
+    out = np.empty((n, 3))
     pp = path.polynomial
     for k in range(n):
         t = k * T
@@ -105,15 +117,16 @@ def tirt_accelerations(path: PiecewiseLinearPath, kp, kv, T, duration, x0=None, 
 
 
 class ReferenceTrajectory(Diagram):
-    """The object's reference and its target impedance reference trajectory.
+    """The object's reference and its target impedance reference trajectory,
+    on three task axes [x, y, theta].
 
-    Output ``reference`` = [x_r, xd_r, xdd_r] (6): the path, a C++
+    Output ``reference`` = [x_r, xd_r, xdd_r] (9): the path, a C++
     TrajectorySource of PiecewiseLinearPath.polynomial; with a control
     period T longer than the plant step it is held between control
     instants (a ZeroOrderHold fed the path T ahead, so at t_k it holds
     x_r(t_k)).
 
-    Output ``tirt`` = [x_t, xd_t] (4): the TIRT of eq. (83), a discrete
+    Output ``tirt`` = [x_t, xd_t] (6): the TIRT of eq. (83), a discrete
     SymbolicVectorSystem (period T) built from tirt_step. It starts at the
     measured object state: set_initial_state() writes it into the context
     before the simulator initialises, so an initial error or a velocity
@@ -131,14 +144,14 @@ class ReferenceTrajectory(Diagram):
         reference = source.get_output_port()
         self._hold = None
         if held:
-            self._hold = builder.AddNamedSystem("path_hold", ZeroOrderHold(self._T, 6))
+            self._hold = builder.AddNamedSystem("path_hold", ZeroOrderHold(self._T, 9))
             builder.Connect(reference, self._hold.get_input_port())
             reference = self._hold.get_output_port()
 
-        x = sym.MakeVectorVariable(4, "x_t")
-        r = sym.MakeVectorVariable(6, "r")
+        x = sym.MakeVectorVariable(6, "x_t")
+        r = sym.MakeVectorVariable(9, "r")
         with np.errstate(all="ignore"):  # numpy's object loops read stale FP flags
-            x_next, xd_next, _ = tirt_step(x[:2], x[2:], r[:2], r[2:4], r[4:],
+            x_next, xd_next, _ = tirt_step(x[:3], x[3:], r[:3], r[3:6], r[6:],
                                            np.asarray(kp, float), np.asarray(kv, float), self._T)
         self._tirt = builder.AddNamedSystem("tirt", SymbolicVectorSystem(
             state=x, input=r, dynamics=np.r_[x_next, xd_next], output=x, time_period=self._T))
@@ -153,8 +166,8 @@ class ReferenceTrajectory(Diagram):
         return self._path
 
     def set_initial_state(self, context, x_measured):
-        """The TIRT at the measured object state [x0, xd0], and the path's
-        hold (if any) at x_r(0), in this system's context (before
+        """The TIRT at the measured object state [x0, xd0] (6), and the
+        path's hold (if any) at x_r(0), in the root context (before
         Simulator.Initialize)."""
         self._tirt.GetMyMutableContextFromRoot(context).SetDiscreteState(
             np.asarray(x_measured, float))

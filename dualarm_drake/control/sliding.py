@@ -52,7 +52,7 @@ def boundary_layer(u_tilde_ub, eta, omega_max):
 
 
 def sliding_law(e, ed, integral, *, kp, kv, B, C, eta, u_tilde_ub, omega_max, mode):
-    """u of eqs (87)-(104) per task axis (x and y decoupled, eq. 82):
+    """u of eqs (87)-(104) per task axis (x, y and theta decoupled, eq. 82):
 
         s   = ed + B e + C int_0^t e dtau                      (87)
         u   = (Kp - C) e + (Kv - B) ed - rho                    (93)
@@ -62,7 +62,7 @@ def sliding_law(e, ed, integral, *, kp, kv, B, C, eta, u_tilde_ub, omega_max, mo
 
     and u = 0 in mode "off". (Eq 94 as printed gives +(ut_ub + eta) for
     s < 0; the sign function is meant: docs/theory.md §10.)
-    Arguments per axis (arrays of 2, or N x 2 samples), floats or pydrake
+    Arguments per axis (arrays of n, or N x n samples), floats or pydrake
     symbolic expressions. Returns (u, s)."""
     if mode not in MODES:
         raise ValueError(f"mode = {mode!r}: must be one of {MODES}")
@@ -93,8 +93,9 @@ class BoundaryLayerSlidingController(Diagram):
     sd = u~ - rho (eq 95): inside the layer a first-order low-pass filter
     of the perturbation with break frequency omega_max (eqs 99-101).
 
-    Inputs ``tirt`` = [x_t, xd_t], ``x_measured`` = [x, xd]; outputs ``u``,
-    ``s`` and ``integral`` (2 each), held between control instants.
+    Inputs ``tirt`` = [x_t, xd_t], ``x_measured`` = [x, xd] (2 n each);
+    outputs ``u``, ``s`` and ``integral`` (n each), held between control
+    instants. n is the number of task axes, len(kp): 3, [x, y, theta].
     """
 
     def __init__(self, *, kp, kv, B, C, eta, u_tilde_ub, omega_max, mode: str, period: float):
@@ -105,20 +106,21 @@ class BoundaryLayerSlidingController(Diagram):
         self.gain = np.asarray(u_tilde_ub, float) + np.asarray(eta, float)
         self.phi = boundary_layer(u_tilde_ub, eta, omega_max)
         T = float(period)
-        I, Z = np.eye(4), np.zeros(4)
+        n = len(kp)
+        I, Z = np.eye(2 * n), np.zeros(2 * n)
         builder = DiagramBuilder()
         errors = builder.AddSystem(AffineBlock(
-            "tracking_errors", [("tirt", 4), ("x_measured", 4)], "errors",
+            "tracking_errors", [("tirt", 2 * n), ("x_measured", 2 * n)], "errors",
             D=np.hstack([I, -I]), y0=Z))
-        e = sym.MakeVectorVariable(4, "e")
-        integral = sym.MakeVectorVariable(2, "int_e")
+        e = sym.MakeVectorVariable(2 * n, "e")
+        integral = sym.MakeVectorVariable(n, "int_e")
         with np.errstate(all="ignore"):  # numpy's object loops read stale FP flags
-            u, s = sliding_law(e[:2], e[2:], integral, kp=kp, kv=kv, B=B, C=C, eta=eta,
+            u, s = sliding_law(e[:n], e[n:], integral, kp=kp, kv=kv, B=B, C=C, eta=eta,
                                u_tilde_ub=u_tilde_ub, omega_max=omega_max, mode=mode)
         law = builder.AddNamedSystem("sliding_law", SymbolicVectorSystem(
-            state=integral, input=e, dynamics=integral + T * e[:2],
+            state=integral, input=e, dynamics=integral + T * e[:n],
             output=np.r_[u, s, integral], time_period=T))
-        split = builder.AddNamedSystem("sliding_outputs", Demultiplexer([2, 2, 2]))
+        split = builder.AddNamedSystem("sliding_outputs", Demultiplexer([n, n, n]))
         builder.Connect(errors.get_output_port(), law.get_input_port())
         builder.Connect(law.get_output_port(), split.get_input_port())
         builder.ExportInput(errors.GetInputPort("tirt"), "tirt")
