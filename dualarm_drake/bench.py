@@ -22,10 +22,11 @@ process's load does not inflate the way it does wall time.
   closed_loop - physics_replay is what the controller costs, and
   closed_loop_over_replay = physics_replay / closed_loop;
 - distributor_us_median: one certified solve through the LoadDistributor
-  alone (new inputs fixed, its f_d0 output evaluated), on the inputs
-  recorded from the closed loop; distributor_in_loop_us_median: its cache
-  calculation as the running diagram does it, per step; the largest force
-  difference to the certified Clarabel path (EnergyQP(solver="clarabel"));
+  leaf alone (its packed input fixed, its packed output evaluated), on the
+  inputs recorded from the closed loop; distributor_in_loop_us_median: its
+  output callback's computation as the running diagram calls it, per step;
+  the largest force difference to the certified Clarabel path
+  (EnergyQP(solver="clarabel"));
   fresh_program_us_median: a
   MathematicalProgram built from scratch and solved with Clarabel each
   call (the naive baseline), on the same inputs; their ratio, and the
@@ -103,28 +104,33 @@ def closed_loop_us_per_step(scenario, duration):
 
 
 def distributor_timings(scenario, run, samples=2000):
-    """Median us of a certified solve through the LeafSystem, and of a
-    fresh MathematicalProgram + Clarabel, on the closed loop's inputs."""
+    """Median us of a certified solve through the LoadDistributor leaf
+    (its packed input fixed, its packed output evaluated), of the same
+    solve inside the running closed loop, and of a fresh
+    MathematicalProgram + Clarabel, on the closed loop's inputs."""
     from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
-    from dualarm_drake.control.load_distribution import J_BLOCK, EnergyQP, LoadDistributor
+    from dualarm_drake.control.energy_qp import J_BLOCK, EnergyQP
+    from dualarm_drake.control.load_distributor import LoadDistributor
     from dualarm_drake.diagram import make_energy_qp
     L = run.logs
     idx = np.linspace(0, len(L["t"]) - 1, min(samples, len(L["t"]))).astype(int)
     f_d, tau_prime = L["f_d"][idx], L["tau_prime"][idx]
+    # The previous logged sample's forces and active set (the loop feeds
+    # back the previous step's: its warm start).
+    before = np.maximum(idx - 1, 0)
+    previous = np.hstack([L["f_d0"][before], L["f_d1"][before], L["active_set"][before]])
+    # No squeeze release limit: the leaf solves the fresh program's problem.
     system = LoadDistributor(make_energy_qp(scenario))
     context = system.CreateDefaultContext()
-    ports = [system.GetInputPort(n) for n in ("f_d", "tau_prime0", "tau_prime1")]
-    out = system.GetOutputPort("f_d0")
+    port, out = system.get_input_port(), system.get_output_port()
     certified, forces = [], []
     for k in range(len(idx)):
-        ports[0].FixValue(context, f_d[k])
-        ports[1].FixValue(context, tau_prime[k, :2])
-        ports[2].FixValue(context, tau_prime[k, 2:])
+        port.FixValue(context, np.concatenate([f_d[k], tau_prime[k], previous[k]]))
         t0 = CLOCK()
-        out.Eval(context)
+        value = out.Eval(context)
         certified.append(CLOCK() - t0)
-        forces.append(system.solution(context).f)
+        forces.append(value[:4].copy())
 
     solver = ClarabelSolver()
     fresh, fresh_forces = [], []
@@ -145,14 +151,24 @@ def distributor_timings(scenario, run, samples=2000):
     def rel(a, b):
         a, b = np.asarray(a), np.asarray(b)
         return float(np.max(np.abs(a - b) / (1.0 + np.abs(b).max(axis=1, keepdims=True))))
-    # The same solve inside the running closed loop (its cache calc, per step).
+    # The same solve inside the running closed loop: the leaf's output
+    # callback, timed per call.
     from pydrake.systems.analysis import Simulator
 
     from dualarm_drake.diagram import build_diagram, set_initial_conditions
     from dualarm_drake.scenario import replace
     short = replace(scenario, duration=1.0)
     handles = build_diagram(short)
-    handles.systems["distributor"].solve_times = in_loop = []
+    leaf = handles.systems["distributor"].leaf
+    in_loop = []
+    untimed = leaf.distribute
+
+    def timed(v):
+        t0 = CLOCK()
+        out = untimed(v)
+        in_loop.append(CLOCK() - t0)
+        return out
+    leaf.distribute = timed
     sim = Simulator(handles.diagram)
     set_initial_conditions(handles, sim.get_mutable_context(), short)
     sim.AdvanceTo(short.duration)

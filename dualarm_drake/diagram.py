@@ -27,8 +27,9 @@ from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from dualarm_drake.control.arm_actuation import ArmActuation
 from dualarm_drake.control.estimator import LeaderObjectEstimator
-from dualarm_drake.control.load_distribution import (EnergyQP, GraspLimits, LoadDistributor,
-                                                     certificate_slices)
+from dualarm_drake.control.certificate import certificate_slices
+from dualarm_drake.control.energy_qp import EnergyQP, GraspLimits
+from dualarm_drake.control.load_distributor import LoadDistribution
 from dualarm_drake.control.object_law import ObjectForceLaw
 from dualarm_drake.control.reference import PiecewiseLinearPath, ReferenceTrajectory
 from dualarm_drake.control.sampling import SampleAndHold
@@ -96,13 +97,17 @@ def make_energy_qp(scenario: Scenario, u_ub=None) -> EnergyQP:
                     kkt_tolerance=scenario.distributor.kkt_tolerance)
 
 
-def static_hold_forces(scenario: Scenario, qp: EnergyQP):
-    """The distributor's answer for the box at rest: the initial squeeze."""
+def static_hold_inputs(scenario: Scenario):
+    """(f_d, tau') of the box at rest."""
     g = scenario.plant.gravity
     f_d = np.array([0.0, scenario.model_object_mass() * g])
     tau_prime = np.concatenate([arm_inertia(scenario, i, model=True)[1] for i in range(2)])
-    d = qp.solve(f_d, tau_prime)
-    return d.f
+    return f_d, tau_prime
+
+
+def static_hold_forces(scenario: Scenario, qp: EnergyQP):
+    """The distributor's answer for the box at rest: the initial squeeze."""
+    return qp.solve(*static_hold_inputs(scenario)).f
 
 
 def build_diagram(scenario: Scenario) -> DiagramHandles:
@@ -161,10 +166,10 @@ def build_diagram(scenario: Scenario) -> DiagramHandles:
     paper_g = ([arm_inertia(s, i, model=True)[1] for i in range(2)]
                if s.distributor.paper_tau_prime else None)
     sys["distributor"] = builder.AddNamedSystem(
-        "load_distributor", LoadDistributor(
+        "load_distributor", LoadDistribution(
             qp, internal_force=s.distributor.internal_force, paper_g=paper_g,
             release_rate=s.distributor.squeeze_release_rate, period=T,
-            initial_forces=f_static))
+            initial_inputs=static_hold_inputs(s)))
     for i, name in enumerate(ARMS):
         H, g = arm_inertia(s, i, model=True)
         sys[f"{name}_actuation"] = builder.AddSystem(ArmActuation(

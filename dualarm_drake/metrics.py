@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from dualarm_drake.control.sliding import boundary_layer
-from dualarm_drake.control.load_distribution import STATISTICS as STAT_FIELDS
+from dualarm_drake.control.chi import chi_from_forces
+from dualarm_drake.control.load_distributor import STATISTICS as STAT_FIELDS
 from dualarm_drake.plant.model import ARM_BASE_X, J
 
 #: Seconds after each corner of the reference (and the start) before the
@@ -38,7 +39,8 @@ def collect_logs(handles, root_context) -> dict:
         "tau_prime": np.hstack([raw["tau_prime0"], raw["tau_prime1"]]),
         "tau": np.hstack([raw["tau_act0"], raw["tau_act1"]]),
         "f_contact0": raw["f_contact"][:, 0:2], "f_contact1": raw["f_contact"][:, 2:4],
-        "chi": handles.systems["distributor"].chi_from_logs(raw["f_d0"], raw["f_d1"], raw["f_d"]),
+        "chi": chi_from_forces(np.hstack([raw["f_d0"], raw["f_d1"]]), raw["f_d"],
+                               handles.systems["distributor"].internal_force)[0],
         "u": raw["u"], "integral": raw["integral"],
         "s": handles.systems["sliding"].sliding_variable_from_logs(
             raw["tirt"], raw["x_measured"], raw["integral"]),

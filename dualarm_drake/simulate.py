@@ -14,7 +14,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
-from dualarm_drake.control.load_distribution import NonFiniteInput
+from dualarm_drake.control.load_distributor import NonFiniteInput
 from dualarm_drake.diagram import DiagramHandles, build_diagram, set_initial_conditions
 from dualarm_drake.metrics import collect_logs, summarize
 from dualarm_drake.scenario import Scenario, validate_scenario
@@ -80,7 +80,9 @@ def _first_nonfinite(handles: DiagramHandles, root_context):
         ctx = system.GetMyContextFromRoot(root_context)
         for i in range(system.num_output_ports()):
             port = system.get_output_port(i)
-            if port.get_name() in ("chi", "statistics"):  # NaN by definition (documented)
+            # NaN by definition (documented): the statistics before their
+            # first step, the certificate's kkt part on a relaxed step.
+            if port.get_name() in ("statistics", "certificate"):
                 continue
             try:
                 value = port.Eval(ctx)
@@ -162,8 +164,8 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interr
                     return EventStatus.ReachedTermination(
                         diagram, f"grasp lost at t = {t:.3f} s: arm {i} slipped "
                                  f"{value:+.4f} m (safety.max_slip = {max_slip} m)")
-        if stop_infeasible and dist.infeasible_steps(dist.GetMyContextFromRoot(root_context)):
-            first = dist.first_infeasible_time(dist.GetMyContextFromRoot(root_context))
+        if stop_infeasible and dist.infeasible_steps(root_context):
+            first = dist.first_infeasible_time(root_context)
             return EventStatus.ReachedTermination(
                 diagram, f"infeasible grasp at t = {first:.3f} s: no distribution meets "
                          "the friction and contact constraints (distributor.on_infeasible = stop)")
@@ -206,7 +208,7 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
                 reason = first.message()
             dist = handles.systems["distributor"]
             if (scenario.distributor.on_infeasible == "stop"
-                    and not dist.solution(dist.GetMyContextFromRoot(root)).feasible):
+                    and not dist.solution(root)["status"][0]):
                 status = "stopped"
                 reason = ("infeasible grasp at t = 0.000 s: no distribution meets the friction "
                           "and contact constraints (distributor.on_infeasible = stop)")

@@ -71,10 +71,11 @@ from dualarm_drake.scenario import (Scenario, ScenarioError, dump_scenario, load
 #: docstring).
 SPEED_MARGIN = 1.5
 #: Logged signals allowed to hold NaN: chi is undefined where F is
-#: singular, and the distributor's statistics use NaN for "not yet"
+#: singular, the distributor's statistics use NaN for "not yet"
 #: (kkt_residual_max before the first feasible step, the infeasible times
-#: before the first infeasible one).
-NAN_ALLOWED_LOGS = ("chi", "statistics")
+#: before the first infeasible one), and a relaxed (infeasible) step has no
+#: KKT certificate (kkt, kkt_residual: NaN).
+NAN_ALLOWED_LOGS = ("chi", "statistics", "kkt", "kkt_residual")
 #: Summary fields the aggregate reports the worst sample of.
 WORST_FIELDS = ("tracking_error_ss_max", "tirt_error_ss_max", "slip_max", "chatter_index")
 #: Samples a local worker process runs before it is replaced by a fresh

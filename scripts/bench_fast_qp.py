@@ -7,10 +7,12 @@ Two problem sequences per row set:
   - "random": independent draws, f_d in [-50, 50]^2, tau' in [-20, 20]^4
     (the warm start is then mostly wrong: a worst case).
 
-ActiveSetQP is timed on plain-list data ("lists", the hot path) and on the
-numpy arrays EnergyQP.problem returns ("numpy", with the tolist()
-conversion); EnergyQP is timed end to end from (f_d, tau'), as the
-LoadDistributor calls it (problem set-up, Clarabel, certificate).
+ActiveSetQP is timed on plain-list data ("lists", the hot path, as
+EnergyQP.step_data gives it) and on the numpy arrays EnergyQP.problem
+returns ("numpy", with the tolist() conversion), each call warm started
+from the previous call's active set as the LoadDistributor does; EnergyQP
+(Clarabel) is timed end to end from (f_d, tau') (problem set-up, Clarabel,
+certificate).
 
 Usage: python scripts/bench_fast_qp.py [--n 2000] [--seed 0]
 """
@@ -24,7 +26,7 @@ import time
 import numpy as np
 
 from dualarm_drake.control.fast_qp import ActiveSetQP
-from dualarm_drake.control.load_distribution import EnergyQP, GraspLimits
+from dualarm_drake.control.energy_qp import EnergyQP, GraspLimits
 
 CONFIGS = {
     "grasp (m=6)": GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0),
@@ -53,6 +55,18 @@ def median_us(fn, args):
         fn(*a)
         times.append(clock() - t0)
     return statistics.median(times) / 1e3
+
+
+def warm_chain(fast):
+    """fast.solve warm started from the previous call's active set (cold
+    after a failure), as the LoadDistributor does from its Context."""
+    warm = [None]
+
+    def solve(b, beq, lb, ub):
+        out = fast.solve(b, beq, lb, ub, warm[0])
+        warm[0] = None if out is None else out.side
+        return out
+    return solve
 
 
 def clarabel_solver(ref, failures):
@@ -86,13 +100,13 @@ def main():
             fast = ActiveSetQP(ref.A)
             # Certification and iteration counts, outside the timed runs.
             uncertified, one_solve = 0, 0
+            solve = warm_chain(fast)
             for a in lists:
-                uncertified += fast.solve(*a) is None
-                one_solve += fast.iterations == 1
-            fast.reset()
-            t_lists = median_us(fast.solve, lists)
-            fast.reset()
-            t_numpy = median_us(fast.solve, arrays)
+                out = solve(*a)
+                uncertified += out is None
+                one_solve += out is not None and out.iterations == 1
+            t_lists = median_us(warm_chain(fast), lists)
+            t_numpy = median_us(warm_chain(fast), arrays)
             failures = []
             t_clarabel = median_us(clarabel_solver(ref, failures), pairs)
             print(f"{name:22s} {kind:10s} {t_lists:11.2f} {t_numpy:11.2f} {t_clarabel:9.2f} "

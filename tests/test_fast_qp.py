@@ -8,10 +8,8 @@ import numpy as np
 import pytest
 from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
-from dualarm_drake.control.fast_qp import ActiveSetQP
-from dualarm_drake.control.kkt import kkt_certificate
-from dualarm_drake.control.load_distribution import (J_BLOCK, EnergyQP, GraspLimits,
-                                                     grasp_rows)
+from dualarm_drake.control.energy_qp import J_BLOCK, EnergyQP, GraspLimits, grasp_rows
+from dualarm_drake.control.fast_qp import ActiveSetQP, Solution
 
 BASE = dict(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0)
 AEQ = np.hstack([np.eye(2), np.eye(2)])
@@ -75,30 +73,38 @@ def test_matches_certified_clarabel(name):
     rng = np.random.default_rng(sum(map(ord, name)))
     compared = unique = infeasible = 0
     sides_seen, upper_seen = set(), 0
+    warm = None
     for _ in range(500):
         f_d, tau_prime, cost_tau = draw(rng, separate_cost)
-        Q, b, Aeq, beq, A, lb, ub = ref.problem(f_d, tau_prime)
-        if cost_tau is not None:
-            b = J_BLOCK @ cost_tau
-        out = fast.solve(b, beq, lb, ub)       # warm from the previous draw
+        Q, b, Aeq, beq, A, lb, ub = ref.problem(f_d, tau_prime, cost_tau_prime=cost_tau)
+        out = fast.solve(b, beq, lb, ub, warm)  # warm from the previous draw
+        warm = None if out is None else out.side
         try:
             d = ref.solve(f_d, tau_prime, cost_tau_prime=cost_tau)
         except RuntimeError:                    # Clarabel gave up: no reference
-            assert out is None or out[4] <= CERTIFIED
+            assert out is None or out.certificate.residual <= CERTIFIED
             continue
         if not d.feasible:
             infeasible += 1
             assert out is None, f"infeasible problem solved: f_d={f_d}, tau'={tau_prime}"
             continue
         assert out is not None, f"not certified: f_d={f_d}, tau'={tau_prime}"
-        f, y_eq, y, side, residual = out
-        assert type(residual) is float and all(type(v) is float for v in f + y_eq + y)
+        f, y_eq, y, side, cert, _ = out
+        assert all(type(v) is float for v in f + y_eq + y + list(cert))
         assert all(type(s) is int and s in (-1, 0, 1) for s in side)
         f, y_eq, y, side = map(np.array, (f, y_eq, y, side))
-        cert = kkt_certificate(Q, b, Aeq, beq, A, lb, ub, f, y_eq, y)
-        assert residual <= CERTIFIED
-        # Same formula; the sums differ only in order (rounding).
-        assert residual == pytest.approx(cert.residual, rel=1e-6, abs=1e-14)
+        assert cert.residual <= CERTIFIED
+        # The residuals, recomputed from their definitions in numpy (an
+        # independent check of kkt.kkt_certificate, which both paths use).
+        scale = scale_of(b, beq, f)
+        Af = A @ f
+        stat = np.max(np.abs(f + b - Aeq.T @ y_eq - A.T @ y)) / scale
+        primal = max(np.max(np.abs(Aeq @ f - beq)), np.max(lb - Af), np.max(Af - ub), 0) / scale
+        assert cert.stationarity == pytest.approx(stat, rel=1e-6, abs=1e-15)
+        assert cert.primal == pytest.approx(primal, rel=1e-6, abs=1e-15)
+        assert np.all(y[side > 0] >= 0) and np.all(y[side < 0] <= 0)
+        assert np.max(np.abs(y * np.where(side > 0, Af - lb, np.where(side < 0, ub - Af, 0))),
+                      initial=0) / scale ** 2 == pytest.approx(cert.complementarity, abs=1e-15)
         assert d.certificate.residual <= 1e-11, "the reference is not exact"
         scale = scale_of(b, beq, d.f)
         assert np.max(np.abs(f - d.f)) <= MATCH * scale
@@ -135,8 +141,8 @@ def test_degenerate_vertex_h3_h4():
         Q, b, Aeq, beq, A, lb, ub = ref.problem(f_d, tau_prime)
         out = fast.solve(b, beq, lb, ub)
         d = ref.solve(f_d, tau_prime)
-        assert out is not None and out[4] <= CERTIFIED
-        f, y_eq, y, side, _ = map(np.asarray, out)
+        assert out is not None and out.certificate.residual <= CERTIFIED
+        f, y_eq, y, side = map(np.asarray, out[:4])
         scale = scale_of(b, beq, f)
         degenerate += not licq(A, lb, ub, f, scale)
         # Clarabel is not polished on a dependent active set: good to its
@@ -159,11 +165,13 @@ def test_infeasible_returns_none(f_dy):
         b = J_BLOCK @ rng.uniform(-20, 20, 4)
         for warm in (None, [1, 0, 1, 0, 0, 1], [0, 0, 0, 0, 0, 0]):
             assert fast.solve(b, [rng.uniform(-50, 50), f_dy], lb, ub, warm_side=warm) is None
-            assert fast.side == [0] * 6            # a failure resets the warm start
-    # f_dy = 0 is feasible (and degenerate: all four friction rows active).
-    out = fast.solve(J_BLOCK @ rng.uniform(-20, 20, 4), [10.0, 0.0], lb, ub)
-    assert out is not None and out[4] <= CERTIFIED
-    assert out[0][1] == pytest.approx(0.0, abs=1e-12) and out[0][3] == pytest.approx(0.0, abs=1e-12)
+    # f_dy = 0 is feasible (and degenerate: all four friction rows active);
+    # the failures before leave nothing behind: the same as a fresh solver.
+    b = J_BLOCK @ rng.uniform(-20, 20, 4)
+    out = fast.solve(b, [10.0, 0.0], lb, ub)
+    assert out == ActiveSetQP(A).solve(b, [10.0, 0.0], lb, ub)
+    assert out is not None and out.certificate.residual <= CERTIFIED
+    assert out.f[1] == pytest.approx(0.0, abs=1e-12) and out.f[3] == pytest.approx(0.0, abs=1e-12)
 
 
 @pytest.mark.parametrize("name", ["grasp", "grasp_effort_cost"])
@@ -172,28 +180,25 @@ def test_warm_start_is_one_kkt_solve(name):
     ref = EnergyQP(limits)
     rng = np.random.default_rng(11)
     solved = 0
+    fast = ActiveSetQP(ref.A)
     for _ in range(100):
         f_d, tau_prime, cost_tau = draw(rng, separate_cost)
-        _, b, _, beq, _, lb, ub = ref.problem(f_d, tau_prime)
-        if cost_tau is not None:
-            b = J_BLOCK @ cost_tau
-        fast = ActiveSetQP(ref.A)
-        first = fast.solve(b, beq, lb, ub)
+        _, b, _, beq, _, lb, ub = ref.problem(f_d, tau_prime, cost_tau_prime=cost_tau)
+        first = fast.solve(b, beq, lb, ub)      # cold: no memory of the last draw
         if first is None:
             continue
         solved += 1
-        # The previous active set, passed explicitly or kept by the solver.
-        again = fast.solve(b, beq, lb, ub, warm_side=first[3])
-        assert fast.iterations == 1 and again == first
-        again = fast.solve(b, beq, lb, ub)
-        assert fast.iterations == 1 and again == first
-        # A fresh solver handed the active set needs one solve too.
-        assert ActiveSetQP(ref.A).solve(b, beq, lb, ub, warm_side=first[3]) == first
+        assert first == ActiveSetQP(ref.A).solve(b, beq, lb, ub)
+        # Warm started from its own active set: one KKT solve, the same
+        # answer bit for bit (the order of the rows does not matter).
+        again = fast.solve(b, beq, lb, ub, warm_side=first.side)
+        assert again.iterations == 1 and again[:5] == first[:5]
+        assert first.iterations >= 1 + (sum(map(abs, first.side)) > 0)
         # A wrong warm start costs iterations, never the answer.
         wrong = rng.integers(-1, 2, len(lb)).tolist()
         other = fast.solve(b, beq, lb, ub, warm_side=wrong)
-        assert other is not None and fast.iterations <= fast.max_iterations
-        assert np.allclose(other[0], first[0], rtol=0, atol=1e-12 * scale_of(b, beq, first[0]))
+        assert other is not None and other.iterations <= fast.max_iterations
+        assert np.allclose(other.f, first.f, rtol=0, atol=1e-12 * scale_of(b, beq, first.f))
     assert solved >= 30
 
 
@@ -201,13 +206,15 @@ def test_small_trajectory_mostly_one_solve():
     """Along a smooth path of f_d the active set rarely changes."""
     ref = EnergyQP(GraspLimits(**BASE))
     fast = ActiveSetQP(ref.A)
-    ones = 0
+    ones, warm = 0, None
     ts = np.linspace(0.0, 2 * np.pi, 400)
     for t in ts:
         _, b, _, beq, _, lb, ub = ref.problem([40 * np.cos(t), 40 * np.sin(t)],
                                               10 * np.sin(t + np.arange(4)))
-        assert fast.solve(b, beq, lb, ub) is not None
-        ones += fast.iterations == 1
+        out = fast.solve(b, beq, lb, ub, warm)
+        assert isinstance(out, Solution)
+        ones += out.iterations == 1
+        warm = out.side
     assert ones >= 0.9 * len(ts)
 
 
@@ -233,8 +240,8 @@ def test_general_rows_two_sided_bounds():
         result = ClarabelSolver().Solve(prog)
         assert result.is_success()       # feasible: center meets every row
         out = ActiveSetQP(A).solve(b, beq, lb, ub)
-        assert out is not None and out[4] <= CERTIFIED
-        f = np.array(out[0])
+        assert out is not None and out.certificate.residual <= CERTIFIED
+        f = np.array(out.f)
         assert np.max(np.abs(f - result.GetSolution(x))) <= 1e-6 * scale_of(b, beq, f)
         checked += 1
     assert checked == 60

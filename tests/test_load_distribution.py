@@ -4,10 +4,12 @@
 import numpy as np
 import pytest
 
+from dualarm_drake.control.certificate import case_id, split_certificate
+from dualarm_drake.control.chi import chi_from_forces
 from dualarm_drake.control.closed_form import paper_closed_form
+from dualarm_drake.control.energy_qp import J_BLOCK, EnergyQP, GraspLimits
 from dualarm_drake.control.kkt import kkt_certificate, solve_on_active_set
-from dualarm_drake.control.load_distribution import (J_BLOCK, EnergyQP, GraspLimits,
-                                                     LoadDistributor, chi_from_forces)
+from dualarm_drake.control.load_distributor import LoadDistribution, NonFiniteInput
 
 G = 9.81
 LIMITS = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0)
@@ -52,13 +54,21 @@ def test_kkt_certificate_detects_a_wrong_point():
     qp = EnergyQP(LIMITS)
     f_d, tau_prime = np.array([3.0, 9.81]), np.array([29.43, 0, 29.43, 0])
     d = qp.solve(f_d, tau_prime)
-    data = qp.problem(f_d, tau_prime)
+    b, beq, lb, ub = qp.step_data(f_d, tau_prime)
+    A = qp.A.tolist()
+    assert kkt_certificate(b, beq, A, lb, ub, d.f, d.y_eq, d.y).residual <= 1e-12
     wrong = d.f + np.array([0.1, -0.1, -0.1, 0.1])
-    cert = kkt_certificate(*data, wrong, d.y_eq, d.y)
+    cert = kkt_certificate(b, beq, A, lb, ub, wrong, d.y_eq, d.y)
     assert cert.stationarity > 1e-3 or cert.complementarity > 1e-3
     negative = d.y.copy()
     negative[np.argmax(d.y)] *= -1
-    assert kkt_certificate(*data, d.f, d.y_eq, negative).dual > 1e-3
+    assert kkt_certificate(b, beq, A, lb, ub, d.f, d.y_eq, negative).dual > 1e-3
+    # A point off the equality or a row: primal; NaN: no certificate at all.
+    assert kkt_certificate(b, beq, A, lb, ub, d.f + [0.1, 0, 0, 0], d.y_eq, d.y).primal > 1e-3
+    nan_y = d.y.copy()
+    nan_y[0] = np.nan
+    assert np.isnan(kkt_certificate(b, beq, A, lb, ub, d.f, d.y_eq, nan_y).residual)
+    assert np.isnan(kkt_certificate(b, beq, A, lb, ub, d.f * np.nan, d.y_eq, d.y).residual)
 
 
 def test_bound_perturbation_moves_the_cost_by_the_dual():
@@ -166,6 +176,8 @@ def test_infeasible_grasp_is_flagged_and_least_violating():
     qp = EnergyQP(GraspLimits(mu=0.0, min_normal_force=1.0))
     d = qp.solve([0.0, G], [3 * G, 0, 3 * G, 0])
     assert not d.feasible and not d.certified and d.method == "relaxed"
+    # Not a KKT point of the grasp's QP: no certificate (NaN), never zeros.
+    assert np.isnan(d.certificate.residual)
     # The weight has to go somewhere: still f_d0 + f_d1 = f_d, split evenly
     # (the least-squares violation of the friction rows).
     np.testing.assert_allclose(d.f[[1, 3]], [G / 2, G / 2], rtol=1e-4)
@@ -194,29 +206,175 @@ def test_tangential_margin_reserves_friction_capacity():
     assert -mu * d.f[2] - abs(d.f[3]) >= 3.0 - 1e-8
 
 
-def test_load_distributor_system_outputs():
-    qp = EnergyQP(LIMITS)
-    system = LoadDistributor(qp, internal_force=[5.0, 0.0])
+def _fixed(system, f_d, tau_prime):
     context = system.CreateDefaultContext()
-    system.GetInputPort("f_d").FixValue(context, [2.0, G])
-    system.GetInputPort("tau_prime0").FixValue(context, [3 * G, 0.0])
-    system.GetInputPort("tau_prime1").FixValue(context, [3 * G, 0.0])
-    d = qp.solve([2.0, G], [3 * G, 0, 3 * G, 0])
-    np.testing.assert_allclose(system.GetOutputPort("f_d0").Eval(context), d.f[:2], rtol=1e-12)
-    np.testing.assert_allclose(system.GetOutputPort("f_d1").Eval(context), d.f[2:], rtol=1e-12)
-    chi = system.GetOutputPort("chi").Eval(context)
+    system.GetInputPort("f_d").FixValue(context, f_d)
+    system.GetInputPort("tau_prime0").FixValue(context, tau_prime[:2])
+    system.GetInputPort("tau_prime1").FixValue(context, tau_prime[2:])
+    return context
+
+
+def test_load_distributor_system_outputs():
+    qp = EnergyQP(LIMITS, solver="active_set")
+    system = LoadDistribution(qp, internal_force=[5.0, 0.0])
+    tau_prime = np.array([3 * G, 0.0, 3 * G, 0.0])
+    context = _fixed(system, [2.0, G], tau_prime)
+    d = EnergyQP(LIMITS).solve([2.0, G], tau_prime)   # Clarabel, polished
+    f0 = system.GetOutputPort("f_d0").Eval(context)
+    f1 = system.GetOutputPort("f_d1").Eval(context)
+    np.testing.assert_allclose(np.r_[f0, f1], d.f, rtol=0, atol=1e-12 * (1 + np.abs(d.f).max()))
+    chi, defined = chi_from_forces(np.r_[f0, f1], [2.0, G], system.internal_force)
     # eqs (17)-(18): f_di = F chi_i + Phi_di
     F = np.diag([2.0, G])
-    np.testing.assert_allclose(F @ chi[:2] + [5, 0], d.f[:2], rtol=1e-12)
-    np.testing.assert_allclose(F @ chi[2:] - [5, 0], d.f[2:], rtol=1e-12)
+    np.testing.assert_allclose(F @ chi[:2] + [5, 0], f0, rtol=1e-12)
+    np.testing.assert_allclose(F @ chi[2:] - [5, 0], f1, rtol=1e-12)
     np.testing.assert_allclose(chi[0] + chi[2], 1.0, rtol=1e-12)  # h1
     np.testing.assert_allclose(chi[1] + chi[3], 1.0, rtol=1e-12)  # h2
-    parts = LoadDistributor.split_certificate(system.GetOutputPort("certificate").Eval(context))
+    parts = split_certificate(system.GetOutputPort("certificate").Eval(context))
     status, active, kkt = parts["status"], parts["active_set"], parts["kkt"]
-    assert status[0] == 1 and status[1] == 1 and status[4] == 1 and status[5] == 1
-    assert status[3] == sum(1 << j for j in range(6) if active[j] != 0)
-    assert kkt[0] == d.certificate.residual and kkt[0] <= 1e-8
+    assert status[0] == 1 and status[1] == 1 and status[2] == 0
+    assert status[4] == 1 and status[5] == 1 and all(defined)
+    assert status[3] == case_id(active) == sum(1 << j for j in range(6) if active[j] != 0)
+    assert case_id(active) == case_id(np.array([active]))[0]
+    assert kkt[0] == max(kkt[1:]) and kkt[0] <= 1e-12
+    np.testing.assert_array_equal(active, d.active_set)
     np.testing.assert_array_equal(active[:len(qp.row_names)], d.side)
+    assert np.count_nonzero(active) >= 1
+
+
+@pytest.mark.parametrize("solver", ["active_set", "clarabel"])
+def test_distributor_equals_the_qp_solved_directly(solver):
+    """The system alone (FixValue + Eval) gives the QP's own solution, bit
+    for bit, on 100 random steps: forces, KKT residuals, active set, case;
+    with the squeeze release limit and the paper's cost tau' (eq. 46) the
+    QP is solved with min_normal and cost_tau_prime."""
+    qp = EnergyQP(LIMITS, solver=solver)
+    g = [np.array([3 * G, 0.0]), np.array([2 * G, 0.0])]
+    for options in ({}, {"release_rate": 200.0, "paper_g": g}):
+        system = LoadDistribution(qp, **options)
+        leaf = system.leaf
+        rng = np.random.default_rng(8)
+        for f_d, tau_prime in random_problems(100, 9):
+            previous = np.r_[rng.uniform(5, 30), rng.uniform(-5, 5), -rng.uniform(5, 30),
+                             rng.uniform(-5, 5), rng.integers(-1, 2, 10)]
+            context = leaf.CreateDefaultContext()
+            leaf.get_input_port().FixValue(context, np.r_[f_d, tau_prime, previous])
+            out = leaf.get_output_port().Eval(context)
+            min_normal = None
+            if options:
+                squeeze = min(previous[0], -previous[2]) - 200.0 * 1e-3
+                min_normal = (squeeze, squeeze)
+            d = qp.solve(f_d, tau_prime, cost_tau_prime=np.concatenate(g) if options else None,
+                         min_normal=min_normal, warm_side=previous[4:4 + len(qp.row_names)])
+            assert d.certified
+            np.testing.assert_array_equal(out[:4], d.f)
+            parts = split_certificate(out[4:])
+            np.testing.assert_array_equal(parts["kkt"], [d.certificate.residual, *d.certificate])
+            np.testing.assert_array_equal(parts["active_set"], d.active_set)
+            assert parts["status"][3] == case_id(d.active_set)
+            if min_normal is not None:
+                assert out[0] >= min_normal[0] - 1e-9 and -out[2] >= min_normal[1] - 1e-9
+
+
+def test_distributor_has_no_hidden_memory():
+    """Everything a step depends on is in the Context: two contexts and a
+    cloned context give the same outputs bit for bit, whatever was
+    evaluated before; advancing a context advances only its own state."""
+    from pydrake.systems.analysis import Simulator
+    qp = EnergyQP(LIMITS, solver="active_set")
+    system = LoadDistribution(qp, release_rate=200.0, initial_inputs=([0.0, G], [3 * G, 0, 3 * G, 0]))
+    names = ("f_d0", "f_d1", "certificate", "statistics")
+
+    def outputs(context):
+        return [system.GetOutputPort(n).Eval(context).copy() for n in names]
+
+    a = _fixed(system, [2.0, G], [3 * G, 0, 3 * G, 0])
+    first = outputs(a)
+    # Other solves in between (another context, other data, a cold start)
+    # change nothing.
+    other = _fixed(system, [-30.0, 25.0], [40.0, 5.0, 20.0, -5.0])
+    outputs(other)
+    qp.solve([7.0, -3.0], [1.0, 2.0, 3.0, 4.0])
+    b = _fixed(system, [2.0, G], [3 * G, 0, 3 * G, 0])
+    clone = a.Clone()
+    for ctx in (a, b, clone):
+        for x, y in zip(outputs(ctx), first):
+            np.testing.assert_array_equal(x, y)
+    # The squeeze release limit reads the held forces: the squeeze
+    # -f_d1x falls by r T = 0.2 N per step from the static hold's 1.5 G.
+    assert -first[1][0] == pytest.approx(1.5 * G - 0.2, abs=1e-12)
+    # Advance one context 50 steps: its own statistics and held previous
+    # step move (the squeeze released down to the QP's optimum), the
+    # clone's do not.
+    sim = Simulator(system, a)
+    sim.AdvanceTo(0.0495)
+    assert system.GetOutputPort("statistics").Eval(a)[0] == 50
+    free = qp.solve([2.0, G], [3 * G, 0, 3 * G, 0]).f
+    np.testing.assert_allclose(system.GetOutputPort("f_d1").Eval(a), free[2:], rtol=1e-12)
+    assert -free[2] < -first[1][0] - 0.5
+    for x, y in zip(outputs(clone), first):
+        np.testing.assert_array_equal(x, y)
+    assert system.GetOutputPort("statistics").Eval(clone)[0] == 0
+
+
+def test_statistics_count_an_infeasible_step():
+    """mu = 0 makes f_dy != 0 infeasible: a relaxed step, NaN kkt part, and
+    the run statistics count it (steps, infeasible, times) while
+    kkt_residual_max stays the max over the feasible steps, finite."""
+    from pydrake.systems.analysis import Simulator
+    qp = EnergyQP(GraspLimits(mu=0.0, min_normal_force=1.0), solver="active_set")
+    system = LoadDistribution(qp)
+    context = _fixed(system, [0.0, 0.0], [3 * G, 0, 3 * G, 0])
+    stats = system.GetOutputPort("statistics")
+    before = stats.Eval(context)
+    assert before[:4].tolist() == [0, 0, 0, 0] and np.isnan(before[4:]).all()
+    sim = Simulator(system, context)
+    sim.AdvanceTo(0.0025)                                  # steps at 0, 1, 2 ms: feasible
+    s = stats.Eval(context)
+    assert s[:4].tolist() == [3, 0, 0, 0] and 0 <= s[4] <= 1e-12 and np.isnan(s[5:]).all()
+    feasible_max = s[4]
+    system.GetInputPort("f_d").FixValue(context, [0.0, G])  # infeasible from 3 ms on
+    parts = system.solution(context)
+    assert parts["status"][0] == 0 and parts["status"][1] == 0
+    assert np.isnan(parts["kkt"]).all()
+    assert system.infeasible_steps(context) == 0
+    sim.AdvanceTo(0.0055)                                  # steps at 3, 4, 5 ms: infeasible
+    s = stats.Eval(context)
+    assert s[:4].tolist() == [6, 3, 0, 0]
+    assert s[4] == feasible_max                            # NaN residuals left out
+    assert s[5] == pytest.approx(0.003) and s[6] == pytest.approx(0.005)
+    assert system.infeasible_steps(context) == 3
+    assert system.first_infeasible_time(context) == s[5]
+    system.GetInputPort("f_d").FixValue(context, [5.0, 0.0])  # feasible again
+    sim.AdvanceTo(0.0075)
+    s = stats.Eval(context)
+    assert s[:2].tolist() == [8, 3] and np.isfinite(s[4]) and s[6] == pytest.approx(0.005)
+
+
+def test_distributor_refuses_a_nan_input():
+    system = LoadDistribution(EnergyQP(LIMITS, solver="active_set"))
+    context = _fixed(system, [np.nan, G], [3 * G, 0, 3 * G, 0])
+    with pytest.raises(NonFiniteInput, match="non-finite input"):
+        system.GetOutputPort("f_d0").Eval(context)
+
+
+def test_chi_of_logged_samples_is_the_steps_chi():
+    """chi_from_forces on N x 4 forces and N x 2 f_d equals the per-step
+    call row by row, NaN where F is singular."""
+    qp = EnergyQP(LIMITS, solver="active_set")
+    rows, f_ds = [], []
+    for f_d, tau_prime in random_problems(50, 10):
+        f_d = f_d.copy()
+        if len(rows) % 10 == 0:
+            f_d[len(rows) % 20 // 10] = 0.0
+        rows.append(qp.solve(f_d, tau_prime).f)
+        f_ds.append(f_d)
+    chi, defined = chi_from_forces(np.array(rows), np.array(f_ds), [5.0, -1.0])
+    assert chi.shape == (50, 4) and defined.shape == (50, 2) and not defined.all()
+    for k in range(50):
+        c, d = chi_from_forces(rows[k], f_ds[k], [5.0, -1.0])
+        np.testing.assert_array_equal(chi[k], c)
+        np.testing.assert_array_equal(defined[k], d)
 
 
 def test_active_set_takes_numpy_data_and_the_papers_cost():

@@ -171,7 +171,8 @@ def test_derived_logs_equal_the_ports():
     equal what the systems' own ports give at the final context, bit for
     bit, and the reported grasp-loss time is that of the first logged
     sample beyond safety.max_slip."""
-    from dualarm_drake.control.load_distribution import LoadDistributor
+    from dualarm_drake.control.certificate import split_certificate
+    from dualarm_drake.control.chi import chi_from_forces
     from dualarm_drake.scenario import load_scenario, replace
     from dualarm_drake.simulate import simulate
     run = simulate(scenario=replace(load_scenario("robust_ramp"), duration=0.3), figures=False)
@@ -179,9 +180,11 @@ def test_derived_logs_equal_the_ports():
     dist, sl = h.systems["distributor"], h.systems["sliding"]
     dctx, sctx = dist.GetMyContextFromRoot(ctx), sl.GetMyContextFromRoot(ctx)
     np.testing.assert_array_equal(L["s"][-1], sl.GetOutputPort("s").Eval(sctx))
-    chi = dist.GetOutputPort("chi").Eval(dctx)
+    f = np.r_[dist.GetOutputPort("f_d0").Eval(dctx), dist.GetOutputPort("f_d1").Eval(dctx)]
+    chi = chi_from_forces(f, dist.GetInputPort("f_d").Eval(dctx), dist.internal_force)[0]
     np.testing.assert_array_equal(L["chi"][-1][np.isfinite(chi)], chi[np.isfinite(chi)])
-    parts = LoadDistributor.split_certificate(dist.GetOutputPort("certificate").Eval(dctx))
+    np.testing.assert_array_equal(np.isfinite(L["chi"][-1]), np.isfinite(chi))
+    parts = split_certificate(dist.GetOutputPort("certificate").Eval(dctx))
     np.testing.assert_array_equal(L["active_set"][-1], parts["active_set"])
     np.testing.assert_array_equal(L["kkt"][-1], parts["kkt"])
     assert L["kkt_residual"][-1] == parts["kkt"][0] and L["case_id"][-1] == parts["status"][3]

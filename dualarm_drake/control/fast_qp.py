@@ -39,10 +39,11 @@ the two stationarity blocks, y_eq = ((f_0 + b_0) + (f_1 + b_1)
 
 Loop (primal-dual, in the order of Goldfarb and Idnani's dual method, so
 every working set is dual feasible and the cost rises strictly):
-  1. start from warm_side (the previous step's active set; by default this
-     solver's own last one), keeping the rows that are independent and
-     whose bound on that side is finite; drop the most wrong-signed
-     multiplier until every s_j y_j >= 0;
+  1. start from warm_side (the previous step's active set, which the
+     caller keeps: the distributor reads it from its Context; none is a
+     cold start), keeping the rows that are independent and whose bound on
+     that side is finite; drop the most wrong-signed multiplier until
+     every s_j y_j >= 0;
   2. add the most violated row p (with the side it violates);
   3. the new working set is the subset S of W + {p} containing p whose
      solution has right-signed multipliers and meets the rows of W + {p}
@@ -57,20 +58,25 @@ Each working set's point is the optimum over its own rows, so adding p
 (which that point violates) raises the cost strictly: no set repeats. When
 the active set does not change between calls, step 1 is the only KKT solve.
 
-Certificate. Every returned solution carries its own KKT residual, computed
-in the full four-dimensional problem from (f, y_eq, y) exactly as
-kkt.kkt_certificate does, and a solution is returned only when it is at
-most tol. Correctness never rests on the heuristic or the reduction; a
-failure (iteration limit, dependence, infeasibility, a missed tolerance)
-returns None so the caller can fall back to Clarabel.
+Certificate. Every returned solution carries its KKT certificate,
+kkt.kkt_certificate of (f, y_eq, y) in the full four-dimensional problem,
+and a solution is returned only when its residual is at most tol.
+Correctness never rests on the heuristic or the reduction; a failure
+(iteration limit, dependence, infeasibility, a missed tolerance) returns
+None so the caller can fall back to Clarabel.
 
-The hot path uses only Python floats, tuples and lists (numpy inputs are
-converted once with tolist()).
+The solver keeps no memory between calls (the warm start is an argument),
+so one instance serves any number of contexts and simulations. The hot
+path uses only Python floats, tuples and lists (numpy inputs are converted
+once with tolist()).
 """
 
 from __future__ import annotations
 
 import math
+import typing
+
+from dualarm_drake.control.kkt import Certificate, kkt_certificate
 
 _INF = math.inf
 #: A pair of rows is dependent when |det D_W| <= _PARALLEL |d_i| |d_k|.
@@ -82,9 +88,20 @@ _VOID = 1e-9
 _LOOP_EPS = 1e-12
 
 
+class Solution(typing.NamedTuple):
+    """A certified solve: plain floats and ints."""
+
+    f: typing.List[float]           # [f0x, f0y, f1x, f1y]
+    y_eq: typing.List[float]        # multipliers of Aeq f = beq
+    y: typing.List[float]           # multipliers of the m rows (0 off the working set)
+    side: typing.List[int]          # +1 lower bound active, -1 upper, 0 free
+    certificate: Certificate        # kkt.kkt_certificate, residual <= tol
+    iterations: int                 # KKT (working-set) solves it took
+
+
 def _floats(v):
     """v as a list of Python floats (numpy arrays via tolist())."""
-    if type(v) is list:
+    if type(v) is list or type(v) is tuple:
         return v
     if hasattr(v, "tolist"):
         return v.tolist()
@@ -102,10 +119,9 @@ class ActiveSetQP:
 
     Attributes:
         A: the rows as tuples of floats.
-        side: the working set of the last certified solve (+1 lower bound,
-            -1 upper, 0 free); it is the default warm start (reset() clears
-            it, as does a failed solve).
-        iterations: KKT (working-set) solves of the last call.
+
+    The instance holds only the constant rows and their precomputed
+    inverses: solve() reads and writes nothing else.
     """
 
     def __init__(self, A, tol=1e-8, max_iterations=20):
@@ -116,9 +132,7 @@ class ActiveSetQP:
         self.m = m = len(self.A)
         self.tol = float(tol)
         self.max_iterations = int(max_iterations)
-        self.iterations = 0
         self._rows = range(m)
-        self.reset()
         # Row j in the plane of x = f_0: d_j . x + a_j,1 . beq = a_j . f.
         self._d = tuple((a[0] - a[2], a[1] - a[3]) for a in self.A)
         norms = [math.hypot(*a) for a in self.A]
@@ -171,12 +185,12 @@ class ActiveSetQP:
         Args:
             b (4), beq (2), lb (m), ub (m): lists or numpy arrays.
             warm_side: the previous step's active set (m entries in
-                {+1, -1, 0}); None uses this solver's last one.
+                {+1, -1, 0}); None is a cold start (no row).
 
         Returns:
-            (f, y_eq, y, side, residual) as lists / ints / float, or None
-            when the solver cannot certify a solution (infeasible data,
-            dependent rows, iteration limit, residual > tol).
+            a Solution, or None when the solver cannot certify a solution
+            (infeasible data, dependent rows, iteration limit, residual >
+            tol).
         """
         b0, b1, b2, b3 = _floats(b)
         e0, e1 = _floats(beq)
@@ -191,12 +205,10 @@ class ActiveSetQP:
         inv_nn, pair_inv = self._inv_nn, self._pair_inv
 
         # 1. The warm working set: independent rows with a finite bound.
-        if warm_side is None:
-            warm = self._work
-        else:
-            warm = [(j, s) for j, s in enumerate(_floats(warm_side)) if s]
         W, S, T = [], [], []          # rows, their sides, their shifted bounds
-        for j, s in warm:
+        for j, s in enumerate(() if warm_side is None else _floats(warm_side)):
+            if not s:
+                continue
             bound = lb[j] if s > 0 else ub[j]
             if not -_INF < bound < _INF or inv_nn[j] is None:
                 continue
@@ -220,14 +232,13 @@ class ActiveSetQP:
             if drop < 0:
                 break
             del W[drop], S[drop], T[drop]
-        self.iterations = iterations
 
         # 2-4. Add the most violated row until there is none. The rows of
         # W sit at their bounds to rounding (<< eps), so they never win.
         rows = self._rows
         while True:
             f0, f1, f2, f3 = x0, x1, e0 - x0, e1 - x1
-            Af = []
+            Af = []                   # a_j . f, for the certificate
             p, ps, worst = -1, 0, 0.0
             for j, (a0, a1, a2, a3), l, u in zip(rows, A, lb, ub):
                 v = a0 * f0 + a1 * f1 + a2 * f2 + a3 * f3
@@ -237,25 +248,23 @@ class ActiveSetQP:
                 if v - u > worst:
                     p, ps, worst = j, -1, v - u
             if worst <= eps:
-                primal = worst
                 break
-            if p in W:
-                return self._fail()
-            if self.iterations >= max_it:
-                return self._fail()
+            if p in W or iterations >= max_it:
+                return None
             a = A[p]
             tp = (lb[p] if ps > 0 else ub[p]) - a[2] * e0 - a[3] * e1
-            found = self._add(p, ps, tp, W, S, T, yW, c0, c1, eps)
+            found, iterations = self._add(p, ps, tp, W, S, T, yW, c0, c1, eps, iterations)
             if found is None:
-                return self._fail()
+                return None
             x0, x1, yW, W, S, T = found
 
-        # The solution and its certificate (kkt.kkt_certificate, term by term).
+        # The solution, the least-squares y_eq of the two stationarity
+        # blocks, y_eq = ((f_0 + b_0) + (f_1 + b_1) - sum_W y_j (a_j,0 +
+        # a_j,1)) / 2, and the certificate.
         f = [f0, f1, f2, f3]
         y = [0.0] * m
         side = [0] * m
         sy0 = sy1 = sy2 = sy3 = 0.0     # A^T y
-        dual = comp = 0.0
         for i, j in enumerate(W):
             yj = yW[i]
             y[j] = yj
@@ -265,39 +274,18 @@ class ActiveSetQP:
             sy1 += a1 * yj
             sy2 += a2 * yj
             sy3 += a3 * yj
-            if yj > 0.0:
-                if not -_INF < lb[j] < _INF:
-                    dual = max(dual, yj)
-                gap = Af[j] - lb[j]
-                if -_INF < gap < _INF:
-                    comp = max(comp, abs(yj * gap))
-            elif yj < 0.0:
-                if not -_INF < ub[j] < _INF:
-                    dual = max(dual, -yj)
-                gap = ub[j] - Af[j]
-                if -_INF < gap < _INF:
-                    comp = max(comp, abs(yj * gap))
-        # Least-squares y_eq of the two stationarity blocks.
-        ye0 = 0.5 * (f0 + b0 + f2 + b2 - sy0 - sy2)
-        ye1 = 0.5 * (f1 + b1 + f3 + b3 - sy1 - sy3)
-        stat = max(abs(f0 + b0 - ye0 - sy0), abs(f1 + b1 - ye1 - sy1),
-                   abs(f2 + b2 - ye0 - sy2), abs(f3 + b3 - ye1 - sy3))
-        primal = max(primal, abs(f0 + f2 - e0), abs(f1 + f3 - e1))
-        scale = 1.0 + max(data_max, abs(f0), abs(f1), abs(f2), abs(f3))
-        #: The last solution's (stationarity, primal, dual, complementarity).
-        self.certificate = (stat / scale, primal / scale, dual / scale, comp / (scale * scale))
-        residual = max(self.certificate)
-        if not residual <= self.tol:
-            return self._fail()
-        self.side = side
-        self._work = tuple(zip(W, S))
-        return f, [ye0, ye1], y, side[:], residual
+        y_eq = [0.5 * (f0 + b0 + f2 + b2 - sy0 - sy2), 0.5 * (f1 + b1 + f3 + b3 - sy1 - sy3)]
+        certificate = kkt_certificate((b0, b1, b2, b3), (e0, e1), A, lb, ub, f, y_eq, y, Af)
+        if not certificate.residual <= self.tol:
+            return None
+        return Solution(f, y_eq, y, side, certificate, iterations)
 
-    def _add(self, p, ps, tp, W, S, T, yW, c0, c1, eps):
+    def _add(self, p, ps, tp, W, S, T, yW, c0, c1, eps, iterations):
         """Step 3: the working set after adding row p (side ps, shifted
-        bound tp) to the dual-feasible W, as (x0, x1, y_W, W, S, T), or None
-        when no subset of W + {p} containing p is optimal for those rows
-        (they cannot all hold, or the numbers are degenerate)."""
+        bound tp) to the dual-feasible W, as ((x0, x1, y_W, W, S, T),
+        iterations), or (None, iterations) when no subset of W + {p}
+        containing p is optimal for those rows (they cannot all hold, or
+        the numbers are degenerate)."""
         # Candidates (indices into W to keep): all of W when |W| < 2 (the
         # naive add, then {p} alone: the drop of a wrong-signed multiplier);
         # with |W| = 2, which cannot take a third row in the plane, each
@@ -318,9 +306,9 @@ class ActiveSetQP:
             sol = self._kkt(W2, T2, c0, c1)
             if sol is None:          # p parallel to the kept row
                 continue
-            if self.iterations >= self.max_iterations:
-                return None
-            self.iterations += 1
+            if iterations >= self.max_iterations:
+                return None, iterations
+            iterations += 1
             x0, x1, y2 = sol
             if any(s * yv < -eps for s, yv in zip(S2, y2)):
                 continue
@@ -331,14 +319,5 @@ class ActiveSetQP:
                     if S[i] * (d0 * x0 + d1 * x1 - T[i]) < -eps:
                         break
             else:
-                return x0, x1, y2, W2, S2, T2
-        return None
-
-    def reset(self):
-        """Forgets the last active set: the next default start is cold."""
-        self.side = [0] * self.m
-        self._work = ()
-
-    def _fail(self):
-        self.reset()
-        return None
+                return (x0, x1, y2, W2, S2, T2), iterations
+        return None, iterations

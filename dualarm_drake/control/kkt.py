@@ -1,28 +1,37 @@
 """KKT certificates and active-set solves for the distributor's QP.
 
-The QP, in the forces f = [f_d0; f_d1] (4):
+The QP (energy_qp.EnergyQP), in the forces f = [f_d0; f_d1] (4):
 
-    minimise    1/2 f^T Q f + b^T f
-    subject to  Aeq f = beq,        lb <= A f <= ub.
+    minimise    1/2 f^T Q f + b^T f            Q = I (eq 38 with J_i orthogonal)
+    subject to  Aeq f = beq,                   Aeq = [I2 I2], beq = f_d (h1, h2; eqs 13-14)
+                lb <= A f <= ub                (h3-h8, effort rows; eqs 21-28)
 
 Multipliers follow Drake's convention (PAPER_NOTES): a dual is
 d(optimal cost)/d(bound), >= 0 where a lower bound is active, <= 0 where an
 upper bound is active, and stationarity reads
 
     Q f + b = Aeq^T y_eq + A^T y.
+
+kkt_certificate is the one certificate of a solution, used by the fast
+active-set path (fast_qp.ActiveSetQP) and the MathematicalProgram path
+(EnergyQP) alike. It is written in plain Python floats for Q = I and
+Aeq = [I2 I2], the distributor's problem; numpy callers convert with
+tolist().
 """
 
 from __future__ import annotations
 
-import dataclasses
+import math
+import typing
 
 import numpy as np
 
+_INF = math.inf
 
-@dataclasses.dataclass
-class Certificate:
+
+class Certificate(typing.NamedTuple):
     """Residuals of the KKT conditions, each relative to the problem's force
-    scale (1 + the largest |b|, |beq|, |f|) or its square."""
+    scale s = 1 + max(|b|, |beq|, |f|) (complementarity to s^2)."""
 
     stationarity: float
     primal: float
@@ -33,30 +42,70 @@ class Certificate:
     def residual(self) -> float:
         return max(self.stationarity, self.primal, self.dual, self.complementarity)
 
-    def as_array(self):
-        return np.array([self.residual, self.stationarity, self.primal,
-                         self.dual, self.complementarity])
+
+#: The certificate of a step that has none: a relaxed (infeasible) step's
+#: forces are not a KKT point of the grasp's QP.
+NO_CERTIFICATE = Certificate(math.nan, math.nan, math.nan, math.nan)
 
 
-def kkt_certificate(Q, b, Aeq, beq, A, lb, ub, f, y_eq, y) -> Certificate:
-    """The four KKT residuals of (f, y_eq, y)."""
-    scale = 1.0 + max(np.max(np.abs(b)), np.max(np.abs(beq)), np.max(np.abs(f)))
-    Af = A @ f
-    stat = Q @ f + b - Aeq.T @ y_eq - A.T @ y
-    lower_gap = Af - lb          # >= 0 when feasible (inf where unbounded)
-    upper_gap = ub - Af
-    primal = max(np.max(np.abs(Aeq @ f - beq)),
-                 np.max(np.maximum(-lower_gap, 0.0), initial=0.0),
-                 np.max(np.maximum(-upper_gap, 0.0), initial=0.0))
-    # A positive multiplier needs a finite lower bound, a negative one a
-    # finite upper bound.
-    dual = np.max(np.where(np.isfinite(lb), 0.0, np.maximum(y, 0.0))
-                  + np.where(np.isfinite(ub), 0.0, np.maximum(-y, 0.0)), initial=0.0)
-    with np.errstate(invalid="ignore"):
-        comp = np.where(y > 0, y * np.where(np.isfinite(lower_gap), lower_gap, 0.0),
-                        -y * np.where(np.isfinite(upper_gap), upper_gap, 0.0))
-    return Certificate(float(np.max(np.abs(stat))) / scale, float(primal) / scale,
-                       float(dual) / scale, float(np.max(np.abs(comp), initial=0.0)) / scale ** 2)
+def kkt_certificate(b, beq, A, lb, ub, f, y_eq, y, Af=None) -> Certificate:
+    """The four KKT residuals of (f, y_eq, y) for the QP of the module
+    docstring (Q = I, Aeq = [I2 I2]):
+
+        stationarity     max |f + b - Aeq^T y_eq - A^T y|
+        primal           max(|Aeq f - beq|, lb - A f, A f - ub, 0)
+        dual             a positive multiplier on a row without a finite
+                         lower bound, a negative one without a finite
+                         upper bound
+        complementarity  max |y_j gap_j|, gap_j = A_j f - lb_j (y_j > 0)
+                         or ub_j - A_j f (y_j < 0)
+
+    Plain floats: b (4), beq (2), f (4), y_eq (2) and lb, ub, y (m) as
+    sequences, A as m rows of 4; Af (m), the row values a_j . f, when the
+    caller has them (the fast path's last pass over the rows), else
+    computed here. A non-finite f or multiplier gives NO_CERTIFICATE (NaN),
+    never a residual that looks fine.
+    """
+    f0, f1, f2, f3 = f
+    b0, b1, b2, b3 = b
+    e0, e1 = beq
+    ye0, ye1 = y_eq
+    if Af is None:
+        Af = [a0 * f0 + a1 * f1 + a2 * f2 + a3 * f3 for a0, a1, a2, a3 in A]
+    sy0 = sy1 = sy2 = sy3 = 0.0     # A^T y
+    primal = dual = comp = 0.0
+    for a, v, lo, up, yj in zip(A, Af, lb, ub, y):
+        if lo - v > primal:
+            primal = lo - v
+        if v - up > primal:
+            primal = v - up
+        if yj == 0.0:
+            continue
+        if yj > 0.0:
+            if -_INF < lo < _INF:
+                comp = max(comp, abs(yj * (v - lo)))
+            else:
+                dual = max(dual, yj)
+        elif yj < 0.0:
+            if -_INF < up < _INF:
+                comp = max(comp, abs(yj * (up - v)))
+            else:
+                dual = max(dual, -yj)
+        else:                       # a NaN multiplier
+            return NO_CERTIFICATE
+        a0, a1, a2, a3 = a
+        sy0 += a0 * yj
+        sy1 += a1 * yj
+        sy2 += a2 * yj
+        sy3 += a3 * yj
+    stat = max(abs(f0 + b0 - ye0 - sy0), abs(f1 + b1 - ye1 - sy1),
+               abs(f2 + b2 - ye0 - sy2), abs(f3 + b3 - ye1 - sy3))
+    primal = max(primal, abs(f0 + f2 - e0), abs(f1 + f3 - e1))
+    if not math.isfinite(f0 + f1 + f2 + f3 + ye0 + ye1 + sy0 + sy1 + sy2 + sy3):
+        return NO_CERTIFICATE
+    scale = 1.0 + max(abs(b0), abs(b1), abs(b2), abs(b3), abs(e0), abs(e1),
+                      abs(f0), abs(f1), abs(f2), abs(f3))
+    return Certificate(stat / scale, primal / scale, dual / scale, comp / (scale * scale))
 
 
 def detect_active(A, lb, ub, f, y, tol):

@@ -1,0 +1,283 @@
+"""The load distributor as Drake systems: the energy QP of section 5
+(energy_qp.EnergyQP) solved and certified every control step.
+
+    f_d, tau'_0, tau'_1 --> Multiplexer --packed--> LoadDistributor --packed--> Demultiplexer
+                                ^                       (1 Python call)  |      --> f_d0, f_d1, certificate
+                                |                                        v
+                            previous_step <---- Selector (forces, active set; step status)
+                            (held one period)                            |
+                                                                         v
+                                                      run_statistics (SymbolicVectorSystem)
+                                                                         --> statistics
+
+LoadDistributor is the only Python system: a stateless LeafSystem with one
+packed input, one packed output and one callback per step. Everything that
+persists from step to step (the previous step's forces for the squeeze
+release limit, its active set for the warm start, the run statistics) is
+state in the Context, kept and advanced by Drake's C++ primitives, so a
+cloned context or a second simulation shares nothing.
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+import typing
+
+import numpy as np
+from pydrake.symbolic import MakeVectorVariable, Variable, if_then_else, logical_or
+from pydrake.symbolic import max as symbolic_max
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import (ConstantVectorSource, Demultiplexer, LinearSystem,
+                                        Multiplexer, Selector, SelectorParams,
+                                        SymbolicVectorSystem)
+
+from dualarm_drake.control.certificate import (ACTIVE_SET_ROWS, CERTIFICATE_SIZE, STATUS,
+                                               active_set_index, active_set_vector, case_id,
+                                               certificate_slices, split_certificate)
+from dualarm_drake.control.chi import chi_defined
+from dualarm_drake.control.energy_qp import EnergyQP, NonFiniteInput
+
+__all__ = ["LoadDistribution", "LoadDistributor", "NonFiniteInput", "STATISTICS",
+           "PACKED_INPUT", "PACKED_OUTPUT", "split_packed"]
+
+#: Layout of the leaf's packed output: (part, size) in order. The
+#: certificate's own layout is certificate.CERTIFICATE.
+PACKED_OUTPUT = (("f_d0", 2), ("f_d1", 2), ("certificate", CERTIFICATE_SIZE))
+#: Where the certificate's parts sit in the packed output.
+_CERT = certificate_slices(4)
+#: What the distributor reads back of its previous step: the forces (the
+#: squeeze release limit) and the active set (the warm start). The kkt part
+#: is left out: it is NaN on relaxed steps.
+PREVIOUS = (("forces", 4), ("active_set", len(ACTIVE_SET_ROWS)))
+_PREVIOUS_SIZE = sum(n for _, n in PREVIOUS)
+#: Layout of the leaf's packed input.
+PACKED_INPUT = (("f_d", 2), ("tau_prime0", 2), ("tau_prime1", 2), ("previous", _PREVIOUS_SIZE))
+#: Layout of the ``statistics`` output (run-long counters kept in the
+#: Context, so none is lost to a coarse log period).
+STATISTICS = ("steps", "infeasible_steps", "uncertified_steps", "refined_steps",
+              "kkt_residual_max", "first_infeasible_time", "last_infeasible_time")
+
+
+def split_packed(values) -> typing.Dict[str, np.ndarray]:
+    """{"f", "f_d0", "f_d1", "kkt", "status", "active_set"} of a packed
+    output (parts along the last axis)."""
+    values = np.asarray(values)
+    out = {"f": values[..., :4], "f_d0": values[..., :2], "f_d1": values[..., 2:4]}
+    out.update(split_certificate(values[..., 4:]))
+    return out
+
+
+class LoadDistributor(LeafSystem):
+    """Splits the object force f_d between the arms (sections 3-5), one
+    certified solve per call, no state and no events.
+
+    Input ``packed`` (PACKED_INPUT, 20): [f_d (2), tau'_0 (2), tau'_1 (2)
+    (eq 44, from ArmActuation), previous (14): the previous step's forces
+    (4) and active set (10)].
+
+    Output ``packed`` (PACKED_OUTPUT, 25): [f_d0 (2), f_d1 (2) (eqs
+    17-18), certificate (21, certificate.py)]; the certificate's status
+    reads [feasible, certified, refined, case_id, chi_defined_x,
+    chi_defined_y]. An infeasible step passes on the least-violating
+    distribution with feasible = 0 and certified = 0 and a NaN kkt part
+    (those forces are not certified); a step whose certificate misses its
+    tolerance has certified = 0. A NaN or infinite f_d or tau' raises
+    NonFiniteInput.
+
+    Squeeze release limit. With ``release_rate`` r [N/s], the squeeze, the
+    smaller normal force sigma = min(f_d0x, -f_d1x), may fall by at most
+    r T per control period: h3, h4 read f_d0x >= max(N_min, sigma[k-1] -
+    r T) and -f_d1x >= max(N_min, sigma[k-1] - r T), sigma[k-1] from the
+    previous step's forces. Without it the QP's optimum drops the squeeze
+    the instant the friction need does (e.g. at a corner of the path,
+    where the TIRT's acceleration steps), and the released elastic contact
+    rings through zero: the fingertip leaves the box. Rises are not
+    limited, and the net push f_dx = f_d0x + f_d1x is free to change at
+    once: limiting each normal force instead of the squeeze would ratchet
+    both up whenever f_dx alternates (the "sign" mode's chatter).
+
+    ``paper_g`` ([g_0, g_1]): the cost uses tau'_i = g_i (the paper's eq.
+    46) instead of the input's tau'_i; the effort rows still use the input.
+    """
+
+    def __init__(self, qp: EnergyQP, *, paper_g=None, release_rate=None, period=1e-3):
+        super().__init__()
+        self.qp = qp
+        self._paper_g = None if paper_g is None else [float(v) for v in np.concatenate(paper_g)]
+        self._release = None if release_rate is None else float(release_rate) * float(period)
+        self._index = active_set_index(qp.row_names)
+        #: The previous active set's entries of the QP's rows, from the
+        #: packed input.
+        self._warm = operator.itemgetter(*(10 + i for i in self._index))
+        self._input = self.DeclareVectorInputPort("packed", sum(n for _, n in PACKED_INPUT))
+        self.DeclareVectorOutputPort("packed", sum(n for _, n in PACKED_OUTPUT), self._calc)
+
+    def distribute(self, v) -> typing.List[float]:
+        """The packed output (25 floats) of a packed input v (20 floats):
+        the output callback's whole computation, plain floats."""
+        min_normal = None
+        if self._release is not None:
+            squeeze = min(v[6], -v[8]) - self._release
+            min_normal = (squeeze, squeeze)
+        step = self.qp.step_data(v[0:2], v[2:6], self._paper_g, min_normal)
+        f, side, c, feasible, certified, refined = self.qp.solve_step(step, self._warm(v))
+        active = active_set_vector(self._index, side)
+        defined_x, defined_y = chi_defined(v[0], v[1])
+        stationarity, primal, dual, complementarity = c
+        return f + [c.residual, stationarity, primal, dual, complementarity,
+                    float(feasible), float(certified), float(refined), float(case_id(active)),
+                    float(defined_x), float(defined_y)] + active
+
+    def _calc(self, context, output: BasicVector):
+        output.SetFromVector(self.distribute(self._input.Eval(context).tolist()))
+
+
+def _held_previous(period: float, initial) -> LinearSystem:
+    """x[k+1] = u[k], y = x: a zero-order hold whose default state is
+    ``initial`` (Drake's ZeroOrderHold has a zero default state)."""
+    n = len(initial)
+    hold = LinearSystem(np.zeros((n, n)), np.eye(n), np.eye(n), np.zeros((n, n)), period)
+    hold.configure_default_state(np.asarray(initial, float))
+    return hold
+
+
+def _run_statistics(period: float) -> SymbolicVectorSystem:
+    """The run statistics (STATISTICS) as a discrete SymbolicVectorSystem,
+    advanced every control period with the step that period applies.
+
+    Input [feasible, certified, refined, kkt residual, NaN] of the step;
+    state x = [steps, infeasible, uncertified, refined, r_max, t_first,
+    t_last], zero by default:
+
+        steps+       = steps + 1
+        infeasible+  = infeasible + (feasible ? 0 : 1)
+        uncertified+ = uncertified + (feasible ? 1 - certified : 0)
+        refined+     = refined + refined_k
+        r_max+       = feasible ? max(r_max, r_k) : r_max
+        t_first+     = !feasible and infeasible = 0 ? t : t_first
+        t_last+      = !feasible ? t : t_last
+
+    A relaxed step's residual is NaN (certificate.py): it is selected out
+    by ``feasible``, never fed to the max. The output is the state, with
+    NaN for "no such step yet": r_max before the first feasible step,
+    the times before the first infeasible one (the NaN comes from the
+    input, as a symbolic NaN constant cannot be evaluated).
+    """
+    t = Variable("t")
+    x = MakeVectorVariable(len(STATISTICS), "statistics")
+    u = MakeVectorVariable(5, "step")
+    steps, infeasible, uncertified, refined, r_max, t_first, t_last = x
+    feasible_k, certified_k, refined_k, residual_k, nan = u
+    feasible = feasible_k > 0.5
+    dynamics = [steps + 1.0,
+                infeasible + if_then_else(feasible, 0.0, 1.0),
+                uncertified + if_then_else(feasible, 1.0 - certified_k, 0.0),
+                refined + refined_k,
+                if_then_else(feasible, symbolic_max(r_max, residual_k), r_max),
+                if_then_else(logical_or(feasible, infeasible > 0.5), t_first, t),
+                if_then_else(feasible, t_last, t)]
+    output = [steps, infeasible, uncertified, refined,
+              if_then_else(steps - infeasible > 0.5, r_max, nan),
+              if_then_else(infeasible > 0.5, t_first, nan),
+              if_then_else(infeasible > 0.5, t_last, nan)]
+    return SymbolicVectorSystem(time=t, state=x, input=u, dynamics=dynamics, output=output,
+                                time_period=period)
+
+
+class LoadDistribution(Diagram):
+    """The load distributor with its state: LoadDistributor (the one Python
+    callback) wrapped with C++ primitives (module docstring).
+
+    Inputs ``f_d`` (2), ``tau_prime0``, ``tau_prime1`` (2 each). Outputs
+    ``f_d0``, ``f_d1`` (2 each), ``certificate`` (21, certificate.py) and
+    ``statistics`` (STATISTICS: run-long counters, kkt_residual_max over
+    the feasible steps; NaN where no such step yet).
+
+    At control instant t_k the distributor reads f_d and tau' at t_k and
+    its own output of t_{k-1} (held by ``previous_step``, period = the
+    control period); ``previous_step`` and ``run_statistics`` advance at
+    t_k with the distribution that period applies. The held value before
+    the first step is the solve of ``initial_inputs`` = (f_d, tau') (the
+    static hold: its forces and their active set), or zero forces and an
+    empty active set without it.
+
+    ``internal_force`` (Phi_d0 = -Phi_d1, eq 8) only changes how the
+    optimum is written as chi (chi.chi_from_forces of the logs), not the
+    forces.
+    """
+
+    def __init__(self, qp: EnergyQP, *, internal_force=(0.0, 0.0), paper_g=None,
+                 release_rate=None, period=1e-3, initial_inputs=None):
+        super().__init__()
+        self.qp = qp
+        self.internal_force = tuple(float(v) for v in internal_force)
+        leaf = LoadDistributor(qp, paper_g=paper_g, release_rate=release_rate, period=period)
+        self.leaf = leaf
+        previous = [0.0] * _PREVIOUS_SIZE
+        if initial_inputs is not None:
+            f_d, tau_prime = initial_inputs
+            first = leaf.distribute([float(v) for v in f_d] + [float(v) for v in tau_prime]
+                                    + previous)
+            previous = first[:4] + first[_CERT["active_set"]]
+        #: The previous step's part held before the first step.
+        self.initial_previous = previous
+
+        b = DiagramBuilder()
+        b.AddNamedSystem("energy_qp", leaf)
+        mux = b.AddNamedSystem("pack_inputs", Multiplexer([n for _, n in PACKED_INPUT]))
+        demux = b.AddNamedSystem("unpack_outputs", Demultiplexer([n for _, n in PACKED_OUTPUT]))
+        nan = b.AddNamedSystem("not_yet", ConstantVectorSource([math.nan]))
+        params = SelectorParams()
+        In, Out, Pick = (SelectorParams.InputPortParams, SelectorParams.OutputPortParams,
+                         SelectorParams.OutputSelection)
+        params.inputs = [In(name="packed", size=sum(n for _, n in PACKED_OUTPUT)),
+                         In(name="not_yet", size=1)]
+        status = _CERT["status"].start
+        params.outputs = [
+            Out(name="previous", selections=[
+                Pick(input_port_index=0, input_offset=i)
+                for i in list(range(4)) + list(range(_CERT["active_set"].start,
+                                                     _CERT["active_set"].stop))]),
+            Out(name="step", selections=[
+                Pick(input_port_index=0, input_offset=status + STATUS.index("feasible")),
+                Pick(input_port_index=0, input_offset=status + STATUS.index("certified")),
+                Pick(input_port_index=0, input_offset=status + STATUS.index("refined")),
+                Pick(input_port_index=0, input_offset=_CERT["kkt"].start),
+                Pick(input_port_index=1, input_offset=0)])]
+        select = b.AddNamedSystem("select", Selector(params))
+        hold = b.AddNamedSystem("previous_step", _held_previous(period, previous))
+        stats = b.AddNamedSystem("run_statistics", _run_statistics(period))
+        self._stats = stats
+
+        for i, (name, _) in enumerate(PACKED_INPUT[:3]):
+            b.ExportInput(mux.get_input_port(i), name)
+        b.Connect(hold.get_output_port(), mux.get_input_port(3))
+        b.Connect(mux.get_output_port(), leaf.get_input_port())
+        b.Connect(leaf.get_output_port(), demux.get_input_port())
+        b.Connect(leaf.get_output_port(), select.get_input_port(0))
+        b.Connect(nan.get_output_port(), select.get_input_port(1))
+        b.Connect(select.get_output_port(0), hold.get_input_port())
+        b.Connect(select.get_output_port(1), stats.get_input_port())
+        for i, (name, _) in enumerate(PACKED_OUTPUT):
+            b.ExportOutput(demux.get_output_port(i), name)
+        b.ExportOutput(stats.get_output_port(), "statistics")
+        b.BuildInto(self)
+
+    split_certificate = staticmethod(split_certificate)
+
+    def solution(self, root_context) -> typing.Dict[str, np.ndarray]:
+        """This step's packed output, split (split_packed), at a root context."""
+        return split_packed(self.leaf.get_output_port().Eval(
+            self.leaf.GetMyContextFromRoot(root_context)))
+
+    def infeasible_steps(self, root_context) -> int:
+        """Infeasible steps counted so far (the statistics' state)."""
+        state = self._stats.GetMyContextFromRoot(root_context).get_discrete_state_vector()
+        return int(state.GetAtIndex(STATISTICS.index("infeasible_steps")))
+
+    def first_infeasible_time(self, root_context) -> float:
+        """Time of the first infeasible step (NaN before one), from the
+        ``statistics`` output."""
+        value = self.GetOutputPort("statistics").Eval(self.GetMyContextFromRoot(root_context))
+        return float(value[STATISTICS.index("first_infeasible_time")])
