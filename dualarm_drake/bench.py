@@ -24,7 +24,8 @@ process's load does not inflate the way it does wall time.
 - distributor_us_median: one certified solve through the LoadDistributor
   leaf alone (its packed input fixed, its packed output evaluated), on the
   inputs recorded from the closed loop; distributor_in_loop_us_median: its
-  output callback's computation as the running diagram calls it, per step;
+  output callback as the running diagram calls it (upstream ports
+  included), per step;
   the largest force difference to the certified Clarabel path
   (EnergyQP(solver="clarabel"));
   fresh_program_us_median: a
@@ -151,24 +152,26 @@ def distributor_timings(scenario, run, samples=2000):
     def rel(a, b):
         a, b = np.asarray(a), np.asarray(b)
         return float(np.max(np.abs(a - b) / (1.0 + np.abs(b).max(axis=1, keepdims=True))))
-    # The same solve inside the running closed loop: the leaf's output
-    # callback, timed per call.
+    # The same solve inside the running closed loop: the leaf's whole output
+    # callback (upstream ports included), timed per call.
     from pydrake.systems.analysis import Simulator
 
+    from dualarm_drake.control import load_distributor
     from dualarm_drake.diagram import build_diagram, set_initial_conditions
     from dualarm_drake.scenario import replace
     short = replace(scenario, duration=1.0)
-    handles = build_diagram(short)
-    leaf = handles.systems["distributor"].leaf
     in_loop = []
-    untimed = leaf.distribute
+    untimed = load_distributor.LoadDistributor._calc
 
-    def timed(v):
+    def timed(self, context, output):
         t0 = CLOCK()
-        out = untimed(v)
+        untimed(self, context, output)
         in_loop.append(CLOCK() - t0)
-        return out
-    leaf.distribute = timed
+    load_distributor.LoadDistributor._calc = timed   # bound when the port is declared
+    try:
+        handles = build_diagram(short)
+    finally:
+        load_distributor.LoadDistributor._calc = untimed
     sim = Simulator(handles.diagram)
     set_initial_conditions(handles, sim.get_mutable_context(), short)
     sim.AdvanceTo(short.duration)
