@@ -74,11 +74,11 @@ def physics_only_us_per_step(scenario, duration):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from dualarm_drake.diagram import make_energy_qp, static_hold_forces
+    from dualarm_drake.design import make_energy_qp, static_hold
     from dualarm_drake.plant.model import J, add_plant, arm_inertia, set_initial_state
     builder = DiagramBuilder()
     h = add_plant(builder, scenario)
-    f = static_hold_forces(scenario, make_energy_qp(scenario))
+    f = static_hold(scenario, make_energy_qp(scenario)).f
     for i, m in enumerate(h.arms):
         tau = arm_inertia(scenario, i)[1] + J[i].T @ f[2 * i:2 * i + 2]
         src = builder.AddSystem(ConstantVectorSource(tau))
@@ -113,7 +113,7 @@ def distributor_timings(scenario, run, samples=2000):
 
     from dualarm_drake.control.energy_qp import J_BLOCK, EnergyQP
     from dualarm_drake.control.load_distributor import LoadDistributor
-    from dualarm_drake.diagram import make_energy_qp
+    from dualarm_drake.design import make_energy_qp
     L = run.logs
     idx = np.linspace(0, len(L["t"]) - 1, min(samples, len(L["t"]))).astype(int)
     f_d, tau_prime = L["f_d"][idx], L["tau_prime"][idx]

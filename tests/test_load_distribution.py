@@ -110,7 +110,7 @@ def _paper_masses(rng):
 
 def test_no_friction_rows_equals_the_papers_cases_2_and_3():
     """Friction rows removed, N_min = 0, tau'_i = g_i (eq 46): the QP equals
-    Cases 2 / 3 (eqs 68-81, PAPER_NOTES corrections) to 1e-9 relative, for
+    Cases 2 / 3 (eqs 68-81, docs/theory.md §10) to 1e-9 relative, for
     1000 random non-degenerate (f_d, masses, Phi_d)."""
     qp = EnergyQP(GraspLimits(mu=0.5, min_normal_force=0.0, friction_constraints=False))
     rng = np.random.default_rng(5)
@@ -282,7 +282,10 @@ def test_distributor_has_no_hidden_memory():
     evaluated before; advancing a context advances only its own state."""
     from pydrake.systems.analysis import Simulator
     qp = EnergyQP(LIMITS, solver="active_set")
-    system = LoadDistribution(qp, release_rate=200.0, initial_inputs=([0.0, G], [3 * G, 0, 3 * G, 0]))
+    static = qp.solve([0.0, G], [3 * G, 0, 3 * G, 0])
+    system = LoadDistribution(qp, release_rate=200.0, initial_forces=static.f,
+                              initial_side=static.side)
+    assert system.initial_previous == static.f.tolist() + static.active_set
     names = ("f_d0", "f_d1", "certificate", "statistics")
 
     def outputs(context):

@@ -13,8 +13,8 @@ In the per-arm forces f = [f_d0; f_d1] (eqs 17-18):
 
 with tau_act,i = tau'_i + J_i^T f_di (eq 44) and J_i orthogonal, which turns
 eq. 38 into a projection, strictly convex in f for every f_d, so the
-paper's "special case" f_dx f_dy = 0 needs nothing special (PAPER_NOTES,
-"Energy QP"). The cost's tau' is the arms' tau'_i, or g_i with the paper's
+paper's "special case" f_dx f_dy = 0 needs nothing special
+(docs/theory.md §8). The cost's tau' is the arms' tau'_i, or g_i with the paper's
 eq. 46 (``cost_tau_prime``).
 
 EnergyQP.step_data builds one step's data (b, f_d, lb, ub) in plain floats,

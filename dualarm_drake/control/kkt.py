@@ -6,7 +6,7 @@ The QP (energy_qp.EnergyQP), in the forces f = [f_d0; f_d1] (4):
     subject to  Aeq f = beq,                   Aeq = [I2 I2], beq = f_d (h1, h2; eqs 13-14)
                 lb <= A f <= ub                (h3-h8, effort rows; eqs 21-28)
 
-Multipliers follow Drake's convention (PAPER_NOTES): a dual is
+Multipliers follow Drake's convention (docs/theory.md §9): a dual is
 d(optimal cost)/d(bound), >= 0 where a lower bound is active, <= 0 where an
 upper bound is active, and stationarity reads
 

@@ -198,9 +198,10 @@ class LoadDistribution(Diagram):
     its own output of t_{k-1} (held by ``previous_step``, period = the
     control period); ``previous_step`` and ``run_statistics`` advance at
     t_k with the distribution that period applies. The held value before
-    the first step is the solve of ``initial_inputs`` = (f_d, tau') (the
-    static hold: its forces and their active set), or zero forces and an
-    empty active set without it.
+    the first step is ``initial_forces`` (4) and ``initial_side`` (their
+    active set, one entry per QP row: the static hold's solve,
+    design.ControllerDesign.f_static and static_side), zero forces and an
+    empty active set when not given.
 
     ``internal_force`` (Phi_d0 = -Phi_d1, eq 8) only changes how the
     optimum is written as chi (chi.chi_from_forces of the logs), not the
@@ -208,20 +209,17 @@ class LoadDistribution(Diagram):
     """
 
     def __init__(self, qp: EnergyQP, *, internal_force=(0.0, 0.0), paper_g=None,
-                 release_rate=None, period=1e-3, initial_inputs=None):
+                 release_rate=None, period=1e-3, initial_forces=None, initial_side=None):
         super().__init__()
         self.qp = qp
         self.internal_force = tuple(float(v) for v in internal_force)
         leaf = LoadDistributor(qp, paper_g=paper_g, release_rate=release_rate, period=period)
         self.leaf = leaf
-        previous = [0.0] * _PREVIOUS_SIZE
-        if initial_inputs is not None:
-            f_d, tau_prime = initial_inputs
-            first = leaf.distribute([float(v) for v in f_d] + [float(v) for v in tau_prime]
-                                    + previous)
-            previous = first[:4] + first[_CERT["active_set"]]
-        #: The previous step's part held before the first step.
-        self.initial_previous = previous
+        forces = [0.0] * 4 if initial_forces is None else [float(v) for v in initial_forces]
+        side = [0] * len(qp.row_names) if initial_side is None else list(initial_side)
+        #: The previous step's part held before the first step: forces (4),
+        #: active set (10).
+        self.initial_previous = previous = forces + active_set_vector(leaf._index, side)
 
         b = DiagramBuilder()
         b.AddNamedSystem("energy_qp", leaf)
