@@ -11,7 +11,7 @@ import typing
 
 import numpy as np
 
-from dualarm_drake.control.load_distribution import EnergyQP, GraspLimits
+from dualarm_drake.control.energy_qp import EnergyQP, GraspLimits
 from dualarm_drake.control.reference import PiecewiseLinearPath
 from dualarm_drake.plant.model import (ARMS, arm_inertia, contact_penetration,
                                        fingertip_positions, fingertip_positions_from_joints)

@@ -40,7 +40,8 @@ from pydrake.systems.primitives import LogVectorOutput, MatrixGain, Multiplexer,
 
 from dualarm_drake.control.arm_actuation import ArmActuation
 from dualarm_drake.control.estimator import LeaderObjectEstimator
-from dualarm_drake.control.load_distribution import LoadDistributor, certificate_slices
+from dualarm_drake.control.certificate import certificate_slices
+from dualarm_drake.control.load_distributor import LoadDistribution
 from dualarm_drake.control.object_law import ObjectForceLaw
 from dualarm_drake.control.reference import ReferenceTrajectory
 from dualarm_drake.control.sliding import BoundaryLayerSlidingController
@@ -125,10 +126,10 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
     law = sys["object_law"] = builder.AddSystem(ObjectForceLaw(
         object_mass=d.model_object_mass, object_inertia=d.model_object_inertia,
         kp=G["kp"], kv=G["kv"], gravity=d.gravity))
-    dist = sys["distributor"] = builder.AddNamedSystem("load_distributor", LoadDistributor(
+    dist = sys["distributor"] = builder.AddNamedSystem("load_distributor", LoadDistribution(
         make_energy_qp(s, d.limits), internal_force=s.distributor.internal_force,
         paper_g=d.paper_g, release_rate=s.distributor.squeeze_release_rate, period=T,
-        initial_forces=d.f_static))
+        initial_forces=d.f_static, initial_side=d.static_side))
     for i, name in enumerate(ARMS):
         H, g = d.arm_models[i]
         sys[f"{name}_actuation"] = builder.AddSystem(ArmActuation(
