@@ -40,7 +40,16 @@ process's load does not inflate the way it does wall time.
   sweep (sweep_run_time_per_sample: on a shared host the wall time can
   grow with both cores busy while the CPU time does not);
 - peak_rss_mb of a run in a fresh process, at two log periods and two
-  durations (how the log period bounds memory).
+  durations (how the log period bounds memory);
+- per_system_us: what each controller system costs per plant step inside
+  the closed loop, by ablation: the same closed loop with that one system
+  replaced by a C++ TrajectorySource replaying its logged outputs (which
+  retraces the same motion bit for bit: ``per_system_retraced``), its cost
+  the difference to the full loop; "logging" is the loop with its logger
+  sampling once a run; "rest" is what no single ablation removes (the
+  simulator's event dispatch over every system, the multiplexers, the
+  replay sources' own evaluation), closed_loop - physics_replay - the
+  named systems.
 """
 
 from __future__ import annotations
@@ -184,6 +193,111 @@ def distributor_timings(scenario, run, samples=2000):
             "solver": system.qp.solver_name}
 
 
+#: Each ablated system's outputs as logged signals (log_layout keys; a
+#: tuple is their concatenation).
+LOGGED_OUTPUTS = {
+    "reference": {"reference": "reference", "tirt": "tirt"},
+    "estimator": {"x_measured": "x_measured"},
+    "sliding": {"u": "u", "s": "s", "integral": "integral"},
+    "object_law": {"f_d": "f_d", "m_d": "m_d", "w_d": ("f_d", "m_d")},
+    "distributor": {"f_d0": "f_d0", "f_d1": "f_d1", "statistics": "statistics",
+                    "certificate": ("kkt", "status", "active_set")},
+    "arm0_actuation": {"tau_prime": "tau_prime0", "tau_act": "tau_act0"},
+    "arm1_actuation": {"tau_prime": "tau_prime1", "tau_act": "tau_act1"},
+    "contact": {"f_contact": "f_contact"},
+}
+
+
+def _replay_source(times, values):
+    """A C++ TrajectorySource holding values[k] (rows: samples) over
+    [t_k, t_k+1): the logged output of a system at each plant step."""
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+    h = times[1] - times[0]
+    return TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+        np.append(times, times[-1] + h), np.vstack([values, values[-1]]).T))
+
+
+def _replace_by_replay(key, times, data, layout):
+    """An ``edit`` for build_diagram: system ``key`` removed, each of its
+    connected outputs fed from a replay of its logged values instead."""
+    from pydrake.systems.primitives import Demultiplexer
+
+    def edit(builder, systems):
+        system = systems[key]
+        outgoing = [(dest, index, src_port) for (dest, index), (src, src_port)
+                    in builder.connection_map().items() if src is system]
+        ports = LOGGED_OUTPUTS[key]
+        names = sorted({system.get_output_port(p).get_name() for _, _, p in outgoing})
+        rows = [np.vstack([data[layout[k]] for k in (ports[n] if isinstance(ports[n], tuple)
+                                                     else (ports[n],))]) for n in names]
+        source = builder.AddNamedSystem(f"{key}_replay", _replay_source(times, np.vstack(rows).T))
+        split = builder.AddNamedSystem(f"{key}_replay_split", Demultiplexer([len(r) for r in rows]))
+        builder.Connect(source.get_output_port(), split.get_input_port())
+        builder.RemoveSystem(system)
+        for dest, index, src_port in outgoing:
+            name = system.get_output_port(src_port).get_name()
+            builder.Connect(split.get_output_port(names.index(name)), dest.get_input_port(index))
+        systems[key] = None
+    return edit
+
+
+def _timed_loop(scenario, design, edit=None, x_measured=None):
+    """(CPU us per plant step of AdvanceTo, the log, the logged plant
+    states, the handles) of the closed loop, with ``edit`` applied to its
+    wiring and the TIRT started at x_measured (default: as measured)."""
+    import gc
+
+    from pydrake.systems.analysis import Simulator
+
+    from dualarm_drake.diagram import build_diagram, set_initial_conditions
+    h = build_diagram(scenario, design, edit=edit)
+    sim = Simulator(h.diagram)
+    root = sim.get_mutable_context()
+    set_initial_conditions(h, root, scenario, x_measured)
+    sim.Initialize()
+    steps = round(scenario.duration / scenario.plant.time_step)
+    gc.disable()
+    try:
+        t0 = CLOCK()
+        sim.AdvanceTo(scenario.duration)
+        us = 1e6 * (CLOCK() - t0) / steps
+    finally:
+        gc.enable()
+    log = h.logger.FindLog(root)
+    states = np.vstack([log.data()[h.log_layout[k]] for k in ("box_state", "arm0_state", "arm1_state")])
+    return us, log, states, h
+
+
+def per_system_us(scenario, duration, repeats, physics_replay_us):
+    """per_system_us (see the module docstring), with each ablation's
+    check that it retraced the full loop's motion bit for bit."""
+    from dualarm_drake.design import design_controller
+    from dualarm_drake.scenario import replace
+    s = replace(scenario, duration=duration, **{"logging.period": None})
+    design = design_controller(s)
+    full_us, log, states, h = _timed_loop(s, design)
+    x0 = log.data()[h.log_layout["x_measured"], 0]
+    times, data, layout = log.sample_times(), log.data(), h.log_layout
+    keys = [k for k in LOGGED_OUTPUTS if k in h.systems]
+    cost = {k: [] for k in keys + ["logging"]}
+    full = [full_us]
+    retraced = {}
+    quiet = replace(s, **{"logging.period": duration})
+    for _ in range(repeats):
+        full.append(_timed_loop(s, design, x_measured=x0)[0])
+        for k in keys:
+            us, _, x, _ = _timed_loop(s, design, _replace_by_replay(k, times, data, layout), x0)
+            cost[k].append(full[-1] - us)
+            retraced[k] = bool(np.array_equal(x, states))
+        cost["logging"].append(full[-1] - _timed_loop(quiet, design, x_measured=x0)[0])
+    out = {k: statistics.median(v) for k, v in cost.items()}
+    loop = statistics.median(full)
+    out["rest"] = loop - physics_replay_us - sum(out.values())
+    return {"per_system_us": out, "per_system_loop_us_per_step": loop,
+            "per_system_retraced": retraced}
+
+
 def peak_rss_mb(scenario_name, overrides, duration, log_period):
     """Peak resident memory of a run in a fresh process."""
     # VmHWM, the peak of this process image: getrusage's ru_maxrss would
@@ -258,6 +372,7 @@ def main(args) -> int:
     p, c = statistics.median(physics), statistics.median(closed)
     r = statistics.median(replay) if replay else None
     distributor = distributor_timings(scenario, runs[0])
+    systems = per_system_us(scenario, duration, args.repeats, r) if r is not None else {}
     per_second = {}
     for d in (duration / 4, duration / 2, duration):
         us = statistics.median(closed_loop_us_per_step(scenario, d)[0] for _ in range(args.repeats))
@@ -273,6 +388,7 @@ def main(args) -> int:
         "closed_loop_over_replay": None if r is None else r / c,
         "control_stack_us_per_step": None if r is None else c - r,
         **distributor,
+        **systems,
         "time_per_sim_second": per_second,
         "repeats": {"physics_only_us_per_step": physics, "closed_loop_us_per_step": closed,
                     "physics_replay_us_per_step": replay},

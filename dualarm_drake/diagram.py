@@ -80,10 +80,12 @@ def box_disturbance(plant_handles: PlantHandles, config) -> BoxDisturbance:
     return BoxDisturbance(config, plant.num_velocities(), v)
 
 
-def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] = None
-                  ) -> DiagramHandles:
+def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] = None, *,
+                  edit=None) -> DiagramHandles:
     """Wires plant, controllers and logger for ``scenario`` from its
-    ``design`` (design_controller(scenario) when not given)."""
+    ``design`` (design_controller(scenario) when not given). ``edit``
+    (builder, systems), when given, changes the wiring last, before the
+    build (bench.py's ablations replace one system by a replay)."""
     s, k = scenario, scenario.controller
     d = design_controller(s) if design is None else design
     T = s.control_period()
@@ -196,6 +198,8 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
     logger = LogVectorOutput(mux.get_output_port(), builder, s.log_period())
     logger.set_name("logger")
 
+    if edit is not None:
+        edit(builder, sys)
     diagram = builder.Build()
     diagram.set_name("dual_arm_cooperative_manipulator")
     box_y = plant.GetJointByName("box_y", ph.box).position_start()
@@ -206,11 +210,13 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
                           logger=logger, log_layout=layout, slip=gauge)
 
 
-def set_initial_conditions(handles: DiagramHandles, root_context, scenario: Scenario):
+def set_initial_conditions(handles: DiagramHandles, root_context, scenario: Scenario,
+                           x_measured=None):
     """The whole initial state of a run, in ``root_context`` (before
     Simulator.Initialize): the plant at rest in static contact, the
     sensors' first noise draws from scenario.seed, the measurement holds
-    at the initial state, and the TIRT at the measured object state."""
+    at the initial state, and the TIRT at the measured object state (or
+    at ``x_measured`` when given)."""
     plant_context = handles.plant.GetMyMutableContextFromRoot(root_context)
     set_initial_state(handles.plant_handles, plant_context, scenario,
                       handles.design.initial_normal_forces)
@@ -222,6 +228,8 @@ def set_initial_conditions(handles: DiagramHandles, root_context, scenario: Scen
                 handles.plant.GetPositionsAndVelocities(plant_context, m))
         if f"arm{i}_sensor" in sys:
             sys[f"arm{i}_sensor"].set_random_state(root_context, generator)
-    est = sys["estimator"]
-    x0 = est.GetOutputPort("x_measured").Eval(est.GetMyContextFromRoot(root_context))
-    sys["reference"].set_initial_state(root_context, x0)
+    if x_measured is None:
+        est = sys["estimator"]
+        x_measured = est.GetOutputPort("x_measured").Eval(est.GetMyContextFromRoot(root_context))
+    if sys.get("reference") is not None:  # (None: replaced by a replay, bench.py)
+        sys["reference"].set_initial_state(root_context, x_measured)
