@@ -73,9 +73,8 @@ class DiagramHandles:
 
 def box_disturbance(plant_handles: PlantHandles, config) -> BoxDisturbance:
     """The scenario's disturbance as a system for this plant."""
-    plant = plant_handles.plant
-    v = [plant.GetJointByName(n, plant_handles.box).velocity_start() for n in ("box_x", "box_y")]
-    return BoxDisturbance(config, plant.num_velocities(), v)
+    return BoxDisturbance(config, plant_handles.plant.num_velocities(),
+                          plant_handles.box_velocity_indices)
 
 
 def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] = None

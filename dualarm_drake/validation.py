@@ -67,6 +67,10 @@ def validate_scenario(s: Scenario) -> None:
     _vector("object.size", o.size, check=_positive)
     _positive("object.depth", o.depth)
     _vector("object.initial_position", o.initial_position)
+    _choice("object.rotation", o.rotation, ("locked", "free"))
+    if o.inertia is not None:
+        _positive("object.inertia", o.inertia)
+    free = o.rotation == "free"
 
     for name in ("arm0", "arm1"):
         a: ArmConfig = getattr(s, name)
@@ -146,6 +150,15 @@ def validate_scenario(s: Scenario) -> None:
                   "rate cannot realise a faster boundary layer)")
     if k.model_object_mass is not None:
         _positive("controller.model_object_mass", k.model_object_mass)
+    ko = k.orientation
+    for key in ("kp", "kv", "B", "C", "eta", "omega_max"):
+        _positive(f"controller.orientation.{key}", getattr(ko, key))
+    if ko.u_tilde_ub is not None:
+        _nonneg("controller.orientation.u_tilde_ub", ko.u_tilde_ub)
+    if ko.omega_max * T > 0.5:
+        _fail("controller.orientation.omega_max", ko.omega_max,
+              f"<= 0.5 / control_period = {0.5 / T:g} rad/s (the control "
+              "rate cannot realise a faster boundary layer)")
 
     d = s.distributor
     _choice("distributor.solver", d.solver, ("clarabel", "osqp", "active_set"))
@@ -164,6 +177,8 @@ def validate_scenario(s: Scenario) -> None:
     if d.squeeze_release_rate is not None:
         _positive("distributor.squeeze_release_rate", d.squeeze_release_rate)
     _positive("distributor.kkt_tolerance", d.kkt_tolerance)
+    if d.moment_balance is not None and not isinstance(d.moment_balance, bool):
+        _fail("distributor.moment_balance", d.moment_balance, "true, false or null")
     _choice("distributor.on_infeasible", d.on_infeasible, ("continue", "stop"))
 
     u = s.uncertainty
@@ -173,6 +188,7 @@ def validate_scenario(s: Scenario) -> None:
             _fail(f"uncertainty.{key}", getattr(u, key), "< 1")
     _vector("uncertainty.disturbance_force", u.disturbance_force, check=_nonneg)
     _nonneg("uncertainty.joint_friction", u.joint_friction)
+    _nonneg("uncertainty.disturbance_torque", u.disturbance_torque)
 
     dist = s.disturbance
     _choice("disturbance.kind", dist.kind, ("none", "constant", "step", "sinusoid", "impulse"))
@@ -182,9 +198,16 @@ def validate_scenario(s: Scenario) -> None:
     if dist.kind == "impulse" and dist.duration <= 0:
         _fail("disturbance.duration", dist.duration, "> 0 for an impulse")
     _positive("disturbance.frequency", dist.frequency)
+    _finite("disturbance.torque", dist.torque)
+    if dist.torque != 0 and not free:
+        _fail("disturbance.torque", dist.torque,
+              "0 while object.rotation = 'locked' (the rails take every moment: "
+              "set object.rotation = free for a torque to act)")
 
     _nonneg("sensors.position_noise", s.sensors.position_noise)
     _nonneg("sensors.velocity_noise", s.sensors.velocity_noise)
+    _vector("sensors.object_pose_noise", s.sensors.object_pose_noise, n=4, check=_nonneg)
+    _choice("sensors.object_position", s.sensors.object_position, ("leader", "pose_sensor"))
 
     if s.safety.max_slip is not None:
         _positive("safety.max_slip", s.safety.max_slip)
@@ -211,6 +234,16 @@ def validate_scenario(s: Scenario) -> None:
     for i, t in enumerate(r.segment_durations):
         _positive(f"reference.segment_durations[{i}]", t)
     _nonneg("reference.start_time", r.start_time)
+    if r.orientations is not None:
+        if not isinstance(r.orientations, list) or len(r.orientations) != len(r.waypoints):
+            _fail("reference.orientations", r.orientations,
+                  f"null or a list of {len(r.waypoints)} angles [rad] (one per waypoint)")
+        for i, th in enumerate(r.orientations):
+            _finite(f"reference.orientations[{i}]", th)
+        if not free and any(th != 0 for th in r.orientations):
+            _fail("reference.orientations", r.orientations,
+                  "null or all 0 while object.rotation = 'locked' (the box cannot "
+                  "turn: set object.rotation = free)")
 
     # The box's start (the TIRT absorbs an offset from waypoints[0], eq 83)
     # and the reference must stay inside both arms' joint travel.

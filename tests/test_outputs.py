@@ -118,18 +118,18 @@ def test_sigint_leaves_readable_logs(tmp_path):
 def test_nan_stops_the_run_naming_its_system(tmp_path, monkeypatch):
     """A NaN from any system ends the run, naming that system, with the
     logs up to there written. (The disturbance's C++ system is built from
-    disturbance_force: patched, it turns NaN from t = 0.05 s.)"""
+    disturbance_wrench: patched, it turns NaN from t = 0.05 s.)"""
     import pydrake.symbolic as sym
 
     from dualarm_drake.plant import disturbance
     from dualarm_drake.scenario import load_scenario
     from dualarm_drake.simulate import simulate
-    force = disturbance.disturbance_force
+    wrench = disturbance.disturbance_wrench
 
     def broken(config, t):
-        return force(config, t) + sym.if_then_else(t >= 0.05, np.nan, 0.0)
+        return wrench(config, t) + sym.if_then_else(t >= 0.05, np.nan, 0.0)
 
-    monkeypatch.setattr(disturbance, "disturbance_force", broken)
+    monkeypatch.setattr(disturbance, "disturbance_wrench", broken)
     run = simulate(scenario=load_scenario("paper_ramp", duration=0.2,
                                           overrides=["disturbance.kind=constant"]),
                    out_dir=tmp_path / "nan", figures=False)

@@ -60,6 +60,33 @@ BAD_SETS = [
     (["disturbance.kind=impulse"], "disturbance.duration", "> 0 for an impulse"),
     (["arm0.joint_upper=-20"], "arm0.joint_upper", "> arm0.joint_lower"),
     (["object.mass"], "object.mass", "KEY=VALUE"),
+    # The box free to turn (issue 10).
+    (["object.rotation=spinning"], "object.rotation", "'locked', 'free'"),
+    (["object.inertia=0"], "object.inertia", "> 0"),
+    (["object.inertia=-0.01"], "object.inertia", "> 0"),
+    (["object.rotation=free", "reference.orientations=[0]"], "reference.orientations",
+     "list of 2 angles"),
+    (["object.rotation=free", "reference.orientations=[0, .nan]"], "reference.orientations[1]",
+     "finite"),
+    (["reference.orientations=[0, 0.5]"], "reference.orientations", "object.rotation = free"),
+    (["controller.orientation.kp=0"], "controller.orientation.kp", "> 0"),
+    (["controller.orientation.kv=-1"], "controller.orientation.kv", "> 0"),
+    (["controller.orientation.B=0"], "controller.orientation.B", "> 0"),
+    (["controller.orientation.C=0"], "controller.orientation.C", "> 0"),
+    (["controller.orientation.eta=0"], "controller.orientation.eta", "> 0"),
+    (["controller.orientation.omega_max=0"], "controller.orientation.omega_max", "> 0"),
+    (["controller.orientation.omega_max=600"], "controller.orientation.omega_max",
+     "0.5 / control_period"),
+    (["controller.control_period=0.002", "controller.orientation.omega_max=300"],
+     "controller.orientation.omega_max", "= 250 rad/s"),
+    (["controller.orientation.u_tilde_ub=-1"], "controller.orientation.u_tilde_ub", ">= 0"),
+    (["object.rotation=free", "disturbance.torque=.inf"], "disturbance.torque", "finite"),
+    (["disturbance.torque=0.05"], "disturbance.torque", "object.rotation = free"),
+    (["uncertainty.disturbance_torque=-0.1"], "uncertainty.disturbance_torque", ">= 0"),
+    (["sensors.object_pose_noise=[0, 0, 0]"], "sensors.object_pose_noise", "4 numbers"),
+    (["sensors.object_pose_noise=[0, -0.001, 0, 0]"], "sensors.object_pose_noise[1]", ">= 0"),
+    (["sensors.object_position=vision"], "sensors.object_position", "'leader', 'pose_sensor'"),
+    (["distributor.moment_balance=maybe"], "distributor.moment_balance", "bool"),
 ]
 
 
@@ -196,3 +223,25 @@ def test_scenario_yaml_round_trip_keeps_nulls():
     again = scenario_from_yaml(dump_scenario(s))
     assert again == s
     assert again.controller.u_tilde_ub is None and again.distributor.squeeze_release_rate is None
+
+
+def test_free_box_fields():
+    """The fields of a box free to turn (issue 10): accepted where they can
+    act, their validation through replace() too (no YAML typing there)."""
+    from dualarm_drake.scenario import replace
+    s = load_scenario("paper_ramp", [
+        "object.rotation=free", "object.inertia=0.02", "reference.orientations=[0, 0.5236]",
+        "disturbance.torque=0.05", "uncertainty.disturbance_torque=0.05",
+        "sensors.object_pose_noise=[1e-4, 1e-3, 1e-3, 1e-2]", "sensors.object_position=pose_sensor",
+        "distributor.moment_balance=false", "controller.orientation.u_tilde_ub=null"])
+    assert s.object_inertia() == 0.02 and not s.moment_balance()
+    assert s.reference.orientations == [0.0, 0.5236]
+    # A locked box takes a zero torque and zero orientations (they do nothing).
+    load_scenario("paper_ramp", ["reference.orientations=[0, 0]", "disturbance.torque=0"])
+    with pytest.raises(ScenarioError, match=r"distributor.moment_balance = 'yes': must be true, false or null"):
+        replace(s, **{"distributor.moment_balance": "yes"})
+    with pytest.raises(ScenarioError,
+                       match=r"disturbance.torque = 0.05: must be 0 while object.rotation = 'locked'"):
+        replace(s, **{"object.rotation": "locked"})
+    with pytest.raises(ScenarioError, match=r"reference.orientations = 0.5: must be null or a list of 2"):
+        replace(s, **{"reference.orientations": 0.5})

@@ -35,36 +35,151 @@ def fingertip_contact_forces(J) -> AffineBlock:
                        "f_contact", D, np.zeros(4))
 
 
-def slip(y_tips, y_box, initial_offsets):
-    """Tangential displacement of each fingertip on its box face,
+def face_coordinate(tip, box_xy, theta=None):
+    """s_i = t(theta) . (c_i - x_b): the coordinate of fingertip centre
+    c_i = [x, y] along its face, from the box's centre x_b = [x, y], in the
+    box's frame (tangent t = R(theta) e_y, PAPER_NOTES "Beyond the paper").
+    theta None is a locked box (t = e_y): s_i = y_tip - y_box. Floats, or
+    arrays of logged samples."""
+    if theta is None:
+        return tip[1] - box_xy[1]
+    return -np.sin(theta) * (tip[0] - box_xy[0]) + np.cos(theta) * (tip[1] - box_xy[1])
 
-        slip_i = (y_tip,i - y_box) - (y_tip,i - y_box)|_(t=0),
 
-    from the plant's own state (not the controller's estimate): floats, or
-    arrays of logged samples. Returns [slip0, slip1]."""
-    return [y - y_box - o for y, o in zip(y_tips, initial_offsets)]
+#: Sign of each arm's rolling term, slip_i = ds_i + sign_i r_i dtheta: arm 0
+#: on the left face, arm 1 on the right face (see slip()).
+ROLLING_SIGN = (-1.0, 1.0)
+
+
+def slip(tips, box_xy, theta, initial_coordinates, initial_theta=0.0, radii=(0.0, 0.0)):
+    """Tangential slip of each fingertip along its box face, in the box's
+    frame, from the plant's own state (not the controller's estimate):
+
+        slip_0 = (s_0 - s_0(0)) - r_0 (theta - theta(0))      (left face)
+        slip_1 = (s_1 - s_1(0)) + r_1 (theta - theta(0))      (right face)
+
+    with s_i = face_coordinate(c_i, x_b, theta). Returns [slip0, slip1].
+
+    Derivation: slip is the integral of the tangential relative velocity of
+    the two material points at the contact p_i. The fingertip is a sphere on
+    a prismatic arm: it translates and never turns, so its material point at
+    p_i moves at c_i'. The box's material point there moves at
+    x_b' + omega e_z x (p_i - x_b). Along t:
+
+        v_slip,i = t . (c_i' - x_b') - omega (R e_x) . (p_i - x_b)
+
+    (t . (e_z x a) = (R e_x) . a for t = R e_y). The face coordinate's rate
+    is, with t' = omega e_z x t = -omega R e_x,
+
+        s_i' = t . (c_i' - x_b') - omega (R e_x) . (c_i - x_b),
+
+    so v_slip,i = s_i' - omega (R e_x) . (p_i - c_i). The contact point is
+    the sphere's centre minus r_i times the face's outward normal n_i:
+    p_0 - c_0 = +r_0 R e_x (left face, n_L = -R e_x), p_1 - c_1 = -r_1 R e_x
+    (right face), hence v_slip,0 = s_0' - r_0 omega and v_slip,1 = s_1' +
+    r_1 omega, exactly (r_i and the face stay fixed), which integrate to the
+    two lines above. The rolling term is what a fingertip carried rigidly
+    with the turning box (c_i fixed in the box frame, s_i constant) rubs
+    over the face: -+ r_i dtheta, since its surface does not turn with the
+    box; a fingertip that rolls without slipping moves along the face by
+    +- r_i dtheta instead.
+
+    Locked box (theta None): slip_i = (y_tip,i - y_box) - (y_tip,i -
+    y_box)|_(t=0), the paper's model, bit for bit. Floats, or arrays of
+    logged samples."""
+    out = []
+    for i, (tip, s0) in enumerate(zip(tips, initial_coordinates)):
+        s = face_coordinate(tip, box_xy, theta) - s0
+        if theta is not None:
+            s = s + ROLLING_SIGN[i] * radii[i] * (theta - initial_theta)
+        out.append(s)
+    return out
 
 
 @dataclasses.dataclass(frozen=True)
 class SlipGauge:
-    """Where slip() reads the plant's state, and the offsets at t = 0.
+    """Where slip() reads the plant's state, and its values at t = 0.
 
     Args:
         box_y_index: the box's y in the plant's state vector.
         tip_y_indices: each fingertip's y (joint 1 of each arm, y_tip,i =
             q_i1) in the plant's state vector.
-        initial_offsets: (y_tip,i - y_box) at t = 0.
+        initial_offsets: s_i(0), each fingertip's face coordinate at t = 0
+            (face_coordinate; the box starts at theta = 0, so it is
+            y_tip,i - y_box at t = 0).
+        box_x_index, box_theta_index: the box's x and theta in the plant's
+            state vector; box_theta_index None is a locked box (today's
+            paper model: slip_i = y_tip,i - y_box - offset_i).
+        tip_x_indices: each fingertip's joint 2 (q_i2) in the plant's state
+            vector (x_tip,i = ARM_BASE_X[i] +- q_i2); free box only.
+        radii: the fingertips' radii r_i (the rolling term); free box only.
+        initial_theta: theta at t = 0.
+
+    :meth:`for_plant` fills them from a plant.
     """
 
     box_y_index: int
     tip_y_indices: typing.Tuple[int, int]
     initial_offsets: typing.Tuple[float, float]
+    box_x_index: typing.Optional[int] = None
+    box_theta_index: typing.Optional[int] = None
+    tip_x_indices: typing.Optional[typing.Tuple[int, int]] = None
+    radii: typing.Tuple[float, float] = (0.0, 0.0)
+    initial_theta: float = 0.0
+
+    def __post_init__(self):
+        if self.box_theta_index is not None and (self.box_x_index is None
+                                                 or self.tip_x_indices is None):
+            raise ValueError("SlipGauge of a free box needs box_x_index and tip_x_indices")
+
+    @property
+    def rotation_free(self) -> bool:
+        return self.box_theta_index is not None
+
+    @classmethod
+    def for_plant(cls, plant_handles, scenario, tips0, box0) -> "SlipGauge":
+        """The gauge of a plant (PlantHandles) whose fingertip centres start
+        at tips0 and the box's centre at box0, theta = 0 (set_initial_state)."""
+        from dualarm_drake.plant.model import ARMS
+        plant, ph = plant_handles.plant, plant_handles
+        q = ph.box_position_indices
+        joints = [[plant.GetJointByName(f"{a}_joint{j}", m).position_start() for j in (1, 2)]
+                  for a, m in zip(ARMS, ph.arms)]
+        offsets = tuple(float(face_coordinate(np.asarray(tips0[i], float),
+                                              np.asarray(box0, float))) for i in range(2))
+        free = ph.rotation_free
+        return cls(box_y_index=q[1], tip_y_indices=(joints[0][0], joints[1][0]),
+                   initial_offsets=offsets, box_x_index=q[0],
+                   box_theta_index=q[2] if free else None,
+                   tip_x_indices=(joints[0][1], joints[1][1]),
+                   radii=tuple(float(getattr(scenario, a).fingertip_radius) for a in ARMS))
+
+    def _slip(self, tip_q, box_xy, theta):
+        """slip() of the arms' joint positions tip_q[i] = (q_i1, q_i2)."""
+        if theta is None:
+            return slip([(None, q[0]) for q in tip_q], box_xy, None, self.initial_offsets)
+        from dualarm_drake.plant.model import ARM_BASE_X, J
+        # c_i = J_i q_i + b_i: x = base +- q_i2 (J_i[0, 1]), y = q_i1.
+        tips = [(ARM_BASE_X[i] + J[i][0, 1] * q[1], q[0]) for i, q in enumerate(tip_q)]
+        return slip(tips, box_xy, theta, self.initial_offsets, self.initial_theta, self.radii)
 
     def from_state(self, x):
         """[slip0, slip1] of the plant's full state vector x."""
-        return slip([x[i] for i in self.tip_y_indices], x[self.box_y_index], self.initial_offsets)
+        if not self.rotation_free:
+            return self._slip([(x[i], None) for i in self.tip_y_indices],
+                              (None, x[self.box_y_index]), None)
+        return self._slip([(x[i], x[k]) for i, k in zip(self.tip_y_indices, self.tip_x_indices)],
+                          (x[self.box_x_index], x[self.box_y_index]), x[self.box_theta_index])
 
     def from_instance_states(self, box_state, arm0_state, arm1_state):
         """[slip0, slip1] of the box's and the arms' own states ([q; v]
-        along axis 0: vectors, or rows x samples as logged)."""
-        return slip([arm0_state[0], arm1_state[0]], box_state[1], self.initial_offsets)
+        along axis 0: vectors, or rows x samples as logged). box_state's
+        rows are [x, y, xd, yd] for a locked box, [x, y, theta, xd, yd,
+        thetad] for a free one; each arm's [q_i1, q_i2, qd_i1, qd_i2]."""
+        n = 6 if self.rotation_free else 4
+        if len(box_state) != n:
+            raise ValueError(f"box_state has {len(box_state)} rows: a "
+                             f"{'free' if self.rotation_free else 'locked'} box has {n}")
+        arms = [(a[0], a[1]) for a in (arm0_state, arm1_state)]
+        theta = box_state[2] if self.rotation_free else None
+        return self._slip(arms, (box_state[0], box_state[1]), theta)

@@ -1,5 +1,5 @@
-"""What the controller does not know about: an external force on the box and
-noise on the joint readings, as Drake C++ systems."""
+"""What the controller does not know about: an external force and torque on
+the box and noise on the joint readings, as Drake C++ systems."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ import numpy as np
 import pydrake.symbolic as sym
 from pydrake.common import RandomDistribution
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import MatrixGain, RandomSource, SymbolicVectorSystem
+from pydrake.systems.primitives import (Demultiplexer, MatrixGain, RandomSource,
+                                        SymbolicVectorSystem)
 
 from dualarm_drake.control.affine import AffineBlock
 
@@ -27,21 +28,24 @@ def _sin(x):
     return sym.sin(x) if isinstance(x, (sym.Expression, sym.Variable)) else math.sin(x)
 
 
-def disturbance_force(config, t) -> np.ndarray:
-    """The force [fx, fy] on the box at time t for a DisturbanceConfig:
+def disturbance_wrench(config, t) -> np.ndarray:
+    """The wrench [fx, fy, tau] on the box at time t for a DisturbanceConfig
+    (force at the box's centre [N], torque about z [N m]), the amplitude
+    [force; torque] times one time profile:
 
-    - constant: force, always;
-    - step:     force from start_time on (for duration, if > 0);
-    - sinusoid: force sin(2 pi frequency (t - start_time)) from start_time on;
-    - impulse:  force for duration from start_time (a rectangular pulse).
+    - constant: the amplitude, always;
+    - step:     from start_time on (for duration, if > 0);
+    - sinusoid: times sin(2 pi frequency (t - start_time)) from start_time on;
+    - impulse:  for duration from start_time (a rectangular pulse).
 
     t is a float, or a pydrake symbolic variable (BoxDisturbance builds its
-    C++ system from this formula)."""
+    C++ system from this formula). The torque acts on a free box only
+    (validation rejects a nonzero torque while object.rotation = locked)."""
     kind = config.kind
-    f = np.asarray(config.force, float)
+    f = np.r_[np.asarray(config.force, float), float(config.torque)]
     t0, width = config.start_time, config.duration
     if kind == "none":
-        return np.zeros(2)
+        return np.zeros(3)
     if kind == "constant":
         return f.copy()
     if kind == "step":
@@ -54,33 +58,42 @@ def disturbance_force(config, t) -> np.ndarray:
 
 
 class BoxDisturbance(Diagram):
-    """disturbance_force(config, t) on the box, as a SymbolicVectorSystem of
-    time (C++). The box's joints are the plant's translations box_x, box_y,
-    so the force at its centre of mass is the generalized force on those
-    joints: output ``generalized_forces`` (the plant's
-    applied_generalized_force input, zero on the arms' joints) and
-    ``force`` [fx, fy] (for the log).
+    """disturbance_wrench(config, t) on the box, as a SymbolicVectorSystem
+    of time (C++). The box's joints are the plant's translations box_x,
+    box_y (world axes, through the box's centre) and, for a free box, the
+    rotation box_theta about z through the centre, so the wrench is the
+    generalized force on those joints: output ``generalized_forces`` (the
+    plant's applied_generalized_force input, zero on the arms' joints; a
+    locked box has no theta joint and takes the force alone), ``force``
+    [fx, fy] and ``torque`` [tau] (for the log).
 
     Args:
         config: the scenario's DisturbanceConfig.
         num_velocities: the plant's number of generalized velocities.
-        box_velocity_indices: the plant's velocity indices of box_x, box_y.
+        box_velocity_indices: the plant's velocity indices of box_x, box_y
+            and, for a free box, box_theta (PlantHandles.box_velocity_indices).
     """
 
     def __init__(self, config, num_velocities: int, box_velocity_indices):
         super().__init__()
+        if len(box_velocity_indices) not in (2, 3):
+            raise ValueError(f"box_velocity_indices = {box_velocity_indices!r}: must be "
+                             "those of box_x, box_y (and box_theta)")
         builder = DiagramBuilder()
         t = sym.Variable("t")
-        force = builder.AddNamedSystem("disturbance_force", SymbolicVectorSystem(
+        wrench = builder.AddNamedSystem("disturbance_wrench", SymbolicVectorSystem(
             time=t, output=np.array([v if isinstance(v, sym.Expression) else sym.Expression(v)
-                                     for v in disturbance_force(config, t)])))
-        S = np.zeros((num_velocities, 2))
+                                     for v in disturbance_wrench(config, t)])))
+        S = np.zeros((num_velocities, 3))
         for j, k in enumerate(box_velocity_indices):
             S[k, j] = 1.0
         onto = builder.AddNamedSystem("onto_box_joints", MatrixGain(S))
-        builder.Connect(force.get_output_port(), onto.get_input_port())
+        split = builder.AddNamedSystem("force_and_torque", Demultiplexer([2, 1]))
+        builder.Connect(wrench.get_output_port(), onto.get_input_port())
+        builder.Connect(wrench.get_output_port(), split.get_input_port())
         builder.ExportOutput(onto.get_output_port(), "generalized_forces")
-        builder.ExportOutput(force.get_output_port(), "force")
+        builder.ExportOutput(split.get_output_port(0), "force")
+        builder.ExportOutput(split.get_output_port(1), "torque")
         builder.BuildInto(self)
         self.set_name("box_disturbance")
 

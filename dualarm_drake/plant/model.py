@@ -8,6 +8,17 @@ Kinematics (docs/theory.md §1), fingertip centres:
     arm 0: x = ARM_BASE_X[0] + q02, y = q01     J0 = [[0, 1], [1, 0]]
     arm 1: x = ARM_BASE_X[1] - q12, y = q11     J1 = [[0, -1], [1, 0]]
 Each J_i is constant and orthogonal (J_i J_i^T = I).
+
+The box (docs/theory.md §1): with object.rotation = locked it rides on two
+prismatic joints, world -box_x-> box_carriage -box_y-> box, the paper's
+no-rotation assumption (section 2); its generalized coordinates are its
+centre [x, y]. With object.rotation = free a revolute joint box_theta about
+z through the box's centre follows box_y, world -box_x-> box_carriage
+-box_y-> box_pivot -box_theta-> box (both intermediate links massless): a
+planar joint whose coordinates are [x, y, theta] in the world frame, its
+velocities [xd, yd, thetad] and its generalized forces [fx, fy, tau] (force
+at the centre, torque about z), PAPER_NOTES "Beyond the paper". The box's
+z inertia is Scenario.object_inertia() in both modes.
 """
 
 from __future__ import annotations
@@ -159,7 +170,10 @@ def render_model_sdf(scenario) -> str:
     o = scenario.object
     size = f"{o.size[0]!r} {o.size[1]!r} {o.depth!r}"
     box = link("box")
-    set_inertial(box, o.mass, *_box_inertia(o.mass, o.size[0], o.size[1], o.depth))
+    ixx, iyy, _ = _box_inertia(o.mass, o.size[0], o.size[1], o.depth)
+    set_inertial(box, o.mass, ixx, iyy, scenario.object_inertia())
+    if scenario.object.rotation == "free":
+        _add_box_theta(root)
     for geom in box.iter("box"):
         geom.find("size").text = size
     set_contact(box.find("collision"))
@@ -183,9 +197,40 @@ def render_model_sdf(scenario) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
+def _add_box_theta(root) -> None:
+    """Turns the box's rails into a planar joint: box_y's child becomes a
+    massless link box_pivot, and a revolute joint box_theta (axis z, through
+    the box frame's origin, the box's centre) joins it to the box."""
+    (model,) = [m for m in root.iter("model") if m.get("name") == "box"]
+    carriage = model.find("link[@name='box_carriage']")
+    pivot = ET.fromstring(ET.tostring(carriage))
+    pivot.set("name", "box_pivot")
+    model.insert(list(model).index(carriage) + 1, pivot)
+    (box_y,) = model.findall("joint[@name='box_y']")
+    box_y.find("child").text = "box_pivot"
+    theta = ET.SubElement(model, "joint", {"name": "box_theta", "type": "revolute"})
+    ET.SubElement(theta, "parent").text = "box_pivot"
+    ET.SubElement(theta, "child").text = "box"
+    axis = ET.SubElement(theta, "axis")
+    ET.SubElement(axis, "xyz").text = "0 0 1"
+    limit = ET.SubElement(axis, "limit")
+    ET.SubElement(limit, "effort").text = "0"
+
+
+#: The box's joints in the order of its generalized coordinates.
+BOX_JOINTS = {"locked": ("box_x", "box_y"), "free": ("box_x", "box_y", "box_theta")}
+
+
 @dataclasses.dataclass
 class PlantHandles:
-    """What the diagram needs from the plant."""
+    """What the diagram needs from the plant.
+
+    ``box_position_indices`` are the plant's q indices of the box's joints
+    (box_x, box_y and, with rotation_free, box_theta), ``box_velocity_indices``
+    their v indices (in the full state [q; v] a velocity index k is at
+    num_positions() + k). The box's own state (get_state_output_port(box))
+    is [x, y, xd, yd] locked, [x, y, theta, xd, yd, thetad] free.
+    """
 
     plant: object
     scene_graph: object
@@ -193,6 +238,9 @@ class PlantHandles:
     arms: tuple  # (ModelInstanceIndex, ModelInstanceIndex)
     fingertip_geometries: tuple  # GeometryId of each fingertip
     box_geometry: object
+    rotation_free: bool = False
+    box_position_indices: tuple = ()
+    box_velocity_indices: tuple = ()
 
 
 def add_plant(builder, scenario) -> PlantHandles:
@@ -212,16 +260,27 @@ def add_plant(builder, scenario) -> PlantHandles:
     tips = tuple(plant.GetCollisionGeometriesForBody(
         plant.GetBodyByName(f"{a}_link2", m))[0] for a, m in zip(ARMS, arms))
     box_geom = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("box", box))[0]
-    return PlantHandles(plant, scene_graph, box, arms, tips, box_geom)
+    free = scenario.object.rotation == "free"
+    joints = [plant.GetJointByName(n, box) for n in BOX_JOINTS[scenario.object.rotation]]
+    q_box = tuple(j.position_start() for j in joints)
+    v_box = tuple(j.velocity_start() for j in joints)
+    # The box's instance state lists its joints in this order ([x, y, (theta)]).
+    order = plant.GetPositionsFromArray(box, np.arange(plant.num_positions(), dtype=float))
+    assert [int(k) for k in order] == list(q_box), (order, q_box)
+    return PlantHandles(plant, scene_graph, box, arms, tips, box_geom,
+                        rotation_free=free, box_position_indices=q_box,
+                        box_velocity_indices=v_box)
 
 
 def set_initial_state(handles: PlantHandles, plant_context, scenario, normal_forces):
-    """Box at rest at object.initial_position, fingertips in static contact
-    pressing normal_forces[i] (so the run starts without a transient)."""
+    """Box at rest at object.initial_position (and, free to turn, at
+    theta = 0), fingertips in static contact pressing normal_forces[i] (so
+    the run starts without a transient)."""
     plant = handles.plant
     pen = [contact_penetration(scenario, f, i) for i, f in enumerate(normal_forces)]
     q = joint_positions_for_object(scenario, scenario.object.initial_position, pen)
-    plant.SetPositions(plant_context, handles.box, np.asarray(scenario.object.initial_position, float))
+    box = np.asarray(scenario.object.initial_position, float)
+    plant.SetPositions(plant_context, handles.box, np.r_[box, 0.0] if handles.rotation_free else box)
     for name, m in zip(ARMS, handles.arms):
         given = getattr(scenario, name).initial_joint_positions
         plant.SetPositions(plant_context, m, q[name] if given is None else np.asarray(given, float))
