@@ -171,7 +171,13 @@ def render_model_sdf(scenario) -> str:
     size = f"{o.size[0]!r} {o.size[1]!r} {o.depth!r}"
     box = link("box")
     ixx, iyy, _ = _box_inertia(o.mass, o.size[0], o.size[1], o.depth)
-    set_inertial(box, o.mass, ixx, iyy, scenario.object_inertia())
+    izz = scenario.object_inertia()
+    if not (abs(ixx - iyy) <= izz <= ixx + iyy):
+        # An object.inertia no uniform box of this size has would fail
+        # Drake's triangle inequality (and be replaced): ixx and iyy never
+        # act in planar motion, so they become equal and large enough.
+        ixx = iyy = max(ixx, iyy, 0.5 * izz)
+    set_inertial(box, o.mass, ixx, iyy, izz)
     if scenario.object.rotation == "free":
         _add_box_theta(root)
     for geom in box.iter("box"):
