@@ -151,3 +151,147 @@ def normal_margin(scenario, u_tilde_ub) -> np.ndarray:
     """
     ub_x = float(np.asarray(u_tilde_ub, float)[0])
     return np.array([a.link2_mass * a.model_mass_scale * ub_x for a in (scenario.arm0, scenario.arm1)])
+
+
+# ------------------------------------------------------------ the theta axis
+
+
+def model_object_inertia(scenario) -> float:
+    """I^0, the controller's box inertia about z [kg m^2]: Scenario.
+    object_inertia() scaled like the mass, I^0 = I_0 m^0 / m0 (the model's
+    box is the true one with the model's mass)."""
+    return scenario.object_inertia() * scenario.model_object_mass() / scenario.object.mass
+
+
+def orientation_path(scenario):
+    """theta_r(t) as the first axis of a PiecewiseLinearPath over the
+    waypoints [theta_k, 0] (reference.orientations, 0 when null), timed
+    like the position path."""
+    from dualarm_drake.control.reference import PiecewiseLinearPath
+    r = scenario.reference
+    th = r.orientations if r.orientations is not None else [0.0] * len(r.waypoints)
+    return PiecewiseLinearPath([[float(v), 0.0] for v in th], r.segment_durations, r.start_time)
+
+
+def max_tirt_acceleration_theta(scenario) -> float:
+    """max_t |thetadd_t| of eq. (83) with controller.orientation's kp, kv
+    run on the orientation path from rest at theta = 0, where the box
+    starts (plant.model.set_initial_state)."""
+    r, ko = scenario.reference, scenario.controller.orientation
+    th = r.orientations if r.orientations is not None else [0.0] * len(r.waypoints)
+    key = (tuple((float(v), 0.0) for v in th), tuple(r.segment_durations), r.start_time,
+           scenario.control_period(), (ko.kp, ko.kp), (ko.kv, ko.kv), (0.0, 0.0))
+    return float(_max_tirt_acceleration(*key)[0])
+
+
+def arm_rotational_inertia(scenario, theta) -> float:
+    """J(theta) = sum_i (e_z x r_i)^T M_i (e_z x r_i) [kg m^2]: the arms'
+    task-space masses M_i = diag(m_i2, m_i1 + m_i2) (J_i H_i J_i^T) seen
+    through the lever arms r_i = -+ (w/2) R(theta) e_x of contact points at
+    the faces' centres, e_z x r_i = -+ (w/2) t: with a rigid grasp the
+    fingertips move with the box's material points at the contacts, so an
+    angular acceleration of the box accelerates each arm along the face by
+    (w/2) thetadd, and the arm's PD loop resists it with its whole mass
+    along t: J = (w/2)^2 sum_i (m_i2 + m_i1 cos^2 theta)."""
+    w = scenario.object.size[0]
+    c2 = np.cos(theta) ** 2
+    return float((0.5 * w) ** 2 * sum(a.link2_mass + a.link1_mass * c2
+                                      for a in (scenario.arm0, scenario.arm1)))
+
+
+def _cos2_range(lo, hi):
+    """(min, max) of cos^2 over [lo, hi]."""
+    pts = [lo, hi] + [k * np.pi / 2 for k in range(int(np.ceil(2 * lo / np.pi)),
+                                                   int(np.floor(2 * hi / np.pi)) + 1)]
+    c2 = np.cos(np.asarray(pts)) ** 2
+    return float(c2.min()), float(c2.max())
+
+
+def arm_rotational_inertia_range(scenario):
+    """(J_lo, J_hi): arm_rotational_inertia over the orientations the
+    reference visits (between its waypoints' theta and the start's 0)."""
+    r = scenario.reference
+    th = [0.0] + [float(v) for v in (r.orientations or [])]
+    c2_lo, c2_hi = _cos2_range(min(th), max(th))
+    w2 = (0.5 * scenario.object.size[0]) ** 2
+    arms = (scenario.arm0, scenario.arm1)
+    return (w2 * sum(a.link2_mass + a.link1_mass * c2_lo for a in arms),
+            w2 * sum(a.link2_mass + a.link1_mass * c2_hi for a in arms))
+
+
+def u_tilde_bound_theta(scenario) -> float:
+    """ut_ub of the theta axis [rad/s^2] (eq 92's bound for the third task
+    axis), the module's derivation carried over to the box's rotation.
+
+    The object law's third row asks m_d = I^0 a'_theta (a'_theta eq 3's
+    theta row, with u_theta), I^0 = model_object_inertia(scenario) =
+    Scenario.object_inertia() m^0 / m0; the distributor's moment row makes
+    sum_i r_i x f_di = m_d. The true inertia I_0 is admitted within the
+    object mass error, |I^0 - I_0| <= eps0 I_0 (eps0 applied to the
+    inertia). With a rigid grasp each fingertip moves with the box's
+    material point at its contact, so the part of arm i's force (module
+    docstring, f_arm,i = f_di + M_i (a_i - xdd_i) + dM_i (a_i + g) - ...)
+    that an angular acceleration excites has the moment J_i (alpha_pd -
+    thetadd) + dJ_i alpha_pd about the centre (arm_rotational_inertia: J_i
+    = (e_z x r_i)^T M_i (e_z x r_i), |dJ_i| <= eps_a J_i), alpha_pd =
+    a'_theta + u_theta the rotational part of the arms' commanded
+    accelerations (their loops do not contain u). With tau_ext the
+    torque on the box (|tau_ext| <= uncertainty.disturbance_torque = T):
+
+        (I_0 + J) thetadd = I^0 a'_theta + (J + dJ) alpha_pd + tau_ext,
+
+    and with thetadd = a'_theta - u~_theta (eq 82), d = I_0 - I^0,
+
+        u~_theta = [(d - dJ) alpha_pd - (d + J) u_theta - tau_ext] / (I_0 + J),
+
+    the x, y law without gravity. On the sliding surface |alpha_pd| <= A,
+    the largest |thetadd_t| (max_tirt_acceleration_theta), and |u_theta| <=
+    ut_ub + eta (controller.orientation.eta), so the fixed point is
+
+        ut_ub = max over I_0, J of [(|d| + eps_a J) A + |d + J| eta + T]
+                                    / (I_0 + J - |d + J|),
+
+    I_0 in [I^0/(1+eps0), I^0/(1-eps0)], J in arm_rotational_inertia_range
+    (the orientations the reference visits). The ratio is linear-fractional
+    in (I_0, J) on each piece cut by d = 0 and d + J = 0, so the max is at
+    a vertex of those pieces: the corners of the box and the lines' ends,
+    which are all evaluated. The denominator is I^0 where d + J >= 0 and
+    2 (I_0 + J) - I^0 > 0 below (eps0 < 1): always finite.
+
+    Covered: the box's inertia error (via eps0), the arms' inertia through
+    the lever arms and its model error eps_a, the torque bound, the theta
+    TIRT's acceleration, eta. Neglected (they are not in the bound):
+    - the moments of the arms' translational force errors through the
+      lever arms: the arms' weight and inertia model errors along the face
+      (dM_i (a_pd + g)), their joint friction f_fric,i and, for arms of
+      different masses, their PD loops' M_i (a_pd - xdd) resisting the
+      box's translation; for two equal arms with equal relative errors
+      these cancel (r_1 = -r_0), otherwise each adds up to (w/2)
+      |eps_a M_i,t (A_y + g) + f_fric| to the moment;
+    - contact points off the centre's height (normal forces' lever arms),
+      the lever arm's change with penetration and with rolling (r theta);
+    - centripetal terms (thetad^2 r_i) and a grasp that is not rigid
+      (contact compliance: the first milliseconds after a step);
+    - it assumes the arms' loops track their contact targets on the
+      rotated face with the theta axis's acceleration alpha_pd (a'_theta +
+      u_theta on the sliding surface, as a_pd for x, y).
+    """
+    u = scenario.uncertainty
+    eps0, eps_a = u.object_mass_error, u.arm_mass_error
+    I_model = model_object_inertia(scenario)
+    J_lo, J_hi = arm_rotational_inertia_range(scenario)
+    A = max_tirt_acceleration_theta(scenario)
+    eta = scenario.controller.orientation.eta
+    T = u.disturbance_torque
+    lo, hi = I_model / (1.0 + eps0), I_model / (1.0 - eps0)
+
+    def clip(v, a, b):
+        return min(max(v, a), b)
+
+    bound = 0.0
+    for I0 in (lo, hi, I_model, clip(I_model - J_lo, lo, hi), clip(I_model - J_hi, lo, hi)):
+        for J in (J_lo, J_hi, clip(I_model - I0, J_lo, J_hi)):
+            d = I0 - I_model
+            num = (abs(d) + eps_a * J) * A + abs(d + J) * eta + T
+            bound = max(bound, num / (I0 + J - abs(d + J)))
+    return bound

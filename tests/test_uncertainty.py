@@ -11,8 +11,10 @@ from dualarm_drake.metrics import CONTACT_SETTLE_TIME, force_step_times, u_tilde
 from dualarm_drake.plant.model import J, arm_inertia
 from dualarm_drake.scenario import load_scenario, replace
 from dualarm_drake.simulate import simulate
-from dualarm_drake.uncertainty import (max_tirt_acceleration, normal_margin, tangential_margin,
-                                       u_tilde_bound)
+from dualarm_drake.uncertainty import (arm_rotational_inertia_range, max_tirt_acceleration,
+                                       max_tirt_acceleration_theta, model_object_inertia,
+                                       normal_margin, tangential_margin, u_tilde_bound,
+                                       u_tilde_bound_theta)
 
 #: robust_ramp on a 2 m ramp (corner at t = 2 s, where the TIRT's
 #: acceleration peaks at Kv |v| = 20 m/s^2), 3 s in all.
@@ -209,3 +211,149 @@ def test_bound_holds_on_the_run(short_run):
     assert S["u_tilde_ratio_all"][0] > 1.05  # measured 1.12, the corner's first step
     for j in range(2):
         assert S["u_tilde_realized_max"][j] == pytest.approx(S["u_tilde_ratio"][j] * S["u_tilde_ub"][j])
+
+
+# ------------------------------------------------------------ the theta axis
+
+
+def rigid_grasp_u_tilde_theta(s, *, I0, m0, scale, tau_ext, theta, alpha_pd, u_theta,
+                              a_pd=np.zeros(2), u=np.zeros(2), squeeze=10.0):
+    """u~_theta = a'_theta - thetadd (eq 82's theta row) of the free box and
+    the two arms as rigid bodies, solved from the force and moment balances
+    themselves, not from uncertainty.py's closed form. Unknowns xdd (2),
+    thetadd, f_arm0, f_arm1 (7):
+
+        box (eq 1):      m0 (xdd + g) = f_arm0 + f_arm1
+        box, rotation:   I0 thetadd = r_0 x f_arm0 + r_1 x f_arm1 + tau_ext
+        arm i (29-31):   M_i (xdd_i + g) = M^_i (a_i + g) + f_di - f_arm,i
+
+    with the contact points r_i = -+ (w/2) R(theta) e_x, each fingertip
+    moving with the box's material point at its contact (xdd_i = xdd +
+    thetadd e_z x r_i), each arm commanding a_i = a_pd + alpha_pd e_z x r_i
+    (its loops do not contain u), M^_i = scale M_i, and the distribution
+    G [f_d0; f_d1] = [m^0 (a' + g); I^0 a'_theta] (the moment row) plus a
+    squeeze along the line through the contacts (G's null space)."""
+    g = np.array([0.0, s.plant.gravity])
+    I_model = model_object_inertia(s)
+    m_model = s.model_object_mass()
+    a_cmd, a_th = a_pd - u, alpha_pd - u_theta
+    w = s.object.size[0]
+    c, sn = np.cos(theta), np.sin(theta)
+    ex, t = np.array([c, sn]), np.array([-sn, c])
+    r = [-0.5 * w * ex, 0.5 * w * ex]
+    cross = [np.array([-ri[1], ri[0]]) for ri in r]          # r x f = cross . f
+    G = np.array([[1, 0, 1, 0], [0, 1, 0, 1], [*cross[0], *cross[1]]], float)
+    f_d = np.linalg.pinv(G) @ np.r_[m_model * (a_cmd + g), I_model * a_th]
+    f_d += squeeze * np.r_[ex, -ex]
+    A = np.zeros((7, 7))
+    b = np.zeros(7)
+    A[0:2, 0:2] = m0 * np.eye(2)
+    A[0:2, 3:5] = A[0:2, 5:7] = -np.eye(2)
+    b[0:2] = -m0 * g
+    A[2, 2] = I0
+    A[2, 3:5], A[2, 5:7] = -cross[0], -cross[1]
+    b[2] = tau_ext
+    for i in range(2):
+        M = J[i] @ arm_inertia(s, i)[0] @ J[i].T
+        ez_r = np.array([-r[i][1], r[i][0]])
+        rows = slice(3 + 2 * i, 5 + 2 * i)
+        A[rows, 0:2] = M
+        A[rows, 2] = M @ ez_r
+        A[rows, 3 + 2 * i:5 + 2 * i] = np.eye(2)
+        a_i = a_pd + alpha_pd * ez_r
+        b[rows] = scale * M @ (a_i + g) - M @ g + f_d[2 * i:2 * i + 2]
+    x = np.linalg.solve(A, b)
+    assert np.allclose(G @ f_d, np.r_[m_model * (a_cmd + g), I_model * a_th])
+    return a_th - x[2]
+
+
+def brute_force_max_theta(s, ub, n_random=300, seed=0):
+    """max |u~_theta| over the corners of the parameter box (the inertia's
+    ends and breakpoints, the arms' scale, +-T, +-A, +-(ut_ub + eta), the
+    orientations' ends and the translational command's corners, which do
+    not move it for two equal arms) and random interior points, which must
+    stay within ut_ub."""
+    unc = s.uncertainty
+    I_model = model_object_inertia(s)
+    eps0, eps_a = unc.object_mass_error, unc.arm_mass_error
+    J_lo, J_hi = arm_rotational_inertia_range(s)
+    inertias = [I_model / (1 + eps0), I_model / (1 - eps0)]
+    inertias += [I_model - Jv for Jv in (J_lo, J_hi) if inertias[0] < I_model - Jv < inertias[1]]
+    th = [0.0] + list(s.reference.orientations or [])
+    thetas = sorted({min(th), max(th)})
+    A = max_tirt_acceleration_theta(s)
+    U = ub + s.controller.orientation.eta
+    T = unc.disturbance_torque
+    m_model = s.model_object_mass()
+    masses = (m_model / (1 + eps0), m_model / (1 - eps0))
+    pm = (-1.0, 1.0)
+    worst = 0.0
+    for I0, m0, scale, theta, st, sa, su, ax, ay in itertools.product(
+            inertias, masses, (1 - eps_a, 1 + eps_a), thetas, *[pm] * 5):
+        ut = rigid_grasp_u_tilde_theta(
+            s, I0=I0, m0=m0, scale=scale, tau_ext=st * T, theta=theta, alpha_pd=sa * A,
+            u_theta=su * U, a_pd=np.array([5.0 * ax, 5.0 * ay]), u=np.array([2.0 * ay, -3.0 * ax]))
+        worst = max(worst, abs(ut))
+    rng = np.random.default_rng(seed)
+    for _ in range(n_random):
+        ut = rigid_grasp_u_tilde_theta(
+            s, I0=rng.uniform(*inertias[:2]), m0=rng.uniform(*masses),
+            scale=rng.uniform(1 - eps_a, 1 + eps_a), tau_ext=rng.uniform(-T, T),
+            theta=rng.uniform(thetas[0], thetas[-1]), alpha_pd=rng.uniform(-A, A),
+            u_theta=rng.uniform(-U, U), a_pd=rng.uniform(-5, 5, 2), u=rng.uniform(-3, 3, 2),
+            squeeze=rng.uniform(1.0, 30.0))
+        assert abs(ut) <= ub * (1 + 1e-12)
+    return worst
+
+
+FREE = {"object.rotation": "free", "uncertainty.disturbance_torque": 0.05}
+THETA_CASES = {
+    "free_robust_ramp": {},
+    "turn_every_error": {"reference.orientations": [0.0, 0.5235987755982988],
+                         "uncertainty.arm_mass_error": 0.1, "controller.orientation.eta": 0.3},
+    # A turn through pi/2: the arms' inertia along the face varies from
+    # (w/2)^2 sum m_i2 to (w/2)^2 sum (m_i1 + m_i2).
+    "turn_past_a_quarter": {"reference.orientations": [0.0, 2.0],
+                            "reference.segment_durations": [4.0], "reference.waypoints": [[0, 0], [1, 1]],
+                            "uncertainty.arm_mass_error": 0.05},
+    # I^0 - J inside the admitted inertias: the breakpoint d + J = 0.
+    "heavy_inertia": {"object.inertia": 0.5, "uncertainty.object_mass_error": 0.5,
+                      "reference.orientations": [0.0, 0.3]},
+}
+
+
+@pytest.mark.parametrize("case", list(THETA_CASES))
+def test_theta_bound_is_the_brute_force_worst_case(case):
+    """ut_ub,theta bounds u~_theta for every admitted plant of the rigid
+    grasp model and is attained: equal to the worst corner to 1e-9."""
+    s = replace(load_scenario("robust_ramp"), **{**FREE, **THETA_CASES[case]})
+    ub = u_tilde_bound_theta(s)
+    if case == "heavy_inertia":
+        I_model, (J_lo, J_hi) = model_object_inertia(s), arm_rotational_inertia_range(s)
+        assert I_model / 1.5 < I_model - J_hi < I_model / 0.5
+    worst = brute_force_max_theta(s, ub)
+    np.testing.assert_allclose(worst, ub, rtol=1e-9)
+
+
+def test_theta_bound_by_hand():
+    """robust_ramp free to turn, T = 0.05 N m, no turn (A = 0): I^0 =
+    0.7 (0.2^2 + 0.2^2) / 12 = 0.0046667 kg m^2 (object_inertia() m^0 /
+    m0), J = (0.1)^2 (2 * 3 kg) = 0.06 kg m^2, the worst box the heaviest,
+    I_0 = I^0 / 0.7, d = 0.002:
+
+        ut_ub,theta = ((0.002 + 0.06) * 0.5 + 0.05) / 0.0046667 = 17.357...
+
+    Turning 0 -> pi/6 over 10 s adds A = Kv theta_r' = 20 pi / 60; the
+    bound is 0 without errors and torque only where eta is (J eta / I^0)."""
+    s = replace(load_scenario("robust_ramp"), **FREE)
+    assert model_object_inertia(s) == pytest.approx(0.7 * 0.08 / 12, rel=1e-15)
+    assert arm_rotational_inertia_range(s) == pytest.approx((0.06, 0.06), rel=1e-15)
+    assert max_tirt_acceleration_theta(s) == 0.0
+    assert u_tilde_bound_theta(s) == pytest.approx((0.062 * 0.5 + 0.05) / (0.7 * 0.08 / 12), rel=1e-12)
+    turn = replace(s, **{"reference.orientations": [0.0, np.pi / 6]})
+    assert max_tirt_acceleration_theta(turn) == pytest.approx(20.0 * np.pi / 60, rel=1e-9)
+    J_lo = 0.01 * (2 * 1.0 + 2 * 2.0 * 0.75)
+    assert arm_rotational_inertia_range(turn) == pytest.approx((J_lo, 0.06), rel=1e-12)
+    exact = replace(s, **{"uncertainty.object_mass_error": 0.0, "uncertainty.disturbance_torque": 0.0,
+                          "controller.model_object_mass": 1.0})
+    assert u_tilde_bound_theta(exact) == pytest.approx(0.06 * 0.5 / (0.08 / 12), rel=1e-12)
