@@ -33,10 +33,9 @@ from __future__ import annotations
 import dataclasses
 import typing
 
-import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, MatrixGain, Multiplexer, ZeroOrderHold
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer, ZeroOrderHold
 
 from dualarm_drake.control.arm_actuation import ArmActuation
 from dualarm_drake.control.estimator import LeaderObjectEstimator
@@ -48,6 +47,7 @@ from dualarm_drake.control.sliding import BoundaryLayerSlidingController
 from dualarm_drake.design import ControllerDesign, design_controller, make_energy_qp
 from dualarm_drake.monitoring.grasp import SlipGauge, fingertip_contact_forces
 from dualarm_drake.plant.disturbance import BoxDisturbance, NoisyJointSensor
+from dualarm_drake.plant.pose_sensor import ObjectPoseSensor
 from dualarm_drake.plant.model import ARM_BASE_X, ARMS, J, PlantHandles, add_plant, set_initial_state
 from dualarm_drake.scenario import Scenario
 
@@ -110,10 +110,17 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
             port = sensor.GetOutputPort("measured_state")
         arm_states.append(port)
 
-    # The object pose sensor: [x, y, theta, xd, yd, thetad] of the box.
-    pose = sys["pose_sensor"] = builder.AddNamedSystem("object_pose_sensor", MatrixGain(
-        np.eye(6)[:, [0, 1, 3, 4]]))
-    builder.Connect(plant.get_state_output_port(ph.box), pose.get_input_port())
+    # The object pose sensor: [x, y, theta, xd, yd, thetad] of the box,
+    # held like the joints.
+    box_state = plant.get_state_output_port(ph.box)
+    if abs(T - s.plant.time_step) > 1e-12:
+        hold = sys["box_hold"] = builder.AddNamedSystem(
+            "box_hold", ZeroOrderHold(T, box_state.size()))
+        builder.Connect(box_state, hold.get_input_port())
+        box_state = hold.get_output_port()
+    pose = sys["pose_sensor"] = builder.AddSystem(ObjectPoseSensor(
+        rotation_free=d.rotation_free, noise=s.sensors.object_pose_noise, period=T))
+    builder.Connect(box_state, pose.GetInputPort("box_state"))
 
     G = d.gains
     est = sys["estimator"] = builder.AddSystem(LeaderObjectEstimator(
@@ -144,7 +151,7 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
 
     c = builder.Connect
     c(arm_states[0], est.GetInputPort("arm0_state"))
-    c(pose.get_output_port(), est.GetInputPort("pose"))
+    c(pose.GetOutputPort("pose"), est.GetInputPort("pose"))
     c(ref.GetOutputPort("tirt"), sl.GetInputPort("tirt"))
     c(est.GetOutputPort("x_measured"), sl.GetInputPort("x_measured"))
     c(ref.GetOutputPort("reference"), law.GetInputPort("reference"))
@@ -185,6 +192,7 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
     }
     if "disturbance" in sys:
         signals["disturbance"] = sys["disturbance"].GetOutputPort("force")
+        signals["disturbance_torque"] = sys["disturbance"].GetOutputPort("torque")
     # One VectorLogSink behind a Multiplexer: a single publish event per
     # logged sample, whatever the number of signals.
     mux = builder.AddNamedSystem("log_multiplexer", Multiplexer([p.size() for p in signals.values()]))
@@ -201,10 +209,7 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
         edit(builder, sys)
     diagram = builder.Build()
     diagram.set_name("dual_arm_cooperative_manipulator")
-    box_y = plant.GetJointByName("box_y", ph.box).position_start()
-    tip_y = [plant.GetJointByName(f"{a}_joint1", m).position_start() for a, m in zip(ARMS, ph.arms)]
-    gauge = SlipGauge(box_y_index=box_y, tip_y_indices=tuple(tip_y),
-                      initial_offsets=tuple(float(d.tips0[i][1] - d.box0[1]) for i in range(2)))
+    gauge = SlipGauge.for_plant(ph, s, d.tips0, d.box0)
     return DiagramHandles(diagram=diagram, plant_handles=ph, design=d, systems=sys,
                           logger=logger, log_layout=layout, slip=gauge)
 
@@ -227,6 +232,10 @@ def set_initial_conditions(handles: DiagramHandles, root_context, scenario: Scen
                 handles.plant.GetPositionsAndVelocities(plant_context, m))
         if f"arm{i}_sensor" in sys:
             sys[f"arm{i}_sensor"].set_random_state(root_context, generator)
+    if "box_hold" in sys:
+        sys["box_hold"].GetMyMutableContextFromRoot(root_context).SetDiscreteState(
+            handles.plant.GetPositionsAndVelocities(plant_context, handles.plant_handles.box))
+    sys["pose_sensor"].set_random_state(root_context, generator)
     if x_measured is None:
         est = sys["estimator"]
         x_measured = est.GetOutputPort("x_measured").Eval(est.GetMyContextFromRoot(root_context))

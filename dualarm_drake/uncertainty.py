@@ -165,25 +165,12 @@ def model_object_inertia(scenario) -> float:
     return scenario.object_inertia() * scenario.model_object_mass() / scenario.object.mass
 
 
-def orientation_path(scenario):
-    """theta_r(t) as the first axis of a PiecewiseLinearPath over the
-    waypoints [theta_k, 0] (reference.orientations, 0 when null), timed
-    like the position path."""
-    from dualarm_drake.control.reference import PiecewiseLinearPath
-    r = scenario.reference
-    th = r.orientations if r.orientations is not None else [0.0] * len(r.waypoints)
-    return PiecewiseLinearPath([[float(v), 0.0] for v in th], r.segment_durations, r.start_time)
-
-
 def max_tirt_acceleration_theta(scenario) -> float:
     """max_t |thetadd_t| of eq. (83) with controller.orientation's kp, kv
     run on the orientation path from rest at theta = 0, where the box
-    starts (plant.model.set_initial_state)."""
-    r, ko = scenario.reference, scenario.controller.orientation
-    th = r.orientations if r.orientations is not None else [0.0] * len(r.waypoints)
-    key = (tuple((float(v), 0.0) for v in th), tuple(r.segment_durations), r.start_time,
-           scenario.control_period(), (ko.kp, ko.kp), (ko.kv, ko.kv), (0.0, 0.0))
-    return float(_max_tirt_acceleration(*key)[0])
+    starts (plant.model.set_initial_state): max_tirt_acceleration's third
+    axis."""
+    return float(max_tirt_acceleration(scenario)[2])
 
 
 def arm_rotational_inertia(scenario, theta) -> float:
