@@ -72,6 +72,7 @@ def collect_logs(handles, root_context) -> dict:
         np.column_stack([logs["f_d"], logs["m_d"]]),
         [d.model_object_mass, d.model_object_mass, d.model_object_inertia], d.gravity,
         d.control_period)
+    logs["orientation_error"] = logs["theta_ref"] - logs["theta_obj"]
     logs["tracking_error"] = np.linalg.norm(logs["x_ref"] - logs["x_obj"], axis=1)
     logs["tirt_error"] = np.linalg.norm(logs["x_t"] - logs["x_obj"], axis=1)
     return logs
@@ -250,6 +251,12 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         # sample, the path at the final time), not the path's last waypoint:
         # a --duration shorter than the path stops before it ends.
         "final_position_error": float(np.linalg.norm(final - final_ref)),
+        # theta_r - theta of the box [rad] (0 throughout for a locked box);
+        # _ss over the steady samples (as tracking_error_ss_max), final at
+        # the run's end.
+        "orientation_error_max": mx(np.abs(logs["orientation_error"])),
+        "orientation_error_ss_max": mx(np.abs(logs["orientation_error"][steady])),
+        "orientation_final_error": (float(abs(logs["orientation_error"][-1])) if len(t) else None),
         "tracking_error_max": mx(logs["tracking_error"]),
         "tracking_error_rms": float(np.sqrt(np.mean(logs["tracking_error"] ** 2))) if len(t) else None,
         "tracking_error_ss_max": mx(logs["tracking_error"][steady]),
