@@ -197,3 +197,32 @@ def test_checking_the_run_does_not_change_it():
     assert a.keys() == b.keys()
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_two_contexts_of_one_diagram_run_the_same():
+    """The Context holds the whole state of a run: two simulators of one
+    diagram, advanced in turns, log the same, bit for bit (noise draws,
+    the distributor's warm start and squeeze memory, the TIRT, the
+    statistics: nothing is kept in a Python object), and the same as a
+    fresh run of the scenario."""
+    from pydrake.systems.analysis import Simulator
+
+    from dualarm_drake.diagram import build_diagram, set_initial_conditions
+    from dualarm_drake.metrics import collect_logs
+    s = replace(load_scenario("robust_ramp"), duration=0.4,
+                **{"sensors.position_noise": 1e-5, "sensors.velocity_noise": 1e-4,
+                   "sensors.object_pose_noise": [1e-5, 1e-4, 1e-4, 1e-3]})
+    h = build_diagram(s)
+    sims = [Simulator(h.diagram, h.diagram.CreateDefaultContext()) for _ in range(2)]
+    for sim in sims:
+        set_initial_conditions(h, sim.get_mutable_context(), s)
+        sim.Initialize()
+    for k in range(1, 9):  # in turns: a state shared in Python would diverge
+        for sim in sims:
+            sim.AdvanceTo(0.05 * k)
+    a, b = (collect_logs(h, sim.get_context()) for sim in sims)
+    fresh = simulate(scenario=s).logs
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+        np.testing.assert_array_equal(a[key], fresh[key], err_msg=key)
+    assert np.std(np.diff(a["x_obj_est"][:, 0])) > 0  # the noise is there
