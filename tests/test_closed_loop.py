@@ -20,56 +20,83 @@ def ramp_run():
     return simulate(scenario=short_ramp())
 
 
-def assert_ramp_claims(s):
-    """Issue 2's figures for a ramp run's summary."""
+def assert_ramp_claims(s, *, final, cross_track, slip, kkt=1e-14):
+    """Issue 2's figures for a ramp run's summary: the requirements (final
+    error < 1 mm, cross-track < 1 cm, slip < 1 mm, KKT residual <= the
+    certificate's 1e-8) and, tighter, this run's own figures: final
+    position error < final, cross-track error < cross_track, slip < slip,
+    KKT residual <= kkt (each caller passes about twice what it measured)."""
     assert s["status"] == "completed"
-    assert s["final_position_error"] < 1e-3
-    assert s["cross_track_error_max"] < 1e-2
-    assert s["slip_max"] < 1e-3
+    assert s["final_position_error"] < min(final, 1e-3)
+    assert s["cross_track_error_max"] < min(cross_track, 1e-2)
+    assert s["slip_max"] < min(slip, 1e-3)
     assert s["grasp_held"] and s["contact_lost_samples"] == 0
     assert s["infeasible_steps"] == 0 and s["uncertified_steps"] == 0
-    assert s["kkt_residual_max"] <= 1e-8
+    assert s["kkt_residual_max"] <= min(kkt, 1e-8)
 
 
 def test_ramp_tracks_and_holds(ramp_run):
-    assert_ramp_claims(ramp_run.summary)
+    # measured on the 2 m ramp (4 s): final 0.120 mm, cross-track 0.086 mm,
+    # slip 0.018 mm, KKT residual 6.0e-16
+    assert_ramp_claims(ramp_run.summary, final=2.5e-4, cross_track=1.7e-4, slip=3.5e-5)
     assert ramp_run.summary["distributor_steps"] == 4000
 
 
 def test_measured_contact_forces_follow_the_distribution(ramp_run):
-    """In steady motion the plant's contact forces follow f_d0, f_d1 within
-    5% (+ 0.05 N) and stay inside the friction cone."""
+    """In steady motion the plant's contact forces follow f_d0, f_d1 to
+    0.1 mN (measured 0.044 mN, on forces of ~15 N) and stay inside the
+    friction cone, on the QP's cone of mu / 1.5: the friction margin is
+    1 - 1/1.5 = 1/3 (measured 1/3 - 6e-6)."""
     from dualarm_drake.metrics import steady_mask
     L = ramp_run.logs
     steady = steady_mask(L["t"], ramp_run.handles.path)
     assert steady.sum() > 1000
     for i in (0, 1):
         measured, desired = L[f"f_contact{i}"][steady], L[f"f_d{i}"][steady]
-        assert np.all(np.abs(measured - desired) <= 0.05 * np.abs(desired) + 0.05)
+        assert np.all(np.abs(measured - desired) <= 1e-4)  # measured 4.4e-5 N
         normal = measured[:, 0] * (1 if i == 0 else -1)
-        assert np.all(normal > 0)
+        assert np.all(normal > 10.0)                        # measured 14.5 N
         assert np.all(np.abs(measured[:, 1]) <= ramp_run.scenario.contact.mu * normal)
-    assert ramp_run.summary["friction_margin_min"] > 0.3  # the 1.5 safety factor
+    s = ramp_run.summary
+    assert s["contact_force_error_ss_max"] < 1e-4           # measured 4.4e-5 N
+    assert s["contact_force_error_ss_rel"] < 2e-5           # measured 8.9e-6
+    # The 1.5 safety factor: the QP's cone is active, the margin 1/3.
+    assert s["friction_margin_min"] == pytest.approx(1 / 3, abs=1.5e-5)  # measured 1/3 - 6.0e-6
 
 
 def test_distribution_minimises_energy_along_the_run(ramp_run):
-    """At every logged step the applied split is the QP's optimum: a
-    feasible perturbation in the null space of f_d0 + f_d1 = f_d does not
-    lower 1/2 |tau_act|^2 (checked on a sample of steps)."""
-    L = ramp_run.logs
+    """At every logged step the applied split is the QP's optimum: no
+    perturbation in the null space of f_d0 + f_d1 = f_d (delta onto arm 0,
+    off arm 1) that keeps the QP's own rows (this step's squeeze release
+    limit included) lowers 1/2 |tau_act|^2. Checked on a sample of steps,
+    in 16 directions and along each fingertip's friction-cone edge (both
+    cones are active in steady motion, so moving tangential load alone is
+    infeasible: the edges are where the feasible perturbations are)."""
+    from dualarm_drake.control.energy_qp import JT
+    run, L = ramp_run, ramp_run.logs
+    qp = run.handles.systems["distributor"].qp
+    mu = qp.limits.mu_eff
+    release = run.scenario.distributor.squeeze_release_rate * run.scenario.control_period()
+    angles = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+    directions = [np.array([np.cos(a), np.sin(a)]) for a in angles]
+    directions += [np.array([1.0 / mu, dy]) for dy in (-1.0, 1.0)]  # along the cone edges
+    checked = 0
     for k in range(100, len(L["t"]), 250):
-        tau = L["tau"][k]
+        assert L["kkt_residual"][k] <= 1e-14 and L["feasible"][k] == 1  # measured <= 4.7e-16
+        f, tau = np.r_[L["f_d0"][k], L["f_d1"][k]], L["tau"][k]
+        squeeze = min(L["f_d0"][k - 1][0], -L["f_d1"][k - 1][0]) - release
+        *_, A, lb, ub = qp.problem(L["f_d"][k], L["tau_prime"][k], (squeeze, squeeze))
         base = 0.5 * tau @ tau
-        assert L["kkt_residual"][k] <= 1e-8 and L["feasible"][k] == 1
-        # Moving load from arm 0 to arm 1 in y changes tau01 by -d, tau11 by +d.
-        for d in (-1e-3, 1e-3):
-            t2 = tau + np.array([d, 0, -d, 0])
-            f0 = L["f_d0"][k] + [0, d]
-            mu = ramp_run.scenario.contact.mu / ramp_run.scenario.distributor.friction_safety_factor
-            margin = ramp_run.handles.systems["distributor"].qp.limits.tangential_margin
-            if mu * f0[0] - abs(f0[1]) >= margin[0] and \
-                    -mu * L["f_d1"][k][0] - abs(L["f_d1"][k][1] - d) >= margin[1]:
-                assert 0.5 * t2 @ t2 >= base - 1e-9
+        for direction in directions:
+            delta = 1e-3 * direction
+            f2 = f + np.r_[delta, -delta]
+            if np.all(A @ f2 >= lb - 1e-9) and np.all(A @ f2 <= ub + 1e-9):
+                t2 = tau + JT @ np.r_[delta, -delta]
+                assert 0.5 * t2 @ t2 >= base - 1e-10  # rounding of |tau|^2 / 2 ~ 1.4e3
+                checked += 1
+    # measured 48 of 288: at the vertex of both cones only the squeeze's rise
+    # and the two edges (which span the feasible directions) keep the rows
+    assert checked >= 40
 
 
 def test_friction_matters():
@@ -84,7 +111,7 @@ def test_friction_matters():
     assert not weak.summary["grasp_held"]
     strong = simulate(scenario=short_ramp(**{"contact.mu": 0.2, "duration": 1.0}))
     assert strong.summary["status"] == "completed" and strong.summary["grasp_held"]
-    assert strong.summary["slip_max"] < 1e-3
+    assert strong.summary["slip_max"] < 1.3e-5  # measured 6.3e-6 m
 
 
 def test_same_scenario_and_seed_give_identical_logs():
@@ -101,7 +128,10 @@ def test_same_scenario_and_seed_give_identical_logs():
 def test_paper_ramp_full():
     """The paper's experiment as shipped: (0, 0) to (10, 10) in 10 s."""
     run = simulate(scenario=load_scenario("paper_ramp"), figures=False)
-    assert_ramp_claims(run.summary)
+    # measured (the README's figures): final 0.103 mm, cross-track 0.110 mm,
+    # slip 0.049 mm, KKT residual 6.0e-16
+    assert_ramp_claims(run.summary, final=2e-4, cross_track=2.2e-4, slip=1e-4)
+    assert run.summary["tirt_error_max"] < 2.7e-4  # measured 0.134 mm, |x_t - x| all along
 
 
 def test_controller_slower_than_the_plant():
@@ -112,12 +142,13 @@ def test_controller_slower_than_the_plant():
     np.testing.assert_array_equal(L["x_t"][0], L["x_obj_est"][0])
     assert np.all(L["s"][0] == 0.0)
     s = run.summary
-    assert s["status"] == "completed" and s["grasp_held"] and s["slip_max"] < 1e-3
+    assert s["status"] == "completed" and s["grasp_held"]
+    assert s["slip_max"] < 1.3e-5  # measured 6.3e-6 m
     assert s["distributor_steps"] == 500
     # The held measurement lags the box by one control period: at 1 m/s
-    # per axis, about 2 mm, and no more.
+    # per axis, about 2 mm, and no more (measured 2.05 to 2.24 mm).
     lag = np.abs(L["x_obj_est"] - L["x_obj"])[L["t"] > 0.5]
-    assert lag.max() < 2.5e-3
+    assert 1.8e-3 < lag.min() and lag.max() < 2.5e-3
 
 
 def test_hydroelastic_contact():
@@ -128,13 +159,13 @@ def test_hydroelastic_contact():
                                           "reference.start_time": 0.5}))
     s = run.summary
     assert s["status"] == "completed" and s["grasp_held"] and s["contact_lost_samples"] == 0
-    assert s["slip_max"] < 1e-3
+    assert s["slip_max"] < 1e-4  # measured 5.1e-5 m
     # At rest before the path starts, the first step's contact force (logged
     # with the actuation that produces it) is the planned squeeze and half
-    # the weight.
+    # the weight (measured to 3.3e-5 of it).
     L = run.logs
-    np.testing.assert_allclose(L["f_contact0"][0], L["f_d0"][0], rtol=0.02)
-    np.testing.assert_allclose(L["f_contact1"][0], L["f_d1"][0], rtol=0.02)
+    np.testing.assert_allclose(L["f_contact0"][0], L["f_d0"][0], rtol=1e-4)
+    np.testing.assert_allclose(L["f_contact1"][0], L["f_d1"][0], rtol=1e-4)
 
 
 def test_without_the_release_limit_a_fingertip_leaves_the_box():
@@ -148,11 +179,12 @@ def test_without_the_release_limit_a_fingertip_leaves_the_box():
 def test_sign_chatter_does_not_ratchet_the_squeeze():
     """mode sign switches f_dx every few samples; the release limit acts on
     the squeeze, so the normal forces stay near what friction needs instead
-    of climbing (limiting each normal force took them to ~3300 N)."""
+    of climbing (limiting each normal force took them to ~3300 N): the
+    squeeze peaks at 27.8 N, against 25.5 N in mode sat."""
     run = simulate(scenario=short_ramp(**{"controller.mode": "sign", "duration": 2.5}))
     L = run.logs
     normal = np.minimum(L["f_d0"][:, 0], -L["f_d1"][:, 0])
-    assert normal.max() < 60.0
+    assert normal.max() < 40.0  # measured 27.8 N
     assert run.summary["grasp_held"]
 
 

@@ -25,9 +25,10 @@ def test_initial_error_decays_and_the_grasp_holds(offset_run):
 
     L = offset_run.logs
     t, e = L["t"], L["tracking_error"]               # |x_r - x_obj|
-    assert e[0] == pytest.approx(np.hypot(0.3, 0.2), abs=1e-6)  # 0.36 m
+    assert e[0] == pytest.approx(np.hypot(0.3, 0.2), abs=1e-12)  # 0.36 m, measured 6e-17 off
     # The box follows the TIRT through the transient (measured 1.4e-4 m)...
-    assert s["tirt_error_max"] < 3e-4
+    assert s["tirt_error_max"] < 2.5e-4
+    assert s["kkt_residual_max"] <= 1e-14                 # measured 7.0e-16
     # ...and the TIRT (Kp = 25, Kv = 10: critically damped at 5 rad/s)
     # carries it onto the path: 4.4 % of the error left at 1 s, the ramp's
     # steady lag (2.7e-5 m, 7.6e-5 of it) in the last 0.5 s.

@@ -168,7 +168,7 @@ def test_final_position_error_is_against_the_reference_at_the_end(ramp_2s):
 def test_forward_difference_is_the_plants_step(ramp_2s):
     """The box's acceleration over the step a logged command drives is
     the forward difference: m0 (xdd + g) equals the logged contact forces
-    (+ disturbance, none here) to 1e-6 N (measured 3e-8 N); the backward
+    (+ disturbance, none here) to 7e-8 N (measured 3.1e-8 N); the backward
     difference is off by newtons (measured 3.0 N)."""
     s, L = ramp_2s.scenario, ramp_2s.logs
     h = s.plant.time_step
@@ -177,8 +177,8 @@ def test_forward_difference_is_the_plants_step(ramp_2s):
     forces = (L["f_contact0"] + L["f_contact1"] + L["f_disturbance"])
     forward = s.object.mass * (xdd + g) - forces[:-1]
     backward = s.object.mass * (xdd[:-1] + g) - forces[1:-1]
-    assert np.abs(forward).max() < 1e-6
-    assert np.abs(backward).max() > 1.0
+    assert np.abs(forward).max() < 7e-8    # measured 3.1e-8 N
+    assert np.abs(backward).max() > 1.5    # measured 2.97 N
 
 
 def test_u_tilde_log_uses_the_controllers_commanded_acceleration(ramp_2s):
@@ -190,15 +190,16 @@ def test_u_tilde_log_uses_the_controllers_commanded_acceleration(ramp_2s):
     eq3 = (L["xdd_ref"] + np.asarray(k.kv) * (L["xd_ref"] - L["xd_obj_est"])
            + np.asarray(k.kp) * (L["x_ref"] - L["x_obj_est"]) - L["u"][:, :2])
     a_cmd = L["f_d"] / s.model_object_mass() - g
-    np.testing.assert_allclose(a_cmd, eq3, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(a_cmd, eq3, rtol=0, atol=1e-13)  # measured 8.3e-15 m/s^2
     xdd = np.diff(L["xd_obj"], axis=0) / s.plant.time_step
-    np.testing.assert_allclose(L["u_tilde"][:-1, :2], a_cmd[:-1] - xdd, rtol=0, atol=1e-9)
+    # measured 8.3e-14 m/s^2 (the difference quotient's rounding, eps / dt)
+    np.testing.assert_allclose(L["u_tilde"][:-1, :2], a_cmd[:-1] - xdd, rtol=0, atol=1e-12)
     assert np.all(np.isnan(L["u_tilde"][-1]))
     S = ramp_2s.summary
     # paper_ramp gives ut_ub = 1 (not computed); measured [0.39, 6.5e-5]
     # once the contact has settled and [5.24, 1.47] with the start's first
     # steps (the static friction building up).
-    assert S["u_tilde_ratio"][0] < 0.5 and S["u_tilde_ratio"][1] < 1e-3
+    assert S["u_tilde_ratio"][0] < 0.5 and S["u_tilde_ratio"][1] < 1.3e-4
     assert S["u_tilde_ratio_all"][0] > 3.0
 
 

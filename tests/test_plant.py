@@ -82,10 +82,10 @@ def test_friction_holds_the_box_when_squeezed_enough():
     s = load_scenario("paper_ramp")
     need = s.object.mass * s.plant.gravity / (2 * s.contact.mu)  # 9.81 N
     _, _, drop = _open_loop(s, 1.5 * need)
-    assert abs(drop) < 1e-4
+    assert abs(drop) < 7e-6  # measured 3.4e-6 m in 1 s (the contact's compliance)
     # Below what friction needs, the same physics lets it slide down.
     _, _, drop = _open_loop(s, 0.5 * need)
-    assert drop < -0.5
+    assert drop < -2.0  # measured -4.03 m in 1 s
 
 
 def _forces_from_contact_results(plant, results, box_body, tip_bodies, box_geometry,
@@ -138,4 +138,5 @@ def test_fingertip_contact_forces_match_the_contact_results(contact_model):
         expected = _forces_from_contact_results(plant, results, box, tips, ph.box_geometry,
                                                 ph.fingertip_geometries)
         assert expected[0] > 1.0 and expected[2] < -1.0       # both fingertips press
-        np.testing.assert_allclose(measured, expected, rtol=1e-12, atol=1e-12)
+        # measured: equal (point), 3.6e-15 N apart on ~20 N (hydroelastic)
+        np.testing.assert_allclose(measured, expected, rtol=0, atol=1e-13)

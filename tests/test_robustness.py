@@ -33,13 +33,16 @@ def test_error_gain_of_the_sliding_surface():
     for B, C in ((20.0, 100.0), (10.0, 100.0), (4.0, 1.0)):
         w = np.logspace(-3, 4, 200001)
         gain = np.abs(1j * w / (C - w ** 2 + 1j * w * B))
-        assert gain.max() == pytest.approx(1.0 / B, rel=1e-6)
-        assert w[np.argmax(gain)] == pytest.approx(math.sqrt(C), rel=1e-3)
-        assert error_gains([B], [C])["peak"] == [pytest.approx(1.0 / B)]
-    assert error_gains([20.0], [100.0])["l1"][0] == pytest.approx(4.0 / (math.e * 20.0), rel=1e-6)
+        # measured on the grid: 1.1e-9 below 1/B, the peak 2.3e-5 off sqrt(C)
+        # (half the grid's step of 8e-5)
+        assert gain.max() == pytest.approx(1.0 / B, rel=2e-9)
+        assert w[np.argmax(gain)] == pytest.approx(math.sqrt(C), rel=5e-5)
+        assert error_gains([B], [C])["peak"] == [pytest.approx(1.0 / B, rel=1e-12)]
+    # measured 1.4e-9 off (the impulse response's numerical L1 norm)
+    assert error_gains([20.0], [100.0])["l1"][0] == pytest.approx(4.0 / (math.e * 20.0), rel=3e-9)
     b = error_bounds([0.1, 0.2], [20.0, 20.0], [100.0, 100.0])
-    assert b["peak_gain"] == pytest.approx([0.005, 0.01])
-    assert b["peak_gain_norm"] == pytest.approx(math.hypot(0.005, 0.01))
+    assert b["peak_gain"] == pytest.approx([0.005, 0.01], rel=1e-12)
+    assert b["peak_gain_norm"] == pytest.approx(math.hypot(0.005, 0.01), rel=1e-12)
 
 
 def test_robust_ramp_bounds_hold_for_its_true_plant():
@@ -82,12 +85,19 @@ def test_compare_writes_every_output(comparison):
 
 @pytest.mark.slow
 def test_sat_beats_off_tenfold_and_stays_inside_phi_over_B(comparison):
+    """Measured on the 2 m ramp (3.5 s): steady tracking error 0.185 mm
+    (sat) against 5.37 mm (off), 29 times; steady TIRT error 0.122 mm
+    against 5.35 mm, 44 times."""
     _, result = comparison
     sat, off = result["modes"]["sat"], result["modes"]["off"]
     bound = result["steady_error_bound"]
     assert sat["steady_samples"] > 1000
-    assert 10 * sat["tracking_error_ss_max"] <= off["tracking_error_ss_max"]
-    assert 10 * sat["tirt_error_ss_max"] <= off["tirt_error_ss_max"]
+    assert 15 * sat["tracking_error_ss_max"] <= off["tracking_error_ss_max"]  # measured 29x
+    assert 22 * sat["tirt_error_ss_max"] <= off["tirt_error_ss_max"]          # measured 44x
+    assert result["checks"]["off_over_sat_tracking_error_ss"] >= 15
+    assert result["checks"]["off_over_sat_tirt_error_ss"] >= 22
+    assert sat["tracking_error_ss_max"] < 3.7e-4                   # measured 0.185 mm
+    assert sat["tirt_error_ss_max"] < 2.5e-4                       # measured 0.122 mm
     # The boundary layer: |s| <= phi all steady long, hence |e| <= phi / B
     # per axis (the plant's box and the controller's estimate alike).
     assert sat["boundary_layer_fraction"] == 1.0
@@ -96,14 +106,25 @@ def test_sat_beats_off_tenfold_and_stays_inside_phi_over_B(comparison):
     assert np.all(np.asarray(sat["controller_error_ss_axis_max"]) <= np.asarray(bound["peak_gain"]))
     assert sat["tracking_error_ss_max"] <= bound["peak_gain_norm"]
     assert result["checks"]["sat_within_bound"]
+    # ...and well inside: measured |s| [4.4e-3, 4.7e-2] of phi [0.11, 0.18];
+    # TIRT error [0.041, 0.115] mm, the controller's [7.6e-3, 1.35e-2] mm, of
+    # phi / B = [5.6, 9.1] mm (0.7 % and 1.3 % of it).
+    assert np.all(np.asarray(sat["s_ss_axis_max"]) < [9e-3, 9.5e-2])
+    assert np.all(np.asarray(sat["tirt_error_ss_axis_max"]) < [8.5e-5, 2.3e-4])
+    assert np.all(np.asarray(sat["controller_error_ss_axis_max"]) < [1.5e-5, 2.7e-5])
+    assert max(result["checks"]["sat_tirt_error_over_bound"]) < 0.025  # measured 0.0126
 
 
 @pytest.mark.slow
 def test_sign_chatters_tenfold_more_than_sat(comparison):
     _, result = comparison
     sat, sign = result["modes"]["sat"], result["modes"]["sign"]
-    assert sign["chatter_index"] >= 10 * sat["chatter_index"]
-    assert result["checks"]["sign_over_sat_chatter"] >= 10
+    # measured 4.77e4 against 9.87 m/s^3: 4800 times
+    assert sign["chatter_index"] >= 2400 * sat["chatter_index"]
+    assert result["checks"]["sign_over_sat_chatter"] >= 2400
+    assert sat["chatter_index"] < 20.0                             # measured 9.87 m/s^3
+    # sign's tracking stays comparable: measured 0.252 mm steady
+    assert sign["tracking_error_ss_max"] < 5e-4
 
 
 @pytest.mark.slow
@@ -112,6 +133,10 @@ def test_grasp_held_in_every_mode(comparison):
     for m in MODES:
         assert result["modes"][m]["grasp_held"], m
     assert result["checks"]["grasp_held_all"]
+    # measured slip 0.182 mm (sat), 0.094 mm (sign), 0.737 mm (off)
+    slip_limit = {"sat": 3.6e-4, "sign": 1.9e-4, "off": 1.5e-3}
+    for m in MODES:
+        assert result["modes"][m]["slip_max"] < slip_limit[m], m
 
 
 @pytest.mark.slow
@@ -123,7 +148,11 @@ def test_tradeoff_thinner_layer_tracks_better(tmp_path):
     assert json.loads((tmp_path / "tradeoff.json").read_text()) == result
     thick, thin = sorted(result["points"], key=lambda p: p["omega_max"][0])
     assert thin["phi_norm"] == pytest.approx(thick["phi_norm"] / 10)
-    assert thin["tirt_error_ss_max"] < thick["tirt_error_ss_max"]
+    # measured steady TIRT error 0.175 mm (50 rad/s) and 0.103 mm (500 rad/s):
+    # 0.59 of it; the chatter index 8.9 and 40.9 m/s^3: 4.6 times
+    assert thin["tirt_error_ss_max"] < 0.8 * thick["tirt_error_ss_max"]
+    assert thick["tirt_error_ss_max"] < 3.5e-4 and thin["tirt_error_ss_max"] < 2.1e-4
+    assert thin["chatter_index"] > 2.5 * thick["chatter_index"]
     for p in (thick, thin):
         assert p["tirt_error_ss_max"] <= p["bound_peak_gain_norm"]
         assert p["grasp_held"] and p["status"] == "completed"
@@ -185,6 +214,13 @@ def test_sweep_completes_finite(local_sweep):
     assert result["samples"] == result["runs"] == 4 and result["failures"] == 0
     assert not result["nan_found"] and result["nan_runs"] == 0
     assert result["grasp_held_fraction"] == 1.0 and result["statuses"] == {"completed": 4}
+    # measured over the 4 samples: worst steady tracking error 0.159 mm,
+    # TIRT error 0.095 mm, slip 0.120 mm; u~ at [0.36, 0.26] of ut_ub
+    worst = result["worst"]
+    assert worst["tracking_error_ss_max"]["value"] < 3.2e-4
+    assert worst["tirt_error_ss_max"]["value"] < 1.9e-4
+    assert worst["slip_max"]["value"] < 2.4e-4
+    assert np.all(np.asarray(result["u_tilde_ratio_max"]) < [0.7, 0.5])
     assert result["workers"] == 2 and result["executor"].startswith("ProcessPoolExecutor")
     assert json.loads((out / "sweep.json").read_text()) == result
     assert (out / "sweep_hist.png").stat().st_size > 10_000

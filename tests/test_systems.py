@@ -212,8 +212,10 @@ def test_arm_follows_the_turning_box_by_finite_differences():
     t, h = 0.7, 1e-4
     p, v, a = fingertip_target(pose(t), d)
     pm, pp = fingertip_target(pose(t - h), d)[0], fingertip_target(pose(t + h), d)[0]
-    np.testing.assert_allclose(v, (pp - pm) / (2 * h), rtol=1e-7)
-    np.testing.assert_allclose(a, (pp - 2 * p + pm) / h ** 2, rtol=1e-5)
+    # measured 2.1e-9 (the central difference's h^2 term) and 1.3e-8 (its
+    # rounding, eps / h^2)
+    np.testing.assert_allclose(v, (pp - pm) / (2 * h), rtol=5e-9)
+    np.testing.assert_allclose(a, (pp - 2 * p + pm) / h ** 2, rtol=5e-8)
     H, g = np.diag([3.0, 1.0]), np.array([3 * 9.81, 0.0])
     system = ArmActuation(J=J[0], base=[-1.0, 0.0], grasp_offset=d, H=H, g=g,
                           kp=KP[:2], kv=KV[:2], turning=True)

@@ -105,12 +105,12 @@ CASES = {
 @pytest.mark.parametrize("case", list(CASES))
 def test_bound_is_the_brute_force_worst_case(case):
     """ut_ub bounds u~ for every admitted plant and is attained: equal to
-    the worst corner to 1e-9 (the closed form of uncertainty.py is the
-    exact worst case of its rigid-grasp model)."""
+    the worst corner to 1e-12 (the closed form of uncertainty.py is the
+    exact worst case of its rigid-grasp model; measured 2.2e-16)."""
     s = replace(load_scenario("robust_ramp"), **CASES[case])
     ub = u_tilde_bound(s)
     worst = brute_force_max(s, ub)
-    np.testing.assert_allclose(worst, ub, rtol=1e-9)
+    np.testing.assert_allclose(worst, ub, rtol=1e-12)
 
 
 def test_only_object_mass_error_by_hand():
@@ -147,7 +147,7 @@ def test_bound_before_the_fix_is_broken():
     ut = rigid_grasp_u_tilde(s, m0=1.0, scales=(1.0, 1.0), f_ext=np.array([0.3, -0.3]),
                              friction=(np.zeros(2), np.zeros(2)),
                              a_pd=np.array([20.0, 20.0]), u=-(old + 0.5))
-    assert abs(ut[1]) > 1.02 * old[1]
+    assert abs(ut[1]) > 1.02 * old[1]  # measured 1.028
 
 
 def test_tangential_margin_by_hand():
@@ -157,7 +157,7 @@ def test_tangential_margin_by_hand():
         "arm1.link1_mass": 3.0, "arm1.link2_mass": 1.5})
     A_y = 20.0
     expected = [0.05 * 3.0 * (9.81 + A_y) + 0.2, 0.05 * 4.5 * (9.81 + A_y) + 0.2]
-    np.testing.assert_allclose(tangential_margin(s), expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(tangential_margin(s), expected, rtol=0, atol=1e-12)  # measured 0
     np.testing.assert_array_equal(tangential_margin(load_scenario("robust_ramp")), [0.0, 0.0])
 
 
@@ -166,8 +166,8 @@ def test_normal_margin_by_hand():
     s = replace(load_scenario("robust_ramp"), **{
         "arm0.model_mass_scale": 1.1, "arm1.link2_mass": 1.5})
     np.testing.assert_allclose(normal_margin(s, [4.0, 99.0]), [1.1 * 4.0, 1.5 * 4.0],
-                               rtol=0, atol=1e-9)
-    np.testing.assert_allclose(normal_margin(s, [0.0, 5.0]), [0.0, 0.0], rtol=0, atol=1e-9)
+                               rtol=0, atol=1e-12)  # measured 0
+    np.testing.assert_allclose(normal_margin(s, [0.0, 5.0]), [0.0, 0.0], rtol=0, atol=1e-12)
 
 
 # ------------------------------------------------------------- against a run
@@ -206,7 +206,7 @@ def test_bound_holds_on_the_run(short_run):
     S = short_run.summary
     # (The corner at 2 s comes before the TIRT has quite caught up with the
     # ramp: A = 20 + 3e-7.)
-    np.testing.assert_allclose(S["u_tilde_ub"][:2], [7.45 / 0.7, 12.393 / 0.7], rtol=1e-7)
+    np.testing.assert_allclose(S["u_tilde_ub"][:2], [7.45 / 0.7, 12.393 / 0.7], rtol=5e-8)  # measured 2.0e-8
     assert max(S["u_tilde_ratio"][:2]) <= 0.5  # measured [0.43, 0.32]
     assert S["u_tilde_ratio_all"][0] > 1.05  # measured 1.12, the corner's first step
     for j in range(2):
@@ -325,14 +325,15 @@ THETA_CASES = {
 @pytest.mark.parametrize("case", list(THETA_CASES))
 def test_theta_bound_is_the_brute_force_worst_case(case):
     """ut_ub,theta bounds u~_theta for every admitted plant of the rigid
-    grasp model and is attained: equal to the worst corner to 1e-9."""
+    grasp model and is attained: equal to the worst corner to 1e-12
+    (measured 6.7e-16)."""
     s = replace(load_scenario("robust_ramp"), **{**FREE, **THETA_CASES[case]})
     ub = u_tilde_bound_theta(s)
     if case == "heavy_inertia":
         I_model, (J_lo, J_hi) = model_object_inertia(s), arm_rotational_inertia_range(s)
         assert I_model / 1.5 < I_model - J_hi < I_model / 0.5
     worst = brute_force_max_theta(s, ub)
-    np.testing.assert_allclose(worst, ub, rtol=1e-9)
+    np.testing.assert_allclose(worst, ub, rtol=1e-12)
 
 
 def test_theta_bound_by_hand():

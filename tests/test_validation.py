@@ -182,7 +182,7 @@ def test_computed_u_tilde_bound_runs_for_large_arm_mass_errors(tmp_path):
                  "--no-figures", "--out", str(out)])
     assert code == EXIT_OK
     summary = json.loads((out / "summary.json").read_text())
-    np.testing.assert_allclose(summary["u_tilde_ub"][:2], [5.0, 26.772], rtol=1e-4)
+    np.testing.assert_allclose(summary["u_tilde_ub"][:2], [5.0, 26.772], rtol=1e-12)  # measured exact
 
 
 def test_design_failure_is_bad_input_before_anything_is_written(tmp_path, capsys, monkeypatch):
