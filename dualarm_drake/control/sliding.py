@@ -117,8 +117,9 @@ class BoundaryLayerSlidingController(Diagram):
         with np.errstate(all="ignore"):  # numpy's object loops read stale FP flags
             u, s = sliding_law(e[:n], e[n:], integral, kp=kp, kv=kv, B=B, C=C, eta=eta,
                                u_tilde_ub=u_tilde_ub, omega_max=omega_max, mode=mode)
+            integral_next = integral + T * e[:n]
         law = builder.AddNamedSystem("sliding_law", SymbolicVectorSystem(
-            state=integral, input=e, dynamics=integral + T * e[:n],
+            state=integral, input=e, dynamics=integral_next,
             output=np.r_[u, s, integral], time_period=T))
         split = builder.AddNamedSystem("sliding_outputs", Demultiplexer([n, n, n]))
         builder.Connect(errors.get_output_port(), law.get_input_port())
