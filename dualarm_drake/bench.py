@@ -108,15 +108,24 @@ def distributor_timings(scenario, run, samples=2000):
     """Median us of a certified solve through the LoadDistributor leaf
     (its packed input fixed, its packed output evaluated), of the same
     solve inside the running closed loop, and of a fresh
-    MathematicalProgram + Clarabel, on the closed loop's inputs."""
+    MathematicalProgram + Clarabel, on the closed loop's inputs (the fresh
+    program is the paper's: level rows, force balance)."""
     from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
     from dualarm_drake.control.energy_qp import J_BLOCK, EnergyQP
     from dualarm_drake.control.load_distributor import LoadDistributor
     from dualarm_drake.design import make_energy_qp
+    from dualarm_drake.control.grasp_matrix import contact_geometry
     L = run.logs
     idx = np.linspace(0, len(L["t"]) - 1, min(samples, len(L["t"]))).astype(int)
     f_d, tau_prime = L["f_d"][idx], L["tau_prime"][idx]
+    m_d = L["m_d"][idx]
+    # The ContactGeometry signal from the logged joints and object estimate.
+    radii = (scenario.arm0.fingertip_radius, scenario.arm1.fingertip_radius)
+    turning = scenario.object.rotation == "free"
+    grasp = np.array([contact_geometry(L["q0"][k], L["q1"][k], L["x_obj_est"][k],
+                                       float(L["theta_est"][k]) if turning else 0.0, radii)
+                      for k in idx])
     # The previous logged sample's forces and active set (the loop feeds
     # back the previous step's: its warm start).
     before = np.maximum(idx - 1, 0)
@@ -127,7 +136,8 @@ def distributor_timings(scenario, run, samples=2000):
     port, out = system.get_input_port(), system.get_output_port()
     certified, forces = [], []
     for k in range(len(idx)):
-        port.FixValue(context, np.concatenate([f_d[k], tau_prime[k], previous[k]]))
+        port.FixValue(context, np.concatenate([f_d[k], m_d[k:k + 1], tau_prime[k], grasp[k],
+                                               previous[k]]))
         t0 = CLOCK()
         value = out.Eval(context)
         certified.append(CLOCK() - t0)
@@ -146,8 +156,10 @@ def distributor_timings(scenario, run, samples=2000):
         result = solver.Solve(prog)
         fresh_forces.append(result.GetSolution(f))
         fresh.append(CLOCK() - t0)
-    clarabel = EnergyQP(system.qp.limits, solver="clarabel")
-    certified_clarabel = np.array([clarabel.solve(f_d[k], tau_prime[k]).f for k in range(len(idx))])
+    clarabel = EnergyQP(system.qp.limits, solver="clarabel",
+                        moment_balance=system.qp.moment_balance)
+    certified_clarabel = np.array([clarabel.solve(f_d[k], tau_prime[k], grasp=grasp[k],
+                                                  m_d=m_d[k]).f for k in range(len(idx))])
 
     def rel(a, b):
         a, b = np.asarray(a), np.asarray(b)

@@ -117,7 +117,8 @@ def make_energy_qp(scenario: Scenario, limits: typing.Optional[GraspLimits] = No
     if limits is None:
         limits = grasp_limits(scenario, u_tilde_ub(scenario))
     return EnergyQP(limits, solver=scenario.distributor.solver,
-                    kkt_tolerance=scenario.distributor.kkt_tolerance)
+                    kkt_tolerance=scenario.distributor.kkt_tolerance,
+                    moment_balance=scenario.moment_balance())
 
 
 def static_hold(scenario: Scenario, qp: EnergyQP):

@@ -40,6 +40,7 @@ from pydrake.systems.primitives import LogVectorOutput, MatrixGain, Multiplexer,
 
 from dualarm_drake.control.arm_actuation import ArmActuation
 from dualarm_drake.control.estimator import LeaderObjectEstimator
+from dualarm_drake.control.grasp_matrix import ContactGeometry
 from dualarm_drake.control.certificate import certificate_slices
 from dualarm_drake.control.load_distributor import LoadDistribution
 from dualarm_drake.control.object_law import ObjectForceLaw
@@ -130,6 +131,8 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
         make_energy_qp(s, d.limits), internal_force=s.distributor.internal_force,
         paper_g=d.paper_g, release_rate=s.distributor.squeeze_release_rate, period=T,
         initial_forces=d.f_static, initial_side=d.static_side))
+    geometry = sys["contact_geometry"] = builder.AddSystem(ContactGeometry(
+        (s.arm0.fingertip_radius, s.arm1.fingertip_radius), turning=d.rotation_free))
     for i, name in enumerate(ARMS):
         H, g = d.arm_models[i]
         sys[f"{name}_actuation"] = builder.AddSystem(ArmActuation(
@@ -150,6 +153,11 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
     c(est.GetOutputPort("x_measured"), law.GetInputPort("x_measured"))
     c(sl.GetOutputPort("u"), law.GetInputPort("u"))
     c(law.GetOutputPort("f_d"), dist.GetInputPort("f_d"))
+    c(law.GetOutputPort("m_d"), dist.GetInputPort("m_d"))
+    c(arm_states[0], geometry.GetInputPort("arm0_state"))
+    c(arm_states[1], geometry.GetInputPort("arm1_state"))
+    c(est.GetOutputPort("x_measured"), geometry.GetInputPort("x_measured"))
+    c(geometry.GetOutputPort("grasp"), dist.GetInputPort("grasp"))
     for i, (name, m) in enumerate(zip(ARMS, ph.arms)):
         act = sys[f"{name}_actuation"]
         c(ref.GetOutputPort("reference"), act.GetInputPort("reference"))

@@ -54,7 +54,7 @@ def test_kkt_certificate_detects_a_wrong_point():
     qp = EnergyQP(LIMITS)
     f_d, tau_prime = np.array([3.0, 9.81]), np.array([29.43, 0, 29.43, 0])
     d = qp.solve(f_d, tau_prime)
-    b, beq, lb, ub = qp.step_data(f_d, tau_prime)
+    b, beq, lb, ub = qp.step_data(f_d, tau_prime)[:4]
     A = qp.A.tolist()
     assert kkt_certificate(b, beq, A, lb, ub, d.f, d.y_eq, d.y).residual <= 1e-12
     wrong = d.f + np.array([0.1, -0.1, -0.1, 0.1])
@@ -206,9 +206,15 @@ def test_tangential_margin_reserves_friction_capacity():
     assert -mu * d.f[2] - abs(d.f[3]) >= 3.0 - 1e-8
 
 
-def _fixed(system, f_d, tau_prime):
+#: The ContactGeometry signal of a level grasp (theta = 0).
+LEVEL = [-0.1, 0.0, 0.1, 0.0, 0.0]
+
+
+def _fixed(system, f_d, tau_prime, m_d=0.0, grasp=LEVEL):
     context = system.CreateDefaultContext()
     system.GetInputPort("f_d").FixValue(context, f_d)
+    system.GetInputPort("m_d").FixValue(context, [m_d])
+    system.GetInputPort("grasp").FixValue(context, grasp)
     system.GetInputPort("tau_prime0").FixValue(context, tau_prime[:2])
     system.GetInputPort("tau_prime1").FixValue(context, tau_prime[2:])
     return context
@@ -258,7 +264,7 @@ def test_distributor_equals_the_qp_solved_directly(solver):
             previous = np.r_[rng.uniform(5, 30), rng.uniform(-5, 5), -rng.uniform(5, 30),
                              rng.uniform(-5, 5), rng.integers(-1, 2, 10)]
             context = leaf.CreateDefaultContext()
-            leaf.get_input_port().FixValue(context, np.r_[f_d, tau_prime, previous])
+            leaf.get_input_port().FixValue(context, np.r_[f_d, 0.0, tau_prime, LEVEL, previous])
             out = leaf.get_output_port().Eval(context)
             min_normal = None
             if options:
@@ -398,3 +404,214 @@ def test_active_set_takes_numpy_data_and_the_papers_cost():
         np.testing.assert_allclose(b.f, ref.solve(f_d, tp, cost_tau_prime=g).f, rtol=0,
                                    atol=1e-9 * (1 + np.abs(f_d).max()))
         assert b.side.dtype.kind == "i" and a.side.dtype.kind == "i"
+
+
+# ------------------------------------------------ the box free to turn
+# (grasp_matrix.py: the grasp rows in the faces' frames, the moment row)
+
+def rotated_problems(n, seed, m_d_range=1.5):
+    """(f_d, tau', grasp, m_d): the box turned by theta in [-0.6, 0.6], the
+    contacts on its faces up to 1 cm off the centre's height (lever arms
+    -+(8..10 cm) along the face normal), m_d in [-m_d_range, m_d_range]."""
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        theta = rng.uniform(-0.6, 0.6)
+        R = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
+        half = rng.uniform(0.08, 0.1)
+        r0 = R @ [-half, rng.uniform(-0.01, 0.01)]
+        r1 = R @ [half, rng.uniform(-0.01, 0.01)]
+        f_d, tau_prime = next(random_problems(1, rng.integers(1 << 30)))
+        yield f_d, tau_prime, np.r_[r0, r1, theta], rng.uniform(-m_d_range, m_d_range)
+
+
+def grasp_G(grasp):
+    r0x, r0y, r1x, r1y = grasp[:4]
+    return np.array([[1, 0, 1, 0], [0, 1, 0, 1], [-r0y, r0x, -r1y, r1x]], float)
+
+
+MOMENT_LIMITS = {
+    "grasp": LIMITS,
+    "grasp_margins_effort": GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0,
+                                        tangential_margin=(0.5, 1.0), normal_margin=(0.3, 0.2),
+                                        effort_limits=[70.0, 70.0, 70.0, 70.0]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(MOMENT_LIMITS))
+def test_moment_balance_fast_path_equals_clarabel(name):
+    """With the moment row (G f = w_d, 3 equalities) the fast path's 1-D QP
+    along the squeeze (fast_qp.LineQP) gives Clarabel's forces to 1e-9 on
+    random turned problems, both certified to 1e-9 by the one certificate
+    (general Aeq = G), both with G f = w_d; infeasible steps are relaxed by
+    both (the fast path hands them over)."""
+    limits = MOMENT_LIMITS[name]
+    fast = EnergyQP(limits, solver="active_set", moment_balance=True)
+    ref = EnergyQP(limits, solver="clarabel", moment_balance=True)
+    osqp = EnergyQP(limits, solver="osqp", moment_balance=True)
+    compared = infeasible = bound = 0
+    for f_d, tau_prime, grasp, m_d in rotated_problems(200, 11):
+        a = fast.solve(f_d, tau_prime, grasp=grasp, m_d=m_d)
+        d = ref.solve(f_d, tau_prime, grasp=grasp, m_d=m_d)
+        if not d.feasible:
+            infeasible += 1
+            assert not a.feasible and a.method == "relaxed"
+            continue
+        assert a.method == "line" and a.certified and d.certified
+        assert a.certificate.residual <= 1e-9 and d.certificate.residual <= 1e-9
+        scale = 1 + max(np.abs(d.f).max(), np.abs(f_d).max())
+        assert np.abs(a.f - d.f).max() <= 1e-9 * scale
+        o = osqp.solve(f_d, tau_prime, grasp=grasp, m_d=m_d)
+        assert o.certified and np.abs(o.f - d.f).max() <= 1e-9 * scale
+        G = grasp_G(grasp)
+        np.testing.assert_allclose(G @ a.f, np.r_[f_d, m_d], rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(a.y_eq, d.y_eq, rtol=0, atol=1e-8 * scale)
+        np.testing.assert_allclose(a.y, d.y, rtol=0, atol=1e-8 * scale)
+        bound += np.count_nonzero(a.side) > 0
+        compared += 1
+    # Measured: 200 / 200 and 125 / 200 feasible, a row bound on each.
+    assert compared >= 110 and bound >= 0.95 * compared
+    if name == "grasp_margins_effort":
+        assert infeasible >= 50
+
+
+def test_moment_perturbation_moves_the_cost_by_its_dual():
+    """d(optimal cost)/d m_d = y_eq[2] (Drake's convention): the central
+    difference (cost(m_d + h) - cost(m_d - h)) / 2h over the fast path and
+    over Clarabel equals the dual, to 1e-6 relative."""
+    h = 1e-4
+    checked = 0
+    for solver in ("active_set", "clarabel"):
+        qp = EnergyQP(LIMITS, solver=solver, moment_balance=True)
+        for f_d, tau_prime, grasp, m_d in rotated_problems(40, 12):
+            base = qp.solve(f_d, tau_prime, grasp=grasp, m_d=m_d)
+            up, down = (qp.solve(f_d, tau_prime, grasp=grasp, m_d=m_d + s * h) for s in (1, -1))
+            assert base.certified and up.certified and down.certified
+            slope = (up.cost - down.cost) / (2 * h)
+            assert abs(slope - base.y_eq[2]) <= 1e-6 * max(1.0, abs(base.y_eq[2]))
+            checked += abs(base.y_eq[2]) > 1.0
+    assert checked == 80             # every moment dual is > 1 N
+
+
+@pytest.mark.parametrize("moment_balance", [True, False])
+def test_turned_friction_cones_hold_at_the_optimum(moment_balance):
+    """Each f_i lies in the cone of half-angle atan(mu_eff) around its
+    face's normal n_i, with the margins: n_i . f_i >= N_min and |t . f_i|
+    <= mu_eff n_i . f_i - delta_i, the grasp rows written in the turned
+    frame (with and without the moment row). Many optima lie outside the
+    world-frame cones, which the level rows would have imposed."""
+    limits = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0,
+                         tangential_margin=(0.5, 1.0))
+    mu = limits.mu_eff
+    outside_level = 0
+    for solver in ("active_set", "clarabel"):
+        qp = EnergyQP(limits, solver=solver, moment_balance=moment_balance)
+        for f_d, tau_prime, grasp, m_d in rotated_problems(150, 13):
+            d = qp.solve(f_d, tau_prime, grasp=grasp, m_d=m_d)
+            assert d.feasible and d.certified
+            theta = grasp[4]
+            n0 = np.array([np.cos(theta), np.sin(theta)])
+            t = np.array([-np.sin(theta), np.cos(theta)])
+            tol = 1e-9 * (1 + np.abs(d.f).max())
+            for f_i, n_i, delta in ((d.f[:2], n0, 0.5), (d.f[2:], -n0, 1.0)):
+                normal, tangential = f_i @ n_i, f_i @ t
+                assert normal >= 1.0 - tol
+                assert abs(tangential) <= mu * normal - delta + tol
+                angle = np.arctan2(abs(tangential), normal)
+                assert angle <= np.arctan(mu) + 1e-9
+            f0, f1 = d.f[:2], d.f[2:]
+            outside_level += abs(f0[1]) > mu * f0[0] or abs(f1[1]) > -mu * f1[0]
+    assert outside_level >= 200      # measured 236 (moment row) and 272 of 300
+
+
+def test_turned_rows_without_moment_balance_fast_path_equals_clarabel():
+    """The paper's equality on a turned box: ActiveSetQP takes the turned
+    rows per call (no precomputed inverses) and gives Clarabel's forces to
+    1e-9, certified to 1e-9."""
+    fast = EnergyQP(LIMITS, solver="active_set")
+    ref = EnergyQP(LIMITS, solver="clarabel")
+    for f_d, tau_prime, grasp, _ in rotated_problems(200, 14):
+        step = fast.step_data(f_d, tau_prime, grasp=grasp)
+        assert step[4] is not None and step[5] is None       # turned rows A, Aeq = [I I]
+        a = fast.solve(f_d, tau_prime, grasp=grasp)
+        d = ref.solve(f_d, tau_prime, grasp=grasp)
+        assert a.method == "active_set" and a.certificate.residual <= 1e-9
+        assert d.certified and d.certificate.residual <= 1e-9
+        scale = 1 + max(np.abs(d.f).max(), np.abs(f_d).max())
+        assert np.abs(a.f - d.f).max() <= 1e-9 * scale
+
+
+def test_level_box_without_moment_balance_is_the_papers_path_bit_for_bit():
+    """theta = 0 exactly without the moment balance: the step uses the
+    precomputed rows (A = None), whatever the lever arms and m_d, and gives
+    the same bits as a solve without any geometry; the per-call rows path
+    given the same rows gives the same bits too."""
+    qp = EnergyQP(LIMITS, solver="active_set")
+    for f_d, tau_prime in random_problems(100, 15):
+        step = qp.step_data(f_d, tau_prime, grasp=[-0.09, 0.004, 0.1, -0.003, 0.0], m_d=0.7)
+        assert step[4] is None and step[5] is None           # A = qp.A, Aeq = [I I]
+        assert step == qp.step_data(f_d, tau_prime)
+        a = qp._fast.solve(*step[:4])
+        b = qp._fast.solve(*step[:4], None, qp.A.tolist())
+        assert a == b
+
+
+def test_distributor_with_moment_balance_equals_the_qp():
+    """The leaf with m_d and grasp in its packed input gives the QP's own
+    solve bit for bit; without the moment balance m_d is not read."""
+    for moment_balance in (True, False):
+        qp = EnergyQP(LIMITS, solver="active_set", moment_balance=moment_balance)
+        system = LoadDistribution(qp, release_rate=200.0)
+        leaf = system.leaf
+        for f_d, tau_prime, grasp, m_d in rotated_problems(50, 16):
+            previous = np.r_[20.0, 0.0, -20.0, 0.0, np.zeros(10)]
+            outs = []
+            for moment in (m_d, m_d + 0.5):
+                context = leaf.CreateDefaultContext()
+                leaf.get_input_port().FixValue(context,
+                                               np.r_[f_d, moment, tau_prime, grasp, previous])
+                outs.append(leaf.get_output_port().Eval(context).copy())
+            squeeze = 20.0 - 0.2
+            d = qp.solve(f_d, tau_prime, min_normal=(squeeze, squeeze), grasp=grasp, m_d=m_d,
+                         warm_side=np.zeros(len(qp.row_names)))
+            np.testing.assert_array_equal(outs[0][:4], d.f)
+            parts = split_certificate(outs[0][4:])
+            np.testing.assert_array_equal(parts["kkt"], [d.certificate.residual, *d.certificate])
+            np.testing.assert_array_equal(parts["active_set"], d.active_set)
+            if moment_balance:
+                assert not np.array_equal(outs[0][:4], outs[1][:4])
+            else:
+                np.testing.assert_array_equal(outs[0], outs[1])
+        # The diagram's inputs.
+        context = _fixed(system, [2.0, G], [3 * G, 0, 3 * G, 0], m_d=0.1,
+                         grasp=[-0.09, 0.0, 0.09, 0.0, 0.2])
+        assert system.solution(context)["status"][1] == 1
+
+
+def test_moment_the_friction_cannot_give_is_relaxed():
+    """mu = 0 leaves no tangential force, so contacts level with the centre
+    can give no moment: m_d != 0 is infeasible, the fast path hands it to
+    the relaxed program, which keeps G f = w_d and is flagged."""
+    qp = EnergyQP(GraspLimits(mu=0.0, min_normal_force=1.0), solver="active_set",
+                  moment_balance=True)
+    grasp = [-0.09, 0.0, 0.09, 0.0, 0.0]
+    ok = qp.solve([0.0, 0.0], [3 * G, 0, 3 * G, 0], grasp=grasp, m_d=0.0)
+    assert ok.feasible and ok.certified and ok.method == "line"
+    d = qp.solve([0.0, 0.0], [3 * G, 0, 3 * G, 0], grasp=grasp, m_d=0.3)
+    assert not d.feasible and not d.certified and d.method == "relaxed"
+    assert np.isnan(d.certificate.residual)
+    np.testing.assert_allclose(grasp_G(grasp) @ d.f, [0.0, 0.0, 0.3], rtol=0, atol=1e-7)
+    with pytest.raises(NonFiniteInput, match="m_d"):
+        qp.solve([0.0, 0.0], [3 * G, 0, 3 * G, 0], grasp=grasp, m_d=np.nan)
+
+
+@pytest.mark.slow
+def test_paper_ramp_is_unchanged_by_the_moment_balance_code():
+    """A locked box without the moment balance (the paper's model, theta =
+    0 exactly) runs the paper's distributor path bit for bit: paper_ramp's
+    12 s figures are those of the code before the moment balance."""
+    from dualarm_drake.scenario import load_scenario
+    from dualarm_drake.simulate import simulate
+    s = simulate(scenario=load_scenario("paper_ramp"), figures=False).summary
+    assert s["final_position_error"] == 0.00010327522448027378
+    assert s["slip_max"] == 4.9050102477465884e-05
+    assert s["kkt_residual_max"] == 5.993433558136323e-16

@@ -6,9 +6,9 @@ In the per-arm forces f = [f_d0; f_d1] (eqs 17-18):
     minimise   E = 1/2 sum_i |tau_act,i|^2 = 1/2 sum_i |f_di + J_i tau'_i|^2   (eq 38)
              = 1/2 f^T f + b^T f + const,   b = [J_0 tau'_0; J_1 tau'_1]
     subject to f_d0 + f_d1 = f_d                            (h1, h2; eqs 13-14)
-               f_d0x >= N_min + n_0,  -f_d1x >= N_min + n_1  (h3, h4; eqs 19-22)
-               mu f_d0x +- f_d0y >= delta_0                 (h5, h6; eqs 25-26)
-               -mu f_d1x +- f_d1y >= delta_1                (h7, h8; eqs 27-28)
+               n_0 . f_d0 >= N_min + n_0,  n_1 . f_d1 >= N_min + n_1  (h3, h4; eqs 19-22)
+               mu n_0 . f_d0 +- t . f_d0 >= delta_0          (h5, h6; eqs 25-26)
+               mu n_1 . f_d1 +- t . f_d1 >= delta_1          (h7, h8; eqs 27-28)
                |tau'_i + J_i^T f_di| <= effort limit        (optional)
 
 with tau_act,i = tau'_i + J_i^T f_di (eq 44) and J_i orthogonal, which turns
@@ -17,8 +17,16 @@ paper's "special case" f_dx f_dy = 0 needs nothing special
 (docs/theory.md §8). The cost's tau' is the arms' tau'_i, or g_i with the paper's
 eq. 46 (``cost_tau_prime``).
 
-EnergyQP.step_data builds one step's data (b, f_d, lb, ub) in plain floats,
-once; the fast path reads it as it is, the MathematicalProgram path converts
+Beyond the paper (the box free to turn; grasp_matrix.py). The grasp rows
+are written in the frames of the box's faces turned by theta: n_0 =
+R(theta) e_x, n_1 = -n_0, t = R(theta) e_y; at theta = 0 they are the
+paper's rows exactly (f_d0x >= ..., mu f_d0x +- f_d0y >= ..., -mu f_d1x
++- f_d1y >= ...). With ``moment_balance`` the equality is the grasp
+matrix's G f = w_d = [f_d; m_d] (3 rows) instead of h1, h2: the moment of
+the contact forces about the box's centre is m_d too.
+
+EnergyQP.step_data builds one step's data (STEP_DATA) in plain floats,
+once; the fast paths read it as it is, the MathematicalProgram path converts
 it to numpy once.
 """
 
@@ -34,7 +42,8 @@ from pydrake.solvers import (ClarabelSolver, MathematicalProgram, OsqpSolver,
 
 from dualarm_drake.control.certificate import (EFFORT_ROWS, GRASP_ROWS, active_set_index,
                                                active_set_vector)
-from dualarm_drake.control.fast_qp import ActiveSetQP
+from dualarm_drake.control.fast_qp import ActiveSetQP, LineQP
+from dualarm_drake.control.grasp_matrix import face_frames, moment_row
 from dualarm_drake.control.kkt import (NO_CERTIFICATE, Certificate, detect_active,
                                        kkt_certificate, solve_on_active_set)
 from dualarm_drake.plant.model import J
@@ -82,24 +91,41 @@ class GraspLimits:
         return self.mu / self.friction_safety_factor
 
 
-def grasp_rows(limits: GraspLimits):
-    """(A, lb, ub, names) of the constant grasp rows lb <= A f <= ub.
+def grasp_row_coefficients(mu, theta, friction_constraints=True):
+    """The grasp rows h3..h8 (h3, h4 without the friction rows), each a_j
+    as a 4-tuple, a_j . f >= bound, in the frames of the box's faces turned
+    by theta (grasp_matrix.face_frames: n_0, n_1 = -n_0, t):
 
-    h3: f_d0x >= N_min + n_0           (contact, eq 19/21)
-    h4: -f_d1x >= N_min + n_1          (contact, eq 20/22)
-    h5: mu f_d0x + f_d0y >= delta_0    (friction, eq 25)
-    h6: mu f_d0x - f_d0y >= delta_0    (eq 26)
-    h7: -mu f_d1x + f_d1y >= delta_1   (eq 27)
-    h8: -mu f_d1x - f_d1y >= delta_1   (eq 28)
+        h3: n_0 . f_d0                 (contact, eq 19/21)
+        h4: n_1 . f_d1                 (contact, eq 20/22)
+        h5: mu n_0 . f_d0 + t . f_d0   (friction, eq 25)
+        h6: mu n_0 . f_d0 - t . f_d0   (eq 26)
+        h7: mu n_1 . f_d1 + t . f_d1   (eq 27)
+        h8: mu n_1 . f_d1 - t . f_d1   (eq 28)
+
+    At theta = 0 (n_0 = (1, 0), t = (0, 1)) these are the paper's rows,
+    entry for entry (cos 0 = 1, sin 0 = 0). Floats or symbolic."""
+    (n0x, n0y), (n1x, n1y), (tx, ty) = face_frames(theta)
+    rows = ((n0x, n0y, 0.0, 0.0), (0.0, 0.0, n1x, n1y),
+            (mu * n0x + tx, mu * n0y + ty, 0.0, 0.0), (mu * n0x - tx, mu * n0y - ty, 0.0, 0.0),
+            (0.0, 0.0, mu * n1x + tx, mu * n1y + ty), (0.0, 0.0, mu * n1x - tx, mu * n1y - ty))
+    return rows if friction_constraints else rows[:2]
+
+
+def grasp_rows(limits: GraspLimits, theta: float = 0.0):
+    """(A, lb, ub, names) of the grasp rows lb <= A f <= ub, numpy
+    (grasp_row_coefficients), with the bounds
+
+    h3: >= N_min + n_0,  h4: >= N_min + n_1,  h5, h6: >= delta_0,  h7, h8: >= delta_1
 
     with mu = limits.mu_eff, n = limits.normal_margin and delta =
-    limits.tangential_margin (N_min = n = delta = 0 in the paper).
-    """
+    limits.tangential_margin (N_min = n = delta = 0 in the paper). At theta
+    = 0: A = [[1, 0, 0, 0], [0, 0, -1, 0], [mu, 1, 0, 0], [mu, -1, 0, 0],
+    [0, 0, -mu, 1], [0, 0, -mu, -1]] bit for bit (+0.0 clears the signed
+    zero -sin 0 would leave)."""
     mu, n = limits.mu_eff, limits.min_normal_force
     d0, d1 = limits.tangential_margin
-    A = np.array([[1, 0, 0, 0], [0, 0, -1, 0],
-                  [mu, 1, 0, 0], [mu, -1, 0, 0],
-                  [0, 0, -mu, 1], [0, 0, -mu, -1]], dtype=float)
+    A = np.array(grasp_row_coefficients(mu, float(theta)), dtype=float) + 0.0
     n0, n1 = limits.normal_margin
     lb = np.array([n + n0, n + n1, d0, d0, d1, d1], dtype=float)
     names = list(GRASP_ROWS)
@@ -112,6 +138,25 @@ def grasp_rows(limits: GraspLimits):
 JT = np.block([[J[0].T, np.zeros((2, 2))], [np.zeros((2, 2)), J[1].T]])
 #: b = [J0 tau'_0; J1 tau'_1] = JT^T tau' (eq 38).
 J_BLOCK = JT.T
+#: The force rows of the equality, h1, h2 (eqs 13-14): Aeq = [I2 I2].
+FORCE_ROWS = ((1.0, 0.0, 1.0, 0.0), (0.0, 1.0, 0.0, 1.0))
+#: The ``grasp`` of a box held level, contacts at its centre's height with
+#: unit lever arms, theta = 0 ([r_0x, r_0y, r_1x, r_1y, theta], grasp_matrix.
+#: GRASP): what solve() assumes without a grasp. The moment row is then
+#: [0, -1, 0, 1] (m_d = f_d1y - f_d0y): the static hold (design.static_hold)
+#: of a box at rest, where the true lever arms are -+(w/2 - penetration).
+LEVEL_GRASP = (-1.0, 0.0, 1.0, 0.0, 0.0)
+
+
+#: The layout of one step's QP data, a plain tuple of plain floats
+#: (EnergyQP.step_data; a tuple, not a NamedTuple: the control loop builds
+#: one per step, and a tuple subclass costs a quarter microsecond more):
+#:   b    the cost's linear term (4)
+#:   beq  f_d (2), or w_d = [f_d; m_d] (3) with the moment balance
+#:   lb, ub  the rows' bounds (m)
+#:   A    the rows (m x 4) of a turned box, None: EnergyQP.A (the paper's)
+#:   Aeq  G (3 x 4) with the moment balance, None: [I2 I2]
+STEP_DATA = ("b", "beq", "lb", "ub", "A", "Aeq")
 
 
 @dataclasses.dataclass
@@ -121,7 +166,8 @@ class Distribution:
     certificate."""
 
     f: np.ndarray          # [f_d0x, f_d0y, f_d1x, f_d1y]
-    y_eq: np.ndarray       # multipliers of f_d0 + f_d1 = f_d (h1, h2)
+    y_eq: np.ndarray       # multipliers of f_d0 + f_d1 = f_d (h1, h2), and of the
+                           # moment row with the moment balance (G f = w_d)
     y: np.ndarray          # multipliers of the inequality rows
     side: np.ndarray       # +1 lower bound active, -1 upper, 0 inactive
     certificate: Certificate  # NO_CERTIFICATE (NaN) on a relaxed step
@@ -131,7 +177,8 @@ class Distribution:
     method: str            # which solver produced f
     cost: float            # 1/2 |f + b|^2 - 1/2 |b|^2 = 1/2 f^T f + b^T f
     row_names: typing.List[str]
-    f_d: np.ndarray        # the distributed force
+    f_d: np.ndarray        # the distributed force f_d, or wrench w_d = [f_d; m_d]
+                           # with the moment balance
 
     @property
     def active_set(self) -> typing.List[float]:
@@ -143,20 +190,26 @@ class EnergyQP:
     """The distributor's optimisation (module docstring), its data and its
     solvers.
 
-    One MathematicalProgram is built at construction; each solve only
-    updates the cost's linear term, the equality's right-hand side and the
-    rows' bounds.
+    One MathematicalProgram is built at construction; each solve updates
+    the cost's linear term, the equality (its right-hand side; its matrix
+    G with the moment balance) and the rows' bounds (and their matrix when
+    the box has turned).
 
     Solvers: "clarabel" and "osqp" solve the MathematicalProgram; the
     result's KKT certificate (Drake duals) is checked and, if it misses the
     tolerance, the KKT equations are solved on the detected active set and
     checked again (the polish). "active_set" solves the KKT equations
-    directly (fast_qp.ActiveSetQP: warm started from the previous step's
-    active set, which the caller passes in, in the order of Goldfarb and
-    Idnani's dual method, which the paper cites, in pure Python floats: a
-    few microseconds), returns only solutions whose own certificate meets
-    the tolerance, and hands every step it cannot certify (infeasible data
-    included) to the MathematicalProgram and Clarabel.
+    directly and returns only solutions whose own certificate meets the
+    tolerance, handing every step it cannot certify (infeasible data
+    included) to the MathematicalProgram and Clarabel:
+      - the paper's equality (two force rows): fast_qp.ActiveSetQP, warm
+        started from the previous step's active set, which the caller
+        passes in, in the order of Goldfarb and Idnani's dual method, which
+        the paper cites, in pure Python floats (a few microseconds); its
+        precomputed rows while theta = 0 exactly (the paper's rows, a
+        locked box), the turned rows per call otherwise;
+      - the moment balance (three rows, a line of feasible forces):
+        fast_qp.LineQP, the 1-D QP along the squeeze.
 
     When the constraints cannot all hold, a relaxed program (a slack on
     every inequality row, penalised by weight * |slack|^2) gives the
@@ -164,27 +217,32 @@ class EnergyQP:
     (its certificate is NO_CERTIFICATE, NaN).
 
     The instance keeps no per-step memory: one EnergyQP serves any number
-    of contexts.
+    of contexts (the MathematicalProgram's coefficients are set in full
+    before each of its solves).
     """
 
     def __init__(self, limits: GraspLimits, *, solver: str = "clarabel",
-                 kkt_tolerance: float = 1e-8, infeasible_weight: float = 1e6):
+                 kkt_tolerance: float = 1e-8, infeasible_weight: float = 1e6,
+                 moment_balance: bool = False):
         if solver not in SOLVERS:
             raise ValueError(f"solver = {solver!r}: must be one of {SOLVERS}")
         self.limits = limits
         self.solver_name = solver
+        self.moment_balance = bool(moment_balance)
         self.tol = float(kkt_tolerance)
         A, lb, ub, names = grasp_rows(limits)
+        self._effort_rows = ()
         if limits.effort_limits is not None:
             lim = np.asarray(limits.effort_limits, float)
             A = np.vstack([A, JT])
             lb = np.concatenate([lb, -lim])
             ub = np.concatenate([ub, lim])
             names = names + list(EFFORT_ROWS)
+            self._effort_rows = tuple(tuple(row) for row in JT.tolist())
         self.A, self.row_names = A, names
         self.n_grasp = len(names) - (4 if limits.effort_limits is not None else 0)
         self.Q = np.eye(4)
-        self.Aeq = np.hstack([np.eye(2), np.eye(2)])
+        self.Aeq = np.array(FORCE_ROWS + ((moment_row(LEVEL_GRASP),) if moment_balance else ()))
         self._A_rows = tuple(tuple(row) for row in A.tolist())
         #: J_0 and J_1's entries, row by row: b = [J_0 tau'_0; J_1 tau'_1].
         self._J = tuple(J[0].ravel().tolist() + J[1].ravel().tolist())
@@ -194,14 +252,21 @@ class EnergyQP:
         f = self.prog.NewContinuousVariables(4, "f")
         self._f = f
         self._cost = self.prog.AddQuadraticCost(self.Q, np.zeros(4), f, is_convex=True)
-        self._eq = self.prog.AddLinearEqualityConstraint(self.Aeq, np.zeros(2), f)
+        self._eq = self.prog.AddLinearEqualityConstraint(self.Aeq, np.zeros(len(self.Aeq)), f)
         self._ineq = self.prog.AddLinearConstraint(A, lb, ub, f)
+        #: Whether the program's inequality matrix is self.A (not turned).
+        self._program_rows_level = True
         if solver == "osqp":
             self._solver = OsqpSolver()
             self._options_retry = None
             self._options = SolverOptions()
+            # A fixed rho update interval: OSQP's default (0) times its
+            # set-up to choose one, which makes runs differ and, on the
+            # moment balance's line of feasible forces, can stall at the
+            # iteration limit.
             for key, v in (("eps_abs", 1e-12), ("eps_rel", 1e-12),
-                           ("max_iter", 200000), ("polishing", 1)):
+                           ("max_iter", 200000), ("polishing", 1),
+                           ("adaptive_rho_interval", 25)):
                 self._options.SetOption(OsqpSolver.id(), key, v)
         else:
             self._solver = ClarabelSolver()
@@ -211,10 +276,20 @@ class EnergyQP:
                            ("tol_feas", 1e-12), ("tol_ktratio", 1e-10)):
                 self._options.SetOption(ClarabelSolver.id(), key, v)
         self._fast = ActiveSetQP(A, tol=self.tol) if solver == "active_set" else None
+        self._line = (LineQP(len(names), tol=self.tol)
+                      if solver == "active_set" and moment_balance else None)
         self._relaxed = None
         self._weight = infeasible_weight
 
     # -------------------------------------------------------------- data
+    def rows(self, theta: float):
+        """The inequality rows (m x 4, tuples of floats) of the box turned
+        by theta: the grasp rows in its faces' frames
+        (grasp_row_coefficients), then the effort rows (which do not
+        turn)."""
+        return grasp_row_coefficients(self.limits.mu_eff, theta,
+                                      self.limits.friction_constraints) + self._effort_rows
+
     def _bounds(self, tau_prime, min_normal):
         """(lb, ub) as lists: the grasp rows' constant bounds, h3 and h4
         raised to min_normal (2) when given, the effort rows shifted by
@@ -227,16 +302,25 @@ class EnergyQP:
             ub[r] -= t
         return lb, ub
 
-    def step_data(self, f_d, tau_prime, cost_tau_prime=None, min_normal=None):
-        """This step's data (b, beq, lb, ub) in plain floats (lists), the
-        one source both solvers read:
+    def step_data(self, f_d, tau_prime, cost_tau_prime=None, min_normal=None, grasp=None,
+                  m_d=0.0) -> tuple:
+        """This step's data (b, beq, lb, ub, A, Aeq) (STEP_DATA) in plain
+        floats, the one source every solver reads:
 
             b = J_BLOCK tau'_cost (eq 38), tau'_cost = cost_tau_prime if
                 given (the paper's eq. 46), else tau_prime;
-            beq = f_d (h1, h2);
-            lb, ub: _bounds(tau_prime, min_normal).
+            beq = f_d (h1, h2), or with the moment balance w_d = [f_d; m_d];
+            lb, ub: _bounds(tau_prime, min_normal);
+            A: the rows of the box turned by theta = grasp[4] (rows()), or
+                None (self.A) at theta = 0 exactly without the moment
+                balance (the paper's rows, the precomputed fast path);
+            Aeq: G = [[I2, I2], moment_row(grasp)] with the moment balance,
+                else None ([I2 I2]).
 
-        Raises NonFiniteInput for a NaN or infinite f_d or tau_prime.
+        grasp is the ContactGeometry signal [r_0x, r_0y, r_1x, r_1y, theta]
+        (grasp_matrix.py), LEVEL_GRASP when not given; m_d [N m] is read
+        only with the moment balance. Raises NonFiniteInput for a NaN or
+        infinite f_d, tau_prime, grasp or (with the moment balance) m_d.
         """
         fd = f_d if type(f_d) is list else [float(v) for v in f_d]
         tp = tau_prime if type(tau_prime) is list else [float(v) for v in tau_prime]
@@ -249,60 +333,98 @@ class EnergyQP:
         p00, p01, p10, p11, q00, q01, q10, q11 = self._J
         b = [p00 * t0 + p01 * t1, p10 * t0 + p11 * t1, q00 * t2 + q01 * t3, q10 * t2 + q11 * t3]
         lb, ub = self._bounds(tp, min_normal)
-        return b, fd, lb, ub
+        theta = 0.0 if grasp is None else grasp[4]
+        if not self.moment_balance:
+            # Only theta is read (the rows); theta = 0 is the paper's path.
+            if theta == 0.0:
+                return (b, fd, lb, ub, None, None)
+            if not math.isfinite(theta):
+                raise NonFiniteInput(f"LoadDistributor: non-finite input theta = {theta}")
+            return (b, fd, lb, ub, self.rows(float(theta)), None)
+        if grasp is None:
+            grasp = LEVEL_GRASP
+        if not math.isfinite(grasp[0] + grasp[1] + grasp[2] + grasp[3] + theta + m_d):
+            raise NonFiniteInput(f"LoadDistributor: non-finite input grasp = {list(grasp)}, "
+                                 f"m_d = {m_d}")
+        theta, m_d = float(theta), float(m_d)
+        rows = self._A_rows if theta == 0.0 else self.rows(theta)
+        return (b, fd + [m_d], lb, ub, rows,
+                FORCE_ROWS + (tuple(float(v) for v in moment_row(grasp)),))
 
     def bounds(self, tau_prime, min_normal=None):
         """Row bounds (lb, ub) as numpy arrays (see _bounds)."""
         lb, ub = self._bounds([float(v) for v in tau_prime], min_normal)
         return np.array(lb), np.array(ub)
 
-    def problem(self, f_d, tau_prime, min_normal=None, cost_tau_prime=None):
-        """(Q, b, Aeq, beq, A, lb, ub) of this step, numpy (step_data)."""
-        return self._numpy(self.step_data(f_d, tau_prime, cost_tau_prime, min_normal))
+    def problem(self, f_d, tau_prime, min_normal=None, cost_tau_prime=None, grasp=None, m_d=0.0):
+        """(Q, b, Aeq, beq, A, lb, ub) of this step, numpy (step_data); A
+        is self.A itself (the same object) when the rows are not turned."""
+        return self._numpy(self.step_data(f_d, tau_prime, cost_tau_prime, min_normal, grasp, m_d))
 
     def _numpy(self, step):
-        b, beq, lb, ub = (np.array(v, float) for v in step)
-        return self.Q, b, self.Aeq, beq, self.A, lb, ub
+        b, beq, lb, ub = (np.array(v, float) for v in step[:4])
+        A = self.A if step[4] is None else np.array(step[4], float)
+        Aeq = self.Aeq if step[5] is None else np.array(step[5], float)
+        return self.Q, b, Aeq, beq, A, lb, ub
 
     # ------------------------------------------------------------ solving
+    def _fast_solve(self, step, warm_side):
+        """The fast path's certified Solution of a step, or None."""
+        b, beq, lb, ub, A, Aeq = step
+        if Aeq is None:
+            return self._fast.solve(b, beq, lb, ub, warm_side, A)
+        return self._line.solve(b, beq, lb, ub, A, Aeq[2], warm_side)
+
     def solve_step(self, step, warm_side=None):
-        """Solves step_data's (b, beq, lb, ub), plain floats in and out, as
-        the distributor's output callback does every control step:
+        """Solves step_data's tuple, plain floats in and out, as the
+        distributor's output callback does every control step:
         (f (4), side (m), certificate, feasible, certified, refined).
         warm_side is the previous step's active set (the fast path's warm
         start)."""
         if self._fast is not None:
-            found = self._fast.solve(*step, warm_side)
+            b, beq, lb, ub, A, Aeq = step
+            if Aeq is None:
+                found = self._fast.solve(b, beq, lb, ub, warm_side, A)
+            else:
+                found = self._line.solve(b, beq, lb, ub, A, Aeq[2], warm_side)
             if found is not None:
                 return found.f, found.side, found.certificate, True, True, False
         d = self._solve_program(step)
         return d.f.tolist(), d.side.tolist(), d.certificate, d.feasible, d.certified, d.refined
 
     def solve(self, f_d, tau_prime, cost_tau_prime=None, min_normal=None,
-              warm_side=None) -> Distribution:
+              warm_side=None, grasp=None, m_d=0.0) -> Distribution:
         """Distributes f_d (a Distribution, in full). tau_prime (4) sets the
         effort rows; the cost's tau' is cost_tau_prime if given (the paper's
         eq. 46), else tau_prime; min_normal (2) raises each fingertip's
         minimum normal force for this step (the squeeze release limit of
-        load_distributor.LoadDistributor)."""
-        return self._solve(self.step_data(f_d, tau_prime, cost_tau_prime, min_normal), warm_side)
+        load_distributor.LoadDistributor); grasp (5, grasp_matrix.GRASP)
+        turns the rows and, with the moment balance, sets G, whose moment
+        row balances m_d (step_data)."""
+        return self._solve(self.step_data(f_d, tau_prime, cost_tau_prime, min_normal, grasp, m_d),
+                           warm_side)
 
     def solve_problem(self, data, warm_side=None) -> Distribution:
         """Solves explicit numpy data (Q, b, Aeq, beq, A, lb, ub) as given
-        by problem(), Q, Aeq and A unchanged (e.g. with one bound moved)."""
-        _, b, _, beq, _, lb, ub = data
-        return self._solve((b.tolist(), beq.tolist(), lb.tolist(), ub.tolist()), warm_side)
+        by problem() (e.g. with one bound moved); Q must be I, Aeq [I2 I2]
+        or, with the moment balance, a grasp matrix G."""
+        _, b, Aeq, beq, A, lb, ub = data
+        rows = None if A is self.A else tuple(tuple(r) for r in np.asarray(A, float).tolist())
+        eq = None if not self.moment_balance else tuple(tuple(r) for r in Aeq.tolist())
+        return self._solve((b.tolist(), beq.tolist(), lb.tolist(), ub.tolist(), rows, eq),
+                           warm_side)
 
     def _solve(self, step, warm_side) -> Distribution:
         if self._fast is not None:
-            found = self._fast.solve(*step, warm_side)
+            found = self._fast_solve(step, warm_side)
             if found is not None:
                 f = found.f
                 b = step[0]
                 return Distribution(
                     f=np.array(f), y_eq=np.array(found.y_eq), y=np.array(found.y),
                     side=np.array(found.side), certificate=found.certificate, feasible=True,
-                    certified=True, refined=False, method="active_set",
+                    certified=True, refined=False,
+                    method="active_set" if step[5] is None else "line",
                     cost=(0.5 * (f[0] * f[0] + f[1] * f[1] + f[2] * f[2] + f[3] * f[3])
                           + b[0] * f[0] + b[1] * f[1] + b[2] * f[2] + b[3] * f[3]),
                     row_names=self.row_names, f_d=np.array(step[1]))
@@ -310,8 +432,9 @@ class EnergyQP:
 
     def _finish(self, data, f, y_eq, y, method, refined, side=None) -> Distribution:
         Q, b, Aeq, beq, A, lb, ub = data
-        cert = kkt_certificate(b.tolist(), beq.tolist(), self._A_rows, lb.tolist(), ub.tolist(),
-                               f.tolist(), y_eq.tolist(), y.tolist())
+        cert = kkt_certificate(b.tolist(), beq.tolist(), A.tolist(), lb.tolist(), ub.tolist(),
+                               f.tolist(), y_eq.tolist(), y.tolist(),
+                               Aeq=Aeq.tolist() if self.moment_balance else None)
         if side is None:
             side = detect_active(A, lb, ub, f, y, 1e-9 * (1 + np.max(np.abs(beq))))
         return Distribution(f=f, y_eq=y_eq, y=y, side=side, certificate=cert,
@@ -320,13 +443,22 @@ class EnergyQP:
                             cost=float(0.5 * f @ Q @ f + b @ f), row_names=self.row_names,
                             f_d=beq)
 
+    def _set_rows(self, constraint, A, lb, ub, level):
+        """The program's inequality rows: only the bounds while they stay
+        self.A (level), the matrix too when they turn."""
+        if level and self._program_rows_level:
+            constraint.evaluator().set_bounds(lb, ub)
+        else:
+            constraint.evaluator().UpdateCoefficients(A, lb, ub)
+            self._program_rows_level = level
+
     def _solve_program(self, step) -> Distribution:
         data = self._numpy(step)
         method = "osqp" if self.solver_name == "osqp" else "clarabel"
         Q, b, Aeq, beq, A, lb, ub = data
         self._cost.evaluator().UpdateCoefficients(Q, b)
         self._eq.evaluator().UpdateCoefficients(Aeq, beq)
-        self._ineq.evaluator().set_bounds(lb, ub)
+        self._set_rows(self._ineq, A, lb, ub, A is self.A)
         result = self._solver.Solve(self.prog, None, self._options)
         status = result.get_solution_result()
         if not result.is_success() and status not in _INFEASIBLE and self._options_retry:
@@ -357,12 +489,14 @@ class EnergyQP:
 
     def _solve_relaxed(self, data) -> Distribution:
         """The least-violating distribution: slacks s_l, s_u >= 0 with
-        lb - s_l <= A f <= ub + s_u, cost E + weight/2 |s|^2. Flagged
-        infeasible and uncertified, with NO_CERTIFICATE (NaN): the relaxed
-        program's optimality is not the grasp's, and these forces meet
-        neither the grasp rows nor their KKT conditions."""
+        lb - s_l <= A f <= ub + s_u, cost E + weight/2 |s|^2, the equality
+        (f_d, or w_d with the moment balance) kept. Flagged infeasible and
+        uncertified, with NO_CERTIFICATE (NaN): the relaxed program's
+        optimality is not the grasp's, and these forces meet neither the
+        grasp rows nor their KKT conditions."""
         Q, b, Aeq, beq, A, lb, ub = data
         m = len(lb)
+        I = np.eye(m)
         if self._relaxed is None:
             prog = MathematicalProgram()
             f = prog.NewContinuousVariables(4, "f")
@@ -373,7 +507,6 @@ class EnergyQP:
             Qr[4:, 4:] = self._weight * np.eye(2 * m)
             cost = prog.AddQuadraticCost(Qr, np.zeros(4 + 2 * m), x, is_convex=True)
             eq = prog.AddLinearEqualityConstraint(Aeq, beq, f)
-            I = np.eye(m)
             low = prog.AddLinearConstraint(np.hstack([A, I, 0 * I]), lb, np.full(m, np.inf), x)
             up = prog.AddLinearConstraint(np.hstack([A, 0 * I, -I]), np.full(m, -np.inf), ub, x)
             prog.AddBoundingBoxConstraint(0, np.inf, s)
@@ -381,8 +514,8 @@ class EnergyQP:
         prog, f, cost, eq, low, up, Qr = self._relaxed
         cost.evaluator().UpdateCoefficients(Qr, np.concatenate([b, np.zeros(2 * m)]))
         eq.evaluator().UpdateCoefficients(Aeq, beq)
-        low.evaluator().set_bounds(lb, np.full(m, np.inf))
-        up.evaluator().set_bounds(np.full(m, -np.inf), ub)
+        low.evaluator().UpdateCoefficients(np.hstack([A, I, 0 * I]), lb, np.full(m, np.inf))
+        up.evaluator().UpdateCoefficients(np.hstack([A, 0 * I, -I]), np.full(m, -np.inf), ub)
         result = ClarabelSolver().Solve(prog)
         if not result.is_success():
             raise RuntimeError(f"LoadDistributor: relaxed QP failed "

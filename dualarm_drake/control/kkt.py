@@ -3,8 +3,12 @@
 The QP (energy_qp.EnergyQP), in the forces f = [f_d0; f_d1] (4):
 
     minimise    1/2 f^T Q f + b^T f            Q = I (eq 38 with J_i orthogonal)
-    subject to  Aeq f = beq,                   Aeq = [I2 I2], beq = f_d (h1, h2; eqs 13-14)
-                lb <= A f <= ub                (h3-h8, effort rows; eqs 21-28)
+    subject to  Aeq f = beq,                   the paper's Aeq = [I2 I2], beq = f_d (h1, h2;
+                                               eqs 13-14), or with the moment balance the
+                                               grasp matrix Aeq = G (3 x 4), beq = [f_d; m_d]
+                                               (grasp_matrix.py)
+                lb <= A f <= ub                (h3-h8, effort rows; eqs 21-28, the grasp
+                                               rows in the faces' frames)
 
 Multipliers follow Drake's convention (docs/theory.md §9): a dual is
 d(optimal cost)/d(bound), >= 0 where a lower bound is active, <= 0 where an
@@ -13,10 +17,10 @@ upper bound is active, and stationarity reads
     Q f + b = Aeq^T y_eq + A^T y.
 
 kkt_certificate is the one certificate of a solution, used by the fast
-active-set path (fast_qp.ActiveSetQP) and the MathematicalProgram path
-(EnergyQP) alike. It is written in plain Python floats for Q = I and
-Aeq = [I2 I2], the distributor's problem; numpy callers convert with
-tolist().
+paths (fast_qp.ActiveSetQP, fast_qp.LineQP) and the MathematicalProgram
+path (EnergyQP) alike. It is written in plain Python floats for Q = I;
+Aeq is [I2 I2] unless given (2 or 3 rows of 4); numpy callers convert
+with tolist().
 """
 
 from __future__ import annotations
@@ -48,9 +52,9 @@ class Certificate(typing.NamedTuple):
 NO_CERTIFICATE = Certificate(math.nan, math.nan, math.nan, math.nan)
 
 
-def kkt_certificate(b, beq, A, lb, ub, f, y_eq, y, Af=None) -> Certificate:
+def kkt_certificate(b, beq, A, lb, ub, f, y_eq, y, Af=None, Aeq=None) -> Certificate:
     """The four KKT residuals of (f, y_eq, y) for the QP of the module
-    docstring (Q = I, Aeq = [I2 I2]):
+    docstring (Q = I):
 
         stationarity     max |f + b - Aeq^T y_eq - A^T y|
         primal           max(|Aeq f - beq|, lb - A f, A f - ub, 0)
@@ -60,16 +64,16 @@ def kkt_certificate(b, beq, A, lb, ub, f, y_eq, y, Af=None) -> Certificate:
         complementarity  max |y_j gap_j|, gap_j = A_j f - lb_j (y_j > 0)
                          or ub_j - A_j f (y_j < 0)
 
-    Plain floats: b (4), beq (2), f (4), y_eq (2) and lb, ub, y (m) as
-    sequences, A as m rows of 4; Af (m), the row values a_j . f, when the
-    caller has them (the fast path's last pass over the rows), else
-    computed here. A non-finite f or multiplier gives NO_CERTIFICATE (NaN),
-    never a residual that looks fine.
+    Plain floats: b (4), f (4), beq and y_eq (one per equality row) and
+    lb, ub, y (m) as sequences, A as m rows of 4; Aeq as rows of 4 (the
+    moment balance's grasp matrix G, 3 rows), None for the paper's [I2 I2]
+    (2 rows, eqs 13-14). Af (m), the row values a_j . f, when the caller
+    has them (the fast path's last pass over the rows), else computed
+    here. A non-finite f or multiplier gives NO_CERTIFICATE (NaN), never a
+    residual that looks fine.
     """
     f0, f1, f2, f3 = f
     b0, b1, b2, b3 = b
-    e0, e1 = beq
-    ye0, ye1 = y_eq
     if Af is None:
         Af = [a0 * f0 + a1 * f1 + a2 * f2 + a3 * f3 for a0, a1, a2, a3 in A]
     sy0 = sy1 = sy2 = sy3 = 0.0     # A^T y
@@ -98,12 +102,32 @@ def kkt_certificate(b, beq, A, lb, ub, f, y_eq, y, Af=None) -> Certificate:
         sy1 += a1 * yj
         sy2 += a2 * yj
         sy3 += a3 * yj
-    stat = max(abs(f0 + b0 - ye0 - sy0), abs(f1 + b1 - ye1 - sy1),
-               abs(f2 + b2 - ye0 - sy2), abs(f3 + b3 - ye1 - sy3))
-    primal = max(primal, abs(f0 + f2 - e0), abs(f1 + f3 - e1))
-    if not math.isfinite(f0 + f1 + f2 + f3 + ye0 + ye1 + sy0 + sy1 + sy2 + sy3):
+    if Aeq is None:                 # [I2 I2]: written out
+        e0, e1 = beq
+        ye0, ye1 = y_eq
+        stat = max(abs(f0 + b0 - ye0 - sy0), abs(f1 + b1 - ye1 - sy1),
+                   abs(f2 + b2 - ye0 - sy2), abs(f3 + b3 - ye1 - sy3))
+        primal = max(primal, abs(f0 + f2 - e0), abs(f1 + f3 - e1))
+        if not math.isfinite(f0 + f1 + f2 + f3 + ye0 + ye1 + sy0 + sy1 + sy2 + sy3):
+            return NO_CERTIFICATE
+        scale = 1.0 + max(abs(b0), abs(b1), abs(b2), abs(b3), abs(e0), abs(e1),
+                          abs(f0), abs(f1), abs(f2), abs(f3))
+        return Certificate(stat / scale, primal / scale, dual / scale, comp / (scale * scale))
+    g0 = g1 = g2 = g3 = 0.0         # Aeq^T y_eq
+    emax = ysum = 0.0
+    for (a0, a1, a2, a3), e, ye in zip(Aeq, beq, y_eq):
+        primal = max(primal, abs(a0 * f0 + a1 * f1 + a2 * f2 + a3 * f3 - e))
+        g0 += a0 * ye
+        g1 += a1 * ye
+        g2 += a2 * ye
+        g3 += a3 * ye
+        ysum += ye
+        emax = max(emax, abs(e))
+    stat = max(abs(f0 + b0 - g0 - sy0), abs(f1 + b1 - g1 - sy1),
+               abs(f2 + b2 - g2 - sy2), abs(f3 + b3 - g3 - sy3))
+    if not math.isfinite(f0 + f1 + f2 + f3 + ysum + sy0 + sy1 + sy2 + sy3):
         return NO_CERTIFICATE
-    scale = 1.0 + max(abs(b0), abs(b1), abs(b2), abs(b3), abs(e0), abs(e1),
+    scale = 1.0 + max(abs(b0), abs(b1), abs(b2), abs(b3), emax,
                       abs(f0), abs(f1), abs(f2), abs(f3))
     return Certificate(stat / scale, primal / scale, dual / scale, comp / (scale * scale))
 

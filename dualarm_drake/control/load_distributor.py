@@ -1,7 +1,8 @@
 """The load distributor as Drake systems: the energy QP of section 5
 (energy_qp.EnergyQP) solved and certified every control step.
 
-    f_d, tau'_0, tau'_1 --> Multiplexer --packed--> LoadDistributor --packed--> Demultiplexer
+    f_d, m_d, tau'_0, tau'_1, grasp
+                        --> Multiplexer --packed--> LoadDistributor --packed--> Demultiplexer
                                 ^                       (1 Python call)  |      --> f_d0, f_d1, certificate
                                 |                                        v
                             previous_step <---- Selector (forces, active set; step status)
@@ -20,6 +21,7 @@ cloned context or a second simulation shares nothing.
 
 from __future__ import annotations
 
+import itertools
 import math
 import operator
 import typing
@@ -51,8 +53,13 @@ _CERT = certificate_slices(4)
 #: is left out: it is NaN on relaxed steps.
 PREVIOUS = (("forces", 4), ("active_set", len(ACTIVE_SET_ROWS)))
 _PREVIOUS_SIZE = sum(n for _, n in PREVIOUS)
-#: Layout of the leaf's packed input.
-PACKED_INPUT = (("f_d", 2), ("tau_prime0", 2), ("tau_prime1", 2), ("previous", _PREVIOUS_SIZE))
+#: Layout of the leaf's packed input: the diagram's inputs, then the held
+#: previous step.
+PACKED_INPUT = (("f_d", 2), ("m_d", 1), ("tau_prime0", 2), ("tau_prime1", 2), ("grasp", 5),
+                ("previous", _PREVIOUS_SIZE))
+#: Where each part of the packed input starts.
+_IN = dict(zip((name for name, _ in PACKED_INPUT),
+               itertools.accumulate((n for _, n in PACKED_INPUT), initial=0)))
 #: Layout of the ``statistics`` output (run-long counters kept in the
 #: Context, so none is lost to a coarse log period).
 STATISTICS = ("steps", "infeasible_steps", "uncertified_steps", "refined_steps",
@@ -72,9 +79,13 @@ class LoadDistributor(LeafSystem):
     """Splits the object force f_d between the arms (sections 3-5), one
     certified solve per call, no state and no events.
 
-    Input ``packed`` (PACKED_INPUT, 20): [f_d (2), tau'_0 (2), tau'_1 (2)
-    (eq 44, from ArmActuation), previous (14): the previous step's forces
-    (4) and active set (10)].
+    Input ``packed`` (PACKED_INPUT, 26): [f_d (2), m_d (1) (the object
+    law's wrench w_d = [f_d; m_d]), tau'_0 (2), tau'_1 (2) (eq 44, from
+    ArmActuation), grasp (5) (grasp_matrix.ContactGeometry: [r_0x, r_0y,
+    r_1x, r_1y, theta]), previous (14): the previous step's forces (4) and
+    active set (10)]. The grasp rows turn with theta; with the QP's moment
+    balance (EnergyQP.moment_balance) the equality is G f = [f_d; m_d],
+    without it m_d is not read (the paper's f_d0 + f_d1 = f_d).
 
     Output ``packed`` (PACKED_OUTPUT, 25): [f_d0 (2), f_d1 (2) (eqs
     17-18), certificate (21, certificate.py)]; the certificate's status
@@ -107,20 +118,26 @@ class LoadDistributor(LeafSystem):
         self._paper_g = None if paper_g is None else [float(v) for v in np.concatenate(paper_g)]
         self._release = None if release_rate is None else float(release_rate) * float(period)
         self._index = active_set_index(qp.row_names)
-        #: The previous active set's entries of the QP's rows, from the
-        #: packed input.
-        self._warm = operator.itemgetter(*(10 + i for i in self._index))
+        previous = _IN["previous"]
+        #: The previous step's forces f_d0x, f_d1x (the squeeze), and its
+        #: active set's entries of the QP's rows, from the packed input.
+        self._f0x, self._f1x = previous, previous + 2
+        self._warm = operator.itemgetter(*(previous + 4 + i for i in self._index))
+        self._tau_prime = slice(_IN["tau_prime0"], _IN["tau_prime0"] + 4)
+        self._grasp = slice(_IN["grasp"], _IN["grasp"] + 5)
+        self._m_d = _IN["m_d"]
         self._input = self.DeclareVectorInputPort("packed", sum(n for _, n in PACKED_INPUT))
         self.DeclareVectorOutputPort("packed", sum(n for _, n in PACKED_OUTPUT), self._calc)
 
     def distribute(self, v) -> typing.List[float]:
-        """The packed output (25 floats) of a packed input v (20 floats):
+        """The packed output (25 floats) of a packed input v (26 floats):
         the output callback's whole computation, plain floats."""
         min_normal = None
         if self._release is not None:
-            squeeze = min(v[6], -v[8]) - self._release
+            squeeze = min(v[self._f0x], -v[self._f1x]) - self._release
             min_normal = (squeeze, squeeze)
-        step = self.qp.step_data(v[0:2], v[2:6], self._paper_g, min_normal)
+        step = self.qp.step_data(v[0:2], v[self._tau_prime], self._paper_g, min_normal,
+                                 v[self._grasp], v[self._m_d])
         f, side, c, feasible, certified, refined = self.qp.solve_step(step, self._warm(v))
         active = active_set_vector(self._index, side)
         defined_x, defined_y = chi_defined(v[0], v[1])
@@ -189,7 +206,8 @@ class LoadDistribution(Diagram):
     """The load distributor with its state: LoadDistributor (the one Python
     callback) wrapped with C++ primitives (module docstring).
 
-    Inputs ``f_d`` (2), ``tau_prime0``, ``tau_prime1`` (2 each). Outputs
+    Inputs ``f_d`` (2), ``m_d`` (1), ``tau_prime0``, ``tau_prime1`` (2
+    each), ``grasp`` (5, grasp_matrix.ContactGeometry). Outputs
     ``f_d0``, ``f_d1`` (2 each), ``certificate`` (21, certificate.py) and
     ``statistics`` (STATISTICS: run-long counters, kkt_residual_max over
     the feasible steps; NaN where no such step yet).
@@ -248,9 +266,9 @@ class LoadDistribution(Diagram):
         stats = b.AddNamedSystem("run_statistics", _run_statistics(period))
         self._stats = stats
 
-        for i, (name, _) in enumerate(PACKED_INPUT[:3]):
+        for i, (name, _) in enumerate(PACKED_INPUT[:-1]):
             b.ExportInput(mux.get_input_port(i), name)
-        b.Connect(hold.get_output_port(), mux.get_input_port(3))
+        b.Connect(hold.get_output_port(), mux.get_input_port(len(PACKED_INPUT) - 1))
         b.Connect(mux.get_output_port(), leaf.get_input_port())
         b.Connect(leaf.get_output_port(), demux.get_input_port())
         b.Connect(leaf.get_output_port(), select.get_input_port(0))
