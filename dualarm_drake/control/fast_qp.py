@@ -1,5 +1,6 @@
 """A pure-Python, warm-started, certified active-set solver for the load
-distributor's QP.
+distributor's QP (ActiveSetQP), and its counterpart for the moment balance,
+whose three equalities leave a line of feasible forces (LineQP, at the end).
 
 The problem (the same as kkt.py), in the forces f = [f0x, f0y, f1x, f1y]:
 
@@ -36,7 +37,8 @@ rows (2 + 2 = 4 rows of G in R^4):
     |W| = 2:  x = D_W^-1 t_W (the vertex),  y_W = 2 D_W^-T (x - c)
 
 with t_j the shifted bound. D_W^-1 and |d_j|^2 are precomputed from A (2x2
-inverses written out; per call for rows passed to solve()); a row with d_j ~ 0, or a pair with
+inverses written out; per call for rows passed to solve()); a row with
+d_j ~ 0, or a pair with
 |det D_W| <= 1e-9 |d_i| |d_k| (parallel rows, e.g. h3 and h4), is singular
 and never enters a working set. y_eq is then the least-squares solution of
 the two stationarity blocks, y_eq = ((f_0 + b_0) + (f_1 + b_1)
