@@ -45,6 +45,9 @@ class ControllerDesign:
         box0: the box centre at t = 0.
         tips0: the fingertip centres at t = 0.
         grasp_offsets: d_i = box centre - fingertip centre at t = 0.
+        rolls: how far each fingertip centre moves along its face per
+            radian the box turns, rolling without slip: (+r_0, -r_1) for a
+            free box, (0, 0) locked (arm_actuation.rolling_offset).
         arm_models: the controller's (H_i, g_i) of each arm (eq 29).
         paper_g: the g_i the cost uses instead of tau'_i
             (distributor.paper_tau_prime), or None.
@@ -67,6 +70,7 @@ class ControllerDesign:
     box0: np.ndarray
     tips0: typing.Tuple[np.ndarray, np.ndarray]
     grasp_offsets: typing.Tuple[np.ndarray, np.ndarray]
+    rolls: typing.Tuple[float, float]
     arm_models: typing.Tuple[tuple, tuple]
     paper_g: typing.Optional[typing.List[np.ndarray]]
 
@@ -152,4 +156,6 @@ def design_controller(scenario: Scenario) -> ControllerDesign:
         u_tilde_ub=u_ub, limits=limits, f_static=f, static_side=np.asarray(static.side),
         initial_normal_forces=normal, penetrations=pen, box0=box0, tips0=tuple(tips0),
         grasp_offsets=tuple(box0 - tip for tip in tips0), arm_models=models,
+        rolls=((s.arm0.fingertip_radius, -s.arm1.fingertip_radius)
+               if s.object.rotation == "free" else (0.0, 0.0)),
         paper_g=[g for _, g in models] if s.distributor.paper_tau_prime else None)

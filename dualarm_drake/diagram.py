@@ -126,7 +126,7 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
     G = d.gains
     est = sys["estimator"] = builder.AddSystem(LeaderObjectEstimator(
         J[0], [ARM_BASE_X[0], 0.0], d.grasp_offsets[0], source=s.sensors.object_position,
-        turning=d.rotation_free))
+        turning=d.rotation_free, roll0=d.rolls[0]))
     ref = sys["reference"] = builder.AddSystem(
         ReferenceTrajectory(d.path, G["kp"], G["kv"], T, s.plant.time_step))
     sl = sys["sliding"] = builder.AddSystem(BoundaryLayerSlidingController(
@@ -145,7 +145,8 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
         H, g = d.arm_models[i]
         sys[f"{name}_actuation"] = builder.AddSystem(ArmActuation(
             J=J[i], base=[ARM_BASE_X[i], 0.0], grasp_offset=d.grasp_offsets[i],
-            H=H, g=g, kp=k.kp, kv=k.kv, turning=d.path.turns, name=f"{name}_actuation"))
+            H=H, g=g, kp=k.kp, kv=k.kv, turning=d.path.turns, roll=d.rolls[i],
+            name=f"{name}_actuation"))
     contact = sys["contact"] = builder.AddSystem(fingertip_contact_forces(J))
     if s.disturbance.kind != "none":
         sys["disturbance"] = builder.AddSystem(box_disturbance(ph, s.disturbance))

@@ -26,21 +26,40 @@ def rotate(theta, d, turning=True):
     return Rd, np.array([-Rd[1], Rd[0]])
 
 
-def fingertip_target(reference, grasp_offset, turning=True):
-    """Arm i's fingertip reference (position, velocity, acceleration): the
-    point of the box reference x_r carried by the box, x_r - R(theta_r) d_i,
-    d_i = box centre - fingertip centre at the start (box frame, theta =
-    0). Differentiated: - omega S R d_i and - alpha S R d_i + omega^2 R d_i.
-    reference = [x_r, xd_r, xdd_r] per axis [x, y, theta]."""
+def rolling_offset(theta, offset0, roll):
+    """The fingertip centre relative to the box centre, p(theta) =
+    R(theta) (o0 + theta roll e_y), o0 = offset0 in the box frame at theta
+    = 0, and its derivatives p', p'' in theta. A sphere on prismatic joints
+    does not turn, so on a turning face it must roll to keep its contact
+    point fixed on the face: its centre moves along the face by roll
+    theta, roll = +r_0 for arm 0 and -r_1 for arm 1 (ControllerDesign.
+    rolls; monitoring/grasp.slip derives the sign). roll = 0 is a point
+    carried rigidly. Returns (p, p', p'')."""
+    o = np.array([offset0[0], offset0[1] + theta * roll])
+    Ro, SRo = rotate(theta, o)
+    Rk, SRk = rotate(theta, np.array([0.0, roll]))
+    return Ro, SRo + Rk, -Ro + 2.0 * SRk
+
+
+def fingertip_target(reference, grasp_offset, roll=0.0, turning=True):
+    """Arm i's fingertip reference (position, velocity, acceleration) on a
+    box whose reference pose is (x_r, theta_r): x_r + p(theta_r), p the
+    rolling_offset of o0 = -d_i (d_i = box centre - fingertip centre at
+    the start), differentiated along the reference: xd_r + p' omega_r and
+    xdd_r + p'' omega_r^2 + p' alpha_r. turning=False: the reference never
+    turns, x_r - d_i. reference = [x_r, xd_r, xdd_r] per axis [x, y,
+    theta]."""
     r = reference
-    Rd, SRd = rotate(r[2], grasp_offset, turning)
+    d = np.asarray(grasp_offset, float)
     if not turning:
-        return r[0:2] - Rd, r[3:5], r[6:8]
+        return r[0:2] - d, r[3:5], r[6:8]
+    p, p1, p2 = rolling_offset(r[2], -d, roll)
     omega, alpha = r[5], r[8]
-    return r[0:2] - Rd, r[3:5] - omega * SRd, r[6:8] - alpha * SRd + omega * omega * Rd
+    return r[0:2] + p, r[3:5] + p1 * omega, r[6:8] + p2 * (omega * omega) + p1 * alpha
 
 
-def arm_feedforward(reference, arm_state, *, J, base, grasp_offset, H, g, kp, kv, turning):
+def arm_feedforward(reference, arm_state, *, J, base, grasp_offset, H, g, kp, kv, turning,
+                    roll=0.0):
     """tau'_i = H_i J_i^-1 [xdd_r,i + Kv (xd_r,i - xd_i) + Kp (x_r,i - x_i)] + g_i
     (eqs 31, 35 with the PD terms inside H_i J_i^-1; docs/theory.md §7),
     x_i = J_i q_i + b_i, xd_i = J_i qd_i, and (x_r,i, xd_r,i, xdd_r,i) the
@@ -50,7 +69,7 @@ def arm_feedforward(reference, arm_state, *, J, base, grasp_offset, H, g, kp, kv
     J = np.asarray(J, float)
     q, qd = arm_state[:2], arm_state[2:]
     kp, kv = np.asarray(kp, float), np.asarray(kv, float)
-    x_r, xd_r, xdd_r = fingertip_target(reference, np.asarray(grasp_offset, float), turning)
+    x_r, xd_r, xdd_r = fingertip_target(reference, grasp_offset, roll, turning)
     a = xdd_r + kv * (xd_r - J @ qd) + kp * (x_r - fingertip_position(q, J=J, base=base))
     return np.asarray(H, float) @ np.linalg.inv(J) @ a + np.asarray(g, float)
 
@@ -76,7 +95,7 @@ class ArmActuation(Diagram):
     arm_feedforward, tau_act an Adder of tau' and MatrixGain(J_i^T) f_di.
     """
 
-    def __init__(self, *, J, base, grasp_offset, H, g, kp, kv, turning=False,
+    def __init__(self, *, J, base, grasp_offset, H, g, kp, kv, turning=False, roll=0.0,
                  name="arm_actuation"):
         super().__init__()
         J = np.asarray(J, float)
@@ -84,7 +103,8 @@ class ArmActuation(Diagram):
         tau_prime = builder.AddSystem(formula_block(
             f"{name}_tau_prime", [("reference", 9), ("arm_state", 4)], "tau_prime",
             lambda r, x: arm_feedforward(r, x, J=J, base=base, grasp_offset=grasp_offset,
-                                         H=H, g=g, kp=kp, kv=kv, turning=turning)))
+                                         H=H, g=g, kp=kp, kv=kv, turning=turning,
+                                         roll=roll)))
         share = builder.AddNamedSystem(f"{name}_JT", MatrixGain(J.T))
         total = builder.AddNamedSystem(f"{name}_sum", Adder(2, 2))
         builder.Connect(tau_prime.get_output_port(), total.get_input_port(0))
