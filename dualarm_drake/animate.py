@@ -9,6 +9,12 @@ f_contact_i (the force arm i puts on the box) as arrows at the contact
 points and each contact's friction cone |f_t| <= mu f_n (eqs 23-24),
 half-angle atan(mu). Frames are the logged samples nearest to
 t = 0, speed/fps, 2 speed/fps, ... up to the log's end.
+
+A box free to turn (object.rotation = free) is drawn at its logged pose
+(x_obj, theta_obj), the friction cones about each face's rotated normal
+(face_frame), so that they turn with the box, and the arrows start at the
+logged contact points p_contact0, p_contact1 when the log holds them
+(else at the fingertip's point nearest its face, tip centre + r n_i).
 """
 
 from __future__ import annotations
@@ -28,8 +34,11 @@ from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar  # noqa: E4
 from dualarm_drake.outputs import META, atomic_path  # noqa: E402
 from dualarm_drake.scenario import ScenarioError  # noqa: E402
 
-#: Time series the drawing reads (an optional "theta_obj" rotates the box).
+#: Time series the drawing reads.
 LOG_KEYS = ("t", "x_ref", "x_t", "x_obj", "q0", "q1", "x_ee0", "x_ee1", "f_contact0", "f_contact1")
+#: Time series it reads when present (logs of a locked box's era lack them):
+#: theta_obj rotates the box and its cones, p_contact_i places the arrows.
+OPTIONAL_KEYS = ("theta_obj", "p_contact0", "p_contact1")
 META_KEYS = tuple(META + k for k in ("arm_base_x", "link1_size", "fingertip_radius", "box_size", "mu"))
 #: Most frames one animation may have: PillowWriter holds every frame in
 #: memory (~1 MB each at 800 x 400), so this also guards against a tiny --speed.
@@ -54,7 +63,7 @@ def load_log(run_dir) -> dict:
         if missing:
             raise ScenarioError(f"RUN_DIR {run_dir}: log.npz lacks {', '.join(missing)} "
                                 "(written by an older version? run it again)")
-        return {k: f[k] for k in LOG_KEYS + META_KEYS + ("theta_obj",) if k in f.files}
+        return {k: f[k] for k in LOG_KEYS + META_KEYS + OPTIONAL_KEYS if k in f.files}
 
 
 def frame_indices(t, fps: float, speed: float) -> np.ndarray:
@@ -94,13 +103,28 @@ def box_corners(center, size, theta=0.0):
     return np.asarray(center) + half @ _rot(theta).T
 
 
+def face_frame(theta, i):
+    """(n_i, t): the inward normal of the face fingertip i touches (the
+    direction of its normal force on the box) and the face's tangent, in
+    world coordinates, for the box turned by theta (a float, or an array of
+    N samples: then each is N x 2). Arm 0 touches the left face, n_0 =
+    R(theta) e_x; arm 1 the right face, n_1 = -R(theta) e_x; t = R(theta)
+    e_y for both (PAPER_NOTES "Beyond the paper"). theta = 0 is the paper's
+    locked box: n_0 = e_x, n_1 = -e_x, t = e_y."""
+    c, s = np.cos(theta), np.sin(theta)
+    sign = (1.0, -1.0)[i]
+    return np.stack([sign * c, sign * s], axis=-1), np.stack([-s, c], axis=-1)
+
+
 def contacts(L, k):
-    """Contact points and inward normals (the direction of f_n on the box)
-    of both fingertips at sample k: the point of fingertip i nearest the
-    box face it touches, tip centre + r_i n_i."""
+    """Contact points and inward normals (face_frame) of both fingertips at
+    sample k, and the box's theta there (0 for a log without theta_obj).
+    The points are the logged p_contact_i when the log holds them, else the
+    point of fingertip i nearest the face it touches, tip centre + r_i n_i."""
     theta = float(L["theta_obj"][k]) if "theta_obj" in L else 0.0
-    n0 = _rot(theta)[:, 0]
-    normals = (n0, -n0)
+    normals = tuple(face_frame(theta, i)[0] for i in (0, 1))
+    if all(f"p_contact{i}" in L for i in (0, 1)):
+        return [np.asarray(L[f"p_contact{i}"][k], float) for i in (0, 1)], normals, theta
     r = L[META + "fingertip_radius"]
     return [L[f"x_ee{i}"][k] + r[i] * normals[i] for i in (0, 1)], normals, theta
 
@@ -135,6 +159,7 @@ class Scene:
         self.ax1.set(xlabel="x [m]", title="close-up: contact forces and friction cones")
         self.time = self.fig.suptitle("")
         self.title = title
+        self.turns = "theta_obj" in L and bool(np.any(L["theta_obj"] != 0))  # say theta in the title
         self.arms = [self._arm(ax, i) for ax in (self.ax0, self.ax1) for i in (0, 1)]
         self.boxes = [ax.add_patch(patches.Polygon(np.zeros((4, 2)), fc="#d9822b", ec="k", lw=1,
                                                    zorder=3, label="box")) for ax in (self.ax0, self.ax1)]
@@ -203,7 +228,8 @@ class Scene:
         if np.all(np.isfinite(c)):
             self.ax1.set(xlim=(c[0] - self.half, c[0] + self.half), ylim=(c[1] - self.half, c[1] + self.half))
             self.window.set_xy(c - self.half)
-        self.time.set_text(f"{self.title}   t = {L['t'][k]:6.3f} s")
+        turned = f"   θ = {theta:+.4f} rad" if self.turns else ""
+        self.time.set_text(f"{self.title}   t = {L['t'][k]:6.3f} s{turned}")
 
 
 def animate(run_dir, out=None, fps=20, speed=1.0) -> Path:

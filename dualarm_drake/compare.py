@@ -1,4 +1,4 @@
-"""Compare the robust controller's modes sat, sign and off on one scenario.
+"""Compare the robust controller's modes sat, sign and off (or, --moment-balance, the distributor's moment balance) on one scenario.
 
 ``dualarm-sim compare [SCENARIO] --out DIR`` runs the scenario three times,
 with controller.mode = "sat" (boundary layer, eq 97), "sign" (exact
@@ -15,6 +15,16 @@ full run in DIR/<mode>/ (log.npz, summary.json, figures), and writes
 - DIR/compare_s.png: s(t) per axis against the boundary layer +-phi;
 - with ``--tradeoff``, DIR/tradeoff.json and DIR/tradeoff.png (see
   :func:`tradeoff`).
+
+``dualarm-sim compare SCENARIO --moment-balance --out DIR`` runs instead a
+box free to turn (object.rotation = free) twice, with
+distributor.moment_balance true (G f = [f_d; m_d]) and false (the paper's
+two force rows, eqs 13-14: the distributor ignores m_d, so nothing controls
+theta), in DIR/moment_balance/ and DIR/no_moment_balance/, and writes
+DIR/compare.json and DIR/compare.md (per variant: status, reason, grasp
+held, slip, orientation errors, final position error, infeasible steps,
+KKT residual; see :func:`compare_moment_balance`) and
+DIR/compare_theta.png (theta(t) of both).
 
 "Steady". Every ``*_ss_*`` figure is taken over the samples of
 :func:`dualarm_drake.metrics.steady_mask`: at least metrics.SETTLE_TIME
@@ -256,17 +266,28 @@ TABLE = (("tracking_error_ss_max", "steady tracking error max", 1e3, "mm"),
          ("status", "status", None, ""))
 
 
+def _scaled(v, k):
+    """v (a number or a list of them, None kept) times k; v itself for
+    k None, a bool or None."""
+    if k is None or v is None or isinstance(v, bool):
+        return v
+    return [None if x is None else x * k for x in v] if isinstance(v, list) else v * k
+
+
+def _table(first: str, entries: dict, columns) -> list:
+    """Markdown table lines: a row per entry (name -> its figures), a
+    column per (key, heading, scale, unit) of columns."""
+    head = f"| {first} | " + " | ".join(f"{h} [{u}]" if u else h for _, h, _, u in columns) + " |"
+    rows = [head, "|" + "---|" * (len(columns) + 1)]
+    for name, f in entries.items():
+        rows.append(f"| {name} | " + " | ".join(_fmt(_scaled(f[k], s)) for k, _, s, _ in columns) + " |")
+    return rows
+
+
 def markdown(result: dict) -> str:
     """compare.json as markdown: the table, the bound, the checks."""
-    def scaled(v, k):
-        if k is None or v is None or isinstance(v, bool):
-            return v
-        return [None if x is None else x * k for x in v] if isinstance(v, list) else v * k
-
-    head = "| mode | " + " | ".join(f"{h} [{u}]" if u else h for _, h, _, u in TABLE) + " |"
-    rows = [head, "|" + "---|" * (len(TABLE) + 1)]
-    for m, f in result["modes"].items():
-        rows.append(f"| {m} | " + " | ".join(_fmt(scaled(f[k], s)) for k, _, s, _ in TABLE) + " |")
+    scaled = _scaled
+    rows = _table("mode", result["modes"], TABLE)
     b, c = result["steady_error_bound"], result["checks"]
     lines = [f"# {result['scenario']}: controller modes compared", "",
              f"{result['duration']:g} s simulated; steady = {result['steady']}.", ""] + rows + [
@@ -374,6 +395,146 @@ def plot_compare(scenarios: dict, logs: dict, bound: dict, out_dir: Path):
     _save(fig, out_dir / "compare_s.png")
 
 
+# ------------------------------------------------------------- moment balance
+
+#: The variants of ``compare --moment-balance``: (name, distributor.moment_balance).
+#: false is the paper's distributor (eqs 13-14) on a box free to turn: the
+#: object law still computes m_d from the orientation gains, the
+#: distributor ignores it, so nothing controls theta.
+BALANCE_VARIANTS = (("moment_balance", True), ("no_moment_balance", False))
+#: Figures of merit copied from each variant's summary.json.
+BALANCE_FIELDS = ("status", "reason", "duration", "grasp_held", "slip_max",
+                  "orientation_error_max", "orientation_error_ss_max", "orientation_final_error",
+                  "final_position_error", "infeasible_steps", "kkt_residual_max")
+#: compare.md's columns for the variants: (key, heading, scale, unit).
+BALANCE_TABLE = (("moment_balance", "moment balance", None, ""),
+                 ("status", "status", None, ""),
+                 ("duration", "simulated", 1.0, "s"),
+                 ("grasp_held", "grasp held", None, ""),
+                 ("slip_max", "slip max", 1e3, "mm"),
+                 ("orientation_error_max", "θ error max", 1e3, "mrad"),
+                 ("orientation_final_error", "θ error final", 1e3, "mrad"),
+                 ("final_position_error", "final position error", 1e3, "mm"),
+                 ("infeasible_steps", "infeasible steps", None, ""),
+                 ("kkt_residual_max", "KKT residual max", 1.0, ""),
+                 ("m_contact_ss_mean_abs", "steady mean m_contact magnitude", 1.0, "N m"))
+
+
+def variant_figures(scenario: Scenario, summary: dict, logs) -> dict:
+    """The figures of merit of one variant: those of BALANCE_FIELDS, its
+    distributor.moment_balance, the box's final theta [rad] and, when the
+    log holds m_contact (the measured contact forces' moment about the box
+    centre), its mean magnitude over the steady samples [N m] (None when
+    not logged or no sample is steady)."""
+    from dualarm_drake.control.reference import PiecewiseLinearPath
+    from dualarm_drake.metrics import steady_mask
+    out = {k: summary.get(k) for k in BALANCE_FIELDS}
+    out["moment_balance"] = scenario.moment_balance()
+    out["theta_final"] = float(logs["theta_obj"][-1]) if len(logs["t"]) else None
+    out["m_contact_ss_mean_abs"] = None
+    if "m_contact" in logs:
+        steady = steady_mask(logs["t"], PiecewiseLinearPath.from_config(scenario.reference))
+        m = np.abs(np.asarray(logs["m_contact"], float)[steady])
+        out["m_contact_ss_mean_abs"] = float(np.mean(m)) if m.size else None
+    return out
+
+
+def compare_moment_balance(scenario: Scenario, out_dir: Path, *, overwrite: bool = False,
+                           workers: int = 1, figures: bool = True) -> dict:
+    """Runs ``scenario`` (a box free to turn) twice, with
+    distributor.moment_balance true and false (BALANCE_VARIANTS), each a
+    full run in out_dir/<variant>/, and writes out_dir/compare.json (per
+    variant the figures of variant_figures), compare.md and
+    compare_theta.png (theta(t) of both against theta_r, and |theta_r -
+    theta|). A variant that loses the grasp stops there (safety.max_slip)
+    and is reported as it ended: a result, not an error. Returns
+    compare.json's content. Raises ScenarioError, before running anything,
+    for a locked box or an unusable out_dir."""
+    out_dir = Path(out_dir)
+    if scenario.object.rotation != "free":
+        raise ScenarioError(
+            f"--moment-balance: scenario {scenario.name} has object.rotation = "
+            f"'{scenario.object.rotation}'; must be 'free' (e.g. free_ramp, or --set object.rotation=free)")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ScenarioError(f"--out {out_dir}: exists and is not a folder")
+    scenarios = {name: replace(scenario, **{"distributor.moment_balance": mb})
+                 for name, mb in BALANCE_VARIANTS}
+    for name in scenarios:  # refuse before anything runs
+        outputs.prepare_out_dir(out_dir / name, overwrite=overwrite)
+    summaries = _run_all([(dump_scenario(sc), str(out_dir / name), True, figures)
+                          for name, sc in scenarios.items()], workers)
+    logs = {name: dict(np.load(out_dir / name / "log.npz")) for name in scenarios}
+    variants = {name: variant_figures(scenarios[name], summary, logs[name])
+                for name, summary in zip(scenarios, summaries)}
+    on, off = (variants[name] for name, _ in BALANCE_VARIANTS)
+    result = outputs.finite_or_none({
+        "scenario": scenario.name,
+        "duration": scenario.duration,
+        "compared": "distributor.moment_balance: true (G f = [f_d; m_d]) against false "
+                    "(f_d0 + f_d1 = f_d, eqs 13-14: the distributor ignores m_d)",
+        "variants": variants,
+        "checks": {
+            "off_over_on_orientation_error_max": _ratio(off["orientation_error_max"],
+                                                        on["orientation_error_max"]),
+            "grasp_held": {name: bool(f["grasp_held"]) for name, f in variants.items()},
+        },
+    })
+    outputs.write_json(out_dir / "compare.json", result)
+    outputs.write_text(out_dir / "compare.md", markdown_moment_balance(result))
+    plot_moment_balance(logs, variants, out_dir / "compare_theta.png", scenario.name)
+    return result
+
+
+def markdown_moment_balance(result: dict) -> str:
+    """compare.json of compare_moment_balance as markdown."""
+    lines = [f"# {result['scenario']}: distributor.moment_balance true against false", "",
+             f"{result['duration']:g} s requested; {result['compared']}.", ""]
+    lines += _table("variant", result["variants"], BALANCE_TABLE)
+    lines += ["", f"Orientation error max, false / true: "
+                  f"{_fmt(result['checks']['off_over_on_orientation_error_max'])}.", ""]
+    for name, f in result["variants"].items():
+        if f["reason"]:
+            lines.append(f"- {name}: {f['status']}: {f['reason']}")
+    return "\n".join(lines) + "\n"
+
+
+def plot_moment_balance(logs: dict, variants: dict, path: Path, name: str):
+    """compare_theta.png: theta(t) of each variant with theta_r, and
+    |theta_r - theta| on a log scale; a variant that stopped ends in an x."""
+    from dualarm_drake import plots  # noqa: F401  (the Agg backend)
+    import matplotlib.pyplot as plt
+    # The first variant drawn wide and solid, the second thin and dashed:
+    # both show where they coincide.
+    style = dict(zip((n for n, _ in BALANCE_VARIANTS), (("C0", "-", 2.5), ("C3", "--", 1.2))))
+    colors = {n: c for n, (c, _, _) in style.items()}
+    fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    for n, L in logs.items():
+        f = variants[n]
+        c, ls, lw = style[n]
+        label = f"distributor.moment_balance = {str(f['moment_balance']).lower()}"
+        if f["status"] != "completed":
+            label += f", {f['status']} at t = {L['t'][-1]:.3g} s"
+        axes[0].plot(L["t"], L["theta_obj"], color=c, ls=ls, lw=lw, label=label)
+        axes[1].semilogy(L["t"], np.maximum(np.abs(L["orientation_error"]), 1e-9), color=c, ls=ls,
+                         lw=lw, label=n)
+        if f["status"] != "completed" and len(L["t"]):
+            axes[0].plot(L["t"][-1], L["theta_obj"][-1], "x", color=colors[n], ms=10, mew=2)
+            axes[1].plot(L["t"][-1], max(abs(L["orientation_error"][-1]), 1e-9), "x",
+                         color=colors[n], ms=10, mew=2)
+    longest = max(logs.values(), key=lambda L: len(L["t"]))
+    axes[0].plot(longest["t"], longest["theta_ref"], "k--", lw=1, label="θ_r (reference)")
+    axes[0].set_ylabel("θ [rad]")
+    axes[1].set_ylabel("|θ_r − θ| [rad]")
+    axes[1].set_ylim(bottom=1e-6)
+    axes[1].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(f"{name}: the box's orientation with and without the moment balance")
+    fig.tight_layout()
+    _save(fig, path)
+
+
 # ------------------------------------------------------------- trade-off
 
 
@@ -477,6 +638,9 @@ def add_arguments(parser, scenario_args):
     parser.add_argument("--workers", type=int, default=1,
                         help="processes running the modes (and the trade-off) at once (default 1)")
     parser.add_argument("--no-figures", action="store_true", help="skip each run's own figures")
+    parser.add_argument("--moment-balance", action="store_true",
+                        help="instead of the modes, run a free box with distributor.moment_balance "
+                             "true and false: compare.json, compare.md, compare_theta.png")
     parser.add_argument("--tradeoff", action="store_true",
                         help="also sweep omega_max x eta (eqs 101-104): tradeoff.json, tradeoff.png")
     parser.add_argument("--tradeoff-duration", type=float, default=None,
@@ -485,10 +649,22 @@ def add_arguments(parser, scenario_args):
 
 def main(args) -> int:
     """Exit status 0 when the three runs completed, 1 when one stopped or
-    failed (its summary says why)."""
+    failed (its summary says why). With --moment-balance: 0 when both
+    variants ran to their end, completed or stopped (a lost grasp is a
+    result), 1 when one failed or was interrupted."""
     if args.workers < 1:
         raise ScenarioError(f"--workers {args.workers}: must be >= 1")
     scenario = load_scenario(args.scenario, args.overrides, args.duration)
+    if args.moment_balance:
+        result = compare_moment_balance(scenario, args.out, overwrite=args.overwrite,
+                                        workers=args.workers, figures=not args.no_figures)
+        print(markdown_moment_balance(result))
+        print(f"wrote {args.out}/compare.json, compare.md, compare_theta.png", file=sys.stderr)
+        if args.tradeoff:
+            tradeoff(scenario, args.out, duration=args.tradeoff_duration, workers=args.workers)
+            print(f"wrote {args.out}/tradeoff.json, {args.out}/tradeoff.png", file=sys.stderr)
+        statuses = [f["status"] for f in result["variants"].values()]
+        return 0 if all(s in ("completed", "stopped") for s in statuses) else 1
     result = compare(scenario, args.out, overwrite=args.overwrite, workers=args.workers,
                      figures=not args.no_figures)
     print(markdown(result))

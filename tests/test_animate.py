@@ -140,3 +140,61 @@ def test_run_animate_writes_animation_beside_figures(tmp_path):
     assert (out / "fig5_trajectories.png").is_file()
     assert Image.open(out / "animation.gif").n_frames == 7  # t = 0, 0.05, ..., 0.3
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
+
+
+# ------------------------------------------------------------- a box free to turn
+
+
+@pytest.fixture(scope="module")
+def turning_dir(tmp_path_factory):
+    """turn_ramp without the moment balance: by t = 1.5 s the box has turned
+    0.18 rad, the grasp still held (slip < 0.01 mm)."""
+    out = tmp_path_factory.mktemp("turn")
+    simulate(scenario=load_scenario("turn_ramp", ["distributor.moment_balance=false"], 1.5),
+             out_dir=out, figures=False)
+    return out
+
+
+def test_cones_and_contacts_turn_with_the_box(turning_dir):
+    """At every sample the friction cones open about each face's turned
+    normal (n_0 = R(theta) e_x, n_1 = -n_0), and the contact points (the
+    logged p_contact_i, or tip + r n_i on an older log) lie on the turned
+    faces, within the contact's penetration (< 0.4 mm)."""
+    L = anim.load_log(turning_dir)
+    w, mu = L["meta_box_size"][0], float(L["meta_mu"])
+    assert L["theta_obj"][-1] > 0.17
+    for k in range(0, len(L["t"]), 50):
+        points, normals, theta = anim.contacts(L, k)
+        assert theta == L["theta_obj"][k]
+        n0 = np.array([math.cos(theta), math.sin(theta)])
+        np.testing.assert_allclose(normals[0], n0, atol=1e-15)
+        np.testing.assert_allclose(normals[1], -n0, atol=1e-15)
+        for i in (0, 1):
+            if f"p_contact{i}" in L:
+                np.testing.assert_array_equal(points[i], L[f"p_contact{i}"][k])
+            depth = normals[i] @ (points[i] - L["x_obj"][k]) + w / 2  # > 0: inside the box
+            assert 0.0 <= depth < 4e-4
+            tri = anim.cone_polygon(points[i], normals[i], mu, w)
+            axis = (tri[1] + tri[2]) / 2 - tri[0]
+            np.testing.assert_allclose(axis / np.linalg.norm(axis), normals[i], atol=1e-12)
+
+
+def test_scene_draws_the_turned_box(turning_dir):
+    L = anim.load_log(turning_dir)
+    scene = anim.Scene(L, title="turn")
+    try:
+        k = len(L["t"]) - 1
+        scene.update(k)
+        corners = anim.box_corners(L["x_obj"][k], L["meta_box_size"], L["theta_obj"][k])
+        for box in scene.boxes:
+            np.testing.assert_allclose(box.get_xy()[:4], corners)
+        edge = corners[1] - corners[0]
+        assert math.atan2(edge[1], edge[0]) == pytest.approx(L["theta_obj"][k], abs=1e-12)
+        points, normals, _ = anim.contacts(L, k)
+        for i in (0, 1):
+            start, end = scene.arrows[i]._posA_posB
+            np.testing.assert_allclose(start, points[i])
+            np.testing.assert_allclose(end, points[i] + scene.m_per_n * L[f"f_contact{i}"][k])
+        assert f"θ = {L['theta_obj'][k]:+.4f} rad" in scene.time.get_text()
+    finally:
+        anim.plt.close(scene.fig)
