@@ -31,6 +31,7 @@ import numpy as np  # noqa: E402
 from matplotlib import animation, patches  # noqa: E402
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar  # noqa: E402
 
+from dualarm_drake.control.grasp_matrix import face_frames  # noqa: E402
 from dualarm_drake.outputs import META, atomic_path  # noqa: E402
 from dualarm_drake.scenario import ScenarioError  # noqa: E402
 
@@ -104,16 +105,11 @@ def box_corners(center, size, theta=0.0):
 
 
 def face_frame(theta, i):
-    """(n_i, t): the inward normal of the face fingertip i touches (the
-    direction of its normal force on the box) and the face's tangent, in
-    world coordinates, for the box turned by theta (a float, or an array of
-    N samples: then each is N x 2). Arm 0 touches the left face, n_0 =
-    R(theta) e_x; arm 1 the right face, n_1 = -R(theta) e_x; t = R(theta)
-    e_y for both (PAPER_NOTES "Beyond the paper"). theta = 0 is the paper's
-    locked box: n_0 = e_x, n_1 = -e_x, t = e_y."""
-    c, s = np.cos(theta), np.sin(theta)
-    sign = (1.0, -1.0)[i]
-    return np.stack([sign * c, sign * s], axis=-1), np.stack([-s, c], axis=-1)
+    """(n_i, t) of grasp_matrix.face_frames as arrays (N x 2 for N samples
+    of theta): the inward normal of the face fingertip i touches and the
+    face's tangent, world coordinates."""
+    n, t = face_frames(np.asarray(theta, float))[i], face_frames(np.asarray(theta, float))[2]
+    return np.stack(n, axis=-1), np.stack(t, axis=-1)
 
 
 def contacts(L, k):

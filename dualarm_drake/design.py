@@ -45,6 +45,7 @@ class ControllerDesign:
         box0: the box centre at t = 0.
         tips0: the fingertip centres at t = 0.
         grasp_offsets: d_i = box centre - fingertip centre at t = 0.
+        fingertip_radii: (r_0, r_1) [m].
         rolls: how far each fingertip centre moves along its face per
             radian the box turns, rolling without slip: (+r_0, -r_1) for a
             free box, (0, 0) locked (arm_actuation.rolling_offset).
@@ -70,6 +71,7 @@ class ControllerDesign:
     box0: np.ndarray
     tips0: typing.Tuple[np.ndarray, np.ndarray]
     grasp_offsets: typing.Tuple[np.ndarray, np.ndarray]
+    fingertip_radii: typing.Tuple[float, float]
     rolls: typing.Tuple[float, float]
     arm_models: typing.Tuple[tuple, tuple]
     paper_g: typing.Optional[typing.List[np.ndarray]]
@@ -156,6 +158,7 @@ def design_controller(scenario: Scenario) -> ControllerDesign:
         u_tilde_ub=u_ub, limits=limits, f_static=f, static_side=np.asarray(static.side),
         initial_normal_forces=normal, penetrations=pen, box0=box0, tips0=tuple(tips0),
         grasp_offsets=tuple(box0 - tip for tip in tips0), arm_models=models,
+        fingertip_radii=(s.arm0.fingertip_radius, s.arm1.fingertip_radius),
         rolls=((s.arm0.fingertip_radius, -s.arm1.fingertip_radius)
                if s.object.rotation == "free" else (0.0, 0.0)),
         paper_g=[g for _, g in models] if s.distributor.paper_tau_prime else None)

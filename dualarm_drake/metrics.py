@@ -7,6 +7,7 @@ import numpy as np
 
 from dualarm_drake.control.sliding import boundary_layer
 from dualarm_drake.control.chi import chi_from_forces
+from dualarm_drake.control.grasp_matrix import contact_points, face_components
 from dualarm_drake.control.load_distributor import STATISTICS as STAT_FIELDS
 from dualarm_drake.plant.model import ARM_BASE_X, J
 
@@ -73,6 +74,17 @@ def collect_logs(handles, root_context) -> dict:
         [d.model_object_mass, d.model_object_mass, d.model_object_inertia], d.gravity,
         d.control_period)
     logs["orientation_error"] = logs["theta_ref"] - logs["theta_obj"]
+    # The grasp as the plant has it: the contact points on the faces of the
+    # box at its true pose, the measured forces in each face's frame, and
+    # their moment about the box's centre (the world absorbs it for a
+    # locked box; the moment balance drives it to m_d for a free one).
+    theta = logs["theta_obj"]
+    p0, p1 = contact_points(logs["q0"].T, logs["q1"].T, theta, d.fingertip_radii)
+    logs["p_contact0"], logs["p_contact1"] = p0.T, p1.T
+    x_b = logs["x_obj"]
+    logs["m_contact"] = sum(np.cross(p.T - x_b, logs[f"f_contact{i}"]) for i, p in enumerate((p0, p1)))
+    for i in range(2):
+        logs[f"f_face{i}"] = np.column_stack(face_components(logs[f"f_contact{i}"], theta, i))
     logs["tracking_error"] = np.linalg.norm(logs["x_ref"] - logs["x_obj"], axis=1)
     logs["tirt_error"] = np.linalg.norm(logs["x_t"] - logs["x_obj"], axis=1)
     return logs
@@ -176,7 +188,8 @@ def chatter_index(t, u):
 def friction_margin(f_contact, mu):
     """1 - |f_t| / (mu f_n) of each sample where the fingertip touches
     (f_n > 0): 1 means no tangential load, 0 the cone's edge, < 0 outside
-    the cone (sliding). f_n is +f_x for arm 0 and -f_x for arm 1."""
+    the cone (sliding). f_contact = [f_n, f_t] per sample, in the face's
+    frame (grasp_matrix.face_components). Returns (f_n, margin)."""
     fn, ft = f_contact[:, 0], f_contact[:, 1]
     return fn, np.where(fn > CONTACT_THRESHOLD, 1.0 - np.abs(ft) / np.maximum(mu * fn, 1e-300), np.nan)
 
@@ -189,8 +202,8 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
     stats = dict(zip(STAT_FIELDS, logs["statistics"][-1])) if len(t) else {}
     cross = handles.path.distance_to_path(logs["x_obj"]) if len(t) else np.zeros(0)
     slip = np.maximum(np.abs(logs["slip0"]), np.abs(logs["slip1"]))
-    fn0, m0 = friction_margin(logs["f_contact0"], s.contact.mu)
-    fn1, m1 = friction_margin(logs["f_contact1"] * [-1.0, 1.0], s.contact.mu)
+    fn0, m0 = friction_margin(logs["f_face0"], s.contact.mu)
+    fn1, m1 = friction_margin(logs["f_face1"], s.contact.mu)
     # A sample's contact force is that of the step its actuation produces
     # (control/sampling.py), so the t = 0 sample has one too.
     in_contact = (fn0 > CONTACT_THRESHOLD) & (fn1 > CONTACT_THRESHOLD)

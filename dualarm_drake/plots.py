@@ -8,6 +8,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from dualarm_drake.control.grasp_matrix import face_components  # noqa: E402
 from dualarm_drake.outputs import atomic_path  # noqa: E402
 
 
@@ -149,17 +150,6 @@ def load_shares(f_d, f_di, min_force):
     big = np.abs(f_d) >= min_force
     share = np.divide(f_di, f_d, out=np.full(f_d.shape, np.nan), where=big)
     return np.clip(share, *SHARE_RANGE)
-
-
-def face_components(f, theta, i):
-    """(f_n, f_t) of the forces f (N x 2, world) that arm i puts on the box,
-    in the frame of the face it touches (animate.face_frame: inward normal
-    n_i, tangent t): the friction cone of eqs 23-24 reads |f_t| <= mu f_n.
-    For theta = 0 (a locked box) f_n = +f_x (arm 0), -f_x (arm 1), f_t = f_y."""
-    from dualarm_drake.animate import face_frame
-    n, tangent = face_frame(np.asarray(theta, float), i)
-    f = np.asarray(f, float)
-    return np.sum(f * n, axis=-1), np.sum(f * tangent, axis=-1)
 
 
 def _clipped_note(values, lim, what="transients"):

@@ -147,11 +147,10 @@ def test_run_animate_writes_animation_beside_figures(tmp_path):
 
 @pytest.fixture(scope="module")
 def turning_dir(tmp_path_factory):
-    """turn_ramp without the moment balance: by t = 1.5 s the box has turned
-    0.18 rad, the grasp still held (slip < 0.01 mm)."""
+    """turn_ramp: by t = 1.5 s the box has turned 0.079 rad (pi/6 over
+    10 s)."""
     out = tmp_path_factory.mktemp("turn")
-    simulate(scenario=load_scenario("turn_ramp", ["distributor.moment_balance=false"], 1.5),
-             out_dir=out, figures=False)
+    simulate(scenario=load_scenario("turn_ramp", [], 1.5), out_dir=out, figures=False)
     return out
 
 
@@ -162,7 +161,7 @@ def test_cones_and_contacts_turn_with_the_box(turning_dir):
     faces, within the contact's penetration (< 0.4 mm)."""
     L = anim.load_log(turning_dir)
     w, mu = L["meta_box_size"][0], float(L["meta_mu"])
-    assert L["theta_obj"][-1] > 0.17
+    assert L["theta_obj"][-1] > 0.075
     for k in range(0, len(L["t"]), 50):
         points, normals, theta = anim.contacts(L, k)
         assert theta == L["theta_obj"][k]

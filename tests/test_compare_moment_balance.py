@@ -12,17 +12,19 @@ from dualarm_drake import cli
 from dualarm_drake.compare import BALANCE_FIELDS, BALANCE_VARIANTS
 from dualarm_drake.scenario import scenario_from_yaml
 
-#: free_ramp for 2.5 s: without the moment balance the box turns and the
-#: grasp is lost at t = 2.07 s (slip > safety.max_slip), which the
-#: comparison reports as a result.
+#: free_ramp for 2.5 s with a 0.05 N m torque step on the box from t =
+#: 0.5 s, inside the bound the theta axis's ut_ub is computed from.
 DURATION = 2.5
+TORQUE = ["--set", "disturbance.kind=step", "--set", "disturbance.torque=0.05",
+          "--set", "disturbance.start_time=0.5", "--set", "uncertainty.disturbance_torque=0.05",
+          "--set", "controller.orientation.u_tilde_ub=null"]
 
 
 @pytest.fixture(scope="module")
 def compared(tmp_path_factory):
     out = tmp_path_factory.mktemp("balance")
     status = cli.main(["compare", "free_ramp", "--moment-balance", "--duration", str(DURATION),
-                       "--out", str(out), "--no-figures"])
+                       *TORQUE, "--out", str(out), "--no-figures"])
     return out, status, json.loads((out / "compare.json").read_text())
 
 
@@ -48,18 +50,20 @@ def test_writes_both_variants_and_their_figures(compared):
     assert (out / "compare_theta.png").stat().st_size > 30_000
 
 
-def test_without_the_moment_balance_the_free_box_is_lost(compared):
-    """The paper's distributor ignores m_d: nothing holds theta, the box
-    turns 0.4 rad by 1.5 s and slips out at 2.07 s (measured); the run
-    stops there and the comparison says so."""
+def test_without_the_moment_balance_the_box_turns_far_more(compared):
+    """With the moment balance the torque step turns the box by 2.7 mrad at
+    most and theta returns to 0; the paper's distributor (eqs 13-14)
+    ignores m_d and the same step turns it by 35 mrad (measured); both
+    hold the grasp over these 2.5 s (without the balance it is lost at the
+    ramp's corner, t = 10.1 s, on the full run)."""
     out, _, result = compared
-    f = result["variants"]["no_moment_balance"]
-    assert f["status"] == "stopped" and f["grasp_held"] is False
-    assert f["reason"].startswith("grasp lost at t = ")
-    assert f["orientation_error_max"] > 1.0 and f["slip_max"] > 0.01  # measured 1.42 rad, 10.7 mm
-    assert 1.5 < f["duration"] < DURATION and f["infeasible_steps"] == 0
-    assert result["checks"]["grasp_held"]["no_moment_balance"] is False
-    assert "no_moment_balance: stopped: grasp lost" in (out / "compare.md").read_text()
+    with_mb, without = (result["variants"][name] for name, _ in BALANCE_VARIANTS)
+    assert with_mb["status"] == without["status"] == "completed"
+    assert with_mb["orientation_error_max"] < 5.5e-3
+    assert abs(with_mb["theta_final"]) < 1e-6
+    assert without["orientation_error_max"] > 8 * with_mb["orientation_error_max"]
+    assert without["orientation_error_max"] > 0.02
+    assert result["checks"]["grasp_held"]["no_moment_balance"] is True
 
 
 def test_locked_box_is_refused_before_running(tmp_path, capsys):

@@ -1,6 +1,7 @@
 """The load distributor's QP: physics (friction cones, contact), optimality
 (KKT, duals), and the paper's closed form."""
 
+import math
 import numpy as np
 import pytest
 
@@ -570,7 +571,8 @@ def test_distributor_with_moment_balance_equals_the_qp():
                 leaf.get_input_port().FixValue(context,
                                                np.r_[f_d, moment, tau_prime, grasp, previous])
                 outs.append(leaf.get_output_port().Eval(context).copy())
-            squeeze = 20.0 - 0.2
+            # The previous forces' squeeze in this step's face frames.
+            squeeze = 20.0 * math.cos(grasp[4]) - 0.2
             d = qp.solve(f_d, tau_prime, min_normal=(squeeze, squeeze), grasp=grasp, m_d=m_d,
                          warm_side=np.zeros(len(qp.row_names)))
             np.testing.assert_array_equal(outs[0][:4], d.f)

@@ -13,9 +13,8 @@ from dualarm_drake.animate import box_corners, face_frame
 from dualarm_drake.scenario import load_scenario
 from dualarm_drake.simulate import simulate
 
-#: turn_ramp's grasp holds (slip < 0.01 mm) until about here without the
-#: moment balance; theta reaches 0.33 rad by then (measured).
-HELD_UNTIL = 1.8
+#: The turn_ramp run's length: theta_r reaches pi/6 * 0.3 = 0.157 rad.
+TURN_DURATION = 3.0
 
 
 def _run(tmp_path_factory, name, duration, *overrides):
@@ -31,7 +30,7 @@ def free(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def turn(tmp_path_factory):
-    return _run(tmp_path_factory, "turn_ramp", 3.0, "distributor.moment_balance=false")
+    return _run(tmp_path_factory, "turn_ramp", TURN_DURATION)
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +51,7 @@ def test_figures_are_written(request, which):
     w, h = Image.open(out / "time_histories.png").size
     # Two columns for a free box, one for a locked one; sane either way.
     if which == "locked":
-        assert w == 990 and 1900 < h < 2000  # 9 in wide, 7 panels
+        assert w == 990 and 2150 < h < 2350  # 9 in wide, 8 panels (with the moment)
     else:
         assert w == 1760 and 1400 < h < 1500  # 16 in wide, 2 columns of 5 panels
 
@@ -68,12 +67,13 @@ def test_free_box_panels_show_theta_and_the_moment(turn):
         for key, label in (("theta_ref", "θ_r (reference)"), ("theta_t", "θ_t (TIRT)"),
                            ("theta_obj", "θ (plant)")):
             np.testing.assert_array_equal(lines[label].get_ydata(), L[key])
-        # The TIRT's theta_t leads theta_r (pi/6 over 10 s) up: 0.1 rad at 2.35 s.
-        assert 0.1 < L["theta_t"][-1] < L["theta_ref"][-1] < 0.13
+        # theta_r: pi/6 over 10 s; the TIRT and the box follow it.
+        assert L["theta_ref"][-1] == pytest.approx(math.pi / 6 * TURN_DURATION / 10, rel=1e-9)
+        assert abs(L["theta_t"][-1] - L["theta_ref"][-1]) < 1e-3
         moment = {ln.get_label() for ln in panels["moment"].get_lines()}
         assert "m_d (desired)" in moment
         assert ("m_contact (measured contact forces)" in moment) == ("m_contact" in L)
-        assert "moment_balance = false" in panels["moment"].get_title()
+        assert "moment_balance = false" not in panels["moment"].get_title()
         # u and s show x and y (the theta axis has its own panel).
         assert [ln.get_label() for ln in panels["u"].get_lines()] == ["u_x", "u_y"]
         np.testing.assert_array_equal(panels["theta_axis"].get_lines()[0].get_ydata(), L["s"][:, 2])
@@ -95,13 +95,13 @@ def test_locked_box_omits_the_orientation_panels(locked):
 
 
 def test_face_components_put_measured_forces_inside_the_turned_cones(turn):
-    """While turn_ramp's grasp holds (theta up to 0.33 rad), the forces each
-    arm puts on the box lie inside the friction cone (mu = 0.5) about its
-    face's turned normal; read in world x, y they would not."""
+    """On turn_ramp (theta up to 0.157 rad) the forces each arm puts on the
+    box lie inside the friction cone (mu = 0.5) about its face's turned
+    normal, whose tangential component is not the world's y."""
     run, _ = turn
     L = run.logs
-    held = L["t"] < HELD_UNTIL
-    assert L["theta_obj"][held].max() > 0.3
+    held = L["t"] <= TURN_DURATION
+    assert L["theta_obj"][held].max() > 0.15
     for i in (0, 1):
         f = L[f"f_contact{i}"][held]
         fn, ft = plots.face_components(f, L["theta_obj"][held], i)
@@ -109,8 +109,8 @@ def test_face_components_put_measured_forces_inside_the_turned_cones(turn):
         np.testing.assert_allclose(fn[:, None] * n + ft[:, None] * t, f, atol=1e-12)
         assert np.all(fn > 10.0)
         assert np.max(np.abs(ft) / (0.5 * fn)) <= 1.0 + 1e-9
-    unturned = np.abs(L["f_contact0"][held, 1]) / (0.5 * L["f_contact0"][held, 0])
-    assert unturned.max() > 1.3  # measured: 1.34
+        if i == 0:  # the turned frame matters: f_t is not the world's f_y
+            assert np.max(np.abs(ft - f[:, 1])) > 1.5  # measured 2.3 N at 0.157 rad
     fn, ft = plots.face_components(L["f_contact1"], np.zeros(len(L["t"])), 1)
     np.testing.assert_array_equal(fn, -L["f_contact1"][:, 0])
     np.testing.assert_array_equal(ft, L["f_contact1"][:, 1])
@@ -146,7 +146,7 @@ def test_trajectory_figure_draws_the_box_turned_with_the_fingertips_on_its_faces
             assert math.atan2(edge[1], edge[0]) == pytest.approx(L["theta_obj"][k], abs=1e-12)
             tip0, tip1 = tips[2 * n].center, tips[2 * n + 1].center
             np.testing.assert_array_equal(tip0, L["x_ee0"][k])
-            if L["t"][k] < HELD_UNTIL:
+            if L["t"][k] <= TURN_DURATION:
                 # Left face: corners 3 -> 0; right face: corners 1 -> 2 (counter-clockwise).
                 square = box_corners(L["x_obj"][k], size, 0.0)
                 for tip, (a, b) in ((tip0, (3, 0)), (tip1, (1, 2))):
@@ -155,7 +155,7 @@ def test_trajectory_figure_draws_the_box_turned_with_the_fingertips_on_its_faces
                     unturned_miss = max(unturned_miss,
                                         abs(-_edge_distance(tip, square[a], square[b]) - r))
                 checked += 1
-        assert checked == 4 and L["theta_obj"][ks[checked - 1]] > 0.14
+        assert checked == plots.POSE_COUNT and L["theta_obj"][ks[checked - 1]] > 0.15
         assert unturned_miss > 8e-4  # measured 0.94 mm at theta = 0.142 rad
         inset = ax.child_axes[0]  # the last instant, with the reference pose dashed
         ref = [p for p in inset.patches if isinstance(p, patches.Polygon) and p.get_linestyle() == "--"]

@@ -11,8 +11,10 @@ from dualarm_drake.control.affine import formula_block
 
 
 def fingertip_position(q, *, J, base):
-    """x_i = J_i q_i + b_i, the fingertip centre of arm i (section 4)."""
-    return np.asarray(J, float) @ q + np.asarray(base, float)
+    """x_i = J_i q_i + b_i, the fingertip centre of arm i (section 4); q
+    of 2, or 2 x N samples."""
+    base = np.asarray(base, float)
+    return np.asarray(J, float) @ q + (base[:, None] if np.ndim(q) == 2 else base)
 
 
 def rotate(theta, d, turning=True):

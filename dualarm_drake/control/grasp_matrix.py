@@ -58,6 +58,17 @@ def face_frames(theta):
     return (c, s), (-c, -s), (-s, c)
 
 
+def face_components(f, theta, i):
+    """(f_n, f_t): the force f (2, or N x 2 samples, world) that arm i puts
+    on the box in the frame of the face it touches, f_n = n_i . f (into the
+    box) and f_t = t . f; the friction cone of eqs 23-24 reads |f_t| <= mu
+    f_n. theta: a float or N samples. At theta = 0: f_n = +f_x (arm 0),
+    -f_x (arm 1), f_t = f_y."""
+    n, t = face_frames(theta)[i], face_frames(theta)[2]
+    f = np.asarray(f, float)
+    return n[0] * f[..., 0] + n[1] * f[..., 1], t[0] * f[..., 0] + t[1] * f[..., 1]
+
+
 def contact_points(q0, q1, theta, radii):
     """(p_0, p_1), the contact points p_i = c_i + rho_i n_i of the fingertip
     centres c_i = J_i q_i + b_i (section 4) on the faces of the box turned

@@ -39,6 +39,7 @@ from dualarm_drake.control.certificate import (ACTIVE_SET_ROWS, CERTIFICATE_SIZE
                                                certificate_slices, split_certificate)
 from dualarm_drake.control.chi import chi_defined
 from dualarm_drake.control.energy_qp import EnergyQP, NonFiniteInput
+from dualarm_drake.control.grasp_matrix import face_frames
 
 __all__ = ["LoadDistribution", "LoadDistributor", "NonFiniteInput", "STATISTICS",
            "PACKED_INPUT", "PACKED_OUTPUT", "split_packed"]
@@ -97,10 +98,12 @@ class LoadDistributor(LeafSystem):
     NonFiniteInput.
 
     Squeeze release limit. With ``release_rate`` r [N/s], the squeeze, the
-    smaller normal force sigma = min(f_d0x, -f_d1x), may fall by at most
-    r T per control period: h3, h4 read f_d0x >= max(N_min, sigma[k-1] -
-    r T) and -f_d1x >= max(N_min, sigma[k-1] - r T), sigma[k-1] from the
-    previous step's forces. Without it the QP's optimum drops the squeeze
+    smaller normal force sigma = min(n_0 . f_d0, n_1 . f_d1) (min(f_d0x,
+    -f_d1x) for a level box), may fall by at most r T per control period:
+    h3, h4 read n_i . f_di >= max(N_min + n_i-margin, sigma[k-1] - r T),
+    sigma[k-1] from the previous step's forces in this step's face frames
+    (n_i of the measured theta; in the world's x the squeeze of a turned
+    box would read its tangential load as normal and ratchet up). Without it the QP's optimum drops the squeeze
     the instant the friction need does (e.g. at a corner of the path,
     where the TIRT's acceleration steps), and the released elastic contact
     rings through zero: the fingertip leaves the box. Rises are not
@@ -125,6 +128,7 @@ class LoadDistributor(LeafSystem):
         self._warm = operator.itemgetter(*(previous + 4 + i for i in self._index))
         self._tau_prime = slice(_IN["tau_prime0"], _IN["tau_prime0"] + 4)
         self._grasp = slice(_IN["grasp"], _IN["grasp"] + 5)
+        self._theta = _IN["grasp"] + 4
         self._m_d = _IN["m_d"]
         self._input = self.DeclareVectorInputPort("packed", sum(n for _, n in PACKED_INPUT))
         self.DeclareVectorOutputPort("packed", sum(n for _, n in PACKED_OUTPUT), self._calc)
@@ -134,7 +138,16 @@ class LoadDistributor(LeafSystem):
         the output callback's whole computation, plain floats."""
         min_normal = None
         if self._release is not None:
-            squeeze = min(v[self._f0x], -v[self._f1x]) - self._release
+            # The squeeze: the smaller normal force of the previous step,
+            # in the faces' frames of this step (world x for a level box).
+            f0x, f0y, f1x, f1y = v[self._f0x:self._f0x + 4]
+            theta = v[self._theta]
+            if theta == 0.0:
+                squeeze = min(f0x, -f1x)
+            else:
+                (n0x, n0y), (n1x, n1y), _ = face_frames(theta)
+                squeeze = min(n0x * f0x + n0y * f0y, n1x * f1x + n1y * f1y)
+            squeeze -= self._release
             min_normal = (squeeze, squeeze)
         step = self.qp.step_data(v[0:2], v[self._tau_prime], self._paper_g, min_normal,
                                  v[self._grasp], v[self._m_d])
