@@ -270,6 +270,13 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         "orientation_error_max": mx(np.abs(logs["orientation_error"])),
         "orientation_error_ss_max": mx(np.abs(logs["orientation_error"][steady])),
         "orientation_final_error": (float(abs(logs["orientation_error"][-1])) if len(t) else None),
+        # The moment of the measured contact forces about the box's centre
+        # (log m_contact, from the contact points p_contact) [N m]: mean
+        # |m| and max |m| over the steady samples. For a free box the
+        # moment balance drives it to m_d; a locked box's rails absorb it.
+        "contact_moment_ss_mean_abs": (float(np.mean(np.abs(logs["m_contact"][steady])))
+                                       if np.any(steady) else None),
+        "contact_moment_ss_max_abs": mx(np.abs(logs["m_contact"][steady])),
         "tracking_error_max": mx(logs["tracking_error"]),
         "tracking_error_rms": float(np.sqrt(np.mean(logs["tracking_error"] ** 2))) if len(t) else None,
         "tracking_error_ss_max": mx(logs["tracking_error"][steady]),
