@@ -107,7 +107,7 @@ def realized_perturbation(t, xd_obj, f_d, model_mass, gravity, control_period):
 
     Why a forward difference: a log row at t_k holds the plant state at
     t_k and the command computed from it, which the discrete plant then
-    applies over [t_k, t_k+1] (control/sampling.py): its step is
+    applies over [t_k, t_k+1] (diagram.py, "The clock"): its step is
     v_k+1 = v_k + h vdot_k, so (v_k+1 - v_k) / h is exactly the
     acceleration that command produced (m0 (xdd + g) equals the logged
     contact forces plus the disturbance to 3e-8 N with it on paper_ramp,
@@ -205,7 +205,7 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
     fn0, m0 = friction_margin(logs["f_face0"], s.contact.mu)
     fn1, m1 = friction_margin(logs["f_face1"], s.contact.mu)
     # A sample's contact force is that of the step its actuation produces
-    # (control/sampling.py), so the t = 0 sample has one too.
+    # (diagram.py, "The clock"), so the t = 0 sample has one too.
     in_contact = (fn0 > CONTACT_THRESHOLD) & (fn1 > CONTACT_THRESHOLD)
     max_slip = s.safety.max_slip if s.safety.max_slip is not None else np.inf
     f_err = np.hstack([np.abs(logs["f_contact0"] - logs["f_d0"]),

@@ -4,7 +4,7 @@ difficulty).
 
 Derivation. Write m0 for the true box mass, m^0 for the controller's model
 (|m^0 - m0| <= eps0 m0), f_ext for the external force on the box
-(|f_ext,j| <= F_j). Arm i applies (eqs 29-31, PAPER_NOTES "Arm actuation")
+(|f_ext,j| <= F_j). Arm i applies (eqs 29-31, docs/theory.md §7)
 
     tau_act,i = H^_i J_i^-1 a_i + g^_i + J_i^T f_di,
     a_i       = xdd_r + Kv (xd_r,i - xd_i) + Kp (x_r,i - x_i),

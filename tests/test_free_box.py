@@ -275,7 +275,7 @@ def test_face_coordinate_is_the_contact_points_too():
 def test_fingertips_roll_on_a_turning_box():
     """The physics: open loop, both arms squeeze 14.7 N and lift half the
     weight, a 0.05 N m torque turns the free box (the squeeze's couple
-    F (w - 2r) theta adds to it, PAPER_NOTES). Friction holds: Drake's
+    F (w - 2r) theta adds to it, docs/theory.md §15). Friction holds: Drake's
     contact slip speed stays below 0.02 mm/s, and the gauge reads below
     0.02 mm of slip while the box turns past 0.1 rad, where y_tip - y_box
     has moved by over 10 mm."""

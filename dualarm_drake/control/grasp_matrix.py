@@ -1,5 +1,5 @@
 """The contact geometry of the grasp and the grasp matrix (beyond the paper:
-the box free to turn; /work/shared/PAPER_NOTES.md "Beyond the paper").
+the box free to turn; docs/theory.md §15).
 
 The paper assumes that the object does not turn (section 2), so its
 equality is the force balance f_d0 + f_d1 = f_d (eqs 13-14). With the box

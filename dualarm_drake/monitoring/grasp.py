@@ -38,7 +38,7 @@ def fingertip_contact_forces(J) -> AffineBlock:
 def face_coordinate(tip, box_xy, theta=None):
     """s_i = t(theta) . (c_i - x_b): the coordinate of fingertip centre
     c_i = [x, y] along its face, from the box's centre x_b = [x, y], in the
-    box's frame (tangent t = R(theta) e_y, PAPER_NOTES "Beyond the paper").
+    box's frame (tangent t = R(theta) e_y, docs/theory.md §15).
     theta None is a locked box (t = e_y): s_i = y_tip - y_box. Floats, or
     arrays of logged samples."""
     if theta is None:

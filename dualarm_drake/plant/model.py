@@ -17,7 +17,7 @@ z through the box's centre follows box_y, world -box_x-> box_carriage
 -box_y-> box_pivot -box_theta-> box (both intermediate links massless): a
 planar joint whose coordinates are [x, y, theta] in the world frame, its
 velocities [xd, yd, thetad] and its generalized forces [fx, fy, tau] (force
-at the centre, torque about z), PAPER_NOTES "Beyond the paper". The box's
+at the centre, torque about z), docs/theory.md §15. The box's
 z inertia is Scenario.object_inertia() in both modes.
 """
 
@@ -253,7 +253,7 @@ def add_plant(builder, scenario) -> PlantHandles:
     """A discrete MultibodyPlant + SceneGraph with the scenario's model."""
     config = MultibodyPlantConfig(
         time_step=scenario.plant.time_step,
-        use_sampled_output_ports=False,  # see control/sampling.py
+        use_sampled_output_ports=False,  # see diagram.py, "The clock"
         discrete_contact_approximation=scenario.plant.discrete_contact_approximation,
         contact_model=("point" if scenario.contact.model == "point"
                        else "hydroelastic_with_fallback"))

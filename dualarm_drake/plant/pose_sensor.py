@@ -3,8 +3,8 @@ pose and its rates, as Drake C++ systems (issue 10, "Sensing").
 
 The paper's controller reads the arms' joints only and takes the object's
 state from the leader's fingertip (section 2). That cannot give the box's
-orientation: two fingertip points do not determine theta (PAPER_NOTES,
-"Beyond the paper"), so a box free to turn needs a sensor of its own.
+orientation: two fingertip points do not determine theta (docs/theory.md §15),
+so a box free to turn needs a sensor of its own.
 """
 
 from __future__ import annotations
