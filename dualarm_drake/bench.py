@@ -283,7 +283,11 @@ def _timed_loop(scenario, design, edit=None, x_measured=None):
 
 def per_system_us(scenario, duration, repeats, physics_replay_us):
     """per_system_us (see the module docstring), with each ablation's
-    check that it retraced the full loop's motion bit for bit."""
+    check that it retraced the full loop's motion bit for bit. Each
+    variant runs ``repeats`` times, interleaved with the full loop, and
+    the fastest run of each counts: a difference of two ~250 us figures is
+    a few us, below this shared host's noise for medians, while the
+    fastest of several runs is the one least disturbed by other tenants."""
     from dualarm_drake.design import design_controller
     from dualarm_drake.scenario import replace
     s = replace(scenario, duration=duration, **{"logging.period": None})
@@ -292,7 +296,7 @@ def per_system_us(scenario, duration, repeats, physics_replay_us):
     x0 = log.data()[h.log_layout["x_measured"], 0]
     times, data, layout = log.sample_times(), log.data(), h.log_layout
     keys = [k for k in LOGGED_OUTPUTS if k in h.systems]
-    cost = {k: [] for k in keys + ["logging"]}
+    ablated = {k: [] for k in keys + ["logging"]}
     full = [full_us]
     retraced = {}
     quiet = replace(s, **{"logging.period": duration})
@@ -300,11 +304,11 @@ def per_system_us(scenario, duration, repeats, physics_replay_us):
         full.append(_timed_loop(s, design, x_measured=x0)[0])
         for k in keys:
             us, _, x, _ = _timed_loop(s, design, _replace_by_replay(k, times, data, layout), x0)
-            cost[k].append(full[-1] - us)
+            ablated[k].append(us)
             retraced[k] = bool(np.array_equal(x, states))
-        cost["logging"].append(full[-1] - _timed_loop(quiet, design, x_measured=x0)[0])
-    out = {k: statistics.median(v) for k, v in cost.items()}
-    loop = statistics.median(full)
+        ablated["logging"].append(_timed_loop(quiet, design, x_measured=x0)[0])
+    loop = min(full)
+    out = {k: loop - min(v) for k, v in ablated.items()}
     out["rest"] = loop - physics_replay_us - sum(out.values())
     return {"per_system_us": out, "per_system_loop_us_per_step": loop,
             "per_system_retraced": retraced}
@@ -384,7 +388,9 @@ def main(args) -> int:
     p, c = statistics.median(physics), statistics.median(closed)
     r = statistics.median(replay) if replay else None
     distributor = distributor_timings(scenario, runs[0])
-    systems = per_system_us(scenario, duration, args.repeats, r) if r is not None else {}
+    # Half-length runs, more of them: the fastest of each counts.
+    systems = (per_system_us(scenario, duration / 2, max(args.repeats, 5), min(replay))
+               if r is not None else {})
     per_second = {}
     for d in (duration / 4, duration / 2, duration):
         us = statistics.median(closed_loop_us_per_step(scenario, d)[0] for _ in range(args.repeats))
