@@ -310,13 +310,6 @@ def markdown(result: dict) -> str:
 # ------------------------------------------------------------- figures
 
 
-def _save(fig, path):
-    import matplotlib.pyplot as plt
-    with outputs.atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-
-
 def _zoom_window(t, xd_ref, steady):
     """[t0, t0 + ZOOM_WIDTH] in the middle of the steady motion (the
     reference moving), or of the steady samples if it never moves."""
@@ -354,7 +347,7 @@ def plot_compare(scenarios: dict, logs: dict, bound: dict, out_dir: Path):
     axes[1].set_xlabel("t [s] (grey: settling, not steady)")
     fig.suptitle(f"{name}: tracking error by controller mode")
     fig.tight_layout()
-    _save(fig, out_dir / "compare_tracking_error.png")
+    outputs.save_figure(fig, out_dir / "compare_tracking_error.png")
 
     L = logs["sat"]
     t0, t1 = _zoom_window(L["t"], L["xd_ref"], steady_mask(L["t"], path))
@@ -375,7 +368,7 @@ def plot_compare(scenarios: dict, logs: dict, bound: dict, out_dir: Path):
             ax.legend(loc="upper right", ncol=3)
     fig.suptitle(f"{name}: u(t); sign switches ±(ut_ub + η) every few samples")
     fig.tight_layout()
-    _save(fig, out_dir / "compare_u.png")
+    outputs.save_figure(fig, out_dir / "compare_u.png")
 
     fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
     for j, axis in enumerate("xy"):
@@ -392,7 +385,7 @@ def plot_compare(scenarios: dict, logs: dict, bound: dict, out_dir: Path):
     axes[1].set_xlabel("t [s]")
     fig.suptitle(f"{name}: sliding variable s against the boundary layer (off leaves it)")
     fig.tight_layout()
-    _save(fig, out_dir / "compare_s.png")
+    outputs.save_figure(fig, out_dir / "compare_s.png")
 
 
 # ------------------------------------------------------------- moment balance
@@ -532,7 +525,7 @@ def plot_moment_balance(logs: dict, variants: dict, path: Path, name: str):
         ax.legend(loc="best", fontsize=8)
     fig.suptitle(f"{name}: the box's orientation with and without the moment balance")
     fig.tight_layout()
-    _save(fig, path)
+    outputs.save_figure(fig, path)
 
 
 # ------------------------------------------------------------- trade-off
@@ -625,7 +618,7 @@ def plot_tradeoff(result: dict, path: Path):
     fig.suptitle(f"{result['scenario']}: boundary-layer trade-off (eqs 101-104), "
                  f"{result['duration']:g} s runs")
     fig.tight_layout()
-    _save(fig, path)
+    outputs.save_figure(fig, path)
 
 
 # ------------------------------------------------------------- command line

@@ -61,6 +61,14 @@ def write_text(path: Path, text: str):
         tmp.write_text(text)
 
 
+def save_figure(fig, path: Path):
+    """A matplotlib figure written atomically as PNG (110 dpi), then closed."""
+    import matplotlib.pyplot as plt
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
 def write_json(path: Path, data):
     write_text(path, json.dumps(data, indent=2, default=_json_default, allow_nan=False) + "\n")
 

@@ -9,7 +9,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dualarm_drake.control.grasp_matrix import face_components  # noqa: E402
-from dualarm_drake.outputs import atomic_path  # noqa: E402
+from dualarm_drake.outputs import save_figure  # noqa: E402
 
 
 def load_run(run_dir):
@@ -26,12 +26,6 @@ def load_run(run_dir):
         logs = {k: f[k] for k in f.files if not k.startswith(META)}
     return types.SimpleNamespace(scenario=scenario_from_yaml((run_dir / "scenario.yaml").read_text()),
                                  logs=logs, summary=json.loads((run_dir / "summary.json").read_text()))
-
-
-def _save(fig, path):
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
 
 
 #: Instants at which the trajectory figure draws the box and the fingertips
@@ -130,7 +124,7 @@ def trajectories_figure(run):
 
 def fig5_trajectories(run, path):
     """trajectories_figure(run), saved to path."""
-    _save(trajectories_figure(run), path)
+    save_figure(trajectories_figure(run), path)
 
 
 #: Share plots mask samples whose |f_d,j| is below this fraction of the
@@ -390,4 +384,4 @@ def time_histories_figure(run):
 
 def time_histories(run, path):
     """time_histories_figure(run), saved to path."""
-    _save(time_histories_figure(run), path)
+    save_figure(time_histories_figure(run), path)

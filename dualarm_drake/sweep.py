@@ -391,9 +391,7 @@ def plot_histograms(scenario: Scenario, records, path: Path):
     fig.suptitle(f"{scenario.name}: {len(runs)} sampled plants ({n_err} errors), "
                  f"{scenario.duration:g} s each")
     fig.tight_layout()
-    with outputs.atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    outputs.save_figure(fig, path)
 
 
 # ------------------------------------------------------------- command line
