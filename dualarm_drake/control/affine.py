@@ -1,6 +1,8 @@
-"""The controller's affine blocks are built from Drake's C++ primitives
-(Multiplexer, AffineSystem, MatrixGain, Adder) inside a named Diagram: the
-same named ports as a LeafSystem, no Python callback per step."""
+"""The controller's formula blocks, built from Drake's C++ primitives inside
+a named Diagram: the same named ports as a LeafSystem, no Python callback
+per step. formula_block(fn) reads a law written once (generic over floats,
+arrays and pydrake symbolic expressions) into an AffineSystem where it is
+affine, else into a stateless SymbolicVectorSystem."""
 
 from __future__ import annotations
 
@@ -18,19 +20,42 @@ def static_affine(D, y0) -> AffineSystem:
                         C=np.zeros((m, 0)), D=D, y0=np.asarray(y0, float))
 
 
+def _expressions(fn, args):
+    """fn(*args) as a flat array of pydrake symbolic Expressions."""
+    with np.errstate(all="ignore"):  # numpy's object loops read stale FP flags
+        y = np.asarray(fn(*args), dtype=object).ravel()
+    return np.array([v if isinstance(v, sym.Expression) else sym.Expression(v) for v in y])
+
+
 def affine_map(fn, sizes):
     """(D, y0) with fn(u_1, ..., u_k) = D [u_1; ...; u_k] + y0, read off
     fn evaluated on pydrake symbolic variables (fn must be affine in its
     arguments, which are numpy vectors of the given sizes)."""
     args = [sym.MakeVectorVariable(n, f"u{i}") for i, n in enumerate(sizes)]
-    with np.errstate(all="ignore"):  # numpy's object loops read stale FP flags
-        y = np.asarray(fn(*args), dtype=object).ravel()
-    y = np.array([v if isinstance(v, sym.Expression) else sym.Expression(v) for v in y])
-    D, y0 = sym.DecomposeAffineExpressions(y, np.concatenate(args))
-    return D, y0
+    return sym.DecomposeAffineExpressions(_expressions(fn, args), np.concatenate(args))
 
 
-class AffineBlock(Diagram):
+class _NamedBlock(Diagram):
+    """``system`` (one vector input, one vector output) with named inputs,
+    packed by a Multiplexer in the order given, and a named output."""
+
+    def __init__(self, name, inputs, output, system, role):
+        super().__init__()
+        builder = DiagramBuilder()
+        inner = builder.AddNamedSystem(f"{name}_{role}", system)
+        if len(inputs) == 1:
+            builder.ExportInput(inner.get_input_port(), inputs[0][0])
+        else:
+            mux = builder.AddNamedSystem(f"{name}_inputs", Multiplexer([n for _, n in inputs]))
+            builder.Connect(mux.get_output_port(), inner.get_input_port())
+            for i, (port, _) in enumerate(inputs):
+                builder.ExportInput(mux.get_input_port(i), port)
+        builder.ExportOutput(inner.get_output_port(), output)
+        builder.BuildInto(self)
+        self.set_name(name)
+
+
+class AffineBlock(_NamedBlock):
     """y = D [u_1; ...; u_k] + y0 with named inputs and one named output.
 
     Args:
@@ -40,49 +65,23 @@ class AffineBlock(Diagram):
     """
 
     def __init__(self, name, inputs, output, D, y0):
-        super().__init__()
-        builder = DiagramBuilder()
-        affine = builder.AddNamedSystem(f"{name}_map", static_affine(D, y0))
-        if len(inputs) == 1:
-            builder.ExportInput(affine.get_input_port(), inputs[0][0])
-        else:
-            mux = builder.AddNamedSystem(f"{name}_inputs", Multiplexer([n for _, n in inputs]))
-            builder.Connect(mux.get_output_port(), affine.get_input_port())
-            for i, (port, _) in enumerate(inputs):
-                builder.ExportInput(mux.get_input_port(i), port)
-        builder.ExportOutput(affine.get_output_port(), output)
-        builder.BuildInto(self)
-        self.set_name(name)
+        super().__init__(name, inputs, output, static_affine(D, y0), "map")
         self.D, self.y0 = np.asarray(D, float), np.asarray(y0, float)
 
 
-class FormulaBlock(Diagram):
+class FormulaBlock(_NamedBlock):
     """y = fn(u_1, ..., u_k) for a formula that is not affine (e.g. a
-    rotation by a measured angle): a Multiplexer and a stateless
-    SymbolicVectorSystem (C++), with the same named ports as AffineBlock."""
+    rotation by a measured angle): a stateless SymbolicVectorSystem (C++)
+    with the same named ports as AffineBlock."""
 
     def __init__(self, name, inputs, output, fn):
-        super().__init__()
         u = sym.MakeVectorVariable(sum(n for _, n in inputs), "u")
         args, start = [], 0
         for _, n in inputs:
             args.append(u[start:start + n])
             start += n
-        with np.errstate(all="ignore"):  # numpy's object loops read stale FP flags
-            y = np.asarray(fn(*args), dtype=object).ravel()
-        y = np.array([v if isinstance(v, sym.Expression) else sym.Expression(v) for v in y])
-        builder = DiagramBuilder()
-        law = builder.AddNamedSystem(f"{name}_formula", SymbolicVectorSystem(input=u, output=y))
-        if len(inputs) == 1:
-            builder.ExportInput(law.get_input_port(), inputs[0][0])
-        else:
-            mux = builder.AddNamedSystem(f"{name}_inputs", Multiplexer([n for _, n in inputs]))
-            builder.Connect(mux.get_output_port(), law.get_input_port())
-            for i, (port, _) in enumerate(inputs):
-                builder.ExportInput(mux.get_input_port(i), port)
-        builder.ExportOutput(law.get_output_port(), output)
-        builder.BuildInto(self)
-        self.set_name(name)
+        super().__init__(name, inputs, output,
+                         SymbolicVectorSystem(input=u, output=_expressions(fn, args)), "formula")
 
 
 def formula_block(name, inputs, output, fn):
