@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from dualarm_drake.control.sliding import boundary_layer
+from dualarm_drake.control.arm_actuation import fingertip_position
 from dualarm_drake.control.chi import chi_from_forces
-from dualarm_drake.control.grasp_matrix import contact_points, face_components
+from dualarm_drake.control.grasp_matrix import contact_points, face_components, moment_row
 from dualarm_drake.control.load_distributor import STATISTICS as STAT_FIELDS
 from dualarm_drake.plant.model import ARM_BASE_X, J
 
@@ -47,8 +48,8 @@ def collect_logs(handles, root_context) -> dict:
         "x_obj_est": raw["x_measured"][:, 0:2], "xd_obj_est": raw["x_measured"][:, 3:5],
         "theta_est": raw["x_measured"][:, 2],
         "q0": raw["arm0_state"][:, 0:2], "q1": raw["arm1_state"][:, 0:2],
-        "x_ee0": raw["arm0_state"][:, 0:2] @ J[0].T + [ARM_BASE_X[0], 0.0],
-        "x_ee1": raw["arm1_state"][:, 0:2] @ J[1].T + [ARM_BASE_X[1], 0.0],
+        "x_ee0": fingertip_position(raw["arm0_state"][:, 0:2].T, J=J[0], base=[ARM_BASE_X[0], 0.0]).T,
+        "x_ee1": fingertip_position(raw["arm1_state"][:, 0:2].T, J=J[1], base=[ARM_BASE_X[1], 0.0]).T,
         "f_d": raw["f_d"], "m_d": raw["m_d"][:, 0], "f_d0": raw["f_d0"], "f_d1": raw["f_d1"],
         "tau_prime": np.hstack([raw["tau_prime0"], raw["tau_prime1"]]),
         "tau": np.hstack([raw["tau_act0"], raw["tau_act1"]]),
@@ -82,7 +83,9 @@ def collect_logs(handles, root_context) -> dict:
     p0, p1 = contact_points(logs["q0"].T, logs["q1"].T, theta, d.fingertip_radii)
     logs["p_contact0"], logs["p_contact1"] = p0.T, p1.T
     x_b = logs["x_obj"]
-    logs["m_contact"] = sum(np.cross(p.T - x_b, logs[f"f_contact{i}"]) for i, p in enumerate((p0, p1)))
+    grasp = np.column_stack([p0.T - x_b, p1.T - x_b]).T  # [r0x, r0y, r1x, r1y]
+    logs["m_contact"] = sum(a * f for a, f in zip(moment_row(grasp), np.hstack(
+        [logs["f_contact0"], logs["f_contact1"]]).T))
     for i in range(2):
         logs[f"f_face{i}"] = np.column_stack(face_components(logs[f"f_contact{i}"], theta, i))
     logs["tracking_error"] = np.linalg.norm(logs["x_ref"] - logs["x_obj"], axis=1)
@@ -95,10 +98,10 @@ def realized_perturbation(t, xd_obj, f_d, model_mass, gravity, control_period):
 
         u~_k = a'_k - (xd_k+1 - xd_k) / (t_k+1 - t_k),   a'_k = f_d,k / m^0 - g,
 
-    per task axis: n = 2 (x, y: f_d, m^0) or 3 (and theta: the moment
-    m_d and the inertia I^0, model_mass = [m^0, m^0, I^0]).
     the box's true acceleration against the one the controller's model
-    predicts from its command. a' is eq (2) solved for the commanded
+    predicts from its command, per task axis: n = 2 (x, y: f_d, m^0) or 3
+    (and theta: the moment m_d and the inertia I^0, model_mass = [m^0, m^0,
+    I^0]). a' is eq (2) solved for the commanded
     acceleration of eq (3): f_d is what the object law computed from
     a' (f_d = m^0 (a' + g)), so this is the controller's own prediction,
     read from one logged signal rather than recomputing eq 3 from the
@@ -241,8 +244,12 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         t, force_step_times(handles.path, s.disturbance),
         np.column_stack([logs["f_disturbance"], logs["torque_disturbance"]]),
         [*s.uncertainty.disturbance_force, s.uncertainty.disturbance_torque])
-    ut_max = [mx(ut_abs[counted[:, j], j]) for j in range(3)]
-    ut_max_all = [mx(ut_abs[:, j]) for j in range(3)]
+    # A locked box has no theta axis to measure: null there, not a 0 that
+    # reads as a perfect result.
+    axes = range(3) if handles.design.rotation_free else range(2)
+    ut_max = [mx(ut_abs[counted[:, j], j]) for j in axes] + [None] * (3 - len(axes))
+    ut_max_all = [mx(ut_abs[:, j]) for j in axes] + [None] * (3 - len(axes))
+    turns = handles.design.rotation_free and len(t)
 
     def ratio(values):
         """max |u~_j| / ut_ub,j; None where either is missing or ut_ub,j = 0."""
@@ -264,12 +271,12 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         # sample, the path at the final time), not the path's last waypoint:
         # a --duration shorter than the path stops before it ends.
         "final_position_error": float(np.linalg.norm(final - final_ref)),
-        # theta_r - theta of the box [rad] (0 throughout for a locked box);
+        # theta_r - theta of the box [rad] (null for a locked box);
         # _ss over the steady samples (as tracking_error_ss_max), final at
         # the run's end.
-        "orientation_error_max": mx(np.abs(logs["orientation_error"])),
-        "orientation_error_ss_max": mx(np.abs(logs["orientation_error"][steady])),
-        "orientation_final_error": (float(abs(logs["orientation_error"][-1])) if len(t) else None),
+        "orientation_error_max": mx(np.abs(logs["orientation_error"])) if turns else None,
+        "orientation_error_ss_max": mx(np.abs(logs["orientation_error"][steady])) if turns else None,
+        "orientation_final_error": float(abs(logs["orientation_error"][-1])) if turns else None,
         # The moment of the measured contact forces about the box's centre
         # (log m_contact, from the contact points p_contact) [N m]: mean
         # |m| and max |m| over the steady samples. For a free box the
@@ -341,6 +348,8 @@ def infeasible_violations(handles, logs) -> dict:
     qp = handles.systems["distributor"].qp
     f = np.hstack([logs["f_d0"], logs["f_d1"]])[bad]
     lb0 = qp.bounds(np.zeros(4))[0]
+    # Each step's rows in the faces' frames of the orientation it measured.
+    A = np.array([qp.rows(float(theta)) for theta in logs["theta_est"][bad]])
     out = {}
     groups = {"contact": ("h3", "h4"), "friction": ("h5", "h6", "h7", "h8"),
               "effort": ("tau01", "tau02", "tau11", "tau12")}
@@ -353,6 +362,6 @@ def infeasible_violations(handles, logs) -> dict:
             lim = qp.limits.effort_limits
             viol = np.abs(tau) - np.asarray(lim)
         else:
-            viol = lb0[rows] - f @ qp.A[rows].T
+            viol = lb0[rows] - np.einsum("kj,krj->kr", f, A[:, rows])
         out[group] = float(max(0.0, np.max(viol)))
     return out

@@ -19,8 +19,10 @@ from dualarm_drake.scenario import ScenarioError, dump_scenario
 #: overwritten without overwrite=True.
 RUN_FILES = ("log.npz", "log.csv", "summary.json", "scenario.yaml",
              "fig5_trajectories.png", "time_histories.png", "animation.gif")
-#: Columns of log.csv, with their components.
-AXES = ("x", "y")
+#: Columns of log.csv: the components of a signal by its width, and the
+#: signals whose components are named otherwise.
+AXES = {2: ("x", "y"), 3: ("x", "y", "theta")}
+COMPONENTS = {"f_face0": ("n", "t"), "f_face1": ("n", "t")}
 #: Prefix of log.npz's keys that are not time series (log_metadata); log.csv skips them.
 META = "meta_"
 
@@ -93,9 +95,13 @@ def finite_or_none(data):
     return data
 
 
+#: The logged signals with one column per task axis x, y, theta.
+THREE_AXIS = ("u", "s", "integral", "u_tilde")
+
+
 def csv_columns(logs: dict):
     """(header names, 2-D array) of every logged signal, one column per
-    component: x_ref_x, x_ref_y, tau_0 ... tau_3, t."""
+    component: x_ref_x, x_ref_y, u_theta, f_face0_n, tau_0 ... tau_3, t."""
     names, cols = [], []
     for key, arr in logs.items():
         if key.startswith(META):
@@ -106,7 +112,8 @@ def csv_columns(logs: dict):
             cols.append(arr[:, None])
         else:
             width = arr.shape[1]
-            suffix = AXES if width == 2 else [str(i) for i in range(width)]
+            suffix = COMPONENTS.get(key) or (AXES.get(width) if key in THREE_AXIS or width == 2
+                                             else None) or [str(i) for i in range(width)]
             names += [f"{key}_{s}" for s in suffix]
             cols.append(arr)
     return names, np.hstack(cols) if cols else np.zeros((0, 0))

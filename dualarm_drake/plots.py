@@ -172,10 +172,10 @@ def _panel_u(ax, run):
 def _panel_s(ax, run):
     L = run.logs
     phi = np.asarray(run.summary["boundary_layer"])
-    for j, axis in enumerate("xy"):
-        ax.plot(L["t"], L["s"][:, j], label=f"s_{axis}")
-    ax.axhline(phi[0], color="k", ls="--", lw=0.8, label="±φ (boundary layer)")
-    ax.axhline(-phi[0], color="k", ls="--", lw=0.8)
+    for j, (axis, c) in enumerate((("x", "C0"), ("y", "C1"))):
+        ax.plot(L["t"], L["s"][:, j], c, label=f"s_{axis}")
+        ax.axhline(phi[j], color=c, ls="--", lw=0.8, label=f"±φ_{axis} (boundary layer)")
+        ax.axhline(-phi[j], color=c, ls="--", lw=0.8)
     lim = 5 * np.max(phi[:2])
     ax.set_ylim(-lim, lim)
     ax.set_ylabel("s [m/s]")
@@ -250,13 +250,12 @@ def _panel_theta_axis(ax, run):
 
 def _panel_moment(ax, run):
     """m_d (the object law's desired moment), the measured contact forces'
-    moment about the box centre m_contact (when logged) and the applied
-    torque disturbance (when any)."""
+    moment about the box centre m_contact and the applied torque
+    disturbance (when any)."""
     L, sc = run.logs, run.scenario
     t = L["t"]
     ax.plot(t, L["m_d"], "C3", lw=1.2, label="m_d (desired)")
-    if "m_contact" in L:
-        ax.plot(t, L["m_contact"], "C0", lw=1, label="m_contact (measured contact forces)")
+    ax.plot(t, L["m_contact"], "C0", lw=1, label="m_contact (measured contact forces)")
     if np.any(L["torque_disturbance"] != 0):
         ax.plot(t, L["torque_disturbance"], "k:", lw=1, label="torque disturbance")
     ax.axhline(0.0, color="0.5", lw=0.6)
@@ -266,8 +265,6 @@ def _panel_moment(ax, run):
         notes.append("object.rotation = locked: the rails absorb the moment")
     elif not sc.moment_balance():
         notes.append("distributor.moment_balance = false: the distributor ignores m_d")
-    if "m_contact" not in L:
-        notes.append("m_contact not in this log")
     ax.set_title("moment on the box" + (f" ({'; '.join(notes)})" if notes else ""), fontsize=9)
     ax.legend(loc="upper right", ncol=3, fontsize=8)
 
@@ -324,9 +321,6 @@ PANELS = {"tracking": _panel_tracking, "u": _panel_u, "s": _panel_s, "u_tilde": 
           "orientation": _panel_orientation, "theta_axis": _panel_theta_axis,
           "moment": _panel_moment, "tangential": _panel_tangential,
           "contact": _panel_contact, "share": _panel_share}
-#: A figure with more panels than this is laid out in two columns.
-ONE_COLUMN_MAX = 8
-
 
 def panel_layout(run):
     """The panels time_histories draws, as columns of PANELS names.
@@ -335,17 +329,13 @@ def panel_layout(run):
     translation's (tracking error, u, s, u~, load share) and the
     orientation's and forces' (theta, the theta axis's s, u, u~, the
     moment, the tangential and contact forces). A locked box (theta = 0
-    throughout, the paper's model): one column as before the box could turn,
-    without the orientation panels (zeros at full scale say nothing); the
-    moment panel only when the log holds m_contact (the moment the rails
-    absorb, m_d being 0)."""
+    throughout, the paper's model): one column without the orientation
+    panels (zeros at full scale say nothing), with the moment panel (the
+    moment the rails absorb, m_d being 0)."""
     if run.scenario.object.rotation == "free":
         return [["tracking", "u", "s", "u_tilde", "share"],
                 ["orientation", "theta_axis", "moment", "tangential", "contact"]]
-    names = ["tracking", "u", "s", "u_tilde", "tangential", "contact", "share"]
-    if "m_contact" in run.logs:
-        names.append("moment")
-    return [names]
+    return [["tracking", "u", "s", "u_tilde", "tangential", "contact", "share", "moment"]]
 
 
 def time_histories_figure(run):

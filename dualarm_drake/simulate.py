@@ -21,8 +21,6 @@ from dualarm_drake.diagram import DiagramHandles, build_diagram, set_initial_con
 from dualarm_drake.metrics import collect_logs, summarize
 from dualarm_drake.scenario import Scenario, validate_scenario
 
-#: Run outcomes written as summary.json's "status".
-STATUSES = ("completed", "stopped", "failed", "interrupted")
 
 
 @dataclasses.dataclass
@@ -75,8 +73,8 @@ class _Interrupt:
 def _first_nonfinite(handles: DiagramHandles, root_context):
     """Names the first system (in the controller's data-flow order) whose
     output is not finite."""
-    order = ["disturbance", "estimator", "reference", "sliding", "object_law", "arm0_actuation",
-             "arm1_actuation", "distributor"]
+    order = ["disturbance", "pose_sensor", "estimator", "reference", "sliding", "object_law",
+             "contact_geometry", "arm0_actuation", "arm1_actuation", "distributor"]
     for key in order:
         system = handles.systems.get(key)
         if system is None:

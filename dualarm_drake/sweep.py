@@ -28,7 +28,11 @@ plant whatever N, the worker count or the executor:
   [0, uncertainty.joint_friction / (1.5 v)], v the path's largest speed
   along an axis: the friction force d |qd| stays within the bound for
   joint speeds up to 1.5 v (the TIRT's velocity overshoots a velocity step
-  of the path by exp(-2) = 13.5 % when critically damped).
+  of the path by exp(-2) = 13.5 % when critically damped);
+- for a box free to turn, the disturbance torque disturbance.torque,
+  uniform in +-uncertainty.disturbance_torque, with the force's profile.
+  With object.inertia given, it scales with the drawn mass (a box of the
+  same shape), so that the controller's model inertia stays the scenario's.
 
 A zero bound draws the nominal value. Everything else (the controller, its
 computed ut_ub, the sensors' noise levels) is the scenario's.
@@ -116,6 +120,7 @@ def draw_sample(scenario: Scenario, index: int) -> typing.Tuple[Scenario, dict]:
                                 / np.asarray(r.segment_durations, float)[:, None])))
     d_max = u.joint_friction / (SPEED_MARGIN * speed) if speed > 0 else 0.0
     damping = rng.uniform(0.0, d_max, size=2)
+    torque = rng.uniform(-u.disturbance_torque, u.disturbance_torque)
     kind = scenario.disturbance.kind if scenario.disturbance.kind != "none" else "constant"
     params = {
         "seed": scenario.seed + index,
@@ -128,6 +133,13 @@ def draw_sample(scenario: Scenario, index: int) -> typing.Tuple[Scenario, dict]:
         "arm0.joint_damping": float(damping[0]),
         "arm1.joint_damping": float(damping[1]),
     }
+    if scenario.object.rotation == "free":
+        params["disturbance.torque"] = float(torque)
+    if scenario.object.inertia is not None:
+        # The true inertia scales with the drawn mass (a box of the same
+        # shape), so the controller's model (design: I0_hat = I0 m^0 / m0)
+        # stays what the scenario says.
+        params["object.inertia"] = float(scenario.object.inertia * mass / scenario.object.mass)
     return replace(scenario, **params), params
 
 
@@ -303,10 +315,10 @@ def _worst(runs, key):
 def _axis_max(runs, key):
     """[max over the runs of summary[key][j] for each axis j], None for an
     axis no run reports."""
+    lists = [r["summary"][key] for r in runs if r["summary"].get(key) is not None]
     out = []
-    for j in range(2):
-        values = [r["summary"][key][j] for r in runs
-                  if r["summary"].get(key) is not None and r["summary"][key][j] is not None]
+    for j in range(max((len(v) for v in lists), default=2)):
+        values = [v[j] for v in lists if j < len(v) and v[j] is not None]
         out.append(max(values) if values else None)
     return out
 
@@ -344,7 +356,8 @@ def aggregate(scenario: Scenario, records: typing.Sequence[dict]) -> dict:
             (k, [r["summary"][k] for r in runs if r["summary"].get(k) is not None]) for k in WORST_FIELDS)},
         "bounds": {"object_mass_error": u.object_mass_error, "arm_mass_error": u.arm_mass_error,
                    "disturbance_force": list(u.disturbance_force),
-                   "joint_friction": u.joint_friction},
+                   "joint_friction": u.joint_friction,
+                   "disturbance_torque": u.disturbance_torque},
         "u_tilde_ub": runs[0]["summary"]["u_tilde_ub"] if runs else None,
         # The worst sample's realised |u~_j| / ut_ub,j per axis (eq 92 held
         # in every sample where <= 1; metrics.summarize's u_tilde_ratio).

@@ -132,6 +132,11 @@ def test_sweep_aggregates_the_worst_ratio_per_axis():
     assert out["u_tilde_ratio_max"] == [0.6, 0.9]
     assert out["u_tilde_ratio_all_max"] == [1.2, 1.1]
     assert aggregate(s, [record(0, None, [None, None])])["u_tilde_ratio_max"] == [None, None]
+    # Three axes (a box free to turn): the theta ratio is aggregated too.
+    out = aggregate(s, [record(0, [0.4, 0.9, 0.3], [1.2, 0.9, 0.5]),
+                        record(1, [0.6, 0.2, 0.7], [0.7, 1.1, 0.4])])
+    assert out["u_tilde_ratio_max"] == [0.6, 0.9, 0.7]
+    assert out["u_tilde_ratio_all_max"] == [1.2, 1.1, 0.5]
 
 
 def test_sweep_sample_with_u_tilde_is_not_a_nan_run():
@@ -141,7 +146,9 @@ def test_sweep_sample_with_u_tilde_is_not_a_nan_run():
     record = run_sample(dump_scenario(s), 0)
     assert "error" not in record, record.get("traceback")
     assert record["nonfinite_logs"] == [] and record["nonfinite"] == []
-    assert all(v is not None for v in record["summary"]["u_tilde_ratio_all"])
+    # x, y measured; theta null (robust_ramp's box is locked).
+    ratio = record["summary"]["u_tilde_ratio_all"]
+    assert all(v is not None for v in ratio[:2]) and ratio[2] is None
 
 
 # ------------------------------------------------------------- a real run

@@ -72,7 +72,7 @@ def test_free_box_panels_show_theta_and_the_moment(turn):
         assert abs(L["theta_t"][-1] - L["theta_ref"][-1]) < 1e-3
         moment = {ln.get_label() for ln in panels["moment"].get_lines()}
         assert "m_d (desired)" in moment
-        assert ("m_contact (measured contact forces)" in moment) == ("m_contact" in L)
+        assert "m_contact (measured contact forces)" in moment
         assert "moment_balance = false" not in panels["moment"].get_title()
         # u and s show x and y (the theta axis has its own panel).
         assert [ln.get_label() for ln in panels["u"].get_lines()] == ["u_x", "u_y"]
@@ -88,7 +88,7 @@ def test_locked_box_omits_the_orientation_panels(locked):
     try:
         panels = _panels(fig)
         expected = {"tracking", "u", "s", "u_tilde", "tangential", "contact", "share"}
-        assert set(panels) == expected | ({"moment"} if "m_contact" in run.logs else set())
+        assert set(panels) == expected | {"moment"}
         assert "locked" in fig._suptitle.get_text()
     finally:
         plots.plt.close(fig)

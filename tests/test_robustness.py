@@ -220,7 +220,8 @@ def test_sweep_completes_finite(local_sweep):
     assert worst["tracking_error_ss_max"]["value"] < 3.2e-4
     assert worst["tirt_error_ss_max"]["value"] < 1.9e-4
     assert worst["slip_max"]["value"] < 2.4e-4
-    assert np.all(np.asarray(result["u_tilde_ratio_max"]) < [0.7, 0.5])
+    assert np.all(np.asarray(result["u_tilde_ratio_max"][:2]) < [0.7, 0.5])
+    assert result["u_tilde_ratio_max"][2] is None  # a locked box has no theta axis
     assert result["workers"] == 2 and result["executor"].startswith("ProcessPoolExecutor")
     assert json.loads((out / "sweep.json").read_text()) == result
     assert (out / "sweep_hist.png").stat().st_size > 10_000
