@@ -31,14 +31,16 @@ import numpy as np  # noqa: E402
 from matplotlib import animation, patches  # noqa: E402
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar  # noqa: E402
 
+from dualarm_drake.control.arm_actuation import rotate  # noqa: E402
 from dualarm_drake.control.grasp_matrix import face_frames  # noqa: E402
 from dualarm_drake.outputs import META, atomic_path  # noqa: E402
 from dualarm_drake.scenario import ScenarioError  # noqa: E402
 
 #: Time series the drawing reads.
 LOG_KEYS = ("t", "x_ref", "x_t", "x_obj", "q0", "q1", "x_ee0", "x_ee1", "f_contact0", "f_contact1")
-#: Time series it reads when present (logs of a locked box's era lack them):
-#: theta_obj rotates the box and its cones, p_contact_i places the arrows.
+#: Time series it reads when present (else the box is drawn at theta = 0
+#: and the arrows start at tip centre + r_i n_i): theta_obj rotates the box
+#: and its cones, p_contact_i places the arrows.
 OPTIONAL_KEYS = ("theta_obj", "p_contact0", "p_contact1")
 META_KEYS = tuple(META + k for k in ("arm_base_x", "link1_size", "fingertip_radius", "box_size", "mu"))
 #: Most frames one animation may have: PillowWriter holds every frame in
@@ -93,15 +95,10 @@ def _nice(x: float) -> float:
     return max(m * e for m in (1, 2, 5) if m * e <= x * (1 + 1e-12))
 
 
-def _rot(theta):
-    c, s = math.cos(theta), math.sin(theta)
-    return np.array([[c, -s], [s, c]])
-
-
 def box_corners(center, size, theta=0.0):
     """(4, 2) corners of the box of `size` centred at `center`, rotated theta."""
     half = 0.5 * np.asarray(size) * [[-1, -1], [1, -1], [1, 1], [-1, 1]]
-    return np.asarray(center) + half @ _rot(theta).T
+    return np.asarray(center) + rotate(theta, half.T)[0].T
 
 
 def face_frame(theta, i):
@@ -129,7 +126,8 @@ def cone_polygon(point, normal, mu, length):
     """Triangle of the friction cone at `point` around `normal`, half-angle
     atan(mu), `length` long along its edges."""
     a = math.atan(mu)
-    return np.array([point, point + length * _rot(a) @ normal, point + length * _rot(-a) @ normal])
+    return np.array([point, point + length * rotate(a, normal)[0],
+                     point + length * rotate(-a, normal)[0]])
 
 
 def _extent(L, pad=0.3):

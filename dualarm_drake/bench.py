@@ -10,7 +10,7 @@ process's load does not inflate the way it does wall time.
 - physics_only_us_per_step: the same plant and contact, stepped with
   constant actuation (the static-hold joint forces), no Python system;
 - closed_loop_us_per_step: the scenario as the product runs it (all
-  LeafSystems, the KKT certificate every step, logging), wall time of
+  LeafSystems, the KKT certificate every step, logging), CPU time of
   Simulator.AdvanceTo per plant step;
 - closed_loop_over_physics = physics_only / closed_loop (1.0: the control
   stack costs nothing);
@@ -83,11 +83,12 @@ def physics_only_us_per_step(scenario, duration):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from dualarm_drake.design import make_energy_qp, static_hold
+    from dualarm_drake.design import design_controller
     from dualarm_drake.plant.model import J, add_plant, arm_inertia, set_initial_state
     builder = DiagramBuilder()
     h = add_plant(builder, scenario)
-    f = static_hold(scenario, make_energy_qp(scenario)).f
+    d = design_controller(scenario)
+    f = d.f_static
     for i, m in enumerate(h.arms):
         tau = arm_inertia(scenario, i)[1] + J[i].T @ f[2 * i:2 * i + 2]
         src = builder.AddSystem(ConstantVectorSource(tau))
@@ -95,7 +96,7 @@ def physics_only_us_per_step(scenario, duration):
     diagram = builder.Build()
     sim = Simulator(diagram)
     set_initial_state(h, h.plant.GetMyMutableContextFromRoot(sim.get_mutable_context()),
-                      scenario, [f[0], -f[2]])
+                      scenario, d.initial_normal_forces, penetrations=d.penetrations)
     sim.Initialize()
     start = CLOCK()
     sim.AdvanceTo(duration)

@@ -6,7 +6,7 @@ switching, eq 94) and "off" (u = 0, the object law of eq 3 alone), each a
 full run in DIR/<mode>/ (log.npz, summary.json, figures), and writes
 
 - DIR/compare.json: per mode the figures of merit below, the predicted
-  steady error bound of the boundary layer and the checks of GitHub issue 3;
+  steady error bound of the boundary layer and the checks of :func:`checks`;
 - DIR/compare.md: the same as a markdown table;
 - DIR/compare_tracking_error.png: |x_r - x| and |x_t - x| against time, log
   scale, the three modes;
@@ -227,7 +227,7 @@ def _ratio(a, b):
 
 
 def checks(modes: dict, bound: dict) -> dict:
-    """The claims of GitHub issue 3 as numbers: sat against off (>= 10x
+    """The robust controller's claims as numbers: sat against off (>= 10x
     smaller steady error), sat inside phi/B, sign's chatter against sat's
     (>= 10x), the grasp held in every mode."""
     sat, sign, off = (modes[m] for m in MODES)
@@ -417,18 +417,14 @@ def variant_figures(scenario: Scenario, summary: dict, logs) -> dict:
     """The figures of merit of one variant: those of BALANCE_FIELDS, its
     distributor.moment_balance, the box's final theta [rad] and, when the
     log holds m_contact (the measured contact forces' moment about the box
-    centre), its mean magnitude over the steady samples [N m] (None when
-    not logged or no sample is steady)."""
-    from dualarm_drake.control.reference import PiecewiseLinearPath
-    from dualarm_drake.metrics import steady_mask
+    centre), its mean magnitude over the steady samples [N m], the
+    summary's contact_moment_ss_mean_abs (None when not logged or no
+    sample is steady)."""
     out = {k: summary.get(k) for k in BALANCE_FIELDS}
     out["moment_balance"] = scenario.moment_balance()
     out["theta_final"] = float(logs["theta_obj"][-1]) if len(logs["t"]) else None
-    out["m_contact_ss_mean_abs"] = None
-    if "m_contact" in logs:
-        steady = steady_mask(logs["t"], PiecewiseLinearPath.from_config(scenario.reference))
-        m = np.abs(np.asarray(logs["m_contact"], float)[steady])
-        out["m_contact_ss_mean_abs"] = float(np.mean(m)) if m.size else None
+    out["m_contact_ss_mean_abs"] = (summary.get("contact_moment_ss_mean_abs")
+                                    if "m_contact" in logs else None)
     return out
 
 

@@ -16,7 +16,8 @@ from dualarm_drake.control.reference import PiecewiseLinearPath
 from dualarm_drake.plant.model import (ARMS, arm_inertia, contact_penetration,
                                        fingertip_positions, fingertip_positions_from_joints)
 from dualarm_drake.scenario import Scenario
-from dualarm_drake.uncertainty import normal_margin, tangential_margin, u_tilde_bound
+from dualarm_drake.uncertainty import (model_object_inertia, normal_margin, tangential_margin,
+                                       u_tilde_bound)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,7 +28,8 @@ class ControllerDesign:
         control_period: T, the controllers' period [s].
         model_object_mass: m^0, the box mass the controller believes in.
         model_object_inertia: I^0, the box's inertia about z the controller
-            believes in: Scenario.object_inertia() scaled by m^0 / m0.
+            believes in: Scenario.object_inertia() scaled by m^0 / m0
+            (uncertainty.model_object_inertia).
         gravity: g [m/s^2].
         rotation_free: the box can turn (object.rotation = free).
         moment_balance: the distributor balances the moment too.
@@ -41,7 +43,9 @@ class ControllerDesign:
             initial squeeze, and the distributor's "previous step" at t = 0.
         static_side: the active set of that distribution.
         initial_normal_forces: the fingertips' normal forces at t = 0 [N].
-        penetrations: each fingertip's static penetration into the box [m].
+        penetrations: each fingertip's static penetration into the box [m]
+            under initial_normal_forces (plant.model.set_initial_state
+            places the fingertips with them).
         box0: the box centre at t = 0.
         tips0: the fingertip centres at t = 0.
         grasp_offsets: d_i = box centre - fingertip centre at t = 0.
@@ -152,7 +156,7 @@ def design_controller(scenario: Scenario) -> ControllerDesign:
     models = tuple(arm_inertia(s, i, model=True) for i in range(2))
     return ControllerDesign(
         control_period=s.control_period(), model_object_mass=s.model_object_mass(),
-        model_object_inertia=s.object_inertia() * s.model_object_mass() / s.object.mass,
+        model_object_inertia=model_object_inertia(s),
         gravity=s.plant.gravity, rotation_free=s.object.rotation == "free",
         moment_balance=s.moment_balance(), gains=axis_gains(s), path=PiecewiseLinearPath.from_config(s.reference),
         u_tilde_ub=u_ub, limits=limits, f_static=f, static_side=np.asarray(static.side),

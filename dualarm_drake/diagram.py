@@ -1,11 +1,21 @@
 """The closed loop of the paper's Fig. 3 as one Drake Diagram.
 
-    ReferenceTrajectory --reference--> ObjectForceLaw --f_d--> LoadDistributor
-          |  tirt                          ^   ^ u                |  f_d0, f_d1
-          v                                |   |                  v
-    BoundaryLayerSlidingController --------+---+        ArmActuation x2 --> plant
-          ^ x_measured                                        ^ arm states
-    LeaderObjectEstimator <-- arm 0's joints <-- MultibodyPlant (arms + box)
+    ReferenceTrajectory --reference--> ObjectForceLaw --f_d, m_d--> LoadDistributor <--grasp--+
+      |  tirt                              ^   ^ u                    |          ^             |
+      v                                    |   |          f_d0, f_d1  |   tau'_i |             |
+    BoundaryLayerSlidingController --------|---+                      v          |      ContactGeometry
+      ^ x_measured                         |        reference --> ArmActuation x2 <--+         ^
+      |                                    |                          | tau_act      |         |
+    LeaderObjectEstimator -----------------+------- x_measured -------|--------------|---------+
+      ^ pose, arm 0's joints                                          v              |         |
+      +-- ObjectPoseSensor <--box state-- MultibodyPlant (arms + box) ---arm states--+---------+
+
+The measured arm states (behind their holds and noisy sensors, if any)
+reach the estimator (arm 0's), ContactGeometry (both: the lever arms of
+the contact points, ``grasp``) and each ArmActuation, which also reads the
+reference; ObjectPoseSensor reads the box's state and gives the
+estimator its pose. The LoadDistributor splits [f_d; m_d] into f_d0,
+f_d1, with the arms' tau'_i in its cost and effort rows.
 
 Every block but the LoadDistributor's solve runs its steps in C++: the
 path is a TrajectorySource, the TIRT and the sliding law are
@@ -232,7 +242,8 @@ def set_initial_conditions(handles: DiagramHandles, root_context, scenario: Scen
     at ``x_measured`` when given)."""
     plant_context = handles.plant.GetMyMutableContextFromRoot(root_context)
     set_initial_state(handles.plant_handles, plant_context, scenario,
-                      handles.design.initial_normal_forces)
+                      handles.design.initial_normal_forces,
+                      penetrations=handles.design.penetrations)
     generator = RandomGenerator(scenario.seed)
     sys = handles.systems
     for i, m in enumerate(handles.plant_handles.arms):

@@ -52,8 +52,9 @@ def replay_actuation(run, clock=time.process_time):
     diagram = builder.Build()
     simulator = Simulator(diagram)
     root = simulator.get_mutable_context()
+    design = run.handles.design
     set_initial_state(h, h.plant.GetMyMutableContextFromRoot(root), s,
-                      run.handles.design.initial_normal_forces)
+                      design.initial_normal_forces, penetrations=design.penetrations)
     simulator.Initialize()
     c0 = clock()
     simulator.AdvanceTo(t[-1])

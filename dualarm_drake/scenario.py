@@ -37,7 +37,8 @@ def _pair(x: float, y: float):
 
 @dataclass
 class ObjectConfig:
-    """The grasped box (paper section 2): a rigid body that translates in x, y."""
+    """The grasped box (paper section 2): a rigid body that translates in
+    x, y and, with rotation = "free", also turns about z."""
 
     # m0, the box's true mass in the plant [kg].
     mass: float = 1.0
@@ -277,8 +278,10 @@ class UncertaintyConfig:
 
 @dataclass
 class DisturbanceConfig:
-    """An external force on the box (Drake ExternallyAppliedSpatialForce),
-    unknown to the controller."""
+    """An external force [fx, fy] at the box's centre and a torque about z
+    on the box, unknown to the controller, applied as the plant's
+    generalized forces on the box's joints (plant/disturbance.py
+    BoxDisturbance)."""
 
     # "none", "constant", "step", "sinusoid" or "impulse".
     kind: str = "none"

@@ -30,12 +30,12 @@ Eq (82) defines u~ by xdd = a' - u~ (u enters a' with a minus sign), so
 
 The u term is the arms' PD loops (eqs 31, 35) resisting, with their whole
 task-space mass, the change of the box's acceleration that u asks for:
-only m^0 / (m0 + M) of u reaches xdd. (This derivation's first version
-took f_arm0 + f_arm1 = f_d up to the arms' model error and divided by m0
-alone; it missed that term and the arms' inertia. On robust_ramp, from
-20 ms after the start and the corner on, its model is off the logged u~
-by up to 5.3 m/s^2, this one by 0.1 m/s^2; its ut_ub = [9.58, 13.79]
-could be exceeded by the true plant, this one is [10.64, 17.70].)
+only m^0 / (m0 + M) of u reaches xdd. (Taking f_arm0 + f_arm1 = f_d up
+to the arms' model error and dividing by m0 alone would miss that term
+and the arms' inertia: on robust_ramp, from 20 ms after the start and
+after the corner, such a model is off the logged u~ by up to 5.3 m/s^2,
+this one by 0.1 m/s^2, and its ut_ub = [9.58, 13.79] could be exceeded by
+the true plant, where this one gives [10.64, 17.70].)
 
 Once the error is on the sliding surface (e, ed ~ 0), a_pd = xdd_t +
 Kv ed + Kp e ~ xdd_t, so |a_pd,j| <= A_j, the largest TIRT acceleration
@@ -75,6 +75,8 @@ import functools
 
 import numpy as np
 
+from dualarm_drake.plant.model import arm_task_mass
+
 
 def max_tirt_acceleration(scenario) -> np.ndarray:
     """max_t |xdd_t| per axis [x, y, theta] of eq. (83) run on the
@@ -105,8 +107,7 @@ def u_tilde_bound(scenario) -> np.ndarray:
     g = np.array([0.0, scenario.plant.gravity])
     eps0, eps_a = u.object_mass_error, u.arm_mass_error
     m_model = scenario.model_object_mass()
-    M = sum(np.array([a.link2_mass, a.link1_mass + a.link2_mass])
-            for a in (scenario.arm0, scenario.arm1))
+    M = sum(np.diag(arm_task_mass(scenario, i)) for i in range(2))  # M_0 + M_1, [x, y]
     A = max_tirt_acceleration(scenario)
     eta = np.asarray(scenario.controller.eta, float)
     F = np.asarray(u.disturbance_force, float) + 2.0 * u.joint_friction
@@ -133,12 +134,12 @@ def tangential_margin(scenario) -> np.ndarray:
     u = scenario.uncertainty
     A_y = max_tirt_acceleration(scenario)[1]
     g = scenario.plant.gravity
-    return np.array([u.arm_mass_error * (a.link1_mass + a.link2_mass) * (g + A_y) + u.joint_friction
-                     for a in (scenario.arm0, scenario.arm1)])
+    return np.array([u.arm_mass_error * arm_task_mass(scenario, i)[1, 1] * (g + A_y)
+                     + u.joint_friction for i in range(2)])
 
 
 def normal_margin(scenario, u_tilde_ub) -> np.ndarray:
-    """[n_0, n_1]: the normal force fingertip i can lose to a perturbation
+    """[nu_0, nu_1]: the normal force fingertip i can lose to a perturbation
     of the object's acceleration. From eqs (29)-(32), arm i's contact
     force is f_arm,i = f_di + J_i H_i J_i^T (a_i - xdd), the arm's
     commanded acceleration a_i against the box's actual one; along x the
@@ -147,12 +148,12 @@ def normal_margin(scenario, u_tilde_ub) -> np.ndarray:
     Without that rejection (mode "off", or before s reaches the layer) the
     fingertip pressing the least can lose
 
-        n_i = m_i2 ut_ub,x,
+        nu_i = m_i2 ut_ub,x,
 
     which the contact rows keep in reserve above min_normal_force.
     """
     ub_x = float(np.asarray(u_tilde_ub, float)[0])
-    return np.array([a.link2_mass * a.model_mass_scale * ub_x for a in (scenario.arm0, scenario.arm1)])
+    return np.array([arm_task_mass(scenario, i, model=True)[0, 0] * ub_x for i in range(2)])
 
 
 # ------------------------------------------------------------ the theta axis
@@ -165,14 +166,6 @@ def model_object_inertia(scenario) -> float:
     return scenario.object_inertia() * scenario.model_object_mass() / scenario.object.mass
 
 
-def max_tirt_acceleration_theta(scenario) -> float:
-    """max_t |thetadd_t| of eq. (83) with controller.orientation's kp, kv
-    run on the orientation path from rest at theta = 0, where the box
-    starts (plant.model.set_initial_state): max_tirt_acceleration's third
-    axis."""
-    return float(max_tirt_acceleration(scenario)[2])
-
-
 def arm_rotational_inertia(scenario, theta) -> float:
     """J(theta) = sum_i (e_z x r_i)^T M_i (e_z x r_i) [kg m^2]: the arms'
     task-space masses M_i = diag(m_i2, m_i1 + m_i2) (J_i H_i J_i^T) seen
@@ -182,8 +175,12 @@ def arm_rotational_inertia(scenario, theta) -> float:
     angular acceleration of the box accelerates each arm along the face by
     (w/2) thetadd, and the arm's PD loop resists it with its whole mass
     along t: J = (w/2)^2 sum_i (m_i2 + m_i1 cos^2 theta)."""
+    return _arm_rotational_inertia_cos2(scenario, np.cos(theta) ** 2)
+
+
+def _arm_rotational_inertia_cos2(scenario, c2) -> float:
+    """arm_rotational_inertia at cos^2 theta = c2."""
     w = scenario.object.size[0]
-    c2 = np.cos(theta) ** 2
     return float((0.5 * w) ** 2 * sum(a.link2_mass + a.link1_mass * c2
                                       for a in (scenario.arm0, scenario.arm1)))
 
@@ -202,10 +199,8 @@ def arm_rotational_inertia_range(scenario):
     r = scenario.reference
     th = [0.0] + [float(v) for v in (r.orientations or [])]
     c2_lo, c2_hi = _cos2_range(min(th), max(th))
-    w2 = (0.5 * scenario.object.size[0]) ** 2
-    arms = (scenario.arm0, scenario.arm1)
-    return (w2 * sum(a.link2_mass + a.link1_mass * c2_lo for a in arms),
-            w2 * sum(a.link2_mass + a.link1_mass * c2_hi for a in arms))
+    return (_arm_rotational_inertia_cos2(scenario, c2_lo),
+            _arm_rotational_inertia_cos2(scenario, c2_hi))
 
 
 def u_tilde_bound_theta(scenario) -> float:
@@ -234,7 +229,9 @@ def u_tilde_bound_theta(scenario) -> float:
         u~_theta = [(d - dJ) alpha_pd - (d + J) u_theta - tau_ext] / (I_0 + J),
 
     the x, y law without gravity. On the sliding surface |alpha_pd| <= A,
-    the largest |thetadd_t| (max_tirt_acceleration_theta), and |u_theta| <=
+    the largest |thetadd_t| (max_tirt_acceleration's theta axis: eq. 83
+    with controller.orientation's kp, kv run on the orientation path from
+    rest at theta = 0, where the box starts), and |u_theta| <=
     ut_ub + eta (controller.orientation.eta), so the fixed point is
 
         ut_ub = max over I_0, J of [(|d| + eps_a J) A + |d + J| eta + T]
@@ -269,7 +266,7 @@ def u_tilde_bound_theta(scenario) -> float:
     eps0, eps_a = u.object_mass_error, u.arm_mass_error
     I_model = model_object_inertia(scenario)
     J_lo, J_hi = arm_rotational_inertia_range(scenario)
-    A = max_tirt_acceleration_theta(scenario)
+    A = float(max_tirt_acceleration(scenario)[2])
     eta = scenario.controller.orientation.eta
     T = u.disturbance_torque
     lo, hi = I_model / (1.0 + eps0), I_model / (1.0 - eps0)

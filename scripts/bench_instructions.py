@@ -5,7 +5,7 @@ CPU-time ratios (`dualarm-sim bench`) move with the other tenants of the
 host; instruction counts do not (the same binary, inputs and environment
 give the same count). They do not weigh cache misses or branch
 mispredictions, which the Python systems have more of than SAP, so the
-CPU-time ratio is the one the issue's target reads; this one says where
+CPU-time ratio is the one the performance target reads; this one says where
 the instructions go, and whether a change removed any.
 
 Each case runs in its own process under callgrind, counting only inside

@@ -21,7 +21,7 @@ def ramp_run():
 
 
 def assert_ramp_claims(s, *, final, cross_track, slip, kkt=1e-14):
-    """Issue 2's figures for a ramp run's summary: the requirements (final
+    """The ramp run's figures of merit in its summary: the requirements (final
     error < 1 mm, cross-track < 1 cm, slip < 1 mm, KKT residual <= the
     certificate's 1e-8) and, tighter, this run's own figures: final
     position error < final, cross-track error < cross_track, slip < slip,

@@ -1,6 +1,6 @@
-"""dualarm-sim compare SCENARIO --moment-balance (issue 10): a box free to
-turn, with the distributor's moment balance and without it (the paper's
-distributor, eqs 13-14, on a free box)."""
+"""dualarm-sim compare SCENARIO --moment-balance: a box free to turn, with
+the distributor's moment balance and without it (the paper's distributor,
+eqs 13-14, on a free box)."""
 
 import json
 

@@ -1,5 +1,6 @@
-"""The box free to turn (issue 10), plant side: the planar joint, the
-wrench disturbance, the object pose sensor and slip along the face."""
+"""The box free to turn (object.rotation = free), plant side: the planar
+joint, the wrench disturbance, the object pose sensor and slip along the
+face."""
 
 import numpy as np
 import pydrake.symbolic as sym

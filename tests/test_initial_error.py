@@ -1,4 +1,4 @@
-"""The box starting off the path's first waypoint (issue 11): the TIRT of
+"""The box starting off the path's first waypoint: the TIRT of
 eq. (83) starts at the measured object state and absorbs the initial error
 while the grasp holds."""
 

@@ -1,5 +1,6 @@
-"""The run figures of a box free to turn (issue 10): time_histories.png's
-orientation and moment panels, and the trajectory figure's turned box."""
+"""The run figures of a box free to turn (object.rotation = free):
+time_histories.png's orientation and moment panels, and the trajectory
+figure's turned box."""
 
 import math
 

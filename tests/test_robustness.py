@@ -1,5 +1,5 @@
-"""The robust controller against a wrong model and a disturbance (GitHub
-issue 3): modes sat / sign / off compared on robust_ramp, the boundary
+"""The robust controller against a wrong model and a disturbance (section
+6, eqs 82-104): modes sat / sign / off compared on robust_ramp, the boundary
 layer's error bound and trade-off (eqs 97-104), and the seeded Monte Carlo
 sweep over the uncertainty bounds, locally and on dask."""
 

@@ -12,9 +12,8 @@ from dualarm_drake.plant.model import J, arm_inertia
 from dualarm_drake.scenario import load_scenario, replace
 from dualarm_drake.simulate import simulate
 from dualarm_drake.uncertainty import (arm_rotational_inertia_range, max_tirt_acceleration,
-                                       max_tirt_acceleration_theta, model_object_inertia,
-                                       normal_margin, tangential_margin, u_tilde_bound,
-                                       u_tilde_bound_theta)
+                                       model_object_inertia, normal_margin, tangential_margin,
+                                       u_tilde_bound, u_tilde_bound_theta)
 
 #: robust_ramp on a 2 m ramp (corner at t = 2 s, where the TIRT's
 #: acceleration peaks at Kv |v| = 20 m/s^2), 3 s in all.
@@ -281,7 +280,7 @@ def brute_force_max_theta(s, ub, n_random=300, seed=0):
     inertias += [I_model - Jv for Jv in (J_lo, J_hi) if inertias[0] < I_model - Jv < inertias[1]]
     th = [0.0] + list(s.reference.orientations or [])
     thetas = sorted({min(th), max(th)})
-    A = max_tirt_acceleration_theta(s)
+    A = float(max_tirt_acceleration(s)[2])
     U = ub + s.controller.orientation.eta
     T = unc.disturbance_torque
     m_model = s.model_object_mass()
@@ -349,10 +348,10 @@ def test_theta_bound_by_hand():
     s = replace(load_scenario("robust_ramp"), **FREE)
     assert model_object_inertia(s) == pytest.approx(0.7 * 0.08 / 12, rel=1e-15)
     assert arm_rotational_inertia_range(s) == pytest.approx((0.06, 0.06), rel=1e-15)
-    assert max_tirt_acceleration_theta(s) == 0.0
+    assert max_tirt_acceleration(s)[2] == 0.0
     assert u_tilde_bound_theta(s) == pytest.approx((0.062 * 0.5 + 0.05) / (0.7 * 0.08 / 12), rel=1e-12)
     turn = replace(s, **{"reference.orientations": [0.0, np.pi / 6]})
-    assert max_tirt_acceleration_theta(turn) == pytest.approx(20.0 * np.pi / 60, rel=1e-9)
+    assert max_tirt_acceleration(turn)[2] == pytest.approx(20.0 * np.pi / 60, rel=1e-9)
     J_lo = 0.01 * (2 * 1.0 + 2 * 2.0 * 0.75)
     assert arm_rotational_inertia_range(turn) == pytest.approx((J_lo, 0.06), rel=1e-12)
     exact = replace(s, **{"uncertainty.object_mass_error": 0.0, "uncertainty.disturbance_torque": 0.0,

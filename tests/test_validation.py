@@ -60,7 +60,7 @@ BAD_SETS = [
     (["disturbance.kind=impulse"], "disturbance.duration", "> 0 for an impulse"),
     (["arm0.joint_upper=-20"], "arm0.joint_upper", "> arm0.joint_lower"),
     (["object.mass"], "object.mass", "KEY=VALUE"),
-    # The box free to turn (issue 10).
+    # The box free to turn: object.rotation, object.inertia, the orientation path.
     (["object.rotation=spinning"], "object.rotation", "'locked', 'free'"),
     (["object.inertia=0"], "object.inertia", "> 0"),
     (["object.inertia=-0.01"], "object.inertia", "> 0"),
@@ -226,8 +226,9 @@ def test_scenario_yaml_round_trip_keeps_nulls():
 
 
 def test_free_box_fields():
-    """The fields of a box free to turn (issue 10): accepted where they can
-    act, their validation through replace() too (no YAML typing there)."""
+    """The fields of a box free to turn (object.rotation = free): accepted
+    where they can act, their validation through replace() too (no YAML
+    typing there)."""
     from dualarm_drake.scenario import replace
     s = load_scenario("paper_ramp", [
         "object.rotation=free", "object.inertia=0.02", "reference.orientations=[0, 0.5236]",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pydrake.symbolic as sym
 from pydrake.systems.framework import Diagram, DiagramBuilder
@@ -17,13 +19,22 @@ def fingertip_position(q, *, J, base):
     return np.asarray(J, float) @ q + (base[:, None] if np.ndim(q) == 2 else base)
 
 
-def rotate(theta, d, turning=True):
+def cos_sin(theta):
+    """(cos theta, sin theta) for a float (math), a symbolic expression
+    (pydrake.symbolic) or a numpy array: the one source of R(theta) =
+    [[cos, -sin], [sin, cos]] (rotate here, grasp_matrix.face_frames)."""
+    if isinstance(theta, (sym.Expression, sym.Variable)):
+        return sym.cos(theta), sym.sin(theta)
+    if isinstance(theta, float):
+        return math.cos(theta), math.sin(theta)
+    return np.cos(theta), np.sin(theta)
+
+
+def rotate(theta, d):
     """R(theta) d and S R(theta) d (S = [[0, -1], [1, 0]], d/dtheta R = S R):
-    theta a float or symbolic expression; turning=False is theta = 0."""
-    if not turning:
-        return np.asarray(d, float), np.array([-d[1], d[0]], float)
-    c, s = (sym.cos(theta), sym.sin(theta)) if isinstance(theta, (sym.Expression, sym.Variable)) \
-        else (np.cos(theta), np.sin(theta))
+    theta a float, numpy array or symbolic expression (cos_sin); d a pair
+    (x, y), each entry a number or an array of samples."""
+    c, s = cos_sin(theta)
     Rd = np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
     return Rd, np.array([-Rd[1], Rd[0]])
 
@@ -81,10 +92,14 @@ class ArmActuation(Diagram):
 
         tau'_i = H_i J_i^-1 [xdd_r + Kv (xd_r,i - xd_i) + Kp (x_r,i - x_i)] + g_i,
 
-    x_i = J_i q_i + b_i the fingertip position, x_r,i = x_r - R(theta_r) d_i
-    the reference carried to arm i's fingertip by the grasp offset d_i (box
-    centre minus fingertip centre at the start). With the PD terms inside
-    H_i J_i^-1 the arm's task-space error dynamics are eq. (32)/(36):
+    x_i = J_i q_i + b_i the fingertip position (fingertip_position), x_r,i
+    = x_r + p(theta_r) the reference carried to arm i's fingertip
+    (fingertip_target): p the rolling_offset of o0 = -d_i, the grasp offset
+    d_i (box centre minus fingertip centre at the start) turned with the
+    box's reference orientation theta_r and rolled by roll theta_r along
+    the face (roll = 0: x_r - R(theta_r) d_i; turning=False: x_r - d_i).
+    With the PD terms inside H_i J_i^-1 the arm's task-space error
+    dynamics are eq. (32)/(36):
     xdd_r,i - xdd_i + Kv (.) + Kp (.) = J_i H_i^-1 J_i^T (f_arm,i - f_di).
 
     Inputs ``reference`` = [x_r, xd_r, xdd_r] (9: [x, y, theta] each),
@@ -92,9 +107,10 @@ class ArmActuation(Diagram):
     fingertip follows its contact point on the turning box
     (fingertip_target), a FormulaBlock; else an AffineBlock. Outputs
     ``tau_prime`` (needs only the reference and the state, so the
-    distributor can use it without an algebraic loop) and ``tau_act``. H_i and g_i are the controller's model of the arm.
-    Built from Drake's C++ primitives: tau' is the block of
-    arm_feedforward, tau_act an Adder of tau' and MatrixGain(J_i^T) f_di.
+    distributor can use it without an algebraic loop) and ``tau_act``.
+    H_i and g_i are the controller's model of the arm. Built from Drake's
+    C++ primitives: tau' is the block of arm_feedforward, tau_act an Adder
+    of tau' and MatrixGain(J_i^T) f_di.
     """
 
     def __init__(self, *, J, base, grasp_offset, H, g, kp, kv, turning=False, roll=0.0,
@@ -118,7 +134,3 @@ class ArmActuation(Diagram):
         builder.ExportOutput(total.get_output_port(), "tau_act")
         builder.BuildInto(self)
         self.set_name(name)
-        self._J, self._base = J, np.asarray(base, float)
-
-    def task_position(self, q):
-        return fingertip_position(q, J=self._J, base=self._base)

@@ -6,7 +6,7 @@ In the per-arm forces f = [f_d0; f_d1] (eqs 17-18):
     minimise   E = 1/2 sum_i |tau_act,i|^2 = 1/2 sum_i |f_di + J_i tau'_i|^2   (eq 38)
              = 1/2 f^T f + b^T f + const,   b = [J_0 tau'_0; J_1 tau'_1]
     subject to f_d0 + f_d1 = f_d                            (h1, h2; eqs 13-14)
-               n_0 . f_d0 >= N_min + n_0,  n_1 . f_d1 >= N_min + n_1  (h3, h4; eqs 19-22)
+               n_0 . f_d0 >= N_min + nu_0, n_1 . f_d1 >= N_min + nu_1  (h3, h4; eqs 19-22)
                mu n_0 . f_d0 +- t . f_d0 >= delta_0          (h5, h6; eqs 25-26)
                mu n_1 . f_d1 +- t . f_d1 >= delta_1          (h7, h8; eqs 27-28)
                |tau'_i + J_i^T f_di| <= effort limit        (optional)
@@ -72,7 +72,7 @@ class GraspLimits:
             this much tangential capacity in reserve, mu f_n - |f_t| >=
             delta_i, for tangential loads the controller cannot see (the
             arms' own model errors, joint friction).
-        normal_margin: [n_0, n_1] [N] added to min_normal_force on each
+        normal_margin: [nu_0, nu_1] [N] added to min_normal_force on each
             contact row: the normal force a perturbation of the object's
             acceleration can take from fingertip i (uncertainty.
             normal_margin).
@@ -116,18 +116,18 @@ def grasp_rows(limits: GraspLimits, theta: float = 0.0):
     """(A, lb, ub, names) of the grasp rows lb <= A f <= ub, numpy
     (grasp_row_coefficients), with the bounds
 
-    h3: >= N_min + n_0,  h4: >= N_min + n_1,  h5, h6: >= delta_0,  h7, h8: >= delta_1
+    h3: >= N_min + nu_0,  h4: >= N_min + nu_1,  h5, h6: >= delta_0,  h7, h8: >= delta_1
 
-    with mu = limits.mu_eff, n = limits.normal_margin and delta =
-    limits.tangential_margin (N_min = n = delta = 0 in the paper). At theta
+    with mu = limits.mu_eff, nu = limits.normal_margin and delta =
+    limits.tangential_margin (N_min = nu = delta = 0 in the paper). At theta
     = 0: A = [[1, 0, 0, 0], [0, 0, -1, 0], [mu, 1, 0, 0], [mu, -1, 0, 0],
     [0, 0, -mu, 1], [0, 0, -mu, -1]] bit for bit (+0.0 clears the signed
     zero -sin 0 would leave)."""
     mu, n = limits.mu_eff, limits.min_normal_force
     d0, d1 = limits.tangential_margin
     A = np.array(grasp_row_coefficients(mu, float(theta)), dtype=float) + 0.0
-    n0, n1 = limits.normal_margin
-    lb = np.array([n + n0, n + n1, d0, d0, d1, d1], dtype=float)
+    nu0, nu1 = limits.normal_margin
+    lb = np.array([n + nu0, n + nu1, d0, d0, d1, d1], dtype=float)
     names = list(GRASP_ROWS)
     if not limits.friction_constraints:
         A, lb, names = A[:2], lb[:2], names[:2]
@@ -382,11 +382,7 @@ class EnergyQP:
         warm_side is the previous step's active set (the fast path's warm
         start)."""
         if self._fast is not None:
-            b, beq, lb, ub, A, Aeq = step
-            if Aeq is None:
-                found = self._fast.solve(b, beq, lb, ub, warm_side, A)
-            else:
-                found = self._line.solve(b, beq, lb, ub, A, Aeq[2], warm_side)
+            found = self._fast_solve(step, warm_side)
             if found is not None:
                 return found.f, found.side, found.certificate, True, True, False
         d = self._solve_program(step)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from dualarm_drake.control.affine import formula_block
-from dualarm_drake.control.arm_actuation import rolling_offset
+from dualarm_drake.control.arm_actuation import fingertip_position, rolling_offset
 
 SOURCES = ("leader", "pose_sensor")
 
@@ -27,7 +27,7 @@ def object_estimate(arm0_state, pose, *, J0, base0, grasp_offset0, source, turni
     if source == "pose_sensor":
         return np.asarray(pose)
     J0 = np.asarray(J0, float)
-    c0, cd0 = J0 @ arm0_state[:2] + np.asarray(base0, float), J0 @ arm0_state[2:]
+    c0, cd0 = fingertip_position(arm0_state[:2], J=J0, base=base0), J0 @ arm0_state[2:]
     if not turning:
         x, xd = c0 + np.asarray(grasp_offset0, float), cd0
     else:

@@ -9,12 +9,12 @@ at pose (x_b, theta) and the fingertips touching its faces:
                                           direction arm 0 pushes)
                    n_1 = -R(theta) e_x   (arm 1's)
                    t   = R(theta) e_y    (the faces' common tangent)
-    contact points p_i = c_i + rho_i n_i, c_i = J_i q_i + b_i the fingertip
-                   centre (section 4), rho_i the fingertip's radius
-    lever arms     r_i = p_i - x_b
-    grasp matrix   G = [[I_2, I_2], [-r_0y, r_0x, -r_1y, r_1x]]   (3 x 4)
+    contact points p_i = c_i + r_i n_i, c_i = J_i q_i + b_i the fingertip
+                   centre (section 4), r_i the fingertip's radius
+    lever arms     l_i = p_i - x_b
+    grasp matrix   G = [[I_2, I_2], [-l_0y, l_0x, -l_1y, l_1x]]   (3 x 4)
 
-so that G f = [f_d0 + f_d1; sum_i r_i x f_i] = w_d = [f_d; m_d], with
+so that G f = [f_d0 + f_d1; sum_i l_i x f_i] = w_d = [f_d; m_d], with
 a x b = a_x b_y - a_y b_x. G's null space is the squeeze along the line
 through p_0 and p_1, z = [u; -u], u = (p_1 - p_0) / |p_1 - p_0|: it
 changes neither the force nor the moment.
@@ -22,39 +22,29 @@ changes neither the force nor the moment.
 Every formula here is written once and is generic over floats, numpy
 arrays and pydrake symbolic expressions; ContactGeometry is the C++ block
 (affine.formula_block) that feeds the load distributor its ``grasp``
-input [r_0x, r_0y, r_1x, r_1y, theta].
+input [l_0x, l_0y, l_1x, l_1y, theta] (named r0x .. r1y in GRASP, as in
+docs/theory.md §6; r_i is always fingertip i's radius).
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import pydrake.symbolic as sym
 
 from dualarm_drake.control.affine import formula_block
-from dualarm_drake.control.arm_actuation import fingertip_position
+from dualarm_drake.control.arm_actuation import cos_sin, fingertip_position
 from dualarm_drake.plant.model import ARM_BASE_X, J
 
 #: Layout of the ``grasp`` signal.
 GRASP = ("r0x", "r0y", "r1x", "r1y", "theta")
 
 
-def _cos_sin(theta):
-    """(cos theta, sin theta) for a float (math), a symbolic expression
-    (pydrake.symbolic) or a numpy array."""
-    if isinstance(theta, (sym.Expression, sym.Variable)):
-        return sym.cos(theta), sym.sin(theta)
-    if isinstance(theta, float):
-        return math.cos(theta), math.sin(theta)
-    return np.cos(theta), np.sin(theta)
-
-
 def face_frames(theta):
     """(n_0, n_1, t) of the box turned by theta, each a pair (x, y):
     n_0 = R(theta) e_x = (cos, sin), n_1 = -n_0, t = R(theta) e_y =
-    (-sin, cos). At theta = 0: n_0 = (1, 0), n_1 = (-1, -0), t = (-0, 1)."""
-    c, s = _cos_sin(theta)
+    (-sin, cos) (arm_actuation.cos_sin: floats, numpy arrays or symbolic).
+    At theta = 0: n_0 = (1, 0), n_1 = (-1, -0), t = (-0, 1)."""
+    c, s = cos_sin(theta)
     return (c, s), (-c, -s), (-s, c)
 
 
@@ -70,10 +60,10 @@ def face_components(f, theta, i):
 
 
 def contact_points(q0, q1, theta, radii):
-    """(p_0, p_1), the contact points p_i = c_i + rho_i n_i of the fingertip
+    """(p_0, p_1), the contact points p_i = c_i + r_i n_i of the fingertip
     centres c_i = J_i q_i + b_i (section 4) on the faces of the box turned
-    by theta; q_i = [q_i1, q_i2] the joint positions, radii = (rho_0,
-    rho_1). Each p_i is a numpy array of 2."""
+    by theta; q_i = [q_i1, q_i2] the joint positions, radii = (r_0, r_1).
+    Each p_i is a numpy array of 2."""
     n = face_frames(theta)[:2]
     out = []
     for i, q in enumerate((q0, q1)):
@@ -83,8 +73,8 @@ def contact_points(q0, q1, theta, radii):
 
 
 def contact_geometry(q0, q1, box_position, theta, radii):
-    """The ``grasp`` signal [r_0x, r_0y, r_1x, r_1y, theta] (GRASP): the
-    lever arms r_i = p_i - x_b of the contact points (contact_points) about
+    """The ``grasp`` signal [l_0x, l_0y, l_1x, l_1y, theta] (GRASP): the
+    lever arms l_i = p_i - x_b of the contact points (contact_points) about
     the box centre x_b = box_position, and theta."""
     p0, p1 = contact_points(q0, q1, theta, radii)
     x_b = box_position
@@ -92,15 +82,15 @@ def contact_geometry(q0, q1, box_position, theta, radii):
 
 
 def moment_row(grasp):
-    """G's moment row [-r_0y, r_0x, -r_1y, r_1x] of a ``grasp`` signal (the
-    first four entries are read): sum_i r_i x f_i = row . f. A tuple."""
+    """G's moment row [-l_0y, l_0x, -l_1y, l_1x] of a ``grasp`` signal (the
+    first four entries are read): sum_i l_i x f_i = row . f. A tuple."""
     r0x, r0y, r1x, r1y = grasp[0], grasp[1], grasp[2], grasp[3]
     return (-r0y, r0x, -r1y, r1x)
 
 
 def grasp_matrix(grasp) -> np.ndarray:
     """G (3 x 4) of a ``grasp`` signal: [[I_2, I_2], moment_row(grasp)],
-    G f = [f_d0 + f_d1; sum_i r_i x f_i]. A float array for floats, an
+    G f = [f_d0 + f_d1; sum_i l_i x f_i]. A float array for floats, an
     object array for symbolic entries."""
     row = moment_row(grasp)
     dtype = object if any(isinstance(v, (sym.Expression, sym.Variable)) for v in row) else float

@@ -122,9 +122,10 @@ class LoadDistributor(LeafSystem):
         self._release = None if release_rate is None else float(release_rate) * float(period)
         self._index = active_set_index(qp.row_names)
         previous = _IN["previous"]
-        #: The previous step's forces f_d0x, f_d1x (the squeeze), and its
-        #: active set's entries of the QP's rows, from the packed input.
-        self._f0x, self._f1x = previous, previous + 2
+        #: Where the previous step's forces [f_d0; f_d1] start (f_d0x, f_d1x
+        #: give the squeeze), and its active set's entries of the QP's rows,
+        #: in the packed input.
+        self._f0x = previous
         self._warm = operator.itemgetter(*(previous + 4 + i for i in self._index))
         self._tau_prime = slice(_IN["tau_prime0"], _IN["tau_prime0"] + 4)
         self._grasp = slice(_IN["grasp"], _IN["grasp"] + 5)

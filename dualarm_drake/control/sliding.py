@@ -103,8 +103,6 @@ class BoundaryLayerSlidingController(Diagram):
         if mode not in MODES:
             raise ValueError(f"mode = {mode!r}: must be one of {MODES}")
         self.mode = mode
-        self.gain = np.asarray(u_tilde_ub, float) + np.asarray(eta, float)
-        self.phi = boundary_layer(u_tilde_ub, eta, omega_max)
         T = float(period)
         n = len(kp)
         I, Z = np.eye(2 * n), np.zeros(2 * n)

@@ -8,6 +8,7 @@ import typing
 import numpy as np
 
 from dualarm_drake.control.affine import AffineBlock
+from dualarm_drake.control.grasp_matrix import face_frames
 
 
 def fingertip_contact_forces(J) -> AffineBlock:
@@ -38,12 +39,14 @@ def fingertip_contact_forces(J) -> AffineBlock:
 def face_coordinate(tip, box_xy, theta=None):
     """s_i = t(theta) . (c_i - x_b): the coordinate of fingertip centre
     c_i = [x, y] along its face, from the box's centre x_b = [x, y], in the
-    box's frame (tangent t = R(theta) e_y, docs/theory.md §15).
+    box's frame (tangent t = R(theta) e_y, grasp_matrix.face_frames;
+    docs/theory.md §15).
     theta None is a locked box (t = e_y): s_i = y_tip - y_box. Floats, or
     arrays of logged samples."""
     if theta is None:
         return tip[1] - box_xy[1]
-    return -np.sin(theta) * (tip[0] - box_xy[0]) + np.cos(theta) * (tip[1] - box_xy[1])
+    t = face_frames(theta)[2]
+    return t[0] * (tip[0] - box_xy[0]) + t[1] * (tip[1] - box_xy[1])
 
 
 #: Sign of each arm's rolling term, slip_i = ds_i + sign_i r_i dtheta: arm 0
@@ -108,8 +111,8 @@ class SlipGauge:
             (face_coordinate; the box starts at theta = 0, so it is
             y_tip,i - y_box at t = 0).
         box_x_index, box_theta_index: the box's x and theta in the plant's
-            state vector; box_theta_index None is a locked box (today's
-            paper model: slip_i = y_tip,i - y_box - offset_i).
+            state vector; box_theta_index None is a locked box (the
+            paper's model: slip_i = y_tip,i - y_box - offset_i).
         tip_x_indices: each fingertip's joint 2 (q_i2) in the plant's state
             vector (x_tip,i = ARM_BASE_X[i] +- q_i2); free box only.
         radii: the fingertips' radii r_i (the rolling term); free box only.
@@ -158,9 +161,8 @@ class SlipGauge:
         """slip() of the arms' joint positions tip_q[i] = (q_i1, q_i2)."""
         if theta is None:
             return slip([(None, q[0]) for q in tip_q], box_xy, None, self.initial_offsets)
-        from dualarm_drake.plant.model import ARM_BASE_X, J
-        # c_i = J_i q_i + b_i: x = base +- q_i2 (J_i[0, 1]), y = q_i1.
-        tips = [(ARM_BASE_X[i] + J[i][0, 1] * q[1], q[0]) for i, q in enumerate(tip_q)]
+        from dualarm_drake.plant.model import fingertip_positions_from_joints
+        tips = [fingertip_positions_from_joints(i, q) for i, q in enumerate(tip_q)]
         return slip(tips, box_xy, theta, self.initial_offsets, self.initial_theta, self.radii)
 
     def from_state(self, x):

@@ -31,6 +31,8 @@ import numpy as np
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 
+from dualarm_drake.control.arm_actuation import fingertip_position
+
 MODEL_FILE = Path(__file__).resolve().parent.parent / "models" / "dual_arm.sdf"
 DRAKE_NS = "http://drake.mit.edu"
 ET.register_namespace("drake", DRAKE_NS)
@@ -50,6 +52,13 @@ def arm_inertia(scenario, i: int, model: bool = False):
     scale = a.model_mass_scale if model else 1.0
     m1, m2 = scale * a.link1_mass, scale * a.link2_mass
     return np.diag([m1 + m2, m2]), np.array([(m1 + m2) * scenario.plant.gravity, 0.0])
+
+
+def arm_task_mass(scenario, i: int, model: bool = False) -> np.ndarray:
+    """M_i = J_i H_i J_i^T = diag(m_i2, m_i1 + m_i2), arm i's task-space
+    mass along [x, y] (J_i orthogonal), of the plant or, with model=True,
+    of the controller's model (arm_inertia)."""
+    return J[i] @ arm_inertia(scenario, i, model)[0] @ J[i].T
 
 
 def contact_penetration(scenario, normal_force: float, i: int) -> float:
@@ -111,8 +120,10 @@ def fingertip_positions(scenario, box_xy, penetration=(0.0, 0.0)):
 
 
 def fingertip_positions_from_joints(i: int, q):
-    """Fingertip centre of arm i at joint positions q = [q_i1, q_i2]."""
-    return J[i] @ np.asarray(q, float) + [ARM_BASE_X[i], 0.0]
+    """Fingertip centre c_i = J_i q_i + b_i of arm i at joint positions
+    q = [q_i1, q_i2] (each a number, or N samples: a 2 x N result),
+    arm_actuation.fingertip_position with this plant's J_i and b_i."""
+    return fingertip_position(np.asarray(q, float), J=J[i], base=[ARM_BASE_X[i], 0.0])
 
 
 def joint_positions_for_object(scenario, box_xy, penetration=(0.0, 0.0)):
@@ -278,12 +289,22 @@ def add_plant(builder, scenario) -> PlantHandles:
                         box_velocity_indices=v_box)
 
 
-def set_initial_state(handles: PlantHandles, plant_context, scenario, normal_forces):
+def set_initial_state(handles: PlantHandles, plant_context, scenario, normal_forces=None, *,
+                      penetrations=None):
     """Box at rest at object.initial_position (and, free to turn, at
     theta = 0), fingertips in static contact pressing normal_forces[i] (so
-    the run starts without a transient)."""
+    the run starts without a transient): each pressed penetrations[i] into
+    the box, contact_penetration(scenario, normal_forces[i], i) unless
+    given (ControllerDesign.penetrations already holds them; for
+    hydroelastic contact computing them builds a plant again). Returns the
+    penetrations, a list."""
     plant = handles.plant
-    pen = [contact_penetration(scenario, f, i) for i, f in enumerate(normal_forces)]
+    if penetrations is not None:
+        pen = list(penetrations)
+    elif normal_forces is not None:
+        pen = [contact_penetration(scenario, f, i) for i, f in enumerate(normal_forces)]
+    else:
+        raise ValueError("set_initial_state needs normal_forces or penetrations")
     q = joint_positions_for_object(scenario, scenario.object.initial_position, pen)
     box = np.asarray(scenario.object.initial_position, float)
     plant.SetPositions(plant_context, handles.box, np.r_[box, 0.0] if handles.rotation_free else box)

@@ -1,5 +1,5 @@
 """The object pose sensor: a motion-capture-like measurement of the box's
-pose and its rates, as Drake C++ systems (issue 10, "Sensing").
+pose and its rates, as Drake C++ systems (docs/theory.md §15).
 
 The paper's controller reads the arms' joints only and takes the object's
 state from the leader's fingertip (section 2). That cannot give the box's
@@ -15,10 +15,6 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import RandomSource
 
 from dualarm_drake.control.affine import AffineBlock
-
-#: Rows of the ``pose`` output.
-POSE = ("x", "y", "theta", "xd", "yd", "thetad")
-
 
 def pose_sensor_maps(rotation_free: bool, noise):
     """(D_state, D_noise, noisy_rows): pose = D_state box_state + D_noise w,

@@ -1,4 +1,4 @@
-# The robust controller's test case (section 6, eqs 82-104; GitHub issue 3):
+# The robust controller's test case (section 6, eqs 82-104):
 # the paper's ramp (paper_ramp.yaml, Fig. 5) with a model error and a
 # disturbance the controller does not know, and ut_ub (eq 92) computed from
 # declared bounds by dualarm_drake.uncertainty instead of being given.
