@@ -20,8 +20,9 @@ def static_affine(D, y0) -> AffineSystem:
                         C=np.zeros((m, 0)), D=D, y0=np.asarray(y0, float))
 
 
-def _expressions(fn, args):
-    """fn(*args) as a flat array of pydrake symbolic Expressions."""
+def symbolic_values(fn, args):
+    """fn(*args) as a flat array of pydrake symbolic Expressions (the C++
+    systems' outputs and dynamics are built from these)."""
     with np.errstate(all="ignore"):  # numpy's object loops read stale FP flags
         y = np.asarray(fn(*args), dtype=object).ravel()
     return np.array([v if isinstance(v, sym.Expression) else sym.Expression(v) for v in y])
@@ -32,7 +33,7 @@ def affine_map(fn, sizes):
     fn evaluated on pydrake symbolic variables (fn must be affine in its
     arguments, which are numpy vectors of the given sizes)."""
     args = [sym.MakeVectorVariable(n, f"u{i}") for i, n in enumerate(sizes)]
-    return sym.DecomposeAffineExpressions(_expressions(fn, args), np.concatenate(args))
+    return sym.DecomposeAffineExpressions(symbolic_values(fn, args), np.concatenate(args))
 
 
 class _NamedBlock(Diagram):
@@ -81,7 +82,7 @@ class FormulaBlock(_NamedBlock):
             args.append(u[start:start + n])
             start += n
         super().__init__(name, inputs, output,
-                         SymbolicVectorSystem(input=u, output=_expressions(fn, args)), "formula")
+                         SymbolicVectorSystem(input=u, output=symbolic_values(fn, args)), "formula")
 
 
 def formula_block(name, inputs, output, fn):

@@ -12,7 +12,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import (Demultiplexer, MatrixGain, RandomSource,
                                         SymbolicVectorSystem)
 
-from dualarm_drake.control.affine import AffineBlock
+from dualarm_drake.control.affine import AffineBlock, symbolic_values
 
 KINDS = ("none", "constant", "step", "sinusoid", "impulse")
 
@@ -82,8 +82,7 @@ class BoxDisturbance(Diagram):
         builder = DiagramBuilder()
         t = sym.Variable("t")
         wrench = builder.AddNamedSystem("disturbance_wrench", SymbolicVectorSystem(
-            time=t, output=np.array([v if isinstance(v, sym.Expression) else sym.Expression(v)
-                                     for v in disturbance_wrench(config, t)])))
+            time=t, output=symbolic_values(lambda time: disturbance_wrench(config, time), [t])))
         S = np.zeros((num_velocities, 3))
         for j, k in enumerate(box_velocity_indices):
             S[k, j] = 1.0
