@@ -123,9 +123,9 @@ def distributor_timings(scenario, run, samples=2000):
     from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
     from dualarm_drake.control.energy_qp import J_BLOCK, EnergyQP
+    from dualarm_drake.control.grasp_matrix import contact_geometry
     from dualarm_drake.control.load_distributor import LoadDistributor
     from dualarm_drake.design import make_energy_qp
-    from dualarm_drake.control.grasp_matrix import contact_geometry
     L = run.logs
     idx = np.linspace(0, len(L["t"]) - 1, min(samples, len(L["t"]))).astype(int)
     f_d, tau_prime = L["f_d"][idx], L["tau_prime"][idx]

@@ -77,11 +77,10 @@ from pathlib import Path
 import numpy as np
 
 from dualarm_drake import outputs
+from dualarm_drake.control.sliding import MODES  # compared, in this (table) order
 from dualarm_drake.scenario import (Scenario, ScenarioError, dump_scenario, load_scenario,
                                     replace)
 
-#: The controller modes compared, in table order.
-MODES = ("sat", "sign", "off")
 #: Figures of merit copied from each run's summary.json.
 SUMMARY_FIELDS = ("status", "reason", "tracking_error_ss_max", "tracking_error_rms",
                   "tirt_error_ss_max", "chatter_index", "boundary_layer_fraction",

@@ -104,15 +104,19 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
     plant = ph.plant
     sys = {}
 
-    # Joint measurements: held at the control period when the controller
-    # is slower than the plant, plus noise when the sensors have any.
+    def held(port, name):
+        """The plant's port as a controller slower than the plant reads it:
+        through a ZeroOrderHold of the control period (sys[name])."""
+        if abs(T - s.plant.time_step) <= 1e-12:
+            return port
+        hold = sys[name] = builder.AddNamedSystem(name, ZeroOrderHold(T, port.size()))
+        builder.Connect(port, hold.get_input_port())
+        return hold.get_output_port()
+
+    # Joint measurements: held, plus noise when the sensors have any.
     arm_states = []
     for i, m in enumerate(ph.arms):
-        port = plant.get_state_output_port(m)
-        if abs(T - s.plant.time_step) > 1e-12:
-            hold = sys[f"arm{i}_hold"] = builder.AddNamedSystem(f"arm{i}_hold", ZeroOrderHold(T, 4))
-            builder.Connect(port, hold.get_input_port())
-            port = hold.get_output_port()
+        port = held(plant.get_state_output_port(m), f"arm{i}_hold")
         if s.sensors.position_noise > 0 or s.sensors.velocity_noise > 0:
             sensor = sys[f"arm{i}_sensor"] = builder.AddSystem(NoisyJointSensor(
                 size=4, period=T, position_noise=s.sensors.position_noise,
@@ -123,12 +127,7 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
 
     # The object pose sensor: [x, y, theta, xd, yd, thetad] of the box,
     # held like the joints.
-    box_state = plant.get_state_output_port(ph.box)
-    if abs(T - s.plant.time_step) > 1e-12:
-        hold = sys["box_hold"] = builder.AddNamedSystem(
-            "box_hold", ZeroOrderHold(T, box_state.size()))
-        builder.Connect(box_state, hold.get_input_port())
-        box_state = hold.get_output_port()
+    box_state = held(plant.get_state_output_port(ph.box), "box_hold")
     pose = sys["pose_sensor"] = builder.AddSystem(ObjectPoseSensor(
         rotation_free=d.rotation_free, noise=s.sensors.object_pose_noise, period=T))
     builder.Connect(box_state, pose.GetInputPort("box_state"))
@@ -244,17 +243,15 @@ def set_initial_conditions(handles: DiagramHandles, root_context, scenario: Scen
     set_initial_state(handles.plant_handles, plant_context, scenario,
                       handles.design.initial_normal_forces,
                       penetrations=handles.design.penetrations)
-    generator = RandomGenerator(scenario.seed)
     sys = handles.systems
-    for i, m in enumerate(handles.plant_handles.arms):
-        if f"arm{i}_hold" in sys:
-            sys[f"arm{i}_hold"].GetMyMutableContextFromRoot(root_context).SetDiscreteState(
-                handles.plant.GetPositionsAndVelocities(plant_context, m))
+    for key, system in sys.items():  # each hold holds what it reads at t = 0
+        if key.endswith("_hold"):
+            context = system.GetMyMutableContextFromRoot(root_context)
+            context.SetDiscreteState(system.get_input_port().Eval(context))
+    generator = RandomGenerator(scenario.seed)
+    for i in range(2):
         if f"arm{i}_sensor" in sys:
             sys[f"arm{i}_sensor"].set_random_state(root_context, generator)
-    if "box_hold" in sys:
-        sys["box_hold"].GetMyMutableContextFromRoot(root_context).SetDiscreteState(
-            handles.plant.GetPositionsAndVelocities(plant_context, handles.plant_handles.box))
     sys["pose_sensor"].set_random_state(root_context, generator)
     if x_measured is None:
         est = sys["estimator"]

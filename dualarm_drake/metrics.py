@@ -8,7 +8,7 @@ import numpy as np
 from dualarm_drake.control.sliding import boundary_layer
 from dualarm_drake.control.arm_actuation import fingertip_position
 from dualarm_drake.control.chi import chi_from_forces
-from dualarm_drake.control.grasp_matrix import contact_points, face_components, moment_row
+from dualarm_drake.control.grasp_matrix import contact_geometry, face_components, moment_row
 from dualarm_drake.control.load_distributor import STATISTICS as STAT_FIELDS
 from dualarm_drake.plant.model import ARM_BASE_X, J
 
@@ -79,11 +79,9 @@ def collect_logs(handles, root_context) -> dict:
     # box at its true pose, the measured forces in each face's frame, and
     # their moment about the box's centre (the world absorbs it for a
     # locked box; the moment balance drives it to m_d for a free one).
-    theta = logs["theta_obj"]
-    p0, p1 = contact_points(logs["q0"].T, logs["q1"].T, theta, d.fingertip_radii)
-    logs["p_contact0"], logs["p_contact1"] = p0.T, p1.T
-    x_b = logs["x_obj"]
-    grasp = np.column_stack([p0.T - x_b, p1.T - x_b]).T  # [r0x, r0y, r1x, r1y]
+    theta, x_b = logs["theta_obj"], logs["x_obj"]
+    grasp = contact_geometry(logs["q0"].T, logs["q1"].T, x_b.T, theta, d.fingertip_radii)
+    logs["p_contact0"], logs["p_contact1"] = x_b + grasp[0:2].T, x_b + grasp[2:4].T
     logs["m_contact"] = sum(a * f for a, f in zip(moment_row(grasp), np.hstack(
         [logs["f_contact0"], logs["f_contact1"]]).T))
     for i in range(2):
@@ -101,8 +99,8 @@ def realized_perturbation(t, xd_obj, f_d, model_mass, gravity, control_period):
     the box's true acceleration against the one the controller's model
     predicts from its command, per task axis: n = 2 (x, y: f_d, m^0) or 3
     (and theta: the moment m_d and the inertia I^0, model_mass = [m^0, m^0,
-    I^0]). a' is eq (2) solved for the commanded
-    acceleration of eq (3): f_d is what the object law computed from
+    I^0]). a' is eq (2) solved for the commanded acceleration of eq (3):
+    f_d is what the object law computed from
     a' (f_d = m^0 (a' + g)), so this is the controller's own prediction,
     read from one logged signal rather than recomputing eq 3 from the
     reference, the measurement and u (the same number, up to rounding).
@@ -155,7 +153,7 @@ def force_step_times(path, disturbance) -> np.ndarray:
 
 
 def u_tilde_counted(t, step_times, f_disturbance, disturbance_bound, settle=CONTACT_SETTLE_TIME):
-    """N x 2 mask of the samples where eq (92)'s assumption is checked:
+    """N x n mask (n axes) of the samples where eq (92)'s assumption is checked:
     not within `settle` seconds after a force step (force_step_times),
     and, per axis, the logged disturbance within its declared bound
     (uncertainty.disturbance_force; a fault beyond it is outside the

@@ -21,6 +21,8 @@ from dualarm_drake.diagram import DiagramHandles, build_diagram, set_initial_con
 from dualarm_drake.metrics import collect_logs, summarize
 from dualarm_drake.scenario import Scenario, validate_scenario
 
+#: What Drake's symbolic evaluation raises on a NaN.
+_SYMBOLIC_NAN = "NaN is detected during Symbolic computation"
 
 
 @dataclasses.dataclass
@@ -99,10 +101,6 @@ def _first_nonfinite(handles: DiagramHandles, root_context):
             if not np.all(np.isfinite(value)):
                 return f"{system.get_name()}.{port.get_name()}"
     return "plant state"
-
-
-#: What Drake's symbolic evaluation raises on a NaN.
-_SYMBOLIC_NAN = "NaN is detected during Symbolic computation"
 
 
 def check_period(scenario: Scenario) -> float:

@@ -56,6 +56,10 @@ def _choice(path, value, allowed):
 
 def validate_scenario(s: Scenario) -> None:
     """Checks every field; raises ScenarioError naming the first bad one."""
+    from dualarm_drake.control.energy_qp import SOLVERS
+    from dualarm_drake.control.estimator import SOURCES
+    from dualarm_drake.control.sliding import MODES
+    from dualarm_drake.plant.disturbance import KINDS
     if not isinstance(s.name, str):
         _fail("name", s.name, "a string")
     _positive("duration", s.duration)
@@ -128,7 +132,7 @@ def validate_scenario(s: Scenario) -> None:
     _positive("plant.gravity", p.gravity)
 
     k = s.controller
-    _choice("controller.mode", k.mode, ("sat", "sign", "off"))
+    _choice("controller.mode", k.mode, MODES)
     for key in ("kp", "kv", "B", "C", "eta", "omega_max"):
         _vector(f"controller.{key}", getattr(k, key), check=_positive)
     if k.u_tilde_ub is not None:
@@ -161,7 +165,7 @@ def validate_scenario(s: Scenario) -> None:
               "rate cannot realise a faster boundary layer)")
 
     d = s.distributor
-    _choice("distributor.solver", d.solver, ("clarabel", "osqp", "active_set"))
+    _choice("distributor.solver", d.solver, SOLVERS)
     for key in ("friction_constraints", "paper_tau_prime"):
         if not isinstance(getattr(d, key), bool):
             _fail(f"distributor.{key}", getattr(d, key), "true or false")
@@ -191,7 +195,7 @@ def validate_scenario(s: Scenario) -> None:
     _nonneg("uncertainty.disturbance_torque", u.disturbance_torque)
 
     dist = s.disturbance
-    _choice("disturbance.kind", dist.kind, ("none", "constant", "step", "sinusoid", "impulse"))
+    _choice("disturbance.kind", dist.kind, KINDS)
     _vector("disturbance.force", dist.force)
     _nonneg("disturbance.start_time", dist.start_time)
     _nonneg("disturbance.duration", dist.duration)
@@ -207,7 +211,7 @@ def validate_scenario(s: Scenario) -> None:
     _nonneg("sensors.position_noise", s.sensors.position_noise)
     _nonneg("sensors.velocity_noise", s.sensors.velocity_noise)
     _vector("sensors.object_pose_noise", s.sensors.object_pose_noise, n=4, check=_nonneg)
-    _choice("sensors.object_position", s.sensors.object_position, ("leader", "pose_sensor"))
+    _choice("sensors.object_position", s.sensors.object_position, SOURCES)
 
     if s.safety.max_slip is not None:
         _positive("safety.max_slip", s.safety.max_slip)
