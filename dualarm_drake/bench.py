@@ -5,7 +5,10 @@
 These machines are shared and noisy: every figure is reported beside a
 baseline measured in the same run, the ratios are what to read, and the
 clock is this process's CPU time (time.process_time), which another
-process's load does not inflate the way it does wall time.
+process's load does not inflate the way it does wall time. Each case runs
+--repeats times, interleaved with the others, and the fastest run of each
+counts (the run the host's other tenants disturbed least: medians of 3
+moved by 1.5x between runs here); the medians are in "medians".
 
 - physics_only_us_per_step: the same plant and contact, stepped with
   constant actuation (the static-hold joint forces), no Python system;
@@ -21,11 +24,13 @@ process's load does not inflate the way it does wall time.
   is the physics share of closed_loop; control_stack_us_per_step =
   closed_loop - physics_replay is what the controller costs, and
   closed_loop_over_replay = physics_replay / closed_loop;
-- distributor_us_median: one certified solve through the LoadDistributor
-  leaf alone (its packed input fixed, its packed output evaluated), on the
-  inputs recorded from the closed loop; distributor_in_loop_us_median: its
-  output callback as the running diagram calls it (upstream ports
-  included), per step;
+- distributor_us_median: one step through the distributor alone (the
+  LoadDistribution system: the C++ warm start, the Python leaf only where
+  that cannot certify; its inputs fixed, its applied output evaluated), on
+  the inputs recorded from the closed loop; distributor_python_us_median:
+  the Python LoadDistributor leaf's solve alone on the same steps, and
+  distributor_python_share the share of those steps the warm start left
+  to it;
   the largest force difference to the certified Clarabel path
   (EnergyQP(solver="clarabel"));
   fresh_program_us_median: a
@@ -72,7 +77,8 @@ CLOCK = time.process_time
 def add_arguments(p, scenario_args):
     scenario_args(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--repeats", type=int, default=3, help="timed repeats of each case (median)")
+    p.add_argument("--repeats", type=int, default=5,
+                   help="interleaved timed repeats of each case (the fastest counts)")
     p.add_argument("--no-sweep", action="store_true", help="skip the sweep efficiency case")
     p.add_argument("--no-memory", action="store_true", help="skip the peak RSS runs")
 
@@ -115,16 +121,20 @@ def closed_loop_us_per_step(scenario, duration):
 
 
 def distributor_timings(scenario, run, samples=2000):
-    """Median us of a certified solve through the LoadDistributor leaf
-    (its packed input fixed, its packed output evaluated), of the same
-    solve inside the running closed loop, and of a fresh
-    MathematicalProgram + Clarabel, on the closed loop's inputs (the fresh
-    program is the paper's: level rows, force balance)."""
+    """Median us of one step through the distributor alone, on the closed
+    loop's recorded inputs and held previous step: the LoadDistribution
+    system as the scenario builds it (the C++ warm start, the Python leaf
+    where that cannot certify), its inputs fixed and its applied output
+    evaluated; the same of the Python LoadDistributor leaf's solve alone;
+    and a fresh MathematicalProgram + Clarabel (the paper's program: level
+    rows, force balance), with the largest force differences between
+    them. No squeeze release limit, so that all three solve the same
+    problem."""
     from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
     from dualarm_drake.control.energy_qp import J_BLOCK, EnergyQP
     from dualarm_drake.control.grasp_matrix import contact_geometry
-    from dualarm_drake.control.load_distributor import LoadDistributor
+    from dualarm_drake.control.load_distributor import LoadDistribution, split_packed
     from dualarm_drake.design import make_energy_qp
     L = run.logs
     idx = np.linspace(0, len(L["t"]) - 1, min(samples, len(L["t"]))).astype(int)
@@ -140,18 +150,30 @@ def distributor_timings(scenario, run, samples=2000):
     # back the previous step's: its warm start).
     before = np.maximum(idx - 1, 0)
     previous = np.hstack([L["f_d0"][before], L["f_d1"][before], L["active_set"][before]])
-    # No squeeze release limit: the leaf solves the fresh program's problem.
-    system = LoadDistributor(make_energy_qp(scenario))
+    system = LoadDistribution(make_energy_qp(scenario), rows_turn=turning,
+                              compiled_warm_start=scenario.distributor.compiled_warm_start)
     context = system.CreateDefaultContext()
-    port, out = system.get_input_port(), system.get_output_port()
-    certified, forces = [], []
+    hold = system.GetSubsystemByName("previous_step").GetMyMutableContextFromRoot(context)
+    inputs = [system.GetInputPort(n) for n in ("f_d", "m_d", "tau_prime0", "tau_prime1", "grasp")]
+    applied = system.applied
+    applied_context = applied.get_system().GetMyContextFromRoot(context)
+    leaf = system.leaf
+    leaf_context = leaf.GetMyContextFromRoot(context)
+    step_us, python_us, forces, python_steps = [], [], [], 0
     for k in range(len(idx)):
-        port.FixValue(context, np.concatenate([f_d[k], m_d[k:k + 1], tau_prime[k], grasp[k],
-                                               previous[k]]))
+        for port, value in zip(inputs, (f_d[k], m_d[k:k + 1], tau_prime[k, :2], tau_prime[k, 2:],
+                                        grasp[k])):
+            port.FixValue(context, value)
+        hold.SetDiscreteState(previous[k])
         t0 = CLOCK()
-        value = out.Eval(context)
-        certified.append(CLOCK() - t0)
-        forces.append(value[:4].copy())
+        value = applied.Eval(applied_context)
+        step_us.append(CLOCK() - t0)
+        parts = split_packed(value)
+        forces.append(parts["f"].copy())
+        python_steps += int(parts["status"][6])
+        t0 = CLOCK()
+        leaf.get_output_port().Eval(leaf_context)
+        python_us.append(CLOCK() - t0)
 
     solver = ClarabelSolver()
     fresh, fresh_forces = [], []
@@ -174,33 +196,11 @@ def distributor_timings(scenario, run, samples=2000):
     def rel(a, b):
         a, b = np.asarray(a), np.asarray(b)
         return float(np.max(np.abs(a - b) / (1.0 + np.abs(b).max(axis=1, keepdims=True))))
-    # The same solve inside the running closed loop: the leaf's whole output
-    # callback (upstream ports included), timed per call.
-    from pydrake.systems.analysis import Simulator
-
-    from dualarm_drake.control import load_distributor
-    from dualarm_drake.diagram import build_diagram, set_initial_conditions
-    from dualarm_drake.scenario import replace
-    short = replace(scenario, duration=1.0)
-    in_loop = []
-    untimed = load_distributor.LoadDistributor._calc
-
-    def timed(self, context, output):
-        t0 = CLOCK()
-        untimed(self, context, output)
-        in_loop.append(CLOCK() - t0)
-    load_distributor.LoadDistributor._calc = timed   # bound when the port is declared
-    try:
-        handles = build_diagram(short)
-    finally:
-        load_distributor.LoadDistributor._calc = untimed
-    sim = Simulator(handles.diagram)
-    set_initial_conditions(handles, sim.get_mutable_context(), short)
-    sim.AdvanceTo(short.duration)
-    return {"distributor_us_median": 1e6 * statistics.median(certified),
-            "distributor_in_loop_us_median": 1e6 * statistics.median(in_loop),
+    return {"distributor_us_median": 1e6 * statistics.median(step_us),
+            "distributor_python_us_median": 1e6 * statistics.median(python_us),
+            "distributor_python_share": python_steps / len(idx),
             "fresh_program_us_median": 1e6 * statistics.median(fresh),
-            "fresh_over_distributor": statistics.median(fresh) / statistics.median(certified),
+            "fresh_over_distributor": statistics.median(fresh) / statistics.median(step_us),
             "distributor_vs_clarabel_path_max_force_difference": rel(forces, certified_clarabel),
             "distributor_vs_fresh_max_force_difference": rel(forces, fresh_forces),
             "solver": system.qp.solver_name}
@@ -386,15 +386,17 @@ def main(args) -> int:
         runs.append(run)
         if abs(scenario.log_period() - scenario.plant.time_step) < 1e-12:
             replay.append(replay_actuation(run, clock=CLOCK)[0])
-    p, c = statistics.median(physics), statistics.median(closed)
-    r = statistics.median(replay) if replay else None
+    # The fastest of the interleaved repeats: on a shared host the run the
+    # other tenants disturbed least (medians beside, in "medians").
+    p, c = min(physics), min(closed)
+    r = min(replay) if replay else None
     distributor = distributor_timings(scenario, runs[0])
     # Half-length runs, more of them: the fastest of each counts.
     systems = (per_system_us(scenario, duration / 2, max(args.repeats, 5), min(replay))
                if r is not None else {})
     per_second = {}
     for d in (duration / 4, duration / 2, duration):
-        us = statistics.median(closed_loop_us_per_step(scenario, d)[0] for _ in range(args.repeats))
+        us = min(closed_loop_us_per_step(scenario, d)[0] for _ in range(args.repeats))
         per_second[f"{d:g}"] = us * 1e-6 * round(1.0 / scenario.plant.time_step)
     result = {
         "scenario": scenario.name,
@@ -411,6 +413,9 @@ def main(args) -> int:
         "time_per_sim_second": per_second,
         "repeats": {"physics_only_us_per_step": physics, "closed_loop_us_per_step": closed,
                     "physics_replay_us_per_step": replay},
+        "medians": {"physics_only_us_per_step": statistics.median(physics),
+                    "closed_loop_us_per_step": statistics.median(closed),
+                    "physics_replay_us_per_step": statistics.median(replay) if replay else None},
     }
     if not args.no_sweep:
         eff, times, per_sample = sweep_efficiency(scenario, out)

@@ -147,7 +147,8 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
     dist = sys["distributor"] = builder.AddNamedSystem("load_distributor", LoadDistribution(
         make_energy_qp(s, d.limits), internal_force=s.distributor.internal_force,
         paper_g=d.paper_g, release_rate=s.distributor.squeeze_release_rate, period=T,
-        initial_forces=d.f_static, initial_side=d.static_side))
+        initial_forces=d.f_static, initial_side=d.static_side, rows_turn=d.rotation_free,
+        compiled_warm_start=s.distributor.compiled_warm_start))
     geometry = sys["contact_geometry"] = builder.AddSystem(ContactGeometry(
         (s.arm0.fingertip_radius, s.arm1.fingertip_radius), turning=d.rotation_free))
     for i, name in enumerate(ARMS):

@@ -297,6 +297,7 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         "infeasible_steps": int(stats.get("infeasible_steps", 0)),
         "uncertified_steps": int(stats.get("uncertified_steps", 0)),
         "refined_steps": int(stats.get("refined_steps", 0)),
+        "python_steps": int(stats.get("python_steps", 0)),
         "distributor_steps": int(stats.get("steps", 0)),
         "first_infeasible_time": stat("first_infeasible_time"),
         "last_infeasible_time": stat("last_infeasible_time"),

@@ -166,7 +166,7 @@ def validate_scenario(s: Scenario) -> None:
 
     d = s.distributor
     _choice("distributor.solver", d.solver, SOLVERS)
-    for key in ("friction_constraints", "paper_tau_prime"):
+    for key in ("friction_constraints", "paper_tau_prime", "compiled_warm_start"):
         if not isinstance(getattr(d, key), bool):
             _fail(f"distributor.{key}", getattr(d, key), "true or false")
     _finite("distributor.friction_safety_factor", d.friction_safety_factor)

@@ -1,7 +1,7 @@
 """The layout of the load distributor's ``certificate`` vector, and the
 paper's active-set case.
 
-One certificate per control step, 21 entries, parts in this order
+One certificate per control step, 22 entries, parts in this order
 (CERTIFICATE):
 
     kkt (5):         [residual, stationarity, primal, dual, complementarity]
@@ -9,8 +9,11 @@ One certificate per control step, 21 entries, parts in this order
                      to the problem's scale; NaN on a relaxed (infeasible)
                      step, whose forces are not a KKT point of the grasp's
                      QP and are not certified;
-    status (6):      [feasible, certified, refined, case_id, chi_defined_x,
-                     chi_defined_y] (1.0 / 0.0 flags, case_id 0..63);
+    status (7):      [feasible, certified, refined, case_id, chi_defined_x,
+                     chi_defined_y, python] (1.0 / 0.0 flags, case_id 0..63;
+                     python = 1.0 where the Python LoadDistributor solved
+                     the step, 0.0 where the C++ warm start certified it,
+                     warm_start.py);
     active_set (10): one entry per row h3..h8 (eqs 52-57) then the effort
                      rows tau01..tau12: +1 lower bound active, -1 upper
                      bound active, 0 inactive or absent.
@@ -23,6 +26,8 @@ import typing
 
 import numpy as np
 
+from dualarm_drake.control.generic import is_symbolic
+
 #: Names of the grasp rows, in the paper's numbering (eqs 52-57).
 GRASP_ROWS = ("h3", "h4", "h5", "h6", "h7", "h8")
 #: Names of the optional joint-force rows.
@@ -31,7 +36,8 @@ EFFORT_ROWS = ("tau01", "tau02", "tau11", "tau12")
 ACTIVE_SET_ROWS = GRASP_ROWS + EFFORT_ROWS
 #: Entries of the ``kkt`` and ``status`` parts.
 KKT = ("residual", "stationarity", "primal", "dual", "complementarity")
-STATUS = ("feasible", "certified", "refined", "case_id", "chi_defined_x", "chi_defined_y")
+STATUS = ("feasible", "certified", "refined", "case_id", "chi_defined_x", "chi_defined_y",
+          "python")
 #: Layout of the ``certificate`` vector: (part, size) in order.
 CERTIFICATE = (("kkt", len(KKT)), ("status", len(STATUS)), ("active_set", len(ACTIVE_SET_ROWS)))
 CERTIFICATE_SIZE = sum(size for _, size in CERTIFICATE)
@@ -73,9 +79,12 @@ def active_set_vector(index, side) -> typing.List[float]:
 
 def case_id(active_set):
     """The paper's case of an active set: bit j set where h_(j+3) is active
-    (0..63). ``active_set`` is the ``active_set`` part: a sequence of floats
-    (one step, returns an int) or an array of logged samples (... x 10,
-    returns an int array)."""
+    (0..63). ``active_set`` is the ``active_set`` part (entries +1, -1, 0):
+    a sequence of floats (one step, returns an int), of symbolic
+    expressions (the C++ warm start, returns an expression) or an array of
+    logged samples (... x 10, returns an int array)."""
     if isinstance(active_set, np.ndarray):
         return (active_set[..., :len(GRASP_ROWS)] != 0) @ _CASE_BITS_ARRAY
+    if any(is_symbolic(v) for v in active_set):
+        return sum(bit * abs(v) for bit, v in zip(_CASE_BITS, active_set))
     return sum(itertools.compress(_CASE_BITS, active_set))

@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from dualarm_drake.control.generic import maximum
+
 #: F = diag(f_d) is singular on axis j when |f_dj| <= CHI_EPS (1 + |f_d|_max).
 CHI_EPS = 1e-9
 
@@ -23,9 +25,9 @@ CHI_EPS = 1e-9
 def chi_defined(dx, dy, eps=CHI_EPS):
     """(x, y): is F = diag(f_d) invertible on that axis, |f_dj| > eps (1 +
     max(|f_dx|, |f_dy|)). Floats give bools; arrays of samples give bool
-    arrays."""
+    arrays; symbolic expressions give Formulas."""
     ax, ay = abs(dx), abs(dy)
-    larger = np.maximum(ax, ay) if isinstance(ax, np.ndarray) else max(ax, ay)
+    larger = np.maximum(ax, ay) if isinstance(ax, np.ndarray) else maximum(ax, ay)
     limit = eps * (1.0 + larger)
     return ax > limit, ay > limit
 

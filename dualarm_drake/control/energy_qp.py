@@ -43,6 +43,7 @@ from pydrake.solvers import (ClarabelSolver, MathematicalProgram, OsqpSolver,
 from dualarm_drake.control.certificate import (EFFORT_ROWS, GRASP_ROWS, active_set_index,
                                                active_set_vector)
 from dualarm_drake.control.fast_qp import ActiveSetQP, LineQP
+from dualarm_drake.control.generic import maximum
 from dualarm_drake.control.grasp_matrix import face_frames, moment_row
 from dualarm_drake.control.kkt import (NO_CERTIFICATE, Certificate, detect_active,
                                        kkt_certificate, solve_on_active_set)
@@ -290,13 +291,21 @@ class EnergyQP:
         return grasp_row_coefficients(self.limits.mu_eff, theta,
                                       self.limits.friction_constraints) + self._effort_rows
 
+    def linear_term(self, tau_prime):
+        """b = J_BLOCK tau' = [J_0 tau'_0; J_1 tau'_1] (eq 38), a list of 4
+        (floats, or symbolic expressions for the C++ warm start)."""
+        t0, t1, t2, t3 = tau_prime
+        p00, p01, p10, p11, q00, q01, q10, q11 = self._J
+        return [p00 * t0 + p01 * t1, p10 * t0 + p11 * t1, q00 * t2 + q01 * t3, q10 * t2 + q11 * t3]
+
     def _bounds(self, tau_prime, min_normal):
         """(lb, ub) as lists: the grasp rows' constant bounds, h3 and h4
         raised to min_normal (2) when given, the effort rows shifted by
-        -tau' (|tau' + J^T f| <= limit)."""
+        -tau' (|tau' + J^T f| <= limit). Floats, or symbolic expressions
+        (the C++ warm start builds its bounds from this)."""
         lb, ub = self._lb0[:], self._ub0[:]
         if min_normal is not None:
-            lb[0], lb[1] = max(lb[0], min_normal[0]), max(lb[1], min_normal[1])
+            lb[0], lb[1] = maximum(lb[0], min_normal[0]), maximum(lb[1], min_normal[1])
         for r, t in zip(range(self.n_grasp, len(lb)), tau_prime):
             lb[r] -= t
             ub[r] -= t
@@ -329,9 +338,7 @@ class EnergyQP:
         if not math.isfinite(fd[0] + fd[1] + tp[0] + tp[1] + tp[2] + tp[3]) \
                 and not all(map(math.isfinite, fd + tp)):
             raise NonFiniteInput(f"LoadDistributor: non-finite input f_d = {fd}, tau' = {tp}")
-        t0, t1, t2, t3 = tp if cost_tau_prime is None else cost_tau_prime
-        p00, p01, p10, p11, q00, q01, q10, q11 = self._J
-        b = [p00 * t0 + p01 * t1, p10 * t0 + p11 * t1, q00 * t2 + q01 * t3, q10 * t2 + q11 * t3]
+        b = self.linear_term(tp if cost_tau_prime is None else cost_tau_prime)
         lb, ub = self._bounds(tp, min_normal)
         theta = 0.0 if grasp is None else grasp[4]
         if not self.moment_balance:

@@ -33,6 +33,7 @@ import pydrake.symbolic as sym
 
 from dualarm_drake.control.affine import formula_block
 from dualarm_drake.control.arm_actuation import cos_sin, fingertip_position
+from dualarm_drake.control.generic import minimum
 from dualarm_drake.plant.model import ARM_BASE_X, J
 
 #: Layout of the ``grasp`` signal.
@@ -46,6 +47,18 @@ def face_frames(theta):
     At theta = 0: n_0 = (1, 0), n_1 = (-1, -0), t = (-0, 1)."""
     c, s = cos_sin(theta)
     return (c, s), (-c, -s), (-s, c)
+
+
+def squeeze(f, theta):
+    """sigma = min(n_0 . f_d0, n_1 . f_d1), the smaller normal force of the
+    forces f = [f_d0; f_d1] in the frames of the faces turned by theta
+    (min(f_d0x, -f_d1x) for a level box, theta = 0 exactly). Floats or
+    symbolic (the C++ warm start)."""
+    f0x, f0y, f1x, f1y = f
+    if type(theta) is float and theta == 0.0:
+        return minimum(f0x, -f1x)
+    (n0x, n0y), (n1x, n1y), _ = face_frames(theta)
+    return minimum(n0x * f0x + n0y * f0y, n1x * f1x + n1y * f1y)
 
 
 def face_components(f, theta, i):

@@ -30,6 +30,9 @@ import typing
 
 import numpy as np
 
+from dualarm_drake.control.generic import (finite_constant, is_symbolic, largest, maximum,
+                                           where)
+
 _INF = math.inf
 
 
@@ -44,7 +47,7 @@ class Certificate(typing.NamedTuple):
 
     @property
     def residual(self) -> float:
-        return max(self.stationarity, self.primal, self.dual, self.complementarity)
+        return largest((self.stationarity, self.primal, self.dual, self.complementarity))
 
 
 #: The certificate of a step that has none: a relaxed (infeasible) step's
@@ -64,13 +67,19 @@ def kkt_certificate(b, beq, A, lb, ub, f, y_eq, y, Af=None, Aeq=None) -> Certifi
         complementarity  max |y_j gap_j|, gap_j = A_j f - lb_j (y_j > 0)
                          or ub_j - A_j f (y_j < 0)
 
-    Plain floats: b (4), f (4), beq and y_eq (one per equality row) and
-    lb, ub, y (m) as sequences, A as m rows of 4; Aeq as rows of 4 (the
-    moment balance's grasp matrix G, 3 rows), None for the paper's [I2 I2]
-    (2 rows, eqs 13-14). Af (m), the row values a_j . f, when the caller
-    has them (the fast path's last pass over the rows), else computed
-    here. A non-finite f or multiplier gives NO_CERTIFICATE (NaN), never a
-    residual that looks fine.
+    b (4), f (4), beq and y_eq (one per equality row) and lb, ub, y (m) as
+    sequences, A as m rows of 4 floats; Aeq as rows of 4 (the moment
+    balance's grasp matrix G, 3 rows), None for the paper's [I2 I2] (2
+    rows, eqs 13-14). Af (m), the row values a_j . f, when the caller has
+    them (the fast path's last pass over the rows), else computed here.
+
+    Written once for plain floats (the Python solvers) and pydrake symbolic
+    expressions (the distributor's C++ warm start, warm_start.py, builds
+    its certificate from this function): the helpers of generic.py are
+    Python's own max and conditionals on floats. An infinite bound is the
+    float inf in both. For floats, a non-finite f or multiplier gives
+    NO_CERTIFICATE (NaN), never a residual that looks fine (a C++ system
+    refuses to compute a NaN).
     """
     f0, f1, f2, f3 = f
     b0, b1, b2, b3 = b
@@ -79,56 +88,43 @@ def kkt_certificate(b, beq, A, lb, ub, f, y_eq, y, Af=None, Aeq=None) -> Certifi
     sy0 = sy1 = sy2 = sy3 = 0.0     # A^T y
     primal = dual = comp = 0.0
     for a, v, lo, up, yj in zip(A, Af, lb, ub, y):
-        if lo - v > primal:
-            primal = lo - v
-        if v - up > primal:
-            primal = v - up
-        if yj == 0.0:
+        lo_finite, up_finite = finite_constant(lo), finite_constant(up)
+        if lo_finite:
+            primal = maximum(primal, lo - v)
+        if up_finite:
+            primal = maximum(primal, v - up)
+        if type(yj) is float and yj == 0.0:
             continue
-        if yj > 0.0:
-            if -_INF < lo < _INF:
-                comp = max(comp, abs(yj * (v - lo)))
-            else:
-                dual = max(dual, yj)
-        elif yj < 0.0:
-            if -_INF < up < _INF:
-                comp = max(comp, abs(yj * (up - v)))
-            else:
-                dual = max(dual, -yj)
-        else:                       # a NaN multiplier
-            return NO_CERTIFICATE
+        positive, negative = yj > 0.0, yj < 0.0
+        comp = maximum(comp, where(positive, abs(yj * (v - lo)) if lo_finite else 0.0,
+                                   where(negative, abs(yj * (up - v)) if up_finite else 0.0,
+                                         0.0)))
+        dual = maximum(dual, where(positive, 0.0 if lo_finite else yj,
+                                   where(negative, 0.0 if up_finite else -yj, 0.0)))
         a0, a1, a2, a3 = a
         sy0 += a0 * yj
         sy1 += a1 * yj
         sy2 += a2 * yj
         sy3 += a3 * yj
     if Aeq is None:                 # [I2 I2]: written out
-        e0, e1 = beq
-        ye0, ye1 = y_eq
-        stat = max(abs(f0 + b0 - ye0 - sy0), abs(f1 + b1 - ye1 - sy1),
-                   abs(f2 + b2 - ye0 - sy2), abs(f3 + b3 - ye1 - sy3))
-        primal = max(primal, abs(f0 + f2 - e0), abs(f1 + f3 - e1))
-        if not math.isfinite(f0 + f1 + f2 + f3 + ye0 + ye1 + sy0 + sy1 + sy2 + sy3):
-            return NO_CERTIFICATE
-        scale = 1.0 + max(abs(b0), abs(b1), abs(b2), abs(b3), abs(e0), abs(e1),
-                          abs(f0), abs(f1), abs(f2), abs(f3))
-        return Certificate(stat / scale, primal / scale, dual / scale, comp / (scale * scale))
+        Aeq = ((1.0, 0.0, 1.0, 0.0), (0.0, 1.0, 0.0, 1.0))
     g0 = g1 = g2 = g3 = 0.0         # Aeq^T y_eq
     emax = ysum = 0.0
     for (a0, a1, a2, a3), e, ye in zip(Aeq, beq, y_eq):
-        primal = max(primal, abs(a0 * f0 + a1 * f1 + a2 * f2 + a3 * f3 - e))
+        primal = maximum(primal, abs(a0 * f0 + a1 * f1 + a2 * f2 + a3 * f3 - e))
         g0 += a0 * ye
         g1 += a1 * ye
         g2 += a2 * ye
         g3 += a3 * ye
         ysum += ye
-        emax = max(emax, abs(e))
-    stat = max(abs(f0 + b0 - g0 - sy0), abs(f1 + b1 - g1 - sy1),
-               abs(f2 + b2 - g2 - sy2), abs(f3 + b3 - g3 - sy3))
-    if not math.isfinite(f0 + f1 + f2 + f3 + ysum + sy0 + sy1 + sy2 + sy3):
+        emax = maximum(emax, abs(e))
+    stat = largest((abs(f0 + b0 - g0 - sy0), abs(f1 + b1 - g1 - sy1),
+                    abs(f2 + b2 - g2 - sy2), abs(f3 + b3 - g3 - sy3)))
+    if not is_symbolic(stat) and not math.isfinite(f0 + f1 + f2 + f3 + ysum + sy0 + sy1
+                                                   + sy2 + sy3):
         return NO_CERTIFICATE
-    scale = 1.0 + max(abs(b0), abs(b1), abs(b2), abs(b3), emax,
-                      abs(f0), abs(f1), abs(f2), abs(f3))
+    scale = 1.0 + largest((abs(b0), abs(b1), abs(b2), abs(b3), emax,
+                           abs(f0), abs(f1), abs(f2), abs(f3)))
     return Certificate(stat / scale, primal / scale, dual / scale, comp / (scale * scale))
 
 
@@ -148,29 +144,39 @@ def detect_active(A, lb, ub, f, y, tol):
     return side
 
 
-def solve_on_active_set(Q, b, Aeq, beq, A, lb, ub, side):
-    """Solves the KKT equations with the rows of ``side`` held at their
-    bounds and the rest ignored:
+def active_set_kkt_matrix(Q, Aeq, A, side):
+    """(K, G rows) of the KKT equations with the rows of ``side`` held at
+    their bounds (+1 lower, -1 upper) and the rest ignored:
 
-        [Q  -G^T] [f]   [-b]
-        [G   0  ] [y] = [ h]   G = [Aeq; A_W], h = [beq; bounds_W].
+        K [f; y] = [-b; h],   K = [[Q, -G^T], [G, 0]],   G = [Aeq; A_W],
+        h = [beq; bounds_W],
 
-    Returns (f, y_eq, y) with y zero off the working set, or None when the
-    system is singular (the active rows are linearly dependent, or they and
-    the equalities cannot hold together, e.g. the paper's Case 4).
-    """
+    or None when G has dependent rows (the active rows are linearly
+    dependent, or they and the equalities cannot hold together, e.g. the
+    paper's Case 4), or more rows than f has entries."""
     rows = np.flatnonzero(side)
     G = np.vstack([Aeq, A[rows]])
-    h = np.concatenate([beq, np.where(side[rows] > 0, lb[rows], ub[rows])])
     n, m = Q.shape[0], G.shape[0]
+    if m > n or np.linalg.matrix_rank(G) < m:
+        return None
     K = np.zeros((n + m, n + m))
     K[:n, :n] = Q
     K[:n, n:] = -G.T
     K[n:, :n] = G
-    rhs = np.concatenate([-b, h])
-    if m > n or np.linalg.matrix_rank(G) < m:
+    return K, rows
+
+
+def solve_on_active_set(Q, b, Aeq, beq, A, lb, ub, side):
+    """Solves the KKT equations of active_set_kkt_matrix (the rows of
+    ``side`` held at their bounds). Returns (f, y_eq, y) with y zero off
+    the working set, or None when the system is singular."""
+    system = active_set_kkt_matrix(Q, Aeq, A, side)
+    if system is None:
         return None
-    sol = np.linalg.solve(K, rhs)
+    K, rows = system
+    h = np.concatenate([beq, np.where(side[rows] > 0, lb[rows], ub[rows])])
+    n = Q.shape[0]
+    sol = np.linalg.solve(K, np.concatenate([-b, h]))
     f, mult = sol[:n], sol[n:]
     y = np.zeros(len(lb))
     y[rows] = mult[len(beq):]

@@ -29,9 +29,11 @@ import typing
 import numpy as np
 from pydrake.symbolic import MakeVectorVariable, Variable, if_then_else, logical_or
 from pydrake.symbolic import max as symbolic_max
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (BasicVector, Diagram, DiagramBuilder, InputPortIndex,
+                                       LeafSystem)
 from pydrake.systems.primitives import (ConstantVectorSource, Demultiplexer, LinearSystem,
-                                        Multiplexer, Selector, SelectorParams,
+                                        Multiplexer, PortSwitch, Selector, SelectorParams,
                                         SymbolicVectorSystem)
 
 from dualarm_drake.control.certificate import (ACTIVE_SET_ROWS, CERTIFICATE_SIZE, STATUS,
@@ -39,7 +41,8 @@ from dualarm_drake.control.certificate import (ACTIVE_SET_ROWS, CERTIFICATE_SIZE
                                                certificate_slices, split_certificate)
 from dualarm_drake.control.chi import chi_defined
 from dualarm_drake.control.energy_qp import EnergyQP, NonFiniteInput
-from dualarm_drake.control.grasp_matrix import face_frames
+from dualarm_drake.control.grasp_matrix import squeeze
+from dualarm_drake.control.warm_start import WarmStart
 
 __all__ = ["LoadDistribution", "LoadDistributor", "NonFiniteInput", "STATISTICS",
            "PACKED_INPUT", "PACKED_OUTPUT", "split_packed"]
@@ -64,7 +67,8 @@ _IN = dict(zip((name for name, _ in PACKED_INPUT),
 #: Layout of the ``statistics`` output (run-long counters kept in the
 #: Context, so none is lost to a coarse log period).
 STATISTICS = ("steps", "infeasible_steps", "uncertified_steps", "refined_steps",
-              "kkt_residual_max", "first_infeasible_time", "last_infeasible_time")
+              "kkt_residual_max", "first_infeasible_time", "last_infeasible_time",
+              "python_steps")
 
 
 def split_packed(values) -> typing.Dict[str, np.ndarray]:
@@ -88,10 +92,10 @@ class LoadDistributor(LeafSystem):
     balance (EnergyQP.moment_balance) the equality is G f = [f_d; m_d],
     without it m_d is not read (the paper's f_d0 + f_d1 = f_d).
 
-    Output ``packed`` (PACKED_OUTPUT, 25): [f_d0 (2), f_d1 (2) (eqs
-    17-18), certificate (21, certificate.py)]; the certificate's status
+    Output ``packed`` (PACKED_OUTPUT, 26): [f_d0 (2), f_d1 (2) (eqs
+    17-18), certificate (22, certificate.py)]; the certificate's status
     reads [feasible, certified, refined, case_id, chi_defined_x,
-    chi_defined_y]. An infeasible step passes on the least-violating
+    chi_defined_y, python = 1]. An infeasible step passes on the least-violating
     distribution with feasible = 0 and certified = 0 and a NaN kkt part
     (those forces are not certified); a step whose certificate misses its
     tolerance has certified = 0. A NaN or infinite f_d or tau' raises
@@ -135,21 +139,12 @@ class LoadDistributor(LeafSystem):
         self.DeclareVectorOutputPort("packed", sum(n for _, n in PACKED_OUTPUT), self._calc)
 
     def distribute(self, v) -> typing.List[float]:
-        """The packed output (25 floats) of a packed input v (26 floats):
+        """The packed output (26 floats) of a packed input v (26 floats):
         the output callback's whole computation, plain floats."""
         min_normal = None
         if self._release is not None:
-            # The squeeze: the smaller normal force of the previous step,
-            # in the faces' frames of this step (world x for a level box).
-            f0x, f0y, f1x, f1y = v[self._f0x:self._f0x + 4]
-            theta = v[self._theta]
-            if theta == 0.0:
-                squeeze = min(f0x, -f1x)
-            else:
-                (n0x, n0y), (n1x, n1y), _ = face_frames(theta)
-                squeeze = min(n0x * f0x + n0y * f0y, n1x * f1x + n1y * f1y)
-            squeeze -= self._release
-            min_normal = (squeeze, squeeze)
+            floor = squeeze(v[self._f0x:self._f0x + 4], v[self._theta]) - self._release
+            min_normal = (floor, floor)
         step = self.qp.step_data(v[0:2], v[self._tau_prime], self._paper_g, min_normal,
                                  v[self._grasp], v[self._m_d])
         f, side, c, feasible, certified, refined = self.qp.solve_step(step, self._warm(v))
@@ -158,10 +153,27 @@ class LoadDistributor(LeafSystem):
         stationarity, primal, dual, complementarity = c
         return f + [c.residual, stationarity, primal, dual, complementarity,
                     float(feasible), float(certified), float(refined), float(case_id(active)),
-                    float(defined_x), float(defined_y)] + active
+                    float(defined_x), float(defined_y), 1.0] + active
 
     def _calc(self, context, output: BasicVector):
         output.SetFromVector(self.distribute(self._input.Eval(context).tolist()))
+
+
+class WarmOrSolve(LeafSystem):
+    """The PortSwitch selector of LoadDistribution: the C++ warm start's
+    distribution where it certified the step, else the Python leaf's (which
+    the switch then evaluates; it is not evaluated otherwise). Input
+    ``certified`` (1), abstract output ``port`` (InputPortIndex)."""
+
+    def __init__(self, warm_start: int, solve: int):
+        super().__init__()
+        self._warm, self._solve = InputPortIndex(warm_start), InputPortIndex(solve)
+        self._certified = self.DeclareVectorInputPort("certified", 1)
+        self.DeclareAbstractOutputPort("port", lambda: AbstractValue.Make(self._warm), self._calc,
+                                       prerequisites_of_calc={self._certified.ticket()})
+
+    def _calc(self, context, output):
+        output.set_value(self._warm if self._certified.Eval(context)[0] > 0.5 else self._solve)
 
 
 def _held_previous(period: float, initial) -> LinearSystem:
@@ -177,9 +189,9 @@ def _run_statistics(period: float) -> SymbolicVectorSystem:
     """The run statistics (STATISTICS) as a discrete SymbolicVectorSystem,
     advanced every control period with the step that period applies.
 
-    Input [feasible, certified, refined, kkt residual, NaN] of the step;
-    state x = [steps, infeasible, uncertified, refined, r_max, t_first,
-    t_last], zero by default:
+    Input [feasible, certified, refined, python, kkt residual, NaN] of the
+    step; state x = [steps, infeasible, uncertified, refined, r_max,
+    t_first, t_last, python], zero by default:
 
         steps+       = steps + 1
         infeasible+  = infeasible + (feasible ? 0 : 1)
@@ -188,6 +200,7 @@ def _run_statistics(period: float) -> SymbolicVectorSystem:
         r_max+       = feasible ? max(r_max, r_k) : r_max
         t_first+     = !feasible and infeasible = 0 ? t : t_first
         t_last+      = !feasible ? t : t_last
+        python+      = python + python_k  (steps the Python leaf solved)
 
     A relaxed step's residual is NaN (certificate.py): it is selected out
     by ``feasible``, never fed to the max. The output is the state, with
@@ -197,9 +210,9 @@ def _run_statistics(period: float) -> SymbolicVectorSystem:
     """
     t = Variable("t")
     x = MakeVectorVariable(len(STATISTICS), "statistics")
-    u = MakeVectorVariable(5, "step")
-    steps, infeasible, uncertified, refined, r_max, t_first, t_last = x
-    feasible_k, certified_k, refined_k, residual_k, nan = u
+    u = MakeVectorVariable(6, "step")
+    steps, infeasible, uncertified, refined, r_max, t_first, t_last, python = x
+    feasible_k, certified_k, refined_k, python_k, residual_k, nan = u
     feasible = feasible_k > 0.5
     dynamics = [steps + 1.0,
                 infeasible + if_then_else(feasible, 0.0, 1.0),
@@ -207,11 +220,12 @@ def _run_statistics(period: float) -> SymbolicVectorSystem:
                 refined + refined_k,
                 if_then_else(feasible, symbolic_max(r_max, residual_k), r_max),
                 if_then_else(logical_or(feasible, infeasible > 0.5), t_first, t),
-                if_then_else(feasible, t_last, t)]
+                if_then_else(feasible, t_last, t),
+                python + python_k]
     output = [steps, infeasible, uncertified, refined,
               if_then_else(steps - infeasible > 0.5, r_max, nan),
               if_then_else(infeasible > 0.5, t_first, nan),
-              if_then_else(infeasible > 0.5, t_last, nan)]
+              if_then_else(infeasible > 0.5, t_last, nan), python]
     return SymbolicVectorSystem(time=t, state=x, input=u, dynamics=dynamics, output=output,
                                 time_period=period)
 
@@ -222,7 +236,7 @@ class LoadDistribution(Diagram):
 
     Inputs ``f_d`` (2), ``m_d`` (1), ``tau_prime0``, ``tau_prime1`` (2
     each), ``grasp`` (5, grasp_matrix.ContactGeometry). Outputs
-    ``f_d0``, ``f_d1`` (2 each), ``certificate`` (21, certificate.py) and
+    ``f_d0``, ``f_d1`` (2 each), ``certificate`` (22, certificate.py) and
     ``statistics`` (STATISTICS: run-long counters, kkt_residual_max over
     the feasible steps; NaN where no such step yet).
 
@@ -241,12 +255,20 @@ class LoadDistribution(Diagram):
     """
 
     def __init__(self, qp: EnergyQP, *, internal_force=(0.0, 0.0), paper_g=None,
-                 release_rate=None, period=1e-3, initial_forces=None, initial_side=None):
+                 release_rate=None, period=1e-3, initial_forces=None, initial_side=None,
+                 rows_turn=False, compiled_warm_start=True):
         super().__init__()
         self.qp = qp
         self.internal_force = tuple(float(v) for v in internal_force)
         leaf = LoadDistributor(qp, paper_g=paper_g, release_rate=release_rate, period=period)
         self.leaf = leaf
+        #: The C++ warm start (warm_start.WarmStart), where the rows do not
+        #: turn and the solver is the active-set one; None: every step is
+        #: the Python leaf's.
+        self.warm_start = None
+        if (compiled_warm_start and qp.solver_name == "active_set" and not qp.moment_balance
+                and not rows_turn):
+            self.warm_start = WarmStart(qp, paper_g=leaf._paper_g, release=leaf._release)
         forces = [0.0] * 4 if initial_forces is None else [float(v) for v in initial_forces]
         side = [0] * len(qp.row_names) if initial_side is None else list(initial_side)
         #: The previous step's part held before the first step: forces (4),
@@ -273,6 +295,7 @@ class LoadDistribution(Diagram):
                 Pick(input_port_index=0, input_offset=status + STATUS.index("feasible")),
                 Pick(input_port_index=0, input_offset=status + STATUS.index("certified")),
                 Pick(input_port_index=0, input_offset=status + STATUS.index("refined")),
+                Pick(input_port_index=0, input_offset=status + STATUS.index("python")),
                 Pick(input_port_index=0, input_offset=_CERT["kkt"].start),
                 Pick(input_port_index=1, input_offset=0)])]
         select = b.AddNamedSystem("select", Selector(params))
@@ -284,8 +307,27 @@ class LoadDistribution(Diagram):
             b.ExportInput(mux.get_input_port(i), name)
         b.Connect(hold.get_output_port(), mux.get_input_port(len(PACKED_INPUT) - 1))
         b.Connect(mux.get_output_port(), leaf.get_input_port())
-        b.Connect(leaf.get_output_port(), demux.get_input_port())
-        b.Connect(leaf.get_output_port(), select.get_input_port(0))
+        applied = leaf.get_output_port()
+        if self.warm_start is not None:
+            warm = b.AddNamedSystem("warm_start", self.warm_start)
+            switch = b.AddNamedSystem("switch", PortSwitch(sum(n for _, n in PACKED_OUTPUT)))
+            choice = b.AddNamedSystem("choice", WarmOrSolve(
+                switch.DeclareInputPort("warm_start").get_index(),
+                switch.DeclareInputPort("solve").get_index()))
+            tau_prime = b.AddNamedSystem("pack_tau_prime", Multiplexer([2, 2]))
+            b.ConnectInput("f_d", warm.GetInputPort("f_d"))
+            b.ConnectInput("tau_prime0", tau_prime.get_input_port(0))
+            b.ConnectInput("tau_prime1", tau_prime.get_input_port(1))
+            b.Connect(tau_prime.get_output_port(), warm.GetInputPort("tau_prime"))
+            b.Connect(hold.get_output_port(), warm.GetInputPort("previous"))
+            b.Connect(warm.GetOutputPort("packed"), switch.GetInputPort("warm_start"))
+            b.Connect(leaf.get_output_port(), switch.GetInputPort("solve"))
+            b.Connect(warm.GetOutputPort("certified"), choice.get_input_port())
+            b.Connect(choice.get_output_port(), switch.get_port_selector_input_port())
+            applied = switch.get_output_port()
+        self._applied = applied
+        b.Connect(applied, demux.get_input_port())
+        b.Connect(applied, select.get_input_port(0))
         b.Connect(nan.get_output_port(), select.get_input_port(1))
         b.Connect(select.get_output_port(0), hold.get_input_port())
         b.Connect(select.get_output_port(1), stats.get_input_port())
@@ -296,10 +338,16 @@ class LoadDistribution(Diagram):
 
     split_certificate = staticmethod(split_certificate)
 
+    @property
+    def applied(self):
+        """The packed output port (PACKED_OUTPUT) of the step applied: the
+        warm start's or the Python leaf's, as the switch chose."""
+        return self._applied
+
     def solution(self, root_context) -> typing.Dict[str, np.ndarray]:
         """This step's packed output, split (split_packed), at a root context."""
-        return split_packed(self.leaf.get_output_port().Eval(
-            self.leaf.GetMyContextFromRoot(root_context)))
+        system = self._applied.get_system()
+        return split_packed(self._applied.Eval(system.GetMyContextFromRoot(root_context)))
 
     def infeasible_steps(self, root_context) -> int:
         """Infeasible steps counted so far (the statistics' state)."""

@@ -6,8 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pydrake.symbolic as sym
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import SymbolicVectorSystem, TrajectorySource, ZeroOrderHold
+from pydrake.systems.primitives import LinearSystem, TrajectorySource, ZeroOrderHold
 from pydrake.trajectories import PiecewisePolynomial
+
+from dualarm_drake.control.affine import symbolic_values
 
 #: How long the path's hold segment after the last waypoint lasts [s]; past
 #: it the polynomial holds its last value with zero slope anyway.
@@ -127,7 +129,7 @@ class ReferenceTrajectory(Diagram):
     x_r(t_k)).
 
     Output ``tirt`` = [x_t, xd_t] (6): the TIRT of eq. (83), a discrete
-    SymbolicVectorSystem (period T) built from tirt_step. It starts at the
+    LinearSystem (period T) whose matrices are read off tirt_step. It starts at the
     measured object state: set_initial_state() writes it into the context
     before the simulator initialises, so an initial error or a velocity
     step of the path is absorbed smoothly (docs/theory.md §3).
@@ -148,13 +150,18 @@ class ReferenceTrajectory(Diagram):
             builder.Connect(reference, self._hold.get_input_port())
             reference = self._hold.get_output_port()
 
+        # tirt_step is linear in [x_t; xd_t] and the reference: its matrices,
+        # read off the formula, make a C++ LinearSystem.
         x = sym.MakeVectorVariable(6, "x_t")
         r = sym.MakeVectorVariable(9, "r")
         with np.errstate(all="ignore"):  # numpy's object loops read stale FP flags
             x_next, xd_next, _ = tirt_step(x[:3], x[3:], r[:3], r[3:6], r[6:],
                                            np.asarray(kp, float), np.asarray(kv, float), self._T)
-        self._tirt = builder.AddNamedSystem("tirt", SymbolicVectorSystem(
-            state=x, input=r, dynamics=np.r_[x_next, xd_next], output=x, time_period=self._T))
+        M, m0 = sym.DecomposeAffineExpressions(symbolic_values(lambda: np.r_[x_next, xd_next], []),
+                                               np.r_[x, r])
+        assert not np.any(m0)
+        self._tirt = builder.AddNamedSystem("tirt", LinearSystem(
+            A=M[:, :6], B=M[:, 6:], C=np.eye(6), D=np.zeros((6, 9)), time_period=self._T))
         builder.Connect(reference, self._tirt.get_input_port())
         builder.ExportOutput(reference, "reference")
         builder.ExportOutput(self._tirt.get_output_port(), "tirt")

@@ -1,0 +1,169 @@
+"""The distributor's C++ warm start (control/warm_start.py): it solves and
+certifies a step on the held active set exactly where the Python solver
+would, refuses every step it cannot certify, and leaves the closed loop's
+figures where the Python solver puts them."""
+
+import numpy as np
+import pytest
+
+from dualarm_drake.control.certificate import split_certificate
+from dualarm_drake.control.energy_qp import EnergyQP, GraspLimits
+from dualarm_drake.control.load_distributor import LoadDistribution, split_packed
+from dualarm_drake.control.warm_start import WarmStart, active_set_code, working_sets
+
+G = 9.81
+LIMITS = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0)
+EFFORT = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0,
+                     effort_limits=[70.0, 70.0, 70.0, 70.0], tangential_margin=(0.3, 0.4),
+                     normal_margin=(0.2, 0.1))
+PAPER_G = [3 * G, 0.0, 2 * G, 0.0]
+
+
+def _steps(n, seed):
+    """Random (f_d, tau', previous forces) of the size the ramps see."""
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        yield (rng.uniform(-40, 40, 2),
+               np.r_[rng.uniform(10, 60), rng.uniform(-10, 10), rng.uniform(10, 60),
+                     rng.uniform(-10, 10)],
+               np.r_[rng.uniform(5, 30), rng.uniform(-5, 5), -rng.uniform(5, 30),
+                     rng.uniform(-5, 5)])
+
+
+def _warm(system, f_d, tau_prime, previous):
+    context = system.CreateDefaultContext()
+    system.GetInputPort("f_d").FixValue(context, f_d)
+    system.GetInputPort("tau_prime").FixValue(context, tau_prime)
+    system.GetInputPort("previous").FixValue(context, previous)
+    return system.GetOutputPort("packed").Eval(context).copy()
+
+
+def test_working_sets_are_the_independent_pairs_of_grasp_rows():
+    """The paper's rows: no row, each of h3..h8, and the 15 pairs but the
+    three that are parallel in the plane of feasible forces (h3 with h4,
+    h5 with h8, h6 with h7): 1 + 6 + 12 = 19 sets, each code distinct.
+    Effort rows never enter a working set."""
+    sets = working_sets(EnergyQP(LIMITS, solver="active_set"))
+    assert len(sets) == 19
+    pairs = {tuple(j for j, s in enumerate(side) if s) for side in sets if sum(map(abs, side)) == 2}
+    assert not pairs & {(0, 1), (2, 5), (3, 4)} and len(pairs) == 12
+    assert all(s in (0, 1) for side in sets for s in side)
+    qp = EnergyQP(EFFORT, solver="active_set")
+    assert all(not any(side[6:]) for side in working_sets(qp)) and len(working_sets(qp)) == 19
+    codes = [active_set_code(list(map(float, side)) + [0.0] * 4) for side in sets]
+    assert len(set(codes)) == len(codes)
+
+
+@pytest.mark.parametrize("limits, options", [
+    (LIMITS, {}),
+    (LIMITS, {"release": 0.2, "paper_g": PAPER_G}),
+    (EFFORT, {"release": 0.2}),
+])
+def test_warm_start_equals_the_python_solver_on_the_held_active_set(limits, options):
+    """Held active set = this step's optimal one (the common step): the C++
+    warm start certifies it (KKT residual <= 1e-12), its forces are the
+    Python solver's to 1e-12 of the force scale, its active set, case and
+    chi flags are the same, python = 0. Held active set not the optimal
+    one: certified = 0, whatever the forces it computed."""
+    qp = EnergyQP(limits, solver="active_set")
+    system = WarmStart(qp, **options)
+    leaf = LoadDistribution(qp, paper_g=None if "paper_g" not in options else
+                            [PAPER_G[:2], PAPER_G[2:]],
+                            release_rate=1e3 * options.get("release", 0.0) or None).leaf
+    hits = misses = 0
+    for f_d, tau_prime, forces in _steps(200, 3):
+        floor = min(forces[0], -forces[2]) - options["release"] if "release" in options else None
+        d = qp.solve(f_d, tau_prime, cost_tau_prime=options.get("paper_g"),
+                     min_normal=None if floor is None else (floor, floor))
+        if not d.feasible:                          # the effort rows cannot all hold
+            continue
+        assert d.certified
+        python = np.array(leaf.distribute(
+            np.r_[f_d, 0.0, tau_prime, 0.0, 0.0, 0.0, 0.0, 0.0, forces, d.active_set].tolist()))
+        out = _warm(system, f_d, tau_prime, np.r_[forces, d.active_set])
+        parts, reference = split_packed(out), split_packed(python)
+        scale = 1 + np.abs(d.f).max()
+        if not any(d.side[6:]):                     # no effort row active
+            hits += 1
+            assert parts["status"][1] == 1 and parts["kkt"][0] <= 1e-12
+            np.testing.assert_allclose(parts["f"], d.f, rtol=0, atol=1e-12 * scale)
+            np.testing.assert_array_equal(parts["active_set"], reference["active_set"])
+            np.testing.assert_array_equal(parts["status"][[0, 2, 3, 4, 5]],
+                                          reference["status"][[0, 2, 3, 4, 5]])
+            assert parts["status"][6] == 0 and reference["status"][6] == 1
+            np.testing.assert_allclose(parts["kkt"], reference["kkt"], rtol=0, atol=1e-13)
+        else:
+            assert parts["status"][1] == 0
+        # A wrong held active set: a row of this step's optimum dropped, or
+        # an inactive one added, never certifies.
+        wrong = np.array(d.active_set, float)
+        active = np.flatnonzero(wrong[:6])
+        wrong[active[0] if len(active) else 0] = 0.0 if len(active) else 1.0
+        out = _warm(system, f_d, tau_prime, np.r_[forces, wrong])
+        if split_packed(out)["status"][1] == 1:
+            # Only where the dropped row was weakly active (zero multiplier).
+            np.testing.assert_allclose(split_packed(out)["f"], d.f, atol=1e-9 * scale)
+        else:
+            misses += 1
+    assert hits >= 100 and misses >= 100
+
+
+def test_load_distribution_applies_the_python_step_where_the_warm_start_fails():
+    """Through LoadDistribution (PortSwitch): a held active set that is
+    this step's gives the warm start's forces (python = 0); one that is not
+    gives the Python leaf's packed output bit for bit (python = 1); both
+    are certified, and the two systems built with and without the warm
+    start agree to 1e-12."""
+    qp = EnergyQP(LIMITS, solver="active_set")
+    with_warm = LoadDistribution(qp, release_rate=200.0)
+    without = LoadDistribution(qp, release_rate=200.0, compiled_warm_start=False)
+    assert with_warm.warm_start is not None and without.warm_start is None
+    served = {0.0: 0, 1.0: 0}
+    for f_d, tau_prime, forces in _steps(60, 5):
+        for side in (qp.solve(f_d, tau_prime).active_set, [0.0] * 10):
+            values = []
+            for system in (with_warm, without):
+                context = system.CreateDefaultContext()
+                for name, value in (("f_d", f_d), ("m_d", [0.0]), ("grasp", [0.0] * 5),
+                                    ("tau_prime0", tau_prime[:2]), ("tau_prime1", tau_prime[2:])):
+                    system.GetInputPort(name).FixValue(context, value)
+                hold = system.GetSubsystemByName("previous_step")
+                hold.GetMyMutableContextFromRoot(context).SetDiscreteState(np.r_[forces, side])
+                values.append(system.solution(context))
+                if system is with_warm:
+                    leaf = system.leaf.get_output_port().Eval(
+                        system.leaf.GetMyContextFromRoot(context))
+            warm, python = values
+            served[warm["status"][6]] += 1
+            assert warm["status"][1] == 1 and python["status"][6] == 1
+            np.testing.assert_allclose(warm["f"], python["f"], rtol=0,
+                                       atol=1e-12 * (1 + np.abs(python["f"]).max()))
+            if warm["status"][6] == 1:
+                np.testing.assert_array_equal(np.concatenate(list(warm.values())[:1] +
+                                                             [leaf[4:]]), leaf)
+    assert served[0.0] >= 30 and served[1.0] >= 30
+
+
+@pytest.mark.slow
+def test_paper_ramp_with_the_warm_start_is_the_python_solvers_run():
+    """paper_ramp, 12 s: the C++ warm start serves all but a handful of
+    the 12000 steps (measured: 5, the steps where the active set changes
+    and no held set is this step's); the run's figures are the Python
+    solver's (compiled_warm_start = false) to rounding: the box's path to
+    1e-10 m (measured 6e-12 m), the forces to 1e-6 N (measured 3e-7 N of 15 N)."""
+    from dualarm_drake.scenario import load_scenario, replace
+    from dualarm_drake.simulate import simulate
+    runs = [simulate(scenario=replace(load_scenario("paper_ramp"),
+                                      **{"distributor.compiled_warm_start": flag}), figures=False)
+            for flag in (True, False)]
+    (warm, python) = (r.summary for r in runs)
+    assert warm["python_steps"] <= 20 and python["python_steps"] == 12000
+    assert warm["distributor_steps"] == python["distributor_steps"] == 12000
+    for s in (warm, python):
+        assert s["status"] == "completed" and s["grasp_held"]
+        assert s["infeasible_steps"] == s["uncertified_steps"] == 0
+        assert s["kkt_residual_max"] <= 1e-14
+    assert warm["final_position_error"] == pytest.approx(python["final_position_error"], abs=1e-12)
+    assert warm["slip_max"] == pytest.approx(python["slip_max"], abs=1e-12)
+    np.testing.assert_allclose(runs[0].logs["x_obj"], runs[1].logs["x_obj"], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(runs[0].logs["f_d0"], runs[1].logs["f_d0"], rtol=0, atol=1e-6)
