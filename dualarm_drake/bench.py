@@ -135,6 +135,7 @@ def distributor_timings(scenario, run, samples=2000):
     from dualarm_drake.control.energy_qp import J_BLOCK, EnergyQP
     from dualarm_drake.control.grasp_matrix import contact_geometry
     from dualarm_drake.control.load_distributor import LoadDistribution, split_packed
+    from dualarm_drake.control.warm_start import active_set_code
     from dualarm_drake.design import make_energy_qp
     L = run.logs
     idx = np.linspace(0, len(L["t"]) - 1, min(samples, len(L["t"]))).astype(int)
@@ -149,7 +150,8 @@ def distributor_timings(scenario, run, samples=2000):
     # The previous logged sample's forces and active set (the loop feeds
     # back the previous step's: its warm start).
     before = np.maximum(idx - 1, 0)
-    previous = np.hstack([L["f_d0"][before], L["f_d1"][before], L["active_set"][before]])
+    previous = np.hstack([L["f_d0"][before], L["f_d1"][before], L["active_set"][before],
+                          active_set_code(L["active_set"][before].T)[:, None]])
     system = LoadDistribution(make_energy_qp(scenario), rows_turn=turning,
                               compiled_warm_start=scenario.distributor.compiled_warm_start)
     context = system.CreateDefaultContext()

@@ -11,6 +11,7 @@ from dualarm_drake.control.closed_form import paper_closed_form
 from dualarm_drake.control.energy_qp import J_BLOCK, EnergyQP, GraspLimits
 from dualarm_drake.control.kkt import kkt_certificate, solve_on_active_set
 from dualarm_drake.control.load_distributor import LoadDistribution, NonFiniteInput
+from dualarm_drake.control.warm_start import active_set_code
 
 G = 9.81
 LIMITS = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0)
@@ -264,6 +265,7 @@ def test_distributor_equals_the_qp_solved_directly(solver):
         for f_d, tau_prime in random_problems(100, 9):
             previous = np.r_[rng.uniform(5, 30), rng.uniform(-5, 5), -rng.uniform(5, 30),
                              rng.uniform(-5, 5), rng.integers(-1, 2, 10)]
+            previous = np.r_[previous, active_set_code(previous[4:])]
             context = leaf.CreateDefaultContext()
             leaf.get_input_port().FixValue(context, np.r_[f_d, 0.0, tau_prime, LEVEL, previous])
             out = leaf.get_output_port().Eval(context)
@@ -566,7 +568,7 @@ def test_distributor_with_moment_balance_equals_the_qp():
         system = LoadDistribution(qp, release_rate=200.0)
         leaf = system.leaf
         for f_d, tau_prime, grasp, m_d in rotated_problems(50, 16):
-            previous = np.r_[20.0, 0.0, -20.0, 0.0, np.zeros(10)]
+            previous = np.r_[20.0, 0.0, -20.0, 0.0, np.zeros(10), 0.0]   # code 0: none active
             outs = []
             for moment in (m_d, m_d + 0.5):
                 context = leaf.CreateDefaultContext()

@@ -30,11 +30,17 @@ def _steps(n, seed):
                      rng.uniform(-5, 5)])
 
 
-def _warm(system, f_d, tau_prime, previous):
+def _held(forces, active_set):
+    """The previous_step hold's output: forces, active set, its code."""
+    return np.r_[forces, active_set, active_set_code(list(active_set))]
+
+
+def _warm(system, f_d, tau_prime, forces, active_set):
     context = system.CreateDefaultContext()
     system.GetInputPort("f_d").FixValue(context, f_d)
-    system.GetInputPort("tau_prime").FixValue(context, tau_prime)
-    system.GetInputPort("previous").FixValue(context, previous)
+    system.GetInputPort("tau_prime0").FixValue(context, tau_prime[:2])
+    system.GetInputPort("tau_prime1").FixValue(context, tau_prime[2:])
+    system.GetInputPort("previous").FixValue(context, _held(forces, active_set))
     return system.GetOutputPort("packed").Eval(context).copy()
 
 
@@ -79,8 +85,8 @@ def test_warm_start_equals_the_python_solver_on_the_held_active_set(limits, opti
             continue
         assert d.certified
         python = np.array(leaf.distribute(
-            np.r_[f_d, 0.0, tau_prime, 0.0, 0.0, 0.0, 0.0, 0.0, forces, d.active_set].tolist()))
-        out = _warm(system, f_d, tau_prime, np.r_[forces, d.active_set])
+            np.r_[f_d, 0.0, tau_prime, 0.0, 0.0, 0.0, 0.0, 0.0, _held(forces, d.active_set)].tolist()))
+        out = _warm(system, f_d, tau_prime, forces, d.active_set)
         parts, reference = split_packed(out), split_packed(python)
         scale = 1 + np.abs(d.f).max()
         if not any(d.side[6:]):                     # no effort row active
@@ -99,7 +105,7 @@ def test_warm_start_equals_the_python_solver_on_the_held_active_set(limits, opti
         wrong = np.array(d.active_set, float)
         active = np.flatnonzero(wrong[:6])
         wrong[active[0] if len(active) else 0] = 0.0 if len(active) else 1.0
-        out = _warm(system, f_d, tau_prime, np.r_[forces, wrong])
+        out = _warm(system, f_d, tau_prime, forces, wrong)
         if split_packed(out)["status"][1] == 1:
             # Only where the dropped row was weakly active (zero multiplier).
             np.testing.assert_allclose(split_packed(out)["f"], d.f, atol=1e-9 * scale)
@@ -128,7 +134,7 @@ def test_load_distribution_applies_the_python_step_where_the_warm_start_fails():
                                     ("tau_prime0", tau_prime[:2]), ("tau_prime1", tau_prime[2:])):
                     system.GetInputPort(name).FixValue(context, value)
                 hold = system.GetSubsystemByName("previous_step")
-                hold.GetMyMutableContextFromRoot(context).SetDiscreteState(np.r_[forces, side])
+                hold.GetMyMutableContextFromRoot(context).SetDiscreteState(_held(forces, side))
                 values.append(system.solution(context))
                 if system is with_warm:
                     leaf = system.leaf.get_output_port().Eval(

@@ -1,22 +1,26 @@
 """The load distributor as Drake systems: the energy QP of section 5
 (energy_qp.EnergyQP) solved and certified every control step.
 
-    f_d, m_d, tau'_0, tau'_1, grasp
-                        --> Multiplexer --packed--> LoadDistributor --packed--> Demultiplexer
-                                ^                       (1 Python call)  |      --> f_d0, f_d1, certificate
-                                |                                        v
-                            previous_step <---- Selector (forces, active set; step status)
-                            (held one period)                            |
-                                                                         v
-                                                      run_statistics (SymbolicVectorSystem)
-                                                                         --> statistics
+    f_d, tau'_0, tau'_1 --------------------> WarmStart (C++) --+--> certified --> WarmOrSolve
+    f_d, m_d, tau'_0, tau'_1, grasp                              |                    | port
+          --> Multiplexer --packed--> LoadDistributor (Python) --+--> PortSwitch <----+
+                  ^                                                      |
+                  |                                                      v
+            previous_step <-- forces, active set --- Selector <-- the step applied
+            (held one period, its code formed)          |    --> f_d0, f_d1, certificate
+                                                        +--> run_statistics --> statistics
 
-LoadDistributor is the only Python system: a stateless LeafSystem with one
-packed input, one packed output and one callback per step. Everything that
-persists from step to step (the previous step's forces for the squeeze
-release limit, its active set for the warm start, the run statistics) is
-state in the Context, kept and advanced by Drake's C++ primitives, so a
-cloned context or a second simulation shares nothing.
+Every step the C++ warm start (warm_start.py) solves the QP on the
+previous step's active set and certifies it; the PortSwitch evaluates the
+Python LoadDistributor (the certified active-set solver, then Drake's
+MathematicalProgram with Clarabel) only where it could not, and the
+WarmOrSolve selector (one small Python callback a step) tells it which.
+Everything that persists from step to step (the previous step's forces
+for the squeeze release limit, its active set for the warm start, the run
+statistics) is state in the Context, kept and advanced by Drake's C++
+primitives, so a cloned context or a second simulation shares nothing.
+Where the rows turn (a free box) or the solver is a MathematicalProgram
+one, there is no warm start and the Python leaf solves every step.
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ from pydrake.symbolic import max as symbolic_max
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (BasicVector, Diagram, DiagramBuilder, InputPortIndex,
                                        LeafSystem)
-from pydrake.systems.primitives import (ConstantVectorSource, Demultiplexer, LinearSystem,
+from pydrake.systems.primitives import (ConstantVectorSource, LinearSystem,
                                         Multiplexer, PortSwitch, Selector, SelectorParams,
                                         SymbolicVectorSystem)
 
@@ -42,7 +46,8 @@ from dualarm_drake.control.certificate import (ACTIVE_SET_ROWS, CERTIFICATE_SIZE
 from dualarm_drake.control.chi import chi_defined
 from dualarm_drake.control.energy_qp import EnergyQP, NonFiniteInput
 from dualarm_drake.control.grasp_matrix import squeeze
-from dualarm_drake.control.warm_start import WarmStart
+from dualarm_drake.control.affine import affine_map
+from dualarm_drake.control.warm_start import WarmStart, active_set_code
 
 __all__ = ["LoadDistribution", "LoadDistributor", "NonFiniteInput", "STATISTICS",
            "PACKED_INPUT", "PACKED_OUTPUT", "split_packed"]
@@ -53,9 +58,10 @@ PACKED_OUTPUT = (("f_d0", 2), ("f_d1", 2), ("certificate", CERTIFICATE_SIZE))
 #: Where the certificate's parts sit in the packed output.
 _CERT = certificate_slices(4)
 #: What the distributor reads back of its previous step: the forces (the
-#: squeeze release limit) and the active set (the warm start). The kkt part
-#: is left out: it is NaN on relaxed steps.
-PREVIOUS = (("forces", 4), ("active_set", len(ACTIVE_SET_ROWS)))
+#: squeeze release limit), the active set (the warm start) and its code
+#: (warm_start.active_set_code, formed by the hold). The kkt part is left
+#: out: it is NaN on relaxed steps.
+PREVIOUS = (("forces", 4), ("active_set", len(ACTIVE_SET_ROWS)), ("code", 1))
 _PREVIOUS_SIZE = sum(n for _, n in PREVIOUS)
 #: Layout of the leaf's packed input: the diagram's inputs, then the held
 #: previous step.
@@ -84,11 +90,11 @@ class LoadDistributor(LeafSystem):
     """Splits the object force f_d between the arms (sections 3-5), one
     certified solve per call, no state and no events.
 
-    Input ``packed`` (PACKED_INPUT, 26): [f_d (2), m_d (1) (the object
+    Input ``packed`` (PACKED_INPUT, 27): [f_d (2), m_d (1) (the object
     law's wrench w_d = [f_d; m_d]), tau'_0 (2), tau'_1 (2) (eq 44, from
     ArmActuation), grasp (5) (grasp_matrix.ContactGeometry: [r_0x, r_0y,
-    r_1x, r_1y, theta]), previous (14): the previous step's forces (4) and
-    active set (10)]. The grasp rows turn with theta; with the QP's moment
+    r_1x, r_1y, theta]), previous (15): the previous step's forces (4),
+    active set (10) and its code (1, warm_start.active_set_code)]. The grasp rows turn with theta; with the QP's moment
     balance (EnergyQP.moment_balance) the equality is G f = [f_d; m_d],
     without it m_d is not read (the paper's f_d0 + f_d1 = f_d).
 
@@ -139,7 +145,7 @@ class LoadDistributor(LeafSystem):
         self.DeclareVectorOutputPort("packed", sum(n for _, n in PACKED_OUTPUT), self._calc)
 
     def distribute(self, v) -> typing.List[float]:
-        """The packed output (26 floats) of a packed input v (26 floats):
+        """The packed output (26 floats) of a packed input v (27 floats):
         the output callback's whole computation, plain floats."""
         min_normal = None
         if self._release is not None:
@@ -177,11 +183,16 @@ class WarmOrSolve(LeafSystem):
 
 
 def _held_previous(period: float, initial) -> LinearSystem:
-    """x[k+1] = u[k], y = x: a zero-order hold whose default state is
-    ``initial`` (Drake's ZeroOrderHold has a zero default state)."""
+    """x[k+1] = [u[k]; code(u[k])], y = x: a zero-order hold of the
+    previous step's forces and active set u (14) that also forms the
+    active set's code (warm_start.active_set_code, linear), its default
+    state ``initial`` (14, the code appended)."""
     n = len(initial)
-    hold = LinearSystem(np.zeros((n, n)), np.eye(n), np.eye(n), np.zeros((n, n)), period)
-    hold.configure_default_state(np.asarray(initial, float))
+    code, offset = affine_map(lambda u: [active_set_code(u[4:])], [n])
+    assert not offset.any()
+    B = np.vstack([np.eye(n), code])
+    hold = LinearSystem(np.zeros((n + 1, n + 1)), B, np.eye(n + 1), np.zeros((n + 1, n)), period)
+    hold.configure_default_state(np.r_[initial, code @ np.asarray(initial, float)])
     return hold
 
 
@@ -271,14 +282,13 @@ class LoadDistribution(Diagram):
             self.warm_start = WarmStart(qp, paper_g=leaf._paper_g, release=leaf._release)
         forces = [0.0] * 4 if initial_forces is None else [float(v) for v in initial_forces]
         side = [0] * len(qp.row_names) if initial_side is None else list(initial_side)
-        #: The previous step's part held before the first step: forces (4),
-        #: active set (10).
+        #: The previous step's forces (4) and active set (10) held before
+        #: the first step (the hold appends their code).
         self.initial_previous = previous = forces + active_set_vector(leaf._index, side)
 
         b = DiagramBuilder()
         b.AddNamedSystem("energy_qp", leaf)
         mux = b.AddNamedSystem("pack_inputs", Multiplexer([n for _, n in PACKED_INPUT]))
-        demux = b.AddNamedSystem("unpack_outputs", Demultiplexer([n for _, n in PACKED_OUTPUT]))
         nan = b.AddNamedSystem("not_yet", ConstantVectorSource([math.nan]))
         params = SelectorParams()
         In, Out, Pick = (SelectorParams.InputPortParams, SelectorParams.OutputPortParams,
@@ -286,7 +296,12 @@ class LoadDistribution(Diagram):
         params.inputs = [In(name="packed", size=sum(n for _, n in PACKED_OUTPUT)),
                          In(name="not_yet", size=1)]
         status = _CERT["status"].start
-        params.outputs = [
+        outputs, start = [], 0
+        for name, size in PACKED_OUTPUT:   # f_d0, f_d1, certificate
+            outputs.append(Out(name=name, selections=[
+                Pick(input_port_index=0, input_offset=start + i) for i in range(size)]))
+            start += size
+        params.outputs = outputs + [
             Out(name="previous", selections=[
                 Pick(input_port_index=0, input_offset=i)
                 for i in list(range(4)) + list(range(_CERT["active_set"].start,
@@ -314,11 +329,8 @@ class LoadDistribution(Diagram):
             choice = b.AddNamedSystem("choice", WarmOrSolve(
                 switch.DeclareInputPort("warm_start").get_index(),
                 switch.DeclareInputPort("solve").get_index()))
-            tau_prime = b.AddNamedSystem("pack_tau_prime", Multiplexer([2, 2]))
-            b.ConnectInput("f_d", warm.GetInputPort("f_d"))
-            b.ConnectInput("tau_prime0", tau_prime.get_input_port(0))
-            b.ConnectInput("tau_prime1", tau_prime.get_input_port(1))
-            b.Connect(tau_prime.get_output_port(), warm.GetInputPort("tau_prime"))
+            for name in ("f_d", "tau_prime0", "tau_prime1"):
+                b.ConnectInput(name, warm.GetInputPort(name))
             b.Connect(hold.get_output_port(), warm.GetInputPort("previous"))
             b.Connect(warm.GetOutputPort("packed"), switch.GetInputPort("warm_start"))
             b.Connect(leaf.get_output_port(), switch.GetInputPort("solve"))
@@ -326,13 +338,12 @@ class LoadDistribution(Diagram):
             b.Connect(choice.get_output_port(), switch.get_port_selector_input_port())
             applied = switch.get_output_port()
         self._applied = applied
-        b.Connect(applied, demux.get_input_port())
         b.Connect(applied, select.get_input_port(0))
         b.Connect(nan.get_output_port(), select.get_input_port(1))
-        b.Connect(select.get_output_port(0), hold.get_input_port())
-        b.Connect(select.get_output_port(1), stats.get_input_port())
-        for i, (name, _) in enumerate(PACKED_OUTPUT):
-            b.ExportOutput(demux.get_output_port(i), name)
+        b.Connect(select.GetOutputPort("previous"), hold.get_input_port())
+        b.Connect(select.GetOutputPort("step"), stats.get_input_port())
+        for name, _ in PACKED_OUTPUT:
+            b.ExportOutput(select.GetOutputPort(name), name)
         b.ExportOutput(stats.get_output_port(), "statistics")
         b.BuildInto(self)
 

@@ -13,7 +13,7 @@ step's data: [f; y_eq; y_W] = K_W^-1 [-b; beq; h_W]. The data are those
 of EnergyQP (linear_term, _bounds) and the squeeze release limit
 (grasp_matrix.squeeze), evaluated on symbolic inputs:
 
-    the held active set s (ACTIVE_SET_ROWS) --> its code sum_j (s_j + 1) 3^j
+    the held active set s (ACTIVE_SET_ROWS) --> its code sum_j s_j 3^j
     the held forces --> the squeeze floor of h3, h4
     the step's tau', f_d, floor and code
       --> every working set W (its sides on the rows' finite bounds, its
@@ -43,23 +43,16 @@ import math
 import numpy as np
 import pydrake.symbolic as sym
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import (ConstantVectorSource, Demultiplexer, Multiplexer,
-                                        Selector, SelectorParams, SymbolicVectorSystem)
+from pydrake.systems.primitives import Selector, SelectorParams, SymbolicVectorSystem
 
-from dualarm_drake.control.affine import affine_map, static_affine, symbolic_values
-from dualarm_drake.control.certificate import (ACTIVE_SET_ROWS, CERTIFICATE_SIZE, GRASP_ROWS,
-                                               STATUS,
-                                               active_set_index, active_set_vector, case_id,
-                                               certificate_slices)
+from dualarm_drake.control.affine import symbolic_values
+from dualarm_drake.control.certificate import (ACTIVE_SET_ROWS, GRASP_ROWS, STATUS,
+                                               active_set_index, active_set_vector, case_id)
 from dualarm_drake.control.chi import chi_defined
 from dualarm_drake.control.energy_qp import EnergyQP
 from dualarm_drake.control.generic import indicator, largest
 from dualarm_drake.control.grasp_matrix import squeeze
 from dualarm_drake.control.kkt import active_set_kkt_matrix, kkt_certificate
-
-#: Where the certified flag sits in the packed output (f (4), then the
-#: certificate).
-CERTIFIED = certificate_slices(4)["status"].start + STATUS.index("certified")
 
 
 def _expressions(values):
@@ -68,10 +61,10 @@ def _expressions(values):
 
 
 def active_set_code(active_set):
-    """sum_j (s_j + 1) 3^j of an ``active_set`` part (s_j in {-1, 0, +1},
-    ACTIVE_SET_ROWS order): one integer per active set. Floats or
-    symbolic."""
-    return sum((s + 1.0) * 3.0 ** j for j, s in enumerate(active_set))
+    """sum_j s_j 3^j of an ``active_set`` part (s_j in {-1, 0, +1},
+    ACTIVE_SET_ROWS order): balanced ternary, one integer per active set,
+    linear in s. Floats, arrays (rows: the entries) or symbolic."""
+    return sum(s * 3.0 ** j for j, s in enumerate(active_set))
 
 
 def working_sets(qp: EnergyQP):
@@ -145,43 +138,35 @@ class WarmStart(Diagram):
 
         f_d = list(sym.MakeVectorVariable(2, "f_d"))
         tau_prime = list(sym.MakeVectorVariable(4, "tau_prime"))
-        previous = list(sym.MakeVectorVariable(4 + n_held, "previous"))
-        floor = list(sym.MakeVectorVariable(2, "floor"))
+        forces = list(sym.MakeVectorVariable(4, "previous_forces"))
         code = sym.Variable("code")
-        held = previous[4:]
         b = qp.linear_term(tau_prime if paper_g is None else [float(v) for v in paper_g])
 
-        # floor: the contact rows' lower bounds (EnergyQP._bounds with the
-        # squeeze release limit of the held forces); code: the held active
-        # set's (affine).
-        lb_floor, _ = qp._bounds([0.0] * 4, None if release is None else
-                                 (squeeze(previous[:4], 0.0) - release,) * 2)
-        if release is None:
-            floor_system = ConstantVectorSource(np.array(lb_floor[:2], float))
-        else:
-            floor_system = SymbolicVectorSystem(input=previous[:4],
-                                                output=_expressions(lb_floor[:2]))
-        code_system = static_affine(*affine_map(lambda s: [active_set_code(s)], [n_held]))
-
-        # The step's bounds with the floor's contact rows.
-        lb, ub = qp._bounds(tau_prime, None)
-        lb[0], lb[1] = floor
+        # The step's bounds: EnergyQP._bounds with the squeeze release limit
+        # of the held forces on h3, h4.
+        lb, ub = qp._bounds(tau_prime, None if release is None else
+                            (squeeze(forces, 0.0) - release,) * 2)
 
         # pick: each entry of [f; y_eq; y] a binary search over the codes,
-        # then hit and the working set's case_id.
-        z = tau_prime + f_d + floor
+        # then hit, the working set's case_id and the contact rows' bounds.
+        z = tau_prime + f_d + forces
         placed = [active_set_vector(index, side) for side in sides]
         codes = [active_set_code(v) for v in placed]
         order = sorted(range(len(sides)), key=codes.__getitem__)
+        floor = sym.MakeVectorVariable(2, "floor")   # lb_h3, lb_h4, linear stand-ins
+        lb_linear = [floor[0], floor[1]] + lb[2:]
         solutions = []
         for side in sides:
             K, rows = active_set_kkt_matrix(qp.Q, qp.Aeq, qp.A, np.array(side))
-            h = [lb[j] if side[j] > 0 else ub[j] for j in rows]
+            h = [lb_linear[j] if side[j] > 0 else ub[j] for j in rows]
+            variables = np.array(z + list(floor))
             R, r0 = sym.DecomposeAffineExpressions(
-                _expressions([-bj for bj in b] + f_d + h), np.array(z))
+                _expressions([-bj for bj in b] + f_d + h), variables)
             Kinv = np.linalg.inv(K)
             with np.errstate(all="ignore"):  # numpy's object loops read stale FP flags
-                sol = Kinv @ R @ np.array(z) + Kinv @ r0
+                sol = Kinv @ R @ variables + Kinv @ r0
+                sol = [v.Substitute({floor[0]: _expression(lb[0]), floor[1]: _expression(lb[1])})
+                       for v in sol]
             y = [sym.Expression(0.0)] * m
             for k, j in enumerate(rows):
                 y[j] = sol[4 + n_eq + k]
@@ -198,13 +183,15 @@ class WarmStart(Diagram):
         picked = [search(lambda k, i=i: solutions[k][i]) for i in range(n_sol)]
         picked.append(search(lambda k: sym.if_then_else(abs(code - codes[k]) < 0.5, 1.0, 0.0)))
         picked.append(search(lambda k: sym.Expression(float(case_id(placed[k])))))
+        picked += [lb[0], lb[1]]
         pick = SymbolicVectorSystem(input=z + [code], output=_expressions(picked))
 
         # residuals: the KKT certificate of the picked solution in the full problem.
         p = list(sym.MakeVectorVariable(n_sol, "picked"))
         f, y_eq, y = p[:4], p[4:4 + n_eq], p[4 + n_eq:]
-        cert = kkt_certificate(b, f_d, [tuple(row) for row in qp.A.tolist()], lb, ub, f, y_eq, y)
-        residuals = SymbolicVectorSystem(input=p + tau_prime + f_d + floor,
+        cert = kkt_certificate(b, f_d, [tuple(row) for row in qp.A.tolist()], lb_linear, ub,
+                               f, y_eq, y)
+        residuals = SymbolicVectorSystem(input=p + list(floor) + tau_prime + f_d,
                                          output=_expressions(list(cert)))
 
         # status: [residual, the four residuals, status (7)].
@@ -217,52 +204,64 @@ class WarmStart(Diagram):
             [residual] + r + [1.0, certified, 0.0, case, indicator(defined_x),
                               indicator(defined_y), 0.0]))
 
+        # Selectors route the stages' inputs: inputs f_d (2), tau_prime0,
+        # tau_prime1 (2 each), previous (15: forces, active set, code).
+        n_prev = 4 + n_held + 1
+        F_D, T0, T1, PREV = 0, 1, 2, 3
+        external = [("f_d", 2), ("tau_prime0", 2), ("tau_prime1", 2), ("previous", n_prev)]
+        tau = [(T0, 0), (T0, 1), (T1, 0), (T1, 1)]
+        fd = [(F_D, 0), (F_D, 1)]
+        n_pick = len(picked)
+        pick_in = _selector(external, {"z": tau + fd + [(PREV, i) for i in range(4)]
+                                       + [(PREV, n_prev - 1)]})
+        res_in = _selector([("picked", n_pick)] + external[:3], {
+            "z": [(0, i) for i in range(n_sol)] + [(0, n_pick - 2), (0, n_pick - 1)]
+                 + [(i + 1, k) for i, k in tau] + [(i + 1, k) for i, k in fd]})
+        status_in = _selector([("picked", n_pick), ("residuals", 4), ("f_d", 2)], {
+            "z": [(0, n_sol), (0, n_sol + 1)] + [(1, i) for i in range(4)] + [(2, 0), (2, 1)]})
+        out = _selector([("picked", n_pick), ("status", 1 + 4 + len(STATUS)), ("previous", n_prev)], {
+            "packed": [(0, i) for i in range(4)] + [(1, i) for i in range(1 + 4 + len(STATUS))]
+                      + [(2, 4 + i) for i in range(n_held)],
+            "certified": [(1, 1 + 4 + STATUS.index("certified"))]})
+
         builder = DiagramBuilder()
         add = builder.AddNamedSystem
-        floor_system, code_system = add("floor", floor_system), add("code", code_system)
-        pick, residuals, status = add("pick", pick), add("residuals", residuals), add("status", status)
-        previous_split = add("previous_split", Demultiplexer([4, n_held]))
-        pick_split = add("pick_split", Demultiplexer([4, n_eq + m, 2]))
-        to_pick = add("pick_input", Multiplexer([4, 2, 2, 1]))
-        to_residuals = add("residuals_input", Multiplexer([4, n_eq + m, 4, 2, 2]))
-        to_status = add("status_input", Multiplexer([2, 4, 2]))
-        packed = add("packed", Multiplexer([4, 1 + 4 + len(STATUS), n_held]))
-        certified_entry = add("certified_entry", _entry(4 + CERTIFICATE_SIZE, CERTIFIED))
-        connect, export = builder.Connect, builder.ConnectInput
-        builder.ExportInput(to_pick.get_input_port(1), "f_d")
-        builder.ExportInput(to_pick.get_input_port(0), "tau_prime")
-        builder.ExportInput(previous_split.get_input_port(), "previous")
-        export("f_d", to_residuals.get_input_port(3))
-        export("f_d", to_status.get_input_port(2))
-        export("tau_prime", to_residuals.get_input_port(2))
-        if release is not None:
-            connect(previous_split.get_output_port(0), floor_system.get_input_port())
-        connect(previous_split.get_output_port(1), code_system.get_input_port())
-        connect(floor_system.get_output_port(), to_pick.get_input_port(2))
-        connect(code_system.get_output_port(), to_pick.get_input_port(3))
-        connect(floor_system.get_output_port(), to_residuals.get_input_port(4))
-        connect(to_pick.get_output_port(), pick.get_input_port())
-        connect(pick.get_output_port(), pick_split.get_input_port())
-        connect(pick_split.get_output_port(0), to_residuals.get_input_port(0))
-        connect(pick_split.get_output_port(1), to_residuals.get_input_port(1))
-        connect(to_residuals.get_output_port(), residuals.get_input_port())
-        connect(pick_split.get_output_port(2), to_status.get_input_port(0))
-        connect(residuals.get_output_port(), to_status.get_input_port(1))
-        connect(to_status.get_output_port(), status.get_input_port())
-        connect(pick_split.get_output_port(0), packed.get_input_port(0))
-        connect(status.get_output_port(), packed.get_input_port(1))
-        connect(previous_split.get_output_port(1), packed.get_input_port(2))
-        connect(packed.get_output_port(), certified_entry.get_input_port())
-        builder.ExportOutput(packed.get_output_port(), "packed")
-        builder.ExportOutput(certified_entry.get_output_port(), "certified")
+        pick_in, pick = add("pick_input", pick_in), add("pick", pick)
+        res_in, residuals = add("residuals_input", res_in), add("residuals", residuals)
+        status_in, status = add("status_input", status_in), add("status", status)
+        out = add("outputs", out)
+        connect = builder.Connect
+        for k, (name, _) in enumerate(external):
+            builder.ExportInput(pick_in.get_input_port(k), name)
+        for k in range(3):
+            builder.ConnectInput(external[k][0], res_in.get_input_port(k + 1))
+        builder.ConnectInput("f_d", status_in.get_input_port(2))
+        builder.ConnectInput("previous", out.get_input_port(2))
+        connect(pick_in.get_output_port(0), pick.get_input_port())
+        connect(pick.get_output_port(), res_in.get_input_port(0))
+        connect(res_in.get_output_port(0), residuals.get_input_port())
+        connect(pick.get_output_port(), status_in.get_input_port(0))
+        connect(residuals.get_output_port(), status_in.get_input_port(1))
+        connect(status_in.get_output_port(0), status.get_input_port())
+        connect(pick.get_output_port(), out.get_input_port(0))
+        connect(status.get_output_port(), out.get_input_port(1))
+        builder.ExportOutput(out.GetOutputPort("packed"), "packed")
+        builder.ExportOutput(out.GetOutputPort("certified"), "certified")
         builder.BuildInto(self)
         self.set_name("warm_start")
 
 
-def _entry(size, i):
-    """A C++ Selector: entry i of a vector of ``size``."""
+def _expression(v):
+    """v as a pydrake symbolic Expression."""
+    return v if isinstance(v, sym.Expression) else sym.Expression(v)
+
+
+def _selector(inputs, outputs):
+    """A C++ Selector: ``inputs`` [(name, size)], ``outputs`` {name:
+    [(input index, offset), ...]}."""
     params = SelectorParams()
-    params.inputs = [SelectorParams.InputPortParams(name="packed", size=size)]
-    params.outputs = [SelectorParams.OutputPortParams(name="entry", selections=[
-        SelectorParams.OutputSelection(input_port_index=0, input_offset=i)])]
+    params.inputs = [SelectorParams.InputPortParams(name=n, size=size) for n, size in inputs]
+    params.outputs = [SelectorParams.OutputPortParams(name=name, selections=[
+        SelectorParams.OutputSelection(input_port_index=i, input_offset=k) for i, k in picks])
+        for name, picks in outputs.items()]
     return Selector(params)
