@@ -215,7 +215,7 @@ LOGGED_OUTPUTS = {
     "estimator": {"x_measured": "x_measured"},
     "sliding": {"u": "u", "s": "s", "integral": "integral"},
     "object_law": {"f_d": "f_d", "m_d": "m_d", "w_d": ("f_d", "m_d")},
-    "distributor": {"f_d0": "f_d0", "f_d1": "f_d1", "statistics": "statistics",
+    "distributor": {"f_d0": "f_d0", "f_d1": "f_d1",
                     "certificate": ("kkt", "status", "active_set")},
     "arm0_actuation": {"tau_prime": "tau_prime0", "tau_act": "tau_act0"},
     "arm1_actuation": {"tau_prime": "tau_prime1", "tau_act": "tau_act1"},

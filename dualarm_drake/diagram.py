@@ -204,7 +204,6 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
         "tau_act0": sys["arm0_actuation"].GetOutputPort("tau_act"),
         "tau_act1": sys["arm1_actuation"].GetOutputPort("tau_act"),
         "f_contact": contact.GetOutputPort("f_contact"),
-        "statistics": dist.GetOutputPort("statistics"),
         "f_d0": dist.GetOutputPort("f_d0"),
         "f_d1": dist.GetOutputPort("f_d1"),
         "certificate": dist.GetOutputPort("certificate"),

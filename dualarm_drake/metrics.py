@@ -62,7 +62,10 @@ def collect_logs(handles, root_context) -> dict:
         "feasible": raw["status"][:, 0], "certified": raw["status"][:, 1],
         "refined": raw["status"][:, 2], "case_id": raw["status"][:, 3],
         "slip0": slips[0], "slip1": slips[1],
-        "statistics": raw["statistics"],
+        # The distributor's run statistics where the run ended (its Context
+        # keeps them; not a time series, hence the meta_ prefix).
+        "meta_statistics": np.array(handles.systems["distributor"].GetOutputPort("statistics").Eval(
+            handles.systems["distributor"].GetMyContextFromRoot(root_context)), float),
         "f_disturbance": raw["disturbance"] if "disturbance" in raw else np.zeros((len(times), 2)),
         "torque_disturbance": (raw["disturbance_torque"][:, 0] if "disturbance_torque" in raw
                                else np.zeros(len(times))),
@@ -200,7 +203,7 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
     t = logs["t"]
     steady = steady_mask(t, handles.path)
     after_settle = t >= SETTLE_TIME
-    stats = dict(zip(STAT_FIELDS, logs["statistics"][-1])) if len(t) else {}
+    stats = dict(zip(STAT_FIELDS, logs["meta_statistics"])) if len(t) else {}
     cross = handles.path.distance_to_path(logs["x_obj"]) if len(t) else np.zeros(0)
     slip = np.maximum(np.abs(logs["slip0"]), np.abs(logs["slip1"]))
     fn0, m0 = friction_margin(logs["f_face0"], s.contact.mu)

@@ -23,7 +23,9 @@ RUN_FILES = ("log.npz", "log.csv", "summary.json", "scenario.yaml",
 #: signals whose components are named otherwise.
 AXES = {2: ("x", "y"), 3: ("x", "y", "theta")}
 COMPONENTS = {"f_face0": ("n", "t"), "f_face1": ("n", "t")}
-#: Prefix of log.npz's keys that are not time series (log_metadata); log.csv skips them.
+#: Prefix of log.npz's keys that are not time series (log_metadata, and the
+#: distributor's run statistics at the end, metrics.collect_logs); log.csv
+#: skips them.
 META = "meta_"
 
 

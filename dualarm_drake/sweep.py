@@ -81,7 +81,7 @@ SPEED_MARGIN = 1.5
 #: (no next state) and between samples further apart than the control
 #: period (metrics.realized_perturbation); a relaxed (infeasible) step has
 #: no KKT certificate (kkt, kkt_residual: NaN).
-NAN_ALLOWED_LOGS = ("chi", "statistics", "u_tilde", "kkt", "kkt_residual")
+NAN_ALLOWED_LOGS = ("chi", "meta_statistics", "u_tilde", "kkt", "kkt_residual")
 #: Summary fields the aggregate reports the worst sample of.
 WORST_FIELDS = ("tracking_error_ss_max", "tirt_error_ss_max", "slip_max", "chatter_index")
 #: Samples a local worker process runs before it is replaced by a fresh

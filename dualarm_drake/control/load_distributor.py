@@ -279,7 +279,8 @@ class LoadDistribution(Diagram):
         self.warm_start = None
         if (compiled_warm_start and qp.solver_name == "active_set" and not qp.moment_balance
                 and not rows_turn):
-            self.warm_start = WarmStart(qp, paper_g=leaf._paper_g, release=leaf._release)
+            self.warm_start = WarmStart(qp, paper_g=leaf._paper_g, release=leaf._release,
+                                        expected=initial_side)
         forces = [0.0] * 4 if initial_forces is None else [float(v) for v in initial_forces]
         side = [0] * len(qp.row_names) if initial_side is None else list(initial_side)
         #: The previous step's forces (4) and active set (10) held before

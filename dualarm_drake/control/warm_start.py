@@ -125,9 +125,12 @@ class WarmStart(Diagram):
         paper_g: the cost's tau' (4, the paper's eq. 46), or None (the
             input's tau').
         release: r T, the squeeze release per control period [N], or None.
+        expected: the sides (one per QP row) of the working set expected
+            on most steps (the static hold's), tested first; None: binary
+            search only.
     """
 
-    def __init__(self, qp: EnergyQP, *, paper_g=None, release=None):
+    def __init__(self, qp: EnergyQP, *, paper_g=None, release=None, expected=None):
         super().__init__()
         if qp.moment_balance:
             raise ValueError("WarmStart: the moment balance's rows turn with the grasp")
@@ -172,12 +175,25 @@ class WarmStart(Diagram):
                 y[j] = sol[4 + n_eq + k]
             solutions.append(list(sol[:4 + n_eq]) + y)
 
-        def search(leaf, lo=0, hi=len(sides)):
+        # The expected working set (the static hold's, which holds the box
+        # on almost every step of a carry) is tested first, the others by
+        # binary search.
+        first = sides.index(tuple(expected)) if expected is not None and \
+            tuple(expected) in sides else None
+        rest = [k for k in order if k != first]
+
+        def bisect(leaf, lo, hi):
             if hi - lo == 1:
-                return leaf(order[lo])
+                return leaf(rest[lo])
             mid = (lo + hi) // 2
-            split = 0.5 * (codes[order[mid - 1]] + codes[order[mid]])
-            return sym.if_then_else(code < split, search(leaf, lo, mid), search(leaf, mid, hi))
+            split = 0.5 * (codes[rest[mid - 1]] + codes[rest[mid]])
+            return sym.if_then_else(code < split, bisect(leaf, lo, mid), bisect(leaf, mid, hi))
+
+        def search(leaf):
+            tree = bisect(leaf, 0, len(rest))
+            if first is None:
+                return tree
+            return sym.if_then_else(abs(code - codes[first]) < 0.5, leaf(first), tree)
 
         n_sol = 4 + n_eq + m
         picked = [search(lambda k, i=i: solutions[k][i]) for i in range(n_sol)]
