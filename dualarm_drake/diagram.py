@@ -17,12 +17,16 @@ reference; ObjectPoseSensor reads the box's state and gives the
 estimator its pose. The LoadDistributor splits [f_d; m_d] into f_d0,
 f_d1, with the arms' tau'_i in its cost and effort rows.
 
-Every block but the LoadDistributor's solve runs its steps in C++: the
-path is a TrajectorySource, the TIRT and the sliding law are
-SymbolicVectorSystems built from their formulas, the affine laws are
-AffineBlocks, noise comes from RandomSources, the disturbance from a
-SymbolicVectorSystem of time. Every signal is logged by one VectorLogSink
-behind a Multiplexer (``DiagramHandles.logger``, rows by ``log_layout``).
+Every block runs its steps in C++, built from its formulas: the path is
+a TrajectorySource, the TIRT a LinearSystem, the sliding law a
+SymbolicVectorSystem, the affine laws are AffineBlocks, noise comes from
+RandomSources, the disturbance from a SymbolicVectorSystem of time, and
+the load distributor's certified warm start is C++ systems too
+(warm_start.py); Python runs only its selector every step, and the
+Python solver on the steps the warm start cannot certify (or every step
+where the rows turn: a free box). Every signal is logged by one
+VectorLogSink behind a Multiplexer (``DiagramHandles.logger``, rows by
+``log_layout``).
 
 The clock. The plant's output ports are not sampled (MultibodyPlantConfig
 use_sampled_output_ports = false), so the discrete plant advances in a

@@ -96,8 +96,10 @@ def test_stop_on_infeasible_mid_run(tmp_path):
 
 def test_sigint_leaves_readable_logs(tmp_path):
     out = tmp_path / "int"
+    # Long enough that the first progress line (after 2 s of wall time)
+    # comes well before the end, however fast the host.
     proc = subprocess.Popen([sys.executable, "-m", "dualarm_drake", "run", "paper_ramp",
-                             "--out", str(out), "--no-figures"],
+                             "--out", str(out), "--no-figures", "--set", "duration=120"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     # Wait until it is simulating (its first progress line), then Ctrl-C.
     deadline = time.time() + 120
@@ -111,7 +113,7 @@ def test_sigint_leaves_readable_logs(tmp_path):
     assert summary["status"] == "interrupted"
     assert "SIGINT" in summary["reason"]
     logs = np.load(out / "log.npz")
-    assert 0 < logs["t"][-1] < 12.0
+    assert 0 < logs["t"][-1] < 120.0
     assert len(logs["t"]) == len(logs["x_obj"])
 
 

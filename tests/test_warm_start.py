@@ -173,3 +173,60 @@ def test_paper_ramp_with_the_warm_start_is_the_python_solvers_run():
     assert warm["slip_max"] == pytest.approx(python["slip_max"], abs=1e-12)
     np.testing.assert_allclose(runs[0].logs["x_obj"], runs[1].logs["x_obj"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(runs[0].logs["f_d0"], runs[1].logs["f_d0"], rtol=0, atol=1e-6)
+
+
+def test_generic_helpers_are_pythons_own_on_floats():
+    """generic.py on floats is Python's max, min and conditional, NaN
+    ordering included (max(a, b) is a unless b > a); on symbolic operands
+    the pydrake counterpart, which evaluates to the same number."""
+    import math
+    import pydrake.symbolic as sym
+    from dualarm_drake.control.generic import finite_constant, largest, maximum, minimum, where
+    nan = math.nan
+    for a, b in ((1.0, 2.0), (2.0, 1.0), (-0.0, 0.0), (nan, 1.0), (1.0, nan), (-math.inf, 3.0)):
+        assert repr(maximum(a, b)) == repr(max(a, b)) and repr(minimum(a, b)) == repr(min(a, b))
+    assert largest([3.0, 7.0, -1.0]) == 7.0 and where(1.0 > 0.0, "a", "b") == "a"
+    assert finite_constant(1.0) and not finite_constant(math.inf)
+    x, y = sym.Variable("x"), sym.Variable("y")
+    env = {x: 2.5, y: -4.0}
+    assert maximum(x, y).Evaluate(env) == 2.5 and minimum(x, 1.0).Evaluate(env) == 1.0
+    assert where(x > y, x, y).Evaluate(env) == 2.5 and finite_constant(x)
+
+
+def test_symbolic_certificate_is_the_float_certificate():
+    """kkt_certificate built on symbolic inputs (as the warm start does)
+    evaluates to the float certificate of the same numbers, to rounding,
+    for optimal and for perturbed (wrong) points, effort rows included."""
+    import pydrake.symbolic as sym
+    from dualarm_drake.control.kkt import kkt_certificate
+    qp = EnergyQP(EFFORT, solver="active_set")
+    A = [tuple(r) for r in qp.A.tolist()]
+    m = len(A)
+    f, y_eq, y = (list(sym.MakeVectorVariable(n, name)) for n, name in ((4, "f"), (2, "ye"), (m, "y")))
+    b, beq = list(sym.MakeVectorVariable(4, "b")), list(sym.MakeVectorVariable(2, "beq"))
+    lb_v, ub_v = list(sym.MakeVectorVariable(m, "lb")), list(sym.MakeVectorVariable(m, "ub"))
+    lb0, ub0 = qp.bounds(np.zeros(4))
+    lb = [lb_v[j] if np.isfinite(lb0[j]) else -np.inf for j in range(m)]
+    ub = [ub_v[j] if np.isfinite(ub0[j]) else np.inf for j in range(m)]
+    expressions = kkt_certificate(b, beq, A, lb, ub, f, y_eq, y)
+    rng = np.random.default_rng(4)
+    checked = 0
+    for f_d, tau_prime, _ in _steps(60, 11):
+        d = qp.solve(f_d, tau_prime)
+        if not d.feasible:
+            continue
+        lbn, ubn = qp.bounds(tau_prime)
+        bn = list(qp.linear_term(tau_prime))
+        for scale in (0.0, 1e-3):
+            fn = d.f + scale * rng.normal(size=4)
+            yn = d.y + scale * rng.normal(size=m)
+            floats = kkt_certificate(bn, list(f_d), A, lbn.tolist(), ubn.tolist(), fn.tolist(),
+                                     d.y_eq.tolist(), yn.tolist())
+            env = dict(zip(f + y_eq + y + b + beq, list(fn) + list(d.y_eq) + list(yn) + bn
+                           + list(f_d)))
+            env.update({v: lbn[j] for j, v in enumerate(lb_v) if np.isfinite(lbn[j])})
+            env.update({v: ubn[j] for j, v in enumerate(ub_v) if np.isfinite(ubn[j])})
+            values = [e.Evaluate(env) for e in expressions]
+            np.testing.assert_allclose(values, list(floats), rtol=1e-10, atol=1e-15)
+            checked += 1
+    assert checked >= 60
