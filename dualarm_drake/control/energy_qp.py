@@ -298,7 +298,7 @@ class EnergyQP:
         p00, p01, p10, p11, q00, q01, q10, q11 = self._J
         return [p00 * t0 + p01 * t1, p10 * t0 + p11 * t1, q00 * t2 + q01 * t3, q10 * t2 + q11 * t3]
 
-    def _bounds(self, tau_prime, min_normal):
+    def row_bounds(self, tau_prime, min_normal=None):
         """(lb, ub) as lists: the grasp rows' constant bounds, h3 and h4
         raised to min_normal (2) when given, the effort rows shifted by
         -tau' (|tau' + J^T f| <= limit). Floats, or symbolic expressions
@@ -319,7 +319,7 @@ class EnergyQP:
             b = J_BLOCK tau'_cost (eq 38), tau'_cost = cost_tau_prime if
                 given (the paper's eq. 46), else tau_prime;
             beq = f_d (h1, h2), or with the moment balance w_d = [f_d; m_d];
-            lb, ub: _bounds(tau_prime, min_normal);
+            lb, ub: row_bounds(tau_prime, min_normal);
             A: the rows of the box turned by theta = grasp[4] (rows()), or
                 None (self.A) at theta = 0 exactly without the moment
                 balance (the paper's rows, the precomputed fast path);
@@ -339,7 +339,7 @@ class EnergyQP:
                 and not all(map(math.isfinite, fd + tp)):
             raise NonFiniteInput(f"LoadDistributor: non-finite input f_d = {fd}, tau' = {tp}")
         b = self.linear_term(tp if cost_tau_prime is None else cost_tau_prime)
-        lb, ub = self._bounds(tp, min_normal)
+        lb, ub = self.row_bounds(tp, min_normal)
         theta = 0.0 if grasp is None else grasp[4]
         if not self.moment_balance:
             # Only theta is read (the rows); theta = 0 is the paper's path.
@@ -359,8 +359,8 @@ class EnergyQP:
                 FORCE_ROWS + (tuple(float(v) for v in moment_row(grasp)),))
 
     def bounds(self, tau_prime, min_normal=None):
-        """Row bounds (lb, ub) as numpy arrays (see _bounds)."""
-        lb, ub = self._bounds([float(v) for v in tau_prime], min_normal)
+        """Row bounds (lb, ub) as numpy arrays (see row_bounds)."""
+        lb, ub = self.row_bounds([float(v) for v in tau_prime], min_normal)
         return np.array(lb), np.array(ub)
 
     def problem(self, f_d, tau_prime, min_normal=None, cost_tau_prime=None, grasp=None, m_d=0.0):

@@ -94,9 +94,10 @@ class LoadDistributor(LeafSystem):
     law's wrench w_d = [f_d; m_d]), tau'_0 (2), tau'_1 (2) (eq 44, from
     ArmActuation), grasp (5) (grasp_matrix.ContactGeometry: [r_0x, r_0y,
     r_1x, r_1y, theta]), previous (15): the previous step's forces (4),
-    active set (10) and its code (1, warm_start.active_set_code)]. The grasp rows turn with theta; with the QP's moment
-    balance (EnergyQP.moment_balance) the equality is G f = [f_d; m_d],
-    without it m_d is not read (the paper's f_d0 + f_d1 = f_d).
+    active set (10) and its code (1, warm_start.active_set_code)]. The
+    grasp rows turn with theta; with the QP's moment balance
+    (EnergyQP.moment_balance) the equality is G f = [f_d; m_d], without it
+    m_d is not read (the paper's f_d0 + f_d1 = f_d).
 
     Output ``packed`` (PACKED_OUTPUT, 26): [f_d0 (2), f_d1 (2) (eqs
     17-18), certificate (22, certificate.py)]; the certificate's status
@@ -242,8 +243,16 @@ def _run_statistics(period: float) -> SymbolicVectorSystem:
 
 
 class LoadDistribution(Diagram):
-    """The load distributor with its state: LoadDistributor (the one Python
-    callback) wrapped with C++ primitives (module docstring).
+    """The load distributor with its state (module docstring): the C++
+    warm start (warm_start.WarmStart) and, where it cannot certify a step,
+    the Python LoadDistributor, chosen by a PortSwitch; their memory and
+    statistics in C++ primitives.
+
+    ``compiled_warm_start`` (default true) builds the warm start where it
+    applies: the active-set solver, rows that do not turn (``rows_turn``
+    false: a locked box) and no moment balance; elsewhere the Python leaf
+    solves every step. The warm start tests ``initial_side`` (the static
+    hold's working set) first.
 
     Inputs ``f_d`` (2), ``m_d`` (1), ``tau_prime0``, ``tau_prime1`` (2
     each), ``grasp`` (5, grasp_matrix.ContactGeometry). Outputs

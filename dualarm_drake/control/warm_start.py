@@ -10,7 +10,7 @@ working set W of at most two grasp rows (the plane of feasible forces
 holds no more, fast_qp.py) fixes the KKT equations K_W [f; y] = [-b; beq;
 h_W] (kkt.active_set_kkt_matrix), so the optimum on W is linear in the
 step's data: [f; y_eq; y_W] = K_W^-1 [-b; beq; h_W]. The data are those
-of EnergyQP (linear_term, _bounds) and the squeeze release limit
+of EnergyQP (linear_term, row_bounds) and the squeeze release limit
 (grasp_matrix.squeeze), evaluated on symbolic inputs:
 
     the held active set s (ACTIVE_SET_ROWS) --> its code sum_j s_j 3^j
@@ -96,29 +96,27 @@ class WarmStart(Diagram):
     """The certified warm start of the module docstring, for rows that do
     not turn (no moment balance; the box locked).
 
-    Inputs ``f_d`` (2), ``tau_prime`` (4: [tau'_0; tau'_1]) and
-    ``previous`` (14: the previous step's forces and active set,
+    Inputs ``f_d`` (2), ``tau_prime0``, ``tau_prime1`` (2 each) and
+    ``previous`` (15: the previous step's forces, active set and its code,
     load_distributor.PREVIOUS). Outputs ``packed`` (26,
     load_distributor.PACKED_OUTPUT) and ``certified`` (1: the status entry
     the LoadDistribution switch reads).
 
-    Each stage is a C++ system whose input is only what its formula reads
-    (a SymbolicVectorSystem loads every input into its environment at
-    every evaluation):
+    Three SymbolicVectorSystems, each fed by a Selector with only what its
+    formula reads (a SymbolicVectorSystem loads every input into its
+    environment at every evaluation, and every system costs Drake's
+    per-step bookkeeping, docs/performance.md):
 
-        previous forces --> floor (symbolic): [lb_h3, lb_h4] (a constant
-            without the squeeze release limit)
-        held active set --> code (affine)
-        [tau', f_d, floor, code] --> pick (symbolic): [f; y_eq; y; hit;
-            case_id] of the working set whose code is the held one, each
-            entry a binary search over the working sets' codes whose leaves
-            are that set's K_W^-1 [-b; beq; h_W] (affine in tau', f_d and
-            the floor), or its case_id (certificate.case_id)
-        [f, y_eq, y, tau', f_d, floor] --> residuals (symbolic):
-            kkt_certificate
-        [hit, case_id, residuals, f_d] --> status (symbolic): [residual,
-            residuals, status]
-        [f, status, held active set] --> Multiplexer --> packed
+        [tau', f_d, held forces, code] --> pick: [f; y_eq; y; hit;
+            case_id; lb_h3; lb_h4] of the working set whose code is the
+            held one: the static hold's set tested first, then a binary
+            search over the codes, whose leaves are that set's K_W^-1 [-b;
+            beq; h_W] (the contact rows' bounds with the squeeze floor of
+            the held forces) or its case_id (certificate.case_id)
+        [f, y_eq, y, lb_h3, lb_h4, tau', f_d] --> residuals: kkt_certificate
+        [hit, case_id, residuals, f_d] --> status: [residual, residuals,
+            status]
+        [f, status, held active set] --> Selector --> packed, certified
 
     Args:
         qp: the distributor's QP (its rows, bounds, cost term, tolerance).
@@ -145,10 +143,10 @@ class WarmStart(Diagram):
         code = sym.Variable("code")
         b = qp.linear_term(tau_prime if paper_g is None else [float(v) for v in paper_g])
 
-        # The step's bounds: EnergyQP._bounds with the squeeze release limit
+        # The step's bounds: EnergyQP.row_bounds with the squeeze release limit
         # of the held forces on h3, h4.
-        lb, ub = qp._bounds(tau_prime, None if release is None else
-                            (squeeze(forces, 0.0) - release,) * 2)
+        lb, ub = qp.row_bounds(tau_prime, None if release is None else
+                               (squeeze(forces, 0.0) - release,) * 2)
 
         # pick: each entry of [f; y_eq; y] a binary search over the codes,
         # then hit, the working set's case_id and the contact rows' bounds.
@@ -235,10 +233,11 @@ class WarmStart(Diagram):
                  + [(i + 1, k) for i, k in tau] + [(i + 1, k) for i, k in fd]})
         status_in = _selector([("picked", n_pick), ("residuals", 4), ("f_d", 2)], {
             "z": [(0, n_sol), (0, n_sol + 1)] + [(1, i) for i in range(4)] + [(2, 0), (2, 1)]})
-        out = _selector([("picked", n_pick), ("status", 1 + 4 + len(STATUS)), ("previous", n_prev)], {
-            "packed": [(0, i) for i in range(4)] + [(1, i) for i in range(1 + 4 + len(STATUS))]
+        n_status = 1 + 4 + len(STATUS)
+        out = _selector([("picked", n_pick), ("status", n_status), ("previous", n_prev)], {
+            "packed": [(0, i) for i in range(4)] + [(1, i) for i in range(n_status)]
                       + [(2, 4 + i) for i in range(n_held)],
-            "certified": [(1, 1 + 4 + STATUS.index("certified"))]})
+            "certified": [(1, 5 + STATUS.index("certified"))]})
 
         builder = DiagramBuilder()
         add = builder.AddNamedSystem
