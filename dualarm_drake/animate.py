@@ -20,7 +20,6 @@ logged contact points p_contact0, p_contact1 when the log holds them
 from __future__ import annotations
 
 import math
-import shutil
 from pathlib import Path
 
 import matplotlib

@@ -6,7 +6,6 @@ figures where the Python solver puts them."""
 import numpy as np
 import pytest
 
-from dualarm_drake.control.certificate import split_certificate
 from dualarm_drake.control.energy_qp import EnergyQP, GraspLimits
 from dualarm_drake.control.load_distributor import LoadDistribution, split_packed
 from dualarm_drake.control.warm_start import WarmStart, active_set_code, working_sets

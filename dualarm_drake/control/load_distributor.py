@@ -40,13 +40,13 @@ from pydrake.systems.primitives import (ConstantVectorSource, LinearSystem,
                                         Multiplexer, PortSwitch, Selector, SelectorParams,
                                         SymbolicVectorSystem)
 
+from dualarm_drake.control.affine import affine_map
 from dualarm_drake.control.certificate import (ACTIVE_SET_ROWS, CERTIFICATE_SIZE, STATUS,
                                                active_set_index, active_set_vector, case_id,
                                                certificate_slices, split_certificate)
 from dualarm_drake.control.chi import chi_defined
 from dualarm_drake.control.energy_qp import EnergyQP, NonFiniteInput
 from dualarm_drake.control.grasp_matrix import squeeze
-from dualarm_drake.control.affine import affine_map
 from dualarm_drake.control.warm_start import WarmStart, active_set_code
 
 __all__ = ["LoadDistribution", "LoadDistributor", "NonFiniteInput", "STATISTICS",
