@@ -211,6 +211,9 @@ def test_replace_rejects_unknown_paths_and_wrong_types():
         replace(s, **{"controller.gain": 3})
     with pytest.raises(ScenarioError, match=r"distributor.paper_tau_prime = 'yes': must be true or false"):
         replace(s, **{"distributor.paper_tau_prime": "yes"})
+    with pytest.raises(ScenarioError,
+                       match=r"distributor.compiled_warm_start = 'on': must be true or false"):
+        replace(s, **{"distributor.compiled_warm_start": "on"})
     r = replace(s, **{"contact.mu": 0.2, "controller.kp": [30.0, 30.0]})
     assert r.contact.mu == 0.2 and r.controller.kp == [30.0, 30.0]
     assert s.contact.mu == 0.5 and s.controller.kp == [25.0, 25.0]  # the original is untouched
