@@ -393,8 +393,8 @@ def main(args) -> int:
     p, c = min(physics), min(closed)
     r = min(replay) if replay else None
     distributor = distributor_timings(scenario, runs[0])
-    # Half-length runs, more of them: the fastest of each counts.
-    systems = (per_system_us(scenario, duration / 2, max(args.repeats, 5), min(replay))
+    # Half-length runs, at least 7 of each: the fastest of each counts.
+    systems = (per_system_us(scenario, duration / 2, max(args.repeats, 7), min(replay))
                if r is not None else {})
     per_second = {}
     for d in (duration / 4, duration / 2, duration):
