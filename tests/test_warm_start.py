@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from dualarm_drake.control.energy_qp import EnergyQP, GraspLimits
+from dualarm_drake.control.grasp_matrix import squeeze
 from dualarm_drake.control.load_distributor import LoadDistribution, split_packed
 from dualarm_drake.control.warm_start import WarmStart, active_set_code, working_sets
 
@@ -34,8 +35,9 @@ def _held(forces, active_set):
     return np.r_[forces, active_set, active_set_code(list(active_set))]
 
 
-def _warm(system, f_d, tau_prime, forces, active_set):
+def _warm(system, f_d, tau_prime, forces, active_set, theta=0.0):
     context = system.CreateDefaultContext()
+    system.GetInputPort("grasp").FixValue(context, [-0.1, 0.0, 0.1, 0.0, theta])
     system.GetInputPort("f_d").FixValue(context, f_d)
     system.GetInputPort("tau_prime0").FixValue(context, tau_prime[:2])
     system.GetInputPort("tau_prime1").FixValue(context, tau_prime[2:])
@@ -66,10 +68,11 @@ def test_working_sets_are_the_independent_pairs_of_grasp_rows():
 ])
 def test_warm_start_equals_the_python_solver_on_the_held_active_set(limits, options):
     """Held active set = this step's optimal one (the common step): the C++
-    warm start certifies it (KKT residual <= 1e-12), its forces are the
-    Python solver's to 1e-12 of the force scale, its active set, case and
-    chi flags are the same, python = 0. Held active set not the optimal
-    one: certified = 0, whatever the forces it computed."""
+    warm start certifies it (KKT residual <= 5e-15, measured 1.3e-15), its
+    forces are the Python solver's to 5e-15 of the force scale (measured
+    1.3e-15), its active set, case and chi flags are the same, python = 0.
+    Held active set not the optimal one: certified = 0, whatever the forces
+    it computed. A turned box (theta != 0) is never certified here."""
     qp = EnergyQP(limits, solver="active_set")
     system = WarmStart(qp, **options)
     leaf = LoadDistribution(qp, paper_g=None if "paper_g" not in options else
@@ -90,13 +93,15 @@ def test_warm_start_equals_the_python_solver_on_the_held_active_set(limits, opti
         scale = 1 + np.abs(d.f).max()
         if not any(d.side[6:]):                     # no effort row active
             hits += 1
-            assert parts["status"][1] == 1 and parts["kkt"][0] <= 1e-12
-            np.testing.assert_allclose(parts["f"], d.f, rtol=0, atol=1e-12 * scale)
+            assert parts["status"][1] == 1 and parts["kkt"][0] <= 5e-15
+            np.testing.assert_allclose(parts["f"], d.f, rtol=0, atol=5e-15 * scale)
             np.testing.assert_array_equal(parts["active_set"], reference["active_set"])
             np.testing.assert_array_equal(parts["status"][[0, 2, 3, 4, 5]],
                                           reference["status"][[0, 2, 3, 4, 5]])
             assert parts["status"][6] == 0 and reference["status"][6] == 1
-            np.testing.assert_allclose(parts["kkt"], reference["kkt"], rtol=0, atol=1e-13)
+            np.testing.assert_allclose(parts["kkt"], reference["kkt"], rtol=0, atol=5e-15)
+            turned = _warm(system, f_d, tau_prime, forces, d.active_set, theta=0.1)
+            assert split_packed(turned)["status"][1] == 0
         else:
             assert parts["status"][1] == 0
         # A wrong held active set: a row of this step's optimum dropped, or
@@ -118,7 +123,7 @@ def test_load_distribution_applies_the_python_step_where_the_warm_start_fails():
     this step's gives the warm start's forces (python = 0); one that is not
     gives the Python leaf's packed output bit for bit (python = 1); both
     are certified, and the two systems built with and without the warm
-    start agree to 1e-12."""
+    start agree to 5e-15 of the force scale."""
     qp = EnergyQP(LIMITS, solver="active_set")
     with_warm = LoadDistribution(qp, release_rate=200.0)
     without = LoadDistribution(qp, release_rate=200.0, compiled_warm_start=False)
@@ -126,27 +131,64 @@ def test_load_distribution_applies_the_python_step_where_the_warm_start_fails():
     served = {0.0: 0, 1.0: 0}
     for f_d, tau_prime, forces in _steps(60, 5):
         for side in (qp.solve(f_d, tau_prime).active_set, [0.0] * 10):
-            values = []
+            applied = []
             for system in (with_warm, without):
-                context = system.CreateDefaultContext()
-                for name, value in (("f_d", f_d), ("m_d", [0.0]), ("grasp", [0.0] * 5),
-                                    ("tau_prime0", tau_prime[:2]), ("tau_prime1", tau_prime[2:])):
-                    system.GetInputPort(name).FixValue(context, value)
-                hold = system.GetSubsystemByName("previous_step")
-                hold.GetMyMutableContextFromRoot(context).SetDiscreteState(_held(forces, side))
-                values.append(system.solution(context))
+                context = _distribution_context(system, f_d, tau_prime, forces, side)
+                applied.append(system.applied.Eval(
+                    system.applied.get_system().GetMyContextFromRoot(context)).copy())
                 if system is with_warm:
                     leaf = system.leaf.get_output_port().Eval(
                         system.leaf.GetMyContextFromRoot(context))
-            warm, python = values
+            warm, python = (split_packed(v) for v in applied)
             served[warm["status"][6]] += 1
             assert warm["status"][1] == 1 and python["status"][6] == 1
             np.testing.assert_allclose(warm["f"], python["f"], rtol=0,
-                                       atol=1e-12 * (1 + np.abs(python["f"]).max()))
+                                       atol=5e-15 * (1 + np.abs(python["f"]).max()))
             if warm["status"][6] == 1:
-                np.testing.assert_array_equal(np.concatenate(list(warm.values())[:1] +
-                                                             [leaf[4:]]), leaf)
+                np.testing.assert_array_equal(applied[0], leaf)
     assert served[0.0] >= 30 and served[1.0] >= 30
+
+
+def _distribution_context(system, f_d, tau_prime, forces, side, theta=0.0):
+    """A LoadDistribution context with the step's inputs fixed and the
+    previous step (forces, active set) held."""
+    context = system.CreateDefaultContext()
+    for name, value in (("f_d", f_d), ("m_d", [0.0]), ("grasp", [-0.1, 0.0, 0.1, 0.0, theta]),
+                        ("tau_prime0", tau_prime[:2]), ("tau_prime1", tau_prime[2:])):
+        system.GetInputPort(name).FixValue(context, value)
+    hold = system.GetSubsystemByName("previous_step")
+    hold.GetMyMutableContextFromRoot(context).SetDiscreteState(_held(forces, side))
+    return context
+
+
+def test_non_finite_or_turned_steps_are_not_the_warm_starts():
+    """A NaN or infinite tau' or f_d is never certified by the warm start:
+    the Python leaf takes the step and refuses it (NonFiniteInput). A
+    turned grasp (theta != 0) on a QP of level rows goes to the Python leaf
+    too, which solves it with the turned rows."""
+    from dualarm_drake.control.load_distributor import NonFiniteInput
+    qp = EnergyQP(LIMITS, solver="active_set")
+    system = LoadDistribution(qp, release_rate=200.0)
+    f_d, tau_prime = np.array([2.0, G]), np.array([3 * G, 0.0, 3 * G, 0.0])
+    d = qp.solve(f_d, tau_prime)
+    forces = d.f
+    for bad in (np.array([np.nan, 0.0, 3 * G, 0.0]), np.array([np.inf, 0.0, 3 * G, 0.0])):
+        context = _distribution_context(system, f_d, bad, forces, d.active_set)
+        warm = system.warm_start.GetOutputPort("packed").Eval(
+            system.warm_start.GetMyContextFromRoot(context))
+        assert split_packed(warm)["status"][1] == 0
+        with pytest.raises(NonFiniteInput):
+            system.GetOutputPort("f_d0").Eval(context)
+    context = _distribution_context(system, [2.0, np.inf], tau_prime, forces, d.active_set)
+    with pytest.raises(NonFiniteInput):
+        system.GetOutputPort("f_d0").Eval(context)
+    turned = _distribution_context(system, f_d, tau_prime, forces, d.active_set, theta=0.3)
+    out = system.solution(turned)
+    grasp = [-0.1, 0.0, 0.1, 0.0, 0.3]
+    floor = squeeze(forces.tolist(), 0.3) - 0.2          # in the turned faces' frames
+    expected = qp.solve(f_d, tau_prime, grasp=grasp, min_normal=(floor, floor))
+    assert out["status"][6] == 1 and out["status"][1] == 1
+    np.testing.assert_allclose(out["f"], expected.f, rtol=0, atol=1e-12)
 
 
 @pytest.mark.slow
@@ -155,22 +197,26 @@ def test_paper_ramp_with_the_warm_start_is_the_python_solvers_run():
     the 12000 steps (measured: 5, the steps where the active set changes
     and no held set is this step's); the run's figures are the Python
     solver's (compiled_warm_start = false) to rounding: the box's path to
-    1e-10 m (measured 6e-12 m), the forces to 1e-6 N (measured 3e-7 N of 15 N)."""
+    2e-10 m (measured 7e-11 m), the forces to 1e-6 N (measured 3e-7 N of up
+    to 35 N); and they are paper_ramp's of the README (final error 0.1033
+    mm, slip 0.0491 mm) to 1e-10 m."""
     from dualarm_drake.scenario import load_scenario, replace
     from dualarm_drake.simulate import simulate
     runs = [simulate(scenario=replace(load_scenario("paper_ramp"),
                                       **{"distributor.compiled_warm_start": flag}), figures=False)
             for flag in (True, False)]
     (warm, python) = (r.summary for r in runs)
-    assert warm["python_steps"] <= 20 and python["python_steps"] == 12000
+    assert warm["python_steps"] <= 10 and python["python_steps"] == 12000
     assert warm["distributor_steps"] == python["distributor_steps"] == 12000
     for s in (warm, python):
         assert s["status"] == "completed" and s["grasp_held"]
         assert s["infeasible_steps"] == s["uncertified_steps"] == 0
-        assert s["kkt_residual_max"] <= 1e-14
+        assert s["kkt_residual_max"] <= 5e-15
+        assert s["final_position_error"] == pytest.approx(1.0327522e-4, abs=1e-10)
+        assert s["slip_max"] == pytest.approx(4.9050103e-5, abs=1e-10)
     assert warm["final_position_error"] == pytest.approx(python["final_position_error"], abs=1e-12)
     assert warm["slip_max"] == pytest.approx(python["slip_max"], abs=1e-12)
-    np.testing.assert_allclose(runs[0].logs["x_obj"], runs[1].logs["x_obj"], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(runs[0].logs["x_obj"], runs[1].logs["x_obj"], rtol=0, atol=2e-10)
     np.testing.assert_allclose(runs[0].logs["f_d0"], runs[1].logs["f_d0"], rtol=0, atol=1e-6)
 
 
@@ -184,7 +230,8 @@ def test_generic_helpers_are_pythons_own_on_floats():
     nan = math.nan
     for a, b in ((1.0, 2.0), (2.0, 1.0), (-0.0, 0.0), (nan, 1.0), (1.0, nan), (-math.inf, 3.0)):
         assert repr(maximum(a, b)) == repr(max(a, b)) and repr(minimum(a, b)) == repr(min(a, b))
-    assert largest([3.0, 7.0, -1.0]) == 7.0 and where(1.0 > 0.0, "a", "b") == "a"
+    assert largest([3.0, 7.0, -1.0]) == 7.0
+    assert where(1.0 > 2.0, "a", "b") == "b" and where(2.0 > 1.0, "a", "b") == "a"
     assert finite_constant(1.0) and not finite_constant(math.inf)
     x, y = sym.Variable("x"), sym.Variable("y")
     env = {x: 2.5, y: -4.0}

@@ -18,9 +18,11 @@ upper bound is active, and stationarity reads
 
 kkt_certificate is the one certificate of a solution, used by the fast
 paths (fast_qp.ActiveSetQP, fast_qp.LineQP) and the MathematicalProgram
-path (EnergyQP) alike. It is written in plain Python floats for Q = I;
-Aeq is [I2 I2] unless given (2 or 3 rows of 4); numpy callers convert
-with tolist().
+path (EnergyQP) alike, and by the C++ warm start (warm_start.py), built
+from it on symbolic inputs. It is written for Q = I over plain Python
+floats or pydrake symbolic expressions (control/generic.py); Aeq is
+[I2 I2] unless given (2 or 3 rows of 4); numpy callers convert with
+tolist().
 """
 
 from __future__ import annotations
@@ -78,8 +80,9 @@ def kkt_certificate(b, beq, A, lb, ub, f, y_eq, y, Af=None, Aeq=None) -> Certifi
     its certificate from this function): the helpers of generic.py are
     Python's own max and conditionals on floats. An infinite bound is the
     float inf in both. For floats, a non-finite f or multiplier gives
-    NO_CERTIFICATE (NaN), never a residual that looks fine (a C++ system
-    refuses to compute a NaN).
+    NO_CERTIFICATE (NaN), never a residual that looks fine. Symbolic
+    expressions carry no such check (sym.max drops a NaN): their caller
+    gates on finite data (warm_start.WarmStart's hit).
     """
     f0, f1, f2, f3 = f
     b0, b1, b2, b3 = b
@@ -89,9 +92,9 @@ def kkt_certificate(b, beq, A, lb, ub, f, y_eq, y, Af=None, Aeq=None) -> Certifi
     primal = dual = comp = 0.0
     for a, v, lo, up, yj in zip(A, Af, lb, ub, y):
         lo_finite, up_finite = finite_constant(lo), finite_constant(up)
-        if lo_finite:
+        if is_symbolic(lo) or lo > -_INF:
             primal = maximum(primal, lo - v)
-        if up_finite:
+        if is_symbolic(up) or up < _INF:
             primal = maximum(primal, v - up)
         if type(yj) is float and yj == 0.0:
             continue

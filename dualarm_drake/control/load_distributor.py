@@ -1,7 +1,7 @@
 """The load distributor as Drake systems: the energy QP of section 5
 (energy_qp.EnergyQP) solved and certified every control step.
 
-    f_d, tau'_0, tau'_1 --------------------> WarmStart (C++) --+--> certified --> WarmOrSolve
+    f_d, tau'_0, tau'_1, grasp, previous ---> WarmStart (C++) --+--> certified --> WarmOrSolve
     f_d, m_d, tau'_0, tau'_1, grasp                              |                    | port
           --> Multiplexer --packed--> LoadDistributor (Python) --+--> PortSwitch <----+
                   ^                                                      |
@@ -19,8 +19,9 @@ Everything that persists from step to step (the previous step's forces
 for the squeeze release limit, its active set for the warm start, the run
 statistics) is state in the Context, kept and advanced by Drake's C++
 primitives, so a cloned context or a second simulation shares nothing.
-Where the rows turn (a free box) or the solver is a MathematicalProgram
-one, there is no warm start and the Python leaf solves every step.
+Without the warm start (rows that turn: a free box; the moment balance;
+a MathematicalProgram solver; compiled_warm_start false) the Python leaf
+solves every step.
 """
 
 from __future__ import annotations
@@ -339,7 +340,7 @@ class LoadDistribution(Diagram):
             choice = b.AddNamedSystem("choice", WarmOrSolve(
                 switch.DeclareInputPort("warm_start").get_index(),
                 switch.DeclareInputPort("solve").get_index()))
-            for name in ("f_d", "tau_prime0", "tau_prime1"):
+            for name in ("f_d", "tau_prime0", "tau_prime1", "grasp"):
                 b.ConnectInput(name, warm.GetInputPort(name))
             b.Connect(hold.get_output_port(), warm.GetInputPort("previous"))
             b.Connect(warm.GetOutputPort("packed"), switch.GetInputPort("warm_start"))

@@ -14,13 +14,15 @@ of EnergyQP (linear_term, row_bounds) and the squeeze release limit
 (grasp_matrix.squeeze), evaluated on symbolic inputs:
 
     the held active set s (ACTIVE_SET_ROWS) --> its code sum_j s_j 3^j
+        (formed by the distributor's hold, load_distributor._held_previous)
     the held forces --> the squeeze floor of h3, h4
-    the step's tau', f_d, floor and code
+    the step's tau', f_d, floor, code and theta
       --> every working set W (its sides on the rows' finite bounds, its
           rows independent) enumerated at build time, and the one whose
           code is the held set's picked by a binary search of if_then_else
           over the codes: [f; y_eq; y] = K_W^-1 [-b; beq; h_W], hit = 1
-          where there is one, and W's case_id
+          where there is one (and theta = 0, the data finite), and W's
+          case_id
       --> kkt.kkt_certificate of the picked (f, y_eq, y) in the full
           problem (every row, effort rows included)
       --> LoadDistributor's packed output (26): f, the certificate, status
@@ -28,11 +30,14 @@ of EnergyQP (linear_term, row_bounds) and the squeeze release limit
           case_id, chi_defined_x, chi_defined_y, python = 0] and the active
           set (the held one).
 
-A step is certified here exactly when the previous step's active set is
-this step's and its KKT residual meets the tolerance: then the forces are
-the QP's optimum, whatever computed them. Otherwise (the active set
-changes, an effort row enters it, the grasp is infeasible) certified = 0
-and load_distributor.LoadDistribution evaluates the Python leaf instead.
+A step is certified here when the held active set is one of the working
+sets, the box is level, the data are finite and the KKT residual of that
+set's solution, against every row, meets the tolerance: then the forces
+are the QP's optimum to that tolerance, whatever computed them (a held set
+with an extra, weakly active row can certify too). Otherwise (the active
+set changes, an effort row enters it, the grasp is infeasible or turned, a
+NaN) certified = 0 and load_distributor.LoadDistribution evaluates the
+Python leaf instead.
 """
 
 from __future__ import annotations
@@ -96,9 +101,10 @@ class WarmStart(Diagram):
     """The certified warm start of the module docstring, for rows that do
     not turn (no moment balance; the box locked).
 
-    Inputs ``f_d`` (2), ``tau_prime0``, ``tau_prime1`` (2 each) and
+    Inputs ``f_d`` (2), ``tau_prime0``, ``tau_prime1`` (2 each),
     ``previous`` (15: the previous step's forces, active set and its code,
-    load_distributor.PREVIOUS). Outputs ``packed`` (26,
+    load_distributor.PREVIOUS) and ``grasp`` (5, its theta read: a step of a
+    turned box is never certified here). Outputs ``packed`` (26,
     load_distributor.PACKED_OUTPUT) and ``certified`` (1: the status entry
     the LoadDistribution switch reads).
 
@@ -107,7 +113,7 @@ class WarmStart(Diagram):
     environment at every evaluation, and every system costs Drake's
     per-step bookkeeping, docs/performance.md):
 
-        [tau', f_d, held forces, code] --> pick: [f; y_eq; y; hit;
+        [tau', f_d, held forces, code, theta] --> pick: [f; y_eq; y; hit;
             case_id; lb_h3; lb_h4] of the working set whose code is the
             held one: the static hold's set tested first, then a binary
             search over the codes, whose leaves are that set's K_W^-1 [-b;
@@ -140,7 +146,7 @@ class WarmStart(Diagram):
         f_d = list(sym.MakeVectorVariable(2, "f_d"))
         tau_prime = list(sym.MakeVectorVariable(4, "tau_prime"))
         forces = list(sym.MakeVectorVariable(4, "previous_forces"))
-        code = sym.Variable("code")
+        code, theta = sym.Variable("code"), sym.Variable("theta")
         b = qp.linear_term(tau_prime if paper_g is None else [float(v) for v in paper_g])
 
         # The step's bounds: EnergyQP.row_bounds with the squeeze release limit
@@ -195,10 +201,17 @@ class WarmStart(Diagram):
 
         n_sol = 4 + n_eq + m
         picked = [search(lambda k, i=i: solutions[k][i]) for i in range(n_sol)]
-        picked.append(search(lambda k: sym.if_then_else(abs(code - codes[k]) < 0.5, 1.0, 0.0)))
+        # hit: the held set is a working set, the box is level (theta = 0
+        # exactly: the rows solved for are the level ones, as EnergyQP's)
+        # and the step's data are finite (NaN and inf fail |.| < inf; a
+        # SymbolicVectorSystem passes a NaN it computes through, and
+        # sym.max drops it: the Python leaf refuses such a step).
+        usable = sym.logical_and(theta == 0.0, abs(sum(tau_prime) + sum(f_d)) < math.inf)
+        picked.append(search(lambda k: sym.if_then_else(
+            sym.logical_and(abs(code - codes[k]) < 0.5, usable), 1.0, 0.0)))
         picked.append(search(lambda k: sym.Expression(float(case_id(placed[k])))))
         picked += [lb[0], lb[1]]
-        pick = SymbolicVectorSystem(input=z + [code], output=_expressions(picked))
+        pick = SymbolicVectorSystem(input=z + [code, theta], output=_expressions(picked))
 
         # residuals: the KKT certificate of the picked solution in the full problem.
         p = list(sym.MakeVectorVariable(n_sol, "picked"))
@@ -219,15 +232,17 @@ class WarmStart(Diagram):
                               indicator(defined_y), 0.0]))
 
         # Selectors route the stages' inputs: inputs f_d (2), tau_prime0,
-        # tau_prime1 (2 each), previous (15: forces, active set, code).
+        # tau_prime1 (2 each), previous (15: forces, active set, code),
+        # grasp (5: theta last).
         n_prev = 4 + n_held + 1
-        F_D, T0, T1, PREV = 0, 1, 2, 3
-        external = [("f_d", 2), ("tau_prime0", 2), ("tau_prime1", 2), ("previous", n_prev)]
+        F_D, T0, T1, PREV, GRASP = 0, 1, 2, 3, 4
+        external = [("f_d", 2), ("tau_prime0", 2), ("tau_prime1", 2), ("previous", n_prev),
+                    ("grasp", 5)]
         tau = [(T0, 0), (T0, 1), (T1, 0), (T1, 1)]
         fd = [(F_D, 0), (F_D, 1)]
         n_pick = len(picked)
         pick_in = _selector(external, {"z": tau + fd + [(PREV, i) for i in range(4)]
-                                       + [(PREV, n_prev - 1)]})
+                                       + [(PREV, n_prev - 1), (GRASP, 4)]})
         res_in = _selector([("picked", n_pick)] + external[:3], {
             "z": [(0, i) for i in range(n_sol)] + [(0, n_pick - 2), (0, n_pick - 1)]
                  + [(i + 1, k) for i, k in tau] + [(i + 1, k) for i, k in fd]})
