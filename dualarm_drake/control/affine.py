@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pydrake.symbolic as sym
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import AffineSystem, Multiplexer, SymbolicVectorSystem
+from pydrake.systems.primitives import (AffineSystem, Multiplexer, Selector, SelectorParams,
+                                        SymbolicVectorSystem)
 
 
 def static_affine(D, y0) -> AffineSystem:
@@ -18,6 +19,17 @@ def static_affine(D, y0) -> AffineSystem:
     m, n = D.shape
     return AffineSystem(A=np.zeros((0, 0)), B=np.zeros((0, n)), f0=np.zeros(0),
                         C=np.zeros((m, 0)), D=D, y0=np.asarray(y0, float))
+
+
+def selector(inputs, outputs) -> Selector:
+    """A C++ Selector: ``inputs`` [(name, size)], ``outputs`` {name:
+    [(input index, offset), ...]} (each output entry picked from an input)."""
+    params = SelectorParams()
+    params.inputs = [SelectorParams.InputPortParams(name=n, size=size) for n, size in inputs]
+    params.outputs = [SelectorParams.OutputPortParams(name=name, selections=[
+        SelectorParams.OutputSelection(input_port_index=i, input_offset=k) for i, k in picks])
+        for name, picks in outputs.items()]
+    return Selector(params)
 
 
 def symbolic_values(fn, args):

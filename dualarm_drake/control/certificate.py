@@ -26,8 +26,6 @@ import typing
 
 import numpy as np
 
-from dualarm_drake.control.generic import is_symbolic
-
 #: Names of the grasp rows, in the paper's numbering (eqs 52-57).
 GRASP_ROWS = ("h3", "h4", "h5", "h6", "h7", "h8")
 #: Names of the optional joint-force rows.
@@ -80,11 +78,8 @@ def active_set_vector(index, side) -> typing.List[float]:
 def case_id(active_set):
     """The paper's case of an active set: bit j set where h_(j+3) is active
     (0..63). ``active_set`` is the ``active_set`` part (entries +1, -1, 0):
-    a sequence of floats (one step, returns an int), of symbolic
-    expressions (the C++ warm start, returns an expression) or an array of
-    logged samples (... x 10, returns an int array)."""
+    a sequence of floats (one step, returns an int) or an array of logged
+    samples (... x 10, returns an int array)."""
     if isinstance(active_set, np.ndarray):
         return (active_set[..., :len(GRASP_ROWS)] != 0) @ _CASE_BITS_ARRAY
-    if any(is_symbolic(v) for v in active_set):
-        return sum(bit * abs(v) for bit, v in zip(_CASE_BITS, active_set))
     return sum(itertools.compress(_CASE_BITS, active_set))

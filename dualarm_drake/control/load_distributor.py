@@ -38,10 +38,10 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (BasicVector, Diagram, DiagramBuilder, InputPortIndex,
                                        LeafSystem)
 from pydrake.systems.primitives import (ConstantVectorSource, LinearSystem,
-                                        Multiplexer, PortSwitch, Selector, SelectorParams,
+                                        Multiplexer, PortSwitch,
                                         SymbolicVectorSystem)
 
-from dualarm_drake.control.affine import affine_map
+from dualarm_drake.control.affine import affine_map, selector
 from dualarm_drake.control.certificate import (ACTIVE_SET_ROWS, CERTIFICATE_SIZE, STATUS,
                                                active_set_index, active_set_vector, case_id,
                                                certificate_slices, split_certificate)
@@ -301,30 +301,18 @@ class LoadDistribution(Diagram):
         b.AddNamedSystem("energy_qp", leaf)
         mux = b.AddNamedSystem("pack_inputs", Multiplexer([n for _, n in PACKED_INPUT]))
         nan = b.AddNamedSystem("not_yet", ConstantVectorSource([math.nan]))
-        params = SelectorParams()
-        In, Out, Pick = (SelectorParams.InputPortParams, SelectorParams.OutputPortParams,
-                         SelectorParams.OutputSelection)
-        params.inputs = [In(name="packed", size=sum(n for _, n in PACKED_OUTPUT)),
-                         In(name="not_yet", size=1)]
         status = _CERT["status"].start
-        outputs, start = [], 0
+        outputs, start = {}, 0
         for name, size in PACKED_OUTPUT:   # f_d0, f_d1, certificate
-            outputs.append(Out(name=name, selections=[
-                Pick(input_port_index=0, input_offset=start + i) for i in range(size)]))
+            outputs[name] = [(0, start + i) for i in range(size)]
             start += size
-        params.outputs = outputs + [
-            Out(name="previous", selections=[
-                Pick(input_port_index=0, input_offset=i)
-                for i in list(range(4)) + list(range(_CERT["active_set"].start,
-                                                     _CERT["active_set"].stop))]),
-            Out(name="step", selections=[
-                Pick(input_port_index=0, input_offset=status + STATUS.index("feasible")),
-                Pick(input_port_index=0, input_offset=status + STATUS.index("certified")),
-                Pick(input_port_index=0, input_offset=status + STATUS.index("refined")),
-                Pick(input_port_index=0, input_offset=status + STATUS.index("python")),
-                Pick(input_port_index=0, input_offset=_CERT["kkt"].start),
-                Pick(input_port_index=1, input_offset=0)])]
-        select = b.AddNamedSystem("select", Selector(params))
+        outputs["previous"] = [(0, i) for i in list(range(4)) + list(range(
+            _CERT["active_set"].start, _CERT["active_set"].stop))]
+        outputs["step"] = [(0, status + STATUS.index(name))
+                           for name in ("feasible", "certified", "refined", "python")]
+        outputs["step"] += [(0, _CERT["kkt"].start), (1, 0)]
+        select = b.AddNamedSystem("select", selector(
+            [("packed", sum(n for _, n in PACKED_OUTPUT)), ("not_yet", 1)], outputs))
         hold = b.AddNamedSystem("previous_step", _held_previous(period, previous))
         stats = b.AddNamedSystem("run_statistics", _run_statistics(period))
         self._stats = stats

@@ -48,9 +48,9 @@ import math
 import numpy as np
 import pydrake.symbolic as sym
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Selector, SelectorParams, SymbolicVectorSystem
+from pydrake.systems.primitives import SymbolicVectorSystem
 
-from dualarm_drake.control.affine import symbolic_values
+from dualarm_drake.control.affine import selector, symbolic_values
 from dualarm_drake.control.certificate import (ACTIVE_SET_ROWS, GRASP_ROWS, STATUS,
                                                active_set_index, active_set_vector, case_id)
 from dualarm_drake.control.chi import chi_defined
@@ -162,6 +162,7 @@ class WarmStart(Diagram):
         order = sorted(range(len(sides)), key=codes.__getitem__)
         floor = sym.MakeVectorVariable(2, "floor")   # lb_h3, lb_h4, linear stand-ins
         lb_linear = [floor[0], floor[1]] + lb[2:]
+        floor_values = dict(zip(floor, _expressions(lb[:2])))
         solutions = []
         for side in sides:
             K, rows = active_set_kkt_matrix(qp.Q, qp.Aeq, qp.A, np.array(side))
@@ -172,8 +173,7 @@ class WarmStart(Diagram):
             Kinv = np.linalg.inv(K)
             with np.errstate(all="ignore"):  # numpy's object loops read stale FP flags
                 sol = Kinv @ R @ variables + Kinv @ r0
-                sol = [v.Substitute({floor[0]: _expression(lb[0]), floor[1]: _expression(lb[1])})
-                       for v in sol]
+                sol = [v.Substitute(floor_values) for v in sol]
             y = [sym.Expression(0.0)] * m
             for k, j in enumerate(rows):
                 y[j] = sol[4 + n_eq + k]
@@ -241,15 +241,15 @@ class WarmStart(Diagram):
         tau = [(T0, 0), (T0, 1), (T1, 0), (T1, 1)]
         fd = [(F_D, 0), (F_D, 1)]
         n_pick = len(picked)
-        pick_in = _selector(external, {"z": tau + fd + [(PREV, i) for i in range(4)]
+        pick_in = selector(external, {"z": tau + fd + [(PREV, i) for i in range(4)]
                                        + [(PREV, n_prev - 1), (GRASP, 4)]})
-        res_in = _selector([("picked", n_pick)] + external[:3], {
+        res_in = selector([("picked", n_pick)] + external[:3], {
             "z": [(0, i) for i in range(n_sol)] + [(0, n_pick - 2), (0, n_pick - 1)]
                  + [(i + 1, k) for i, k in tau] + [(i + 1, k) for i, k in fd]})
-        status_in = _selector([("picked", n_pick), ("residuals", 4), ("f_d", 2)], {
+        status_in = selector([("picked", n_pick), ("residuals", 4), ("f_d", 2)], {
             "z": [(0, n_sol), (0, n_sol + 1)] + [(1, i) for i in range(4)] + [(2, 0), (2, 1)]})
         n_status = 1 + 4 + len(STATUS)
-        out = _selector([("picked", n_pick), ("status", n_status), ("previous", n_prev)], {
+        out = selector([("picked", n_pick), ("status", n_status), ("previous", n_prev)], {
             "packed": [(0, i) for i in range(4)] + [(1, i) for i in range(n_status)]
                       + [(2, 4 + i) for i in range(n_held)],
             "certified": [(1, 5 + STATUS.index("certified"))]})
@@ -279,19 +279,3 @@ class WarmStart(Diagram):
         builder.ExportOutput(out.GetOutputPort("certified"), "certified")
         builder.BuildInto(self)
         self.set_name("warm_start")
-
-
-def _expression(v):
-    """v as a pydrake symbolic Expression."""
-    return v if isinstance(v, sym.Expression) else sym.Expression(v)
-
-
-def _selector(inputs, outputs):
-    """A C++ Selector: ``inputs`` [(name, size)], ``outputs`` {name:
-    [(input index, offset), ...]}."""
-    params = SelectorParams()
-    params.inputs = [SelectorParams.InputPortParams(name=n, size=size) for n, size in inputs]
-    params.outputs = [SelectorParams.OutputPortParams(name=name, selections=[
-        SelectorParams.OutputSelection(input_port_index=i, input_offset=k) for i, k in picks])
-        for name, picks in outputs.items()]
-    return Selector(params)
