@@ -266,16 +266,22 @@ def _timed_loop(scenario, design, edit=None, x_measured=None):
     from pydrake.systems.analysis import Simulator
 
     from dualarm_drake.diagram import build_diagram, set_initial_conditions
+    from dualarm_drake.run_loop import SpeculativeRun
+    from dualarm_drake.simulate import check_period
     h = build_diagram(scenario, design, edit=edit)
     sim = Simulator(h.diagram)
-    root = sim.get_mutable_context()
-    set_initial_conditions(h, root, scenario, x_measured)
-    sim.Initialize()
+    set_initial_conditions(h, sim.get_mutable_context(), scenario, x_measured)
+    loop = SpeculativeRun(h, sim)  # in chunks, as simulate() runs it
+    loop.initialize()
     steps = round(scenario.duration / scenario.plant.time_step)
+    period, k = check_period(scenario), 0
     gc.disable()
     try:
         t0 = CLOCK()
-        sim.AdvanceTo(scenario.duration)
+        while loop.context.get_time() < scenario.duration - 1e-12:
+            k += 1
+            loop.advance_to(min(round(k * period, 12), scenario.duration))
+        root = loop.finish()
         us = 1e6 * (CLOCK() - t0) / steps
     finally:
         gc.enable()

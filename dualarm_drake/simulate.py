@@ -19,6 +19,7 @@ from dualarm_drake.control.load_distributor import NonFiniteInput
 from dualarm_drake.design import design_controller
 from dualarm_drake.diagram import DiagramHandles, build_diagram, set_initial_conditions
 from dualarm_drake.metrics import collect_logs, summarize
+from dualarm_drake.run_loop import SpeculativeRun
 from dualarm_drake.scenario import Scenario, validate_scenario
 
 #: What Drake's symbolic evaluation raises on a NaN.
@@ -140,7 +141,8 @@ def _first_nonfinite_time(handles: DiagramHandles, root_context):
     return float(times[hits[0]]) if len(hits) else None
 
 
-def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interrupt):
+def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interrupt,
+                 consolidate=None):
     """The run's check, called every check_period(scenario): ends the run,
     with a reason, on a SIGINT, a non-finite plant state (naming the system
     it came from), a lost grasp (slip beyond safety.max_slip) or an
@@ -148,7 +150,9 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interr
     only (no port evaluation): a non-finite command reaches the plant's
     state one step later, and the distributor refuses non-finite inputs
     itself. The times in its reasons are those of the first bad sample
-    (from the logs, or the distributor's statistics), not of the check."""
+    (from the logs, or the distributor's statistics), not of the check.
+    ``consolidate`` (run_loop.SpeculativeRun.finish), when given, gives the
+    context with the run's whole log before the log is searched."""
     plant = handles.plant
     slip = handles.slip
     dist = handles.systems["distributor"]
@@ -163,6 +167,8 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interr
             return EventStatus.ReachedTermination(diagram, f"interrupted by SIGINT at t = {t:.3f} s")
         x = plant.GetMyContextFromRoot(root_context).get_discrete_state_vector().value().tolist()
         if not all(isfinite(v) for v in x):
+            if consolidate is not None:
+                root_context = consolidate()
             where = _first_nonfinite(handles, root_context)
             first = _first_nonfinite_time(handles, root_context)
             t = t if first is None else first
@@ -170,6 +176,8 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interr
         if max_slip is not None:
             for i, value in enumerate(slip.from_state(x)):
                 if abs(value) > max_slip:
+                    if consolidate is not None:
+                        root_context = consolidate()
                     t, i, value = _first_slip(handles, root_context, max_slip) or (t, i, value)
                     return EventStatus.ReachedTermination(
                         diagram, f"grasp lost at t = {t:.3f} s: arm {i} slipped "
@@ -186,13 +194,16 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interr
 
 def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
              overwrite: bool = False, progress: bool = False,
-             figures: bool = True, clock=time.process_time) -> RunResult:
+             figures: bool = True, clock=time.process_time, speculate: bool = True) -> RunResult:
     """Builds the diagram for ``scenario``, runs it for scenario.duration and
     returns its logs and summary. With ``out_dir``, writes log.npz, log.csv,
     summary.json and the figures there, also when the run stops early,
     fails or is interrupted (summary.json's status says which). ``clock``
     times the simulator's AdvanceTo calls and the run's checks (summary's
-    cpu_time_s)."""
+    cpu_time_s). The run advances in chunks of check_period(scenario),
+    with the distributor's warm start trusted and checked after each
+    chunk (run_loop.SpeculativeRun; ``speculate`` false runs the diagram
+    as built, its selector every step: the same run, bit for bit)."""
     from dualarm_drake import outputs
 
     validate_scenario(scenario)
@@ -201,17 +212,17 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
         out_dir = outputs.prepare_out_dir(Path(out_dir), overwrite=overwrite)
     handles = build_diagram(scenario, design)
     simulator = Simulator(handles.diagram)
-    root = simulator.get_mutable_context()
-    set_initial_conditions(handles, root, scenario)
+    set_initial_conditions(handles, simulator.get_mutable_context(), scenario)
+    loop = SpeculativeRun(handles, simulator, speculate=speculate)
     status, reason = "completed", ""
     start = time.perf_counter()
     cpu = 0.0
     with _Interrupt() as interrupt:
-        monitor = make_monitor(handles, scenario, interrupt)
+        monitor = make_monitor(handles, scenario, interrupt, consolidate=loop.finish)
         try:
-            simulator.Initialize()
+            loop.initialize()
             # Check the initial state too, before its actuation is applied.
-            first = monitor(root)
+            first = monitor(loop.context)
             if first.severity() == EventStatus.Severity.kFailed:
                 raise RuntimeError(first.message())
             if first.severity() == EventStatus.Severity.kReachedTermination:
@@ -219,13 +230,13 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
                 reason = first.message()
             dist = handles.systems["distributor"]
             if (scenario.distributor.on_infeasible == "stop"
-                    and not dist.solution(root)["status"][0]):
+                    and not dist.solution(loop.finish())["status"][0]):
                 status = "stopped"
                 reason = ("infeasible grasp at t = 0.000 s: no distribution meets the friction "
                           "and contact constraints (distributor.on_infeasible = stop)")
             period, checks = check_period(scenario), 0
             last_print = start
-            while status == "completed" and root.get_time() < scenario.duration - 1e-12:
+            while status == "completed" and loop.context.get_time() < scenario.duration - 1e-12:
                 checks += 1
                 c0 = clock()
                 # Python's cyclic collector is paused inside the simulator
@@ -236,8 +247,8 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
                 gc.disable()
                 try:
                     # Rounded: a check lands on a sample time, not an ulp past it.
-                    simulator.AdvanceTo(min(round(checks * period, 12), scenario.duration))
-                    check = monitor(root)
+                    loop.advance_to(min(round(checks * period, 12), scenario.duration))
+                    check = monitor(loop.context)
                 finally:
                     if collecting:
                         gc.enable()
@@ -250,14 +261,16 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
                     break
                 now = time.perf_counter()
                 if progress and now - last_print > 2.0:
-                    print(f"[dualarm-sim] t = {root.get_time():6.2f} / {scenario.duration:g} s "
+                    print(f"[dualarm-sim] t = {loop.context.get_time():6.2f} / {scenario.duration:g} s "
                           f"({now - start:5.1f} s wall)", file=sys.stderr, flush=True)
                     last_print = now
         except NonFiniteInput:
+            root = loop.finish()
             status = "failed"
             reason = (f"non-finite value from {_first_nonfinite(handles, root)} "
                       f"at t = {root.get_time():.3f} s")
         except RuntimeError as e:
+            root = loop.finish()
             status, reason = "failed", str(e).strip().splitlines()[-1] if str(e).strip() else repr(e)
             if _SYMBOLIC_NAN in reason:
                 reason = (f"non-finite value from {_first_nonfinite(handles, root)} "
@@ -265,11 +278,16 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
             elif "non-finite" not in reason:
                 reason = f"simulation failed at t = {root.get_time():.3f} s: {reason}"
         except KeyboardInterrupt:
+            root = loop.finish()
             status, reason = "interrupted", f"interrupted at t = {root.get_time():.3f} s"
+        c0 = clock()
+        root = loop.finish()
+        cpu += clock() - c0
     wall = time.perf_counter() - start
     logs = collect_logs(handles, root)
     summary = summarize(scenario, handles, logs, status=status, reason=reason, wall_time=wall)
     summary["cpu_time_s"] = cpu  # of the simulator's AdvanceTo calls and the checks
+    summary["rollbacks"] = loop.rollbacks  # chunks run again unpinned (run_loop.py)
     run = RunResult(scenario=scenario, logs=logs, summary=summary, handles=handles, context=root)
     if out_dir is not None:
         outputs.write_run(run, out_dir, figures=figures)

@@ -32,7 +32,8 @@ import operator
 import typing
 
 import numpy as np
-from pydrake.symbolic import MakeVectorVariable, Variable, if_then_else, logical_or
+from pydrake.symbolic import (MakeVectorVariable, Variable, if_then_else, logical_and,
+                              logical_or)
 from pydrake.symbolic import max as symbolic_max
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (BasicVector, Diagram, DiagramBuilder, InputPortIndex,
@@ -75,7 +76,7 @@ _IN = dict(zip((name for name, _ in PACKED_INPUT),
 #: Context, so none is lost to a coarse log period).
 STATISTICS = ("steps", "infeasible_steps", "uncertified_steps", "refined_steps",
               "kkt_residual_max", "first_infeasible_time", "last_infeasible_time",
-              "python_steps")
+              "python_steps", "warm_start_misses")
 
 
 def split_packed(values) -> typing.Dict[str, np.ndarray]:
@@ -214,6 +215,13 @@ def _run_statistics(period: float) -> SymbolicVectorSystem:
         t_first+     = !feasible and infeasible = 0 ? t : t_first
         t_last+      = !feasible ? t : t_last
         python+      = python + python_k  (steps the Python leaf solved)
+        misses+      = misses + (!python_k and certified_k ? 0 : 1)
+
+``misses`` counts the steps the C++ warm start did not certify: those
+the Python leaf solved, and, with the warm start pinned
+(LoadDistribution.pin_warm_start), those it applied uncertified (the
+signal the speculative run loop rolls back on, run_loop.py). Without a
+warm start it counts every step.
 
     A relaxed step's residual is NaN (certificate.py): it is selected out
     by ``feasible``, never fed to the max. The output is the state, with
@@ -224,9 +232,10 @@ def _run_statistics(period: float) -> SymbolicVectorSystem:
     t = Variable("t")
     x = MakeVectorVariable(len(STATISTICS), "statistics")
     u = MakeVectorVariable(6, "step")
-    steps, infeasible, uncertified, refined, r_max, t_first, t_last, python = x
+    steps, infeasible, uncertified, refined, r_max, t_first, t_last, python, misses = x
     feasible_k, certified_k, refined_k, python_k, residual_k, nan = u
     feasible = feasible_k > 0.5
+    warm_certified = logical_and(python_k < 0.5, certified_k > 0.5)  # NaN: not certified
     dynamics = [steps + 1.0,
                 infeasible + if_then_else(feasible, 0.0, 1.0),
                 uncertified + if_then_else(feasible, 1.0 - certified_k, 0.0),
@@ -234,11 +243,12 @@ def _run_statistics(period: float) -> SymbolicVectorSystem:
                 if_then_else(feasible, symbolic_max(r_max, residual_k), r_max),
                 if_then_else(logical_or(feasible, infeasible > 0.5), t_first, t),
                 if_then_else(feasible, t_last, t),
-                python + python_k]
+                python + python_k,
+                misses + if_then_else(warm_certified, 0.0, 1.0)]
     output = [steps, infeasible, uncertified, refined,
               if_then_else(steps - infeasible > 0.5, r_max, nan),
               if_then_else(infeasible > 0.5, t_first, nan),
-              if_then_else(infeasible > 0.5, t_last, nan), python]
+              if_then_else(infeasible > 0.5, t_last, nan), python, misses]
     return SymbolicVectorSystem(time=t, state=x, input=u, dynamics=dynamics, output=output,
                                 time_period=period)
 
@@ -325,9 +335,10 @@ class LoadDistribution(Diagram):
         if self.warm_start is not None:
             warm = b.AddNamedSystem("warm_start", self.warm_start)
             switch = b.AddNamedSystem("switch", PortSwitch(sum(n for _, n in PACKED_OUTPUT)))
+            self._switch = switch
+            self._warm_index = switch.DeclareInputPort("warm_start").get_index()
             choice = b.AddNamedSystem("choice", WarmOrSolve(
-                switch.DeclareInputPort("warm_start").get_index(),
-                switch.DeclareInputPort("solve").get_index()))
+                self._warm_index, switch.DeclareInputPort("solve").get_index()))
             for name in ("f_d", "tau_prime0", "tau_prime1", "grasp"):
                 b.ConnectInput(name, warm.GetInputPort(name))
             b.Connect(hold.get_output_port(), warm.GetInputPort("previous"))
@@ -358,6 +369,31 @@ class LoadDistribution(Diagram):
         """This step's packed output, split (split_packed), at a root context."""
         system = self._applied.get_system()
         return split_packed(self._applied.Eval(system.GetMyContextFromRoot(root_context)))
+
+    def pin_warm_start(self, root_context):
+        """Fixes the switch to the warm start in ``root_context``: its
+        distribution is applied every step, certified or not, and
+        WarmOrSolve (the step's Python callback) is not evaluated. For a
+        run loop that reads warm_start_misses after each chunk of steps and
+        runs a chunk with a miss again in an unpinned context
+        (run_loop.SpeculativeRun); a pinned context cannot be unpinned."""
+        if self.warm_start is None:
+            raise ValueError("pin_warm_start: this distributor has no C++ warm start")
+        context = self._switch.GetMyMutableContextFromRoot(root_context)
+        self._switch.get_port_selector_input_port().FixValue(
+            context, AbstractValue.Make(self._warm_index))
+
+    def warm_start_misses(self, root_context) -> int:
+        """Steps so far the warm start did not certify (the statistics' state)."""
+        state = self._stats.GetMyContextFromRoot(root_context).get_discrete_state_vector()
+        return int(state.GetAtIndex(STATISTICS.index("warm_start_misses")))
+
+    def warm_start_certified(self, root_context) -> bool:
+        """Whether the warm start certifies this step (False without one)."""
+        if self.warm_start is None:
+            return False
+        port = self.warm_start.GetOutputPort("certified")
+        return bool(port.Eval(self.warm_start.GetMyContextFromRoot(root_context))[0] > 0.5)
 
     def infeasible_steps(self, root_context) -> int:
         """Infeasible steps counted so far (the statistics' state)."""

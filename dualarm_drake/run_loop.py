@@ -1,0 +1,174 @@
+"""The run loop: the closed loop advanced in chunks, with the load
+distributor's C++ warm start trusted speculatively and checked after each
+chunk, so that no Python runs in a step the warm start certifies.
+
+The diagram on its own is correct under any Simulator: every step the
+WarmOrSolve selector (a Python callback) reads the warm start's
+certificate and the PortSwitch applies either its distribution or the
+Python solver's (load_distributor.LoadDistribution). That callback is most
+of the Python left in a step. SpeculativeRun runs a second context of the
+same diagram with the switch pinned to the warm start
+(LoadDistribution.pin_warm_start), and checks after each chunk whether
+the warm start missed a step (its ``warm_start_misses`` statistic, state in
+the Context). A chunk with a miss is run again from its start in the
+unpinned context, as the diagram runs it, and the run goes on from there:
+
+    fast context (pinned):     t_c --chunk--> t_e   misses unchanged: keep
+                                    |
+                                    +-- a miss: restore t_c, x(t_c)
+    checked context (as built): t_c --chunk--> t_e   (WarmOrSolve every step)
+                                                 |
+    fast context:                                +--> x(t_e), on from t_e
+
+The result is the diagram's own run, bit for bit (tests/test_run_loop.py):
+a pinned step the warm start certified applies what WarmOrSolve would
+have chosen, and a chunk with any other step is not kept. The checks are
+on state only (the misses; then time, discrete and abstract state, the
+noise generators included, copied between the contexts), so everything
+a run needs stays in its Contexts.
+
+The logs. Each context's VectorLogSink logs what it ran; at each rollback
+their samples so far are moved out, in logging order, and ``finish``
+writes the merged log into the checked context: at each sample time the
+checked context's last sample if it has one (a pinned chunk that was run
+again, and its first sample, logged again when the checked simulator
+starts at t_c), else the pinned one (a certified step: the same values).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.analysis import InitializeParams, Simulator
+
+#: Simulator.Initialize after a context's state was set from the other
+#: one: its events are recomputed from the new time, and no
+#: initialization event runs twice.
+_RESUME = InitializeParams(suppress_initialization_events=True)
+
+
+class SpeculativeRun:
+    """Advances ``simulator`` (the diagram of ``handles``, its context set,
+    not yet initialized) as described in the module docstring.
+
+    Args:
+        handles: diagram.DiagramHandles of the diagram.
+        simulator: a Simulator of handles.diagram; its context is the
+            checked one, and the one ``finish`` returns.
+        speculate: False runs the checked context alone (the diagram as
+            built, WarmOrSolve every step). Without a warm start in the
+            distributor there is nothing to speculate on, and the checked
+            context runs alone too (also with continuous state, which
+            the snapshots do not copy).
+    """
+
+    def __init__(self, handles, simulator: Simulator, *, speculate: bool = True):
+        self._handles = handles
+        self._checked = simulator
+        self._distributor = handles.systems.get("distributor")
+        self.speculative = bool(speculate and self._distributor is not None
+                                and self._distributor.warm_start is not None
+                                and not simulator.get_context().num_continuous_states())
+        #: Chunks run again in the checked context.
+        self.rollbacks = 0
+        self._segments = []  # (times, data, checked) moved out of the logs, in logging order
+        self._fast = None
+        if self.speculative:
+            fast_context = simulator.get_context().Clone()
+            self._distributor.pin_warm_start(fast_context)
+            self._fast = Simulator(handles.diagram, fast_context)
+        self._live = self._fast if self.speculative else self._checked
+
+    @property
+    def context(self):
+        """The context that holds the run's current state."""
+        return self._live.get_context()
+
+    def initialize(self):
+        self._live.Initialize()
+
+    def advance_to(self, t: float):
+        """Advances the run to time t (one chunk)."""
+        if not self.speculative:
+            self._checked.AdvanceTo(t)
+            return
+        fast = self._fast.get_mutable_context()
+        start = _snapshot(fast)
+        misses = self._distributor.warm_start_misses(fast)
+        try:
+            self._fast.AdvanceTo(t)
+            kept = self._distributor.warm_start_misses(fast) == misses
+        except RuntimeError:  # the pinned run failed: the checked run says how
+            kept = False
+        if kept:
+            return
+        self.rollbacks += 1
+        self._move_log(fast, checked=False)
+        checked = self._checked.get_mutable_context()
+        _restore(start, checked)
+        self._live = self._checked
+        self._checked.Initialize(_RESUME)
+        self._checked.AdvanceTo(t)
+        self._move_log(checked, checked=True)
+        _restore(_snapshot(checked), fast)
+        self._live = self._fast
+        self._fast.Initialize(_RESUME)
+
+    def finish(self):
+        """The checked context with the run's final state and its whole log
+        (module docstring); the run ends here. Safe to call more than once,
+        also after a failure (the context that failed holds the state)."""
+        if not self.speculative:
+            return self._checked.get_context()
+        checked = self._checked.get_mutable_context()
+        if self._live is self._fast:
+            fast = self._fast.get_context()
+            _restore(_snapshot(fast), checked)
+            self._move_log(fast, checked=False)
+            # The last sample was logged pinned: where the warm start does
+            # not certify that step, the diagram logs the Python solve.
+            if not self._distributor.warm_start_certified(checked):
+                self._checked.Initialize(_RESUME)
+            self._live = self._checked
+        self._move_log(checked, checked=True)
+        if self._segments:
+            times, data = _merge(self._segments)
+            self._segments = []
+            log = self._handles.logger.FindMutableLog(checked)
+            for k in range(len(times)):
+                log.AddData(times[k], data[:, k])
+        return checked
+
+    def _move_log(self, context, *, checked: bool):
+        log = self._handles.logger.FindMutableLog(context)
+        if log.num_samples():
+            self._segments.append((log.sample_times().copy(), log.data().copy(), checked))
+            log.Clear()
+
+
+def _snapshot(context):
+    """(time, discrete state, abstract state) of a context: the whole
+    state of this diagram (the plant is discrete; the abstract state is
+    the RandomSources' generators), for _restore."""
+    return (context.get_time(), context.get_discrete_state().Clone(),
+            context.get_abstract_state().Clone())
+
+
+def _restore(snapshot, context):
+    t, discrete, abstract = snapshot
+    context.SetTime(t)
+    context.get_mutable_discrete_state().SetFrom(discrete)
+    if abstract.size():
+        context.get_mutable_abstract_state().SetFrom(abstract)
+
+
+def _merge(segments):
+    """(times, data) of logged segments (times, data, checked), in logging
+    order: at each sample time the last checked sample if there is one,
+    else the last pinned one; times ascending."""
+    times = np.concatenate([t for t, _, _ in segments])
+    data = np.hstack([d for _, d, _ in segments])
+    checked = np.concatenate([np.full(len(t), c) for t, _, c in segments])
+    order = np.lexsort((np.arange(len(times)), checked, times))
+    times, data = times[order], data[:, order]
+    last = np.r_[times[1:] != times[:-1], True]
+    return times[last], data[:, last]
