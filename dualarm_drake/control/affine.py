@@ -1,8 +1,10 @@
-"""The controller's formula blocks, built from Drake's C++ primitives inside
-a named Diagram: the same named ports as a LeafSystem, no Python callback
-per step. formula_block(fn) reads a law written once (generic over floats,
-arrays and pydrake symbolic expressions) into an AffineSystem where it is
-affine, else into a stateless SymbolicVectorSystem."""
+"""The controller's formula blocks, built from Drake's C++ primitives: the
+same named ports as a LeafSystem, no Python callback per step.
+formula_block(fn) reads a law written once (generic over floats, arrays and
+pydrake symbolic expressions) into an AffineSystem where it is affine, else
+into a stateless SymbolicVectorSystem, as a named Diagram (a system of the
+closed loop); add_formula and add_affine add the same systems to the
+builder of a named Diagram, without a Diagram level of their own (Block)."""
 
 from __future__ import annotations
 
@@ -48,22 +50,87 @@ def affine_map(fn, sizes):
     return sym.DecomposeAffineExpressions(symbolic_values(fn, args), np.concatenate(args))
 
 
+class Block:
+    """A formula's C++ systems added to a builder, without a Diagram of
+    their own: ``system`` (one vector input, one vector output), behind a
+    Multiplexer of the named inputs in the order given when there is more
+    than one, and a named output. For a block inside a named Diagram (every
+    Diagram level costs its trackers and event collections every step);
+    AffineBlock and FormulaBlock are the same as named Diagrams.
+
+    Args:
+        builder: the DiagramBuilder to add to.
+        name: the systems are named f"{name}_{role}" and f"{name}_inputs".
+        inputs: [(name, size), ...] in the order of the system's input.
+        output: the output port's name.
+        system: the system to add.
+        role: "map" or "formula".
+    """
+
+    def __init__(self, builder, name, inputs, output, system, role):
+        self.name, self.output = name, output
+        self.system = builder.AddNamedSystem(f"{name}_{role}", system)
+        if len(inputs) == 1:
+            self._inputs = {inputs[0][0]: self.system.get_input_port()}
+        else:
+            mux = builder.AddNamedSystem(f"{name}_inputs", Multiplexer([n for _, n in inputs]))
+            builder.Connect(mux.get_output_port(), self.system.get_input_port())
+            self._inputs = {port: mux.get_input_port(i) for i, (port, _) in enumerate(inputs)}
+
+    def GetInputPort(self, name):
+        return self._inputs[name]
+
+    def get_output_port(self):
+        return self.system.get_output_port()
+
+    def GetOutputPort(self, name):
+        if name != self.output:
+            raise KeyError(f"block {self.name} has one output, {self.output!r}, not {name!r}")
+        return self.system.get_output_port()
+
+
+def _symbolic_system(fn, inputs) -> SymbolicVectorSystem:
+    """y = fn(u_1, ..., u_k) as a stateless SymbolicVectorSystem."""
+    u = sym.MakeVectorVariable(sum(n for _, n in inputs), "u")
+    args, start = [], 0
+    for _, n in inputs:
+        args.append(u[start:start + n])
+        start += n
+    return SymbolicVectorSystem(input=u, output=symbolic_values(fn, args))
+
+
+def add_affine(builder, name, inputs, output, D, y0) -> Block:
+    """y = D [u_1; ...; u_k] + y0 in ``builder`` (Block)."""
+    return Block(builder, name, inputs, output, static_affine(D, y0), "map")
+
+
+def _formula_system(fn, inputs):
+    """(system, role) of y = fn(u_1, ..., u_k): an AffineSystem ("map")
+    where fn is affine in its inputs, else a stateless SymbolicVectorSystem
+    ("formula")."""
+    try:
+        D, y0 = affine_map(fn, [n for _, n in inputs])
+    except RuntimeError:  # not affine: DecomposeAffineExpressions refuses
+        return _symbolic_system(fn, inputs), "formula"
+    return static_affine(D, y0), "map"
+
+
+def add_formula(builder, name, inputs, output, fn) -> Block:
+    """y = fn(u_1, ..., u_k) in ``builder`` (Block, _formula_system)."""
+    return Block(builder, name, inputs, output, *_formula_system(fn, inputs))
+
+
 class _NamedBlock(Diagram):
-    """``system`` (one vector input, one vector output) with named inputs,
-    packed by a Multiplexer in the order given, and a named output."""
+    """A Block as a named Diagram: the same named ports, one system of
+    the diagram it is added to."""
 
     def __init__(self, name, inputs, output, system, role):
         super().__init__()
         builder = DiagramBuilder()
-        inner = builder.AddNamedSystem(f"{name}_{role}", system)
-        if len(inputs) == 1:
-            builder.ExportInput(inner.get_input_port(), inputs[0][0])
-        else:
-            mux = builder.AddNamedSystem(f"{name}_inputs", Multiplexer([n for _, n in inputs]))
-            builder.Connect(mux.get_output_port(), inner.get_input_port())
-            for i, (port, _) in enumerate(inputs):
-                builder.ExportInput(mux.get_input_port(i), port)
-        builder.ExportOutput(inner.get_output_port(), output)
+        block = Block(builder, name, inputs, output, system, role)
+        for port, _ in inputs:
+            builder.ExportInput(block.GetInputPort(port), port)
+        builder.ExportOutput(block.get_output_port(), output)
         builder.BuildInto(self)
         self.set_name(name)
 
@@ -88,21 +155,15 @@ class FormulaBlock(_NamedBlock):
     with the same named ports as AffineBlock."""
 
     def __init__(self, name, inputs, output, fn):
-        u = sym.MakeVectorVariable(sum(n for _, n in inputs), "u")
-        args, start = [], 0
-        for _, n in inputs:
-            args.append(u[start:start + n])
-            start += n
-        super().__init__(name, inputs, output,
-                         SymbolicVectorSystem(input=u, output=symbolic_values(fn, args)), "formula")
+        super().__init__(name, inputs, output, _symbolic_system(fn, inputs), "formula")
 
 
 def formula_block(name, inputs, output, fn):
     """The C++ block of the formula y = fn(u_1, ..., u_k) (written once,
-    generic over floats, arrays and symbolic expressions): an AffineBlock
-    where fn is affine in its inputs, else a FormulaBlock."""
-    try:
-        D, y0 = affine_map(fn, [n for _, n in inputs])
-    except RuntimeError:  # not affine: DecomposeAffineExpressions refuses
-        return FormulaBlock(name, inputs, output, fn)
-    return AffineBlock(name, inputs, output, D, y0)
+    generic over floats, arrays and symbolic expressions) as a named
+    Diagram: an AffineBlock where fn is affine in its inputs, else a
+    FormulaBlock (add_formula is the same inside another Diagram)."""
+    system, role = _formula_system(fn, inputs)
+    if role == "map":
+        return AffineBlock(name, inputs, output, system.D(), system.y0())
+    return FormulaBlock(name, inputs, output, fn)

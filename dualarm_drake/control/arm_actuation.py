@@ -9,7 +9,7 @@ import pydrake.symbolic as sym
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, MatrixGain
 
-from dualarm_drake.control.affine import formula_block
+from dualarm_drake.control.affine import add_formula
 
 
 def fingertip_position(q, *, J, base):
@@ -105,7 +105,7 @@ class ArmActuation(Diagram):
     Inputs ``reference`` = [x_r, xd_r, xdd_r] (9: [x, y, theta] each),
     ``arm_state`` = [q_i, qd_i], ``f_d`` = f_di. With ``turning`` the
     fingertip follows its contact point on the turning box
-    (fingertip_target), a FormulaBlock; else an AffineBlock. Outputs
+    (fingertip_target), a symbolic formula; else affine (affine.add_formula). Outputs
     ``tau_prime`` (needs only the reference and the state, so the
     distributor can use it without an algebraic loop) and ``tau_act``.
     H_i and g_i are the controller's model of the arm. Built from Drake's
@@ -118,11 +118,11 @@ class ArmActuation(Diagram):
         super().__init__()
         J = np.asarray(J, float)
         builder = DiagramBuilder()
-        tau_prime = builder.AddSystem(formula_block(
-            f"{name}_tau_prime", [("reference", 9), ("arm_state", 4)], "tau_prime",
+        tau_prime = add_formula(
+            builder, f"{name}_tau_prime", [("reference", 9), ("arm_state", 4)], "tau_prime",
             lambda r, x: arm_feedforward(r, x, J=J, base=base, grasp_offset=grasp_offset,
                                          H=H, g=g, kp=kp, kv=kv, turning=turning,
-                                         roll=roll)))
+                                         roll=roll))
         share = builder.AddNamedSystem(f"{name}_JT", MatrixGain(J.T))
         total = builder.AddNamedSystem(f"{name}_sum", Adder(2, 2))
         builder.Connect(tau_prime.get_output_port(), total.get_input_port(0))

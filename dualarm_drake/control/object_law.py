@@ -6,7 +6,7 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer
 
-from dualarm_drake.control.affine import formula_block
+from dualarm_drake.control.affine import add_formula
 
 
 def object_wrench(reference, x_measured, u, *, object_mass, object_inertia, kp, kv, gravity):
@@ -29,7 +29,7 @@ def object_wrench(reference, x_measured, u, *, object_mass, object_inertia, kp, 
 
 
 class ObjectForceLaw(Diagram):
-    """object_wrench (eqs 2-3) as an AffineBlock (C++): inputs
+    """object_wrench (eqs 2-3) as C++ systems (affine.add_formula): inputs
     ``reference`` (9), ``x_measured`` (6), ``u`` (3); outputs ``w_d``
     (3), and its parts ``f_d`` (2) and ``m_d`` (1)."""
 
@@ -37,9 +37,9 @@ class ObjectForceLaw(Diagram):
         super().__init__()
         builder = DiagramBuilder()
         inputs = [("reference", 9), ("x_measured", 6), ("u", 3)]
-        law = builder.AddSystem(formula_block("object_wrench", inputs, "w_d", lambda r, x, u: (
+        law = add_formula(builder, "object_wrench", inputs, "w_d", lambda r, x, u: (
             object_wrench(r, x, u, object_mass=object_mass, object_inertia=object_inertia,
-                          kp=kp, kv=kv, gravity=gravity))))
+                          kp=kp, kv=kv, gravity=gravity)))
         split = builder.AddNamedSystem("wrench_parts", Demultiplexer([2, 1]))
         builder.Connect(law.get_output_port(), split.get_input_port())
         for name, _ in inputs:

@@ -8,7 +8,7 @@ import pydrake.symbolic as sym
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, SymbolicVectorSystem
 
-from dualarm_drake.control.affine import AffineBlock
+from dualarm_drake.control.affine import add_affine
 
 MODES = ("sat", "sign", "off")
 
@@ -81,7 +81,7 @@ def sliding_law(e, ed, integral, *, kp, kv, B, C, eta, u_tilde_ub, omega_max, mo
 class BoundaryLayerSlidingController(Diagram):
     """The sliding law of eqs (87)-(104) (see sliding_law), in C++:
 
-        tirt, x_measured -> [e; ed] = [x_t - x; xd_t - xd]   (eq 85, AffineBlock)
+        tirt, x_measured -> [e; ed] = [x_t - x; xd_t - xd]   (eq 85, add_affine)
                          -> SymbolicVectorSystem (period T): state int e,
                             advanced by forward Euler, int+ = int + T e;
                             output [u; s; int] from sliding_law
@@ -107,9 +107,9 @@ class BoundaryLayerSlidingController(Diagram):
         n = len(kp)
         I, Z = np.eye(2 * n), np.zeros(2 * n)
         builder = DiagramBuilder()
-        errors = builder.AddSystem(AffineBlock(
-            "tracking_errors", [("tirt", 2 * n), ("x_measured", 2 * n)], "errors",
-            D=np.hstack([I, -I]), y0=Z))
+        errors = add_affine(
+            builder, "tracking_errors", [("tirt", 2 * n), ("x_measured", 2 * n)], "errors",
+            D=np.hstack([I, -I]), y0=Z)
         e = sym.MakeVectorVariable(2 * n, "e")
         integral = sym.MakeVectorVariable(n, "int_e")
         with np.errstate(all="ignore"):  # numpy's object loops read stale FP flags

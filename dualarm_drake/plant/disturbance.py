@@ -12,7 +12,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import (Demultiplexer, MatrixGain, RandomSource,
                                         SymbolicVectorSystem)
 
-from dualarm_drake.control.affine import AffineBlock, symbolic_values
+from dualarm_drake.control.affine import add_affine, symbolic_values
 
 KINDS = ("none", "constant", "step", "sinusoid", "impulse")
 
@@ -101,9 +101,10 @@ class NoisyJointSensor(Diagram):
     """A joint reading [q, v] + white noise of standard deviations
     (position_noise, velocity_noise): a C++ RandomSource draws N(0, 1)
     every sample period and holds it in between (its generator is state of
-    the Context), an AffineBlock adds [q, v] + diag(sigma) w. The draws are
-    seeded by set_random_state(), so the same scenario and seed give the
-    same readings, bit for bit, from any context of the diagram.
+    the Context), an affine map (affine.add_affine) adds [q, v] +
+    diag(sigma) w. The draws are seeded by set_random_state(), so the same
+    scenario and seed give the same readings, bit for bit, from any context
+    of the diagram.
 
     Input ``true_state``; output ``measured_state``.
     """
@@ -116,9 +117,9 @@ class NoisyJointSensor(Diagram):
         builder = DiagramBuilder()
         self._source = builder.AddNamedSystem(
             "noise", RandomSource(RandomDistribution.kGaussian, size, period))
-        add = builder.AddSystem(AffineBlock(
-            f"{name}_reading", [("true_state", size), ("noise", size)], "measured_state",
-            D=np.hstack([np.eye(size), sigma]), y0=np.zeros(size)))
+        add = add_affine(
+            builder, f"{name}_reading", [("true_state", size), ("noise", size)], "measured_state",
+            D=np.hstack([np.eye(size), sigma]), y0=np.zeros(size))
         builder.Connect(self._source.get_output_port(), add.GetInputPort("noise"))
         builder.ExportInput(add.GetInputPort("true_state"), "true_state")
         builder.ExportOutput(add.get_output_port(), "measured_state")

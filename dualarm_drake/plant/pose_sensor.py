@@ -14,7 +14,7 @@ from pydrake.common import RandomDistribution
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import RandomSource
 
-from dualarm_drake.control.affine import AffineBlock
+from dualarm_drake.control.affine import add_affine
 
 def pose_sensor_maps(rotation_free: bool, noise):
     """(D_state, D_noise, noisy_rows): pose = D_state box_state + D_noise w,
@@ -51,9 +51,10 @@ class ObjectPoseSensor(Diagram):
 
     As NoisyJointSensor: a C++ RandomSource draws N(0, 1) every ``period``
     (the control period) and holds it in between, its generator state in
-    the Context, seeded by set_random_state(); an AffineBlock adds it. It
-    does not sample the true state itself: a controller slower than the
-    plant puts a ZeroOrderHold before it, as for the joints. Without noise
+    the Context, seeded by set_random_state(); an affine map
+    (affine.add_affine) adds it. It does not sample the true state itself:
+    a controller slower than the plant puts a ZeroOrderHold before it, as
+    for the joints. Without noise
     (all four sigmas 0) there is no RandomSource and pose is the state
     itself, exactly. Locked box: theta = thetad = 0 exactly, no noise on
     them (pose_sensor_maps).
@@ -72,13 +73,13 @@ class ObjectPoseSensor(Diagram):
         if noisy:
             self._source = builder.AddNamedSystem(
                 "noise", RandomSource(RandomDistribution.kGaussian, len(noisy), period))
-            read = builder.AddSystem(AffineBlock(
-                f"{name}_reading", [("box_state", n), ("noise", len(noisy))], "pose",
-                D=np.hstack([D_state, D_noise]), y0=np.zeros(6)))
+            read = add_affine(
+                builder, f"{name}_reading", [("box_state", n), ("noise", len(noisy))], "pose",
+                D=np.hstack([D_state, D_noise]), y0=np.zeros(6))
             builder.Connect(self._source.get_output_port(), read.GetInputPort("noise"))
         else:
-            read = builder.AddSystem(AffineBlock(
-                f"{name}_reading", [("box_state", n)], "pose", D=D_state, y0=np.zeros(6)))
+            read = add_affine(
+                builder, f"{name}_reading", [("box_state", n)], "pose", D=D_state, y0=np.zeros(6))
         builder.ExportInput(read.GetInputPort("box_state"), "box_state")
         builder.ExportOutput(read.get_output_port(), "pose")
         builder.BuildInto(self)
