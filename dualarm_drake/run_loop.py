@@ -32,7 +32,9 @@ their samples so far are moved out, in logging order, and ``finish``
 writes the merged log into the checked context: at each sample time the
 checked context's last sample if it has one (a pinned chunk that was run
 again, and its first sample, logged again when the checked simulator
-starts at t_c), else the pinned one (a certified step: the same values).
+starts at t_c; the run's last sample, logged again when it takes over
+the run at its end), else the pinned one (a certified step: the same
+values).
 """
 
 from __future__ import annotations
@@ -115,19 +117,22 @@ class SpeculativeRun:
 
     def finish(self):
         """The checked context with the run's final state and its whole log
-        (module docstring); the run ends here. Safe to call more than once,
-        also after a failure (the context that failed holds the state)."""
-        if not self.speculative:
-            return self._checked.get_context()
+        (module docstring). The run goes on there, as the diagram runs it,
+        if advance_to is called again. Safe to call more than once, also
+        after a failure (the context that failed holds the state)."""
         checked = self._checked.get_mutable_context()
+        if not self.speculative:
+            return checked
         if self._live is self._fast:
-            fast = self._fast.get_context()
-            _restore(_snapshot(fast), checked)
-            self._move_log(fast, checked=False)
-            # The last sample was logged pinned: where the warm start does
-            # not certify that step, the diagram logs the Python solve.
-            if not self._distributor.warm_start_certified(checked):
+            _restore(_snapshot(self._fast.get_context()), checked)
+            self._move_log(self._fast.get_context(), checked=False)
+            # The last sample was logged pinned: the checked simulator starts
+            # here and logs it as the diagram does (the Python solve where the
+            # warm start does not certify that step).
+            try:
                 self._checked.Initialize(_RESUME)
+            except (RuntimeError, ArithmeticError):
+                pass  # the step cannot be evaluated: the pinned sample stays
             self._live = self._checked
         self._move_log(checked, checked=True)
         if self._segments:
@@ -136,9 +141,11 @@ class SpeculativeRun:
             log = self._handles.logger.FindMutableLog(checked)
             for k in range(len(times)):
                 log.AddData(times[k], data[:, k])
+        self.speculative = False
         return checked
 
     def _move_log(self, context, *, checked: bool):
+        """The context's logged samples, moved to the segments."""
         log = self._handles.logger.FindMutableLog(context)
         if log.num_samples():
             self._segments.append((log.sample_times().copy(), log.data().copy(), checked))

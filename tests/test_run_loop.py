@@ -101,7 +101,6 @@ def test_a_pinned_context_applies_the_warm_start_unevaluated_python():
         out[pinned] = split_packed(system.applied.Eval(
             system.applied.get_system().GetMyContextFromRoot(context)))
         assert len(calls) == (0 if pinned else 1)
-        assert not system.warm_start_certified(context)
     assert out[False]["status"][6] == 1 and out[False]["status"][1] == 1
     assert out[True]["status"][6] == 0 and out[True]["status"][1] == 0
     without = LoadDistribution(qp, compiled_warm_start=False)

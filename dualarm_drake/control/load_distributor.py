@@ -388,13 +388,6 @@ class LoadDistribution(Diagram):
         state = self._stats.GetMyContextFromRoot(root_context).get_discrete_state_vector()
         return int(state.GetAtIndex(STATISTICS.index("warm_start_misses")))
 
-    def warm_start_certified(self, root_context) -> bool:
-        """Whether the warm start certifies this step (False without one)."""
-        if self.warm_start is None:
-            return False
-        port = self.warm_start.GetOutputPort("certified")
-        return bool(port.Eval(self.warm_start.GetMyContextFromRoot(root_context))[0] > 0.5)
-
     def infeasible_steps(self, root_context) -> int:
         """Infeasible steps counted so far (the statistics' state)."""
         state = self._stats.GetMyContextFromRoot(root_context).get_discrete_state_vector()
