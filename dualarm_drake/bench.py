@@ -266,7 +266,7 @@ def _timed_loop(scenario, design, edit=None, x_measured=None):
     from pydrake.systems.analysis import Simulator
 
     from dualarm_drake.diagram import build_diagram, set_initial_conditions
-    from dualarm_drake.run_loop import SpeculativeRun
+    from dualarm_drake.run_loop import SpeculativeRun, chunk_ends
     from dualarm_drake.simulate import check_period
     h = build_diagram(scenario, design, edit=edit)
     sim = Simulator(h.diagram)
@@ -274,13 +274,11 @@ def _timed_loop(scenario, design, edit=None, x_measured=None):
     loop = SpeculativeRun(h, sim)  # in chunks, as simulate() runs it
     loop.initialize()
     steps = round(scenario.duration / scenario.plant.time_step)
-    period, k = check_period(scenario), 0
     gc.disable()
     try:
         t0 = CLOCK()
-        while loop.context.get_time() < scenario.duration - 1e-12:
-            k += 1
-            loop.advance_to(min(round(k * period, 12), scenario.duration))
+        for t in chunk_ends(scenario.duration, check_period(scenario)):
+            loop.advance_to(t)
         root = loop.finish()
         us = 1e6 * (CLOCK() - t0) / steps
     finally:

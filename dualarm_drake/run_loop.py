@@ -48,6 +48,19 @@ from pydrake.systems.analysis import InitializeParams, Simulator
 _RESUME = InitializeParams(suppress_initialization_events=True)
 
 
+def chunk_ends(duration: float, period: float):
+    """The ends of a run's chunks: the multiples of ``period``, rounded to
+    1e-12 s (a chunk ends on a sample time, not an ulp past it), up to
+    ``duration``, the last one."""
+    k = 0
+    while True:
+        k += 1
+        t = min(round(k * period, 12), duration)
+        yield t
+        if t >= duration - 1e-12:
+            return
+
+
 class SpeculativeRun:
     """Advances ``simulator`` (the diagram of ``handles``, its context set,
     not yet initialized) as described in the module docstring.
@@ -55,7 +68,9 @@ class SpeculativeRun:
     Args:
         handles: diagram.DiagramHandles of the diagram.
         simulator: a Simulator of handles.diagram; its context is the
-            checked one, and the one ``finish`` returns.
+            checked one, and the one ``finish`` returns. The pinned
+            context's Simulator is Drake's default (no monitor, no
+            realtime rate): settings of this one do not carry over.
         speculate: False runs the checked context alone (the diagram as
             built, WarmOrSolve every step). Without a warm start in the
             distributor there is nothing to speculate on, and the checked
@@ -85,11 +100,21 @@ class SpeculativeRun:
         """The context that holds the run's current state."""
         return self._live.get_context()
 
+    @property
+    def checked_context(self):
+        """The unpinned context: the run's state before the first chunk,
+        after a chunk run again, and after finish."""
+        return self._checked.get_context()
+
     def initialize(self):
         self._live.Initialize()
 
     def advance_to(self, t: float):
-        """Advances the run to time t (one chunk)."""
+        """Advances the run to time t (one chunk). A chunk is kept when no
+        miss was counted in it and the distribution held at its end is
+        certified; else it is run again in the checked context (also when
+        the pinned run raised: the checked run raises what the diagram
+        raises)."""
         if not self.speculative:
             self._checked.AdvanceTo(t)
             return
@@ -98,8 +123,12 @@ class SpeculativeRun:
         misses = self._distributor.warm_start_misses(fast)
         try:
             self._fast.AdvanceTo(t)
-            kept = self._distributor.warm_start_misses(fast) == misses
-        except RuntimeError:  # the pinned run failed: the checked run says how
+            # No miss counted, and none held: with a control period longer
+            # than the plant step the distribution is held between control
+            # instants, applied before the statistics count it.
+            kept = (self._distributor.warm_start_misses(fast) == misses
+                    and self._distributor.warm_start_certified(fast))
+        except Exception:  # the pinned run failed: the checked run says how
             kept = False
         if kept:
             return
@@ -123,7 +152,14 @@ class SpeculativeRun:
         checked = self._checked.get_mutable_context()
         if not self.speculative:
             return checked
-        if self._live is self._fast:
+        self.speculative = False
+        until = np.inf
+        if self._live is self._checked:
+            # A chunk run again failed: what the pinned run logged past the
+            # checked run's last sample was never checked, and is dropped.
+            log = self._handles.logger.FindLog(checked)
+            until = log.sample_times()[-1] if log.num_samples() else checked.get_time()
+        else:
             _restore(_snapshot(self._fast.get_context()), checked)
             self._move_log(self._fast.get_context(), checked=False)
             # The last sample was logged pinned: the checked simulator starts
@@ -136,12 +172,11 @@ class SpeculativeRun:
             self._live = self._checked
         self._move_log(checked, checked=True)
         if self._segments:
-            times, data = _merge(self._segments)
+            times, data = _merge(self._segments, until=until)
             self._segments = []
             log = self._handles.logger.FindMutableLog(checked)
             for k in range(len(times)):
                 log.AddData(times[k], data[:, k])
-        self.speculative = False
         return checked
 
     def _move_log(self, context, *, checked: bool):
@@ -168,14 +203,14 @@ def _restore(snapshot, context):
         context.get_mutable_abstract_state().SetFrom(abstract)
 
 
-def _merge(segments):
+def _merge(segments, until=np.inf):
     """(times, data) of logged segments (times, data, checked), in logging
-    order: at each sample time the last checked sample if there is one,
-    else the last pinned one; times ascending."""
+    order: at each sample time up to ``until`` the last checked sample if
+    there is one, else the last pinned one; times ascending."""
     times = np.concatenate([t for t, _, _ in segments])
     data = np.hstack([d for _, d, _ in segments])
     checked = np.concatenate([np.full(len(t), c) for t, _, c in segments])
     order = np.lexsort((np.arange(len(times)), checked, times))
     times, data = times[order], data[:, order]
-    last = np.r_[times[1:] != times[:-1], True]
+    last = np.r_[times[1:] != times[:-1], True] & (times <= until)
     return times[last], data[:, last]

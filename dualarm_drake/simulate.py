@@ -19,7 +19,7 @@ from dualarm_drake.control.load_distributor import NonFiniteInput
 from dualarm_drake.design import design_controller
 from dualarm_drake.diagram import DiagramHandles, build_diagram, set_initial_conditions
 from dualarm_drake.metrics import collect_logs, summarize
-from dualarm_drake.run_loop import SpeculativeRun
+from dualarm_drake.run_loop import SpeculativeRun, chunk_ends
 from dualarm_drake.scenario import Scenario, validate_scenario
 
 #: What Drake's symbolic evaluation raises on a NaN.
@@ -230,14 +230,14 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
                 reason = first.message()
             dist = handles.systems["distributor"]
             if (scenario.distributor.on_infeasible == "stop"
-                    and not dist.solution(loop.finish())["status"][0]):
+                    and not dist.solution(loop.checked_context)["status"][0]):
                 status = "stopped"
                 reason = ("infeasible grasp at t = 0.000 s: no distribution meets the friction "
                           "and contact constraints (distributor.on_infeasible = stop)")
-            period, checks = check_period(scenario), 0
             last_print = start
-            while status == "completed" and loop.context.get_time() < scenario.duration - 1e-12:
-                checks += 1
+            for chunk_end in chunk_ends(scenario.duration, check_period(scenario)):
+                if status != "completed":
+                    break
                 c0 = clock()
                 # Python's cyclic collector is paused inside the simulator
                 # (the distributor's callback makes no cycles; the pause
@@ -246,8 +246,7 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
                 collecting = gc.isenabled()
                 gc.disable()
                 try:
-                    # Rounded: a check lands on a sample time, not an ulp past it.
-                    loop.advance_to(min(round(checks * period, 12), scenario.duration))
+                    loop.advance_to(chunk_end)
                     check = monitor(loop.context)
                 finally:
                     if collecting:

@@ -117,3 +117,41 @@ def test_merge_keeps_the_checked_sample_of_each_time():
     times, data = _merge([pinned, checked, again])
     np.testing.assert_array_equal(times, [0.0, 1.0, 2.0, 3.0, 4.0])
     np.testing.assert_array_equal(data, [[0.0, 10.0, 20.0, 30.0, 4.0]])
+
+
+def test_a_distribution_held_over_plant_steps_is_checked():
+    """A control period of 4 plant steps holds each distribution over
+    them, applied before the statistics count it; chunks of 6 steps end
+    inside such holds (a review found the run diverging there from
+    t = 12 ms): the run is still the diagram's own."""
+    s = replace(load_scenario("paper_ramp"), duration=0.06,
+                **{"controller.control_period": 0.004, "safety.check_period": 0.006})
+    fast = simulate(scenario=s, figures=False)
+    _same_run(simulate(scenario=s, figures=False, speculate=False), fast)
+    assert fast.summary["rollbacks"] >= 1
+
+
+def test_a_failure_in_a_chunk_run_again_ends_the_log_there(monkeypatch):
+    """The Python solver raising in a chunk run again (standing in for a
+    solver failure): the run fails where the diagram's does, and its log
+    ends there too (no pinned sample past the failure)."""
+    from dualarm_drake.control import load_distributor
+    s = replace(load_scenario("paper_ramp"), duration=0.03)
+    calls = {"n": 0}
+    distribute = load_distributor.LoadDistributor.distribute
+
+    def failing(self, v):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise RuntimeError("solver failure")
+        return distribute(self, v)
+
+    runs = []
+    for speculate in (False, True):
+        calls["n"] = 0
+        monkeypatch.setattr(load_distributor.LoadDistributor, "distribute", failing)
+        runs.append(simulate(scenario=s, figures=False, speculate=speculate))
+    checked, fast = runs
+    assert checked.status == fast.status == "failed"
+    assert checked.summary["reason"] == fast.summary["reason"]
+    _same_run(checked, fast)

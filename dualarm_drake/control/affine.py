@@ -104,20 +104,21 @@ def add_affine(builder, name, inputs, output, D, y0) -> Block:
     return Block(builder, name, inputs, output, static_affine(D, y0), "map")
 
 
-def _formula_system(fn, inputs):
-    """(system, role) of y = fn(u_1, ..., u_k): an AffineSystem ("map")
-    where fn is affine in its inputs, else a stateless SymbolicVectorSystem
-    ("formula")."""
+def _affine_map_or_none(fn, inputs):
+    """(D, y0) of fn (affine_map) where fn is affine in its inputs, else None."""
     try:
-        D, y0 = affine_map(fn, [n for _, n in inputs])
+        return affine_map(fn, [n for _, n in inputs])
     except RuntimeError:  # not affine: DecomposeAffineExpressions refuses
-        return _symbolic_system(fn, inputs), "formula"
-    return static_affine(D, y0), "map"
+        return None
 
 
 def add_formula(builder, name, inputs, output, fn) -> Block:
-    """y = fn(u_1, ..., u_k) in ``builder`` (Block, _formula_system)."""
-    return Block(builder, name, inputs, output, *_formula_system(fn, inputs))
+    """y = fn(u_1, ..., u_k) in ``builder`` (Block): an AffineSystem where
+    fn is affine in its inputs, else a stateless SymbolicVectorSystem."""
+    affine = _affine_map_or_none(fn, inputs)
+    if affine is None:
+        return Block(builder, name, inputs, output, _symbolic_system(fn, inputs), "formula")
+    return add_affine(builder, name, inputs, output, *affine)
 
 
 class _NamedBlock(Diagram):
@@ -163,7 +164,7 @@ def formula_block(name, inputs, output, fn):
     generic over floats, arrays and symbolic expressions) as a named
     Diagram: an AffineBlock where fn is affine in its inputs, else a
     FormulaBlock (add_formula is the same inside another Diagram)."""
-    system, role = _formula_system(fn, inputs)
-    if role == "map":
-        return AffineBlock(name, inputs, output, system.D(), system.y0())
-    return FormulaBlock(name, inputs, output, fn)
+    affine = _affine_map_or_none(fn, inputs)
+    if affine is None:
+        return FormulaBlock(name, inputs, output, fn)
+    return AffineBlock(name, inputs, output, *affine)

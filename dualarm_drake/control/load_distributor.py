@@ -205,7 +205,7 @@ def _run_statistics(period: float) -> SymbolicVectorSystem:
 
     Input [feasible, certified, refined, python, kkt residual, NaN] of the
     step; state x = [steps, infeasible, uncertified, refined, r_max,
-    t_first, t_last, python], zero by default:
+    t_first, t_last, python, misses], zero by default:
 
         steps+       = steps + 1
         infeasible+  = infeasible + (feasible ? 0 : 1)
@@ -217,11 +217,11 @@ def _run_statistics(period: float) -> SymbolicVectorSystem:
         python+      = python + python_k  (steps the Python leaf solved)
         misses+      = misses + (!python_k and certified_k ? 0 : 1)
 
-``misses`` counts the steps the C++ warm start did not certify: those
-the Python leaf solved, and, with the warm start pinned
-(LoadDistribution.pin_warm_start), those it applied uncertified (the
-signal the speculative run loop rolls back on, run_loop.py). Without a
-warm start it counts every step.
+    ``misses`` counts the steps the C++ warm start did not certify: those
+    the Python leaf solved, and, with the warm start pinned
+    (LoadDistribution.pin_warm_start), those it applied uncertified (the
+    signal the speculative run loop rolls back on, run_loop.py). Without a
+    warm start it counts every step.
 
     A relaxed step's residual is NaN (certificate.py): it is selected out
     by ``feasible``, never fed to the max. The output is the state, with
@@ -385,13 +385,24 @@ class LoadDistribution(Diagram):
 
     def warm_start_misses(self, root_context) -> int:
         """Steps so far the warm start did not certify (the statistics' state)."""
+        return int(self._statistic(root_context, "warm_start_misses"))
+
+    def warm_start_certified(self, root_context) -> bool:
+        """Whether the warm start certifies the distribution of this
+        context's time (False without a warm start)."""
+        if self.warm_start is None:
+            return False
+        port = self.warm_start.GetOutputPort("certified")
+        return bool(port.Eval(self.warm_start.GetMyContextFromRoot(root_context))[0] > 0.5)
+
+    def _statistic(self, root_context, name: str) -> float:
+        """One entry of the statistics' state (STATISTICS)."""
         state = self._stats.GetMyContextFromRoot(root_context).get_discrete_state_vector()
-        return int(state.GetAtIndex(STATISTICS.index("warm_start_misses")))
+        return state.GetAtIndex(STATISTICS.index(name))
 
     def infeasible_steps(self, root_context) -> int:
         """Infeasible steps counted so far (the statistics' state)."""
-        state = self._stats.GetMyContextFromRoot(root_context).get_discrete_state_vector()
-        return int(state.GetAtIndex(STATISTICS.index("infeasible_steps")))
+        return int(self._statistic(root_context, "infeasible_steps"))
 
     def first_infeasible_time(self, root_context) -> float:
         """Time of the first infeasible step (NaN before one), from the
