@@ -50,7 +50,10 @@ def test_run_writes_logs_summary_and_figures(tmp_path):
 
 def test_no_friction_reports_infeasible_and_lost_grasp(tmp_path):
     out = tmp_path / "mu0"
-    code = main(["run", "paper_ramp", "--set", "contact.mu=0", "--out", str(out), "--no-figures"])
+    # Checked every 10 ms: the run stops before the falling box presses into
+    # a face (the contact rows' violation stays at rounding).
+    code = main(["run", "paper_ramp", "--set", "contact.mu=0", "--set", "safety.check_period=0.01",
+                 "--out", str(out), "--no-figures"])
     assert code == 1
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "stopped"
@@ -150,8 +153,8 @@ def test_impulse_beyond_friction_loses_the_grasp(tmp_path):
     code = main(["run", "paper_ramp", "--out", str(tmp_path / "kick"), "--no-figures",
                  "--duration", "2", "--set", "disturbance.kind=impulse",
                  "--set", "disturbance.force=[0, -60]", "--set", "disturbance.start_time=0.5",
-                 "--set", "disturbance.duration=0.05"])
-    assert code == 1
+                 "--set", "disturbance.duration=0.05", "--set", "safety.check_period=0.01"])
+    assert code == 1  # (checked every 10 ms: the run ends while the push lasts)
     summary = json.loads((tmp_path / "kick" / "summary.json").read_text())
     assert summary["status"] == "stopped" and summary["reason"].startswith("grasp lost at t = 0.5")
     logs = np.load(tmp_path / "kick" / "log.npz")
@@ -160,9 +163,9 @@ def test_impulse_beyond_friction_loses_the_grasp(tmp_path):
     # The run is checked every safety.check_period, but the reason gives the
     # first logged sample beyond safety.max_slip, and the run stops within
     # one check period of it.
-    from dualarm_drake.scenario import load_scenario
+    from dualarm_drake.scenario import load_scenario, replace
     from dualarm_drake.simulate import check_period
-    scenario = load_scenario("paper_ramp")
+    scenario = replace(load_scenario("paper_ramp"), **{"safety.check_period": 0.01})
     max_slip = scenario.safety.max_slip
     beyond = np.flatnonzero((np.abs(logs["slip0"]) > max_slip) | (np.abs(logs["slip1"]) > max_slip))
     assert summary["reason"].startswith(f"grasp lost at t = {logs['t'][beyond[0]]:.3f} s")
