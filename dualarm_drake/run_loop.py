@@ -93,6 +93,7 @@ class SpeculativeRun:
             fast_context = simulator.get_context().Clone()
             self._distributor.pin_warm_start(fast_context)
             self._fast = Simulator(handles.diagram, fast_context)
+            self._misses = self._distributor.warm_start_misses(fast_context)
         self._live = self._fast if self.speculative else self._checked
 
     @property
@@ -120,14 +121,14 @@ class SpeculativeRun:
             return
         fast = self._fast.get_mutable_context()
         start = _snapshot(fast)
-        misses = self._distributor.warm_start_misses(fast)
+        misses = self._misses  # the statistic at the chunk's start
         try:
             self._fast.AdvanceTo(t)
+            self._misses = self._distributor.warm_start_misses(fast)
             # No miss counted, and none held: with a control period longer
             # than the plant step the distribution is held between control
             # instants, applied before the statistics count it.
-            kept = (self._distributor.warm_start_misses(fast) == misses
-                    and self._distributor.warm_start_certified(fast))
+            kept = self._misses == misses and self._distributor.warm_start_certified(fast)
         except Exception:  # the pinned run failed: the checked run says how
             kept = False
         if kept:
@@ -141,6 +142,7 @@ class SpeculativeRun:
         self._checked.AdvanceTo(t)
         self._move_log(checked, checked=True)
         _restore(_snapshot(checked), fast)
+        self._misses = self._distributor.warm_start_misses(fast)
         self._live = self._fast
         self._fast.Initialize(_RESUME)
 
@@ -188,18 +190,18 @@ class SpeculativeRun:
 
 
 def _snapshot(context):
-    """(time, discrete state, abstract state) of a context: the whole
-    state of this diagram (the plant is discrete; the abstract state is
-    the RandomSources' generators), for _restore."""
-    return (context.get_time(), context.get_discrete_state().Clone(),
-            context.get_abstract_state().Clone())
+    """(time, discrete state, abstract state or None) of a context: the
+    whole state of this diagram (the plant is discrete; the abstract state
+    is the RandomSources' generators), for _restore."""
+    abstract = context.get_abstract_state().Clone() if context.num_abstract_states() else None
+    return context.get_time(), context.get_discrete_state().Clone(), abstract
 
 
 def _restore(snapshot, context):
     t, discrete, abstract = snapshot
     context.SetTime(t)
     context.get_mutable_discrete_state().SetFrom(discrete)
-    if abstract.size():
+    if abstract is not None:
         context.get_mutable_abstract_state().SetFrom(abstract)
 
 
