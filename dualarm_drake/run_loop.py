@@ -10,12 +10,13 @@ of the Python left in a step. SpeculativeRun runs a second context of the
 same diagram with the switch pinned to the warm start
 (LoadDistribution.pin_warm_start), and checks after each chunk whether
 the warm start missed a step (its ``warm_start_misses`` statistic, state in
-the Context). A chunk with a miss is run again from its start in the
-unpinned context, as the diagram runs it, and the run goes on from there:
+the Context) or does not certify the distribution held at the chunk's end.
+A chunk with a miss is run again from its start in the unpinned context,
+as the diagram runs it, and the run goes on from there:
 
-    fast context (pinned):     t_c --chunk--> t_e   misses unchanged: keep
-                                    |
-                                    +-- a miss: restore t_c, x(t_c)
+    fast context (pinned):     t_c --chunk--> t_e   no miss, and t_e's
+                                    |               certified: keep
+                                    +-- else: restore t_c, x(t_c)
     checked context (as built): t_c --chunk--> t_e   (WarmOrSolve every step)
                                                  |
     fast context:                                +--> x(t_e), on from t_e
