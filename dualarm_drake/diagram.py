@@ -19,12 +19,14 @@ f_d1, with the arms' tau'_i in its cost and effort rows.
 
 Every block runs its steps in C++, built from its formulas: the path is
 a TrajectorySource, the TIRT a LinearSystem, the sliding law a
-SymbolicVectorSystem, the affine laws are AffineBlocks, noise comes from
-RandomSources, the disturbance from a SymbolicVectorSystem of time, and
-the load distributor's certified warm start is C++ systems too
-(warm_start.py); Python runs only its selector every step, and the
-Python solver on the steps the warm start cannot certify (or every step
-where the rows turn: a free box). Every signal is logged by one
+SymbolicVectorSystem, the affine laws are AffineSystems behind
+Multiplexers (affine.py), noise comes from RandomSources, the disturbance
+from a SymbolicVectorSystem of time, and the load distributor's certified
+warm start is C++ systems too (warm_start.py); Python runs only its
+selector every step, and the Python solver on the steps the warm start
+cannot certify (or every step where the rows turn: a free box). simulate()
+runs the selector's choice without it, checked after each chunk
+(run_loop.py). Every signal is logged by one
 VectorLogSink behind a Multiplexer (``DiagramHandles.logger``, rows by
 ``log_layout``).
 

@@ -15,6 +15,8 @@ previous step's active set and certifies it; the PortSwitch evaluates the
 Python LoadDistributor (the certified active-set solver, then Drake's
 MathematicalProgram with Clarabel) only where it could not, and the
 WarmOrSolve selector (one small Python callback a step) tells it which.
+A run loop can pin the switch to the warm start (pin_warm_start) and
+check its misses afterwards instead (run_loop.py).
 Everything that persists from step to step (the previous step's forces
 for the squeeze release limit, its active set for the warm start, the run
 statistics) is state in the Context, kept and advanced by Drake's C++
