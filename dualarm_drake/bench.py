@@ -24,6 +24,8 @@ moved by 1.5x between runs here); the medians are in "medians".
   is the physics share of closed_loop; control_stack_us_per_step =
   closed_loop - physics_replay is what the controller costs, and
   closed_loop_over_replay = physics_replay / closed_loop;
+  closed_loop_rollbacks: the chunks simulate()'s run loop ran again
+  unpinned (run_loop.py), in each closed-loop run;
 - distributor_us_median: one step through the distributor alone (the
   LoadDistribution system: the C++ warm start, the Python leaf only where
   that cannot certify; its inputs fixed, its applied output evaluated), on
@@ -414,6 +416,8 @@ def main(args) -> int:
         "physics_replay_us_per_step": r,
         "closed_loop_over_replay": None if r is None else r / c,
         "control_stack_us_per_step": None if r is None else c - r,
+        # Chunks the run loop ran again (run_loop.py), in each closed-loop run.
+        "closed_loop_rollbacks": runs[0].summary["rollbacks"],
         **distributor,
         **systems,
         "time_per_sim_second": per_second,
