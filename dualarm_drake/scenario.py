@@ -332,10 +332,10 @@ class SafetyConfig:
     max_slip: typing.Optional[float] = 0.01
     # How often the run is checked for these stops, a non-finite state and
     # a SIGINT [s of simulated time]; null: after every plant step. Between
-    # checks the simulator runs in C++; a check costs about 150 us of CPU
+    # checks the simulator runs in C++; a check costs 150-260 us of CPU
     # (the simulator's setup of each AdvanceTo call, the checks in Python,
-    # the caches they evict), 3 us a plant step at 0.05 s and 15 us at
-    # 0.01 s. A stop reports the first bad sample's time either way, and
+    # the caches they evict), 3-5 us a plant step at 0.05 s and 15-26 us
+    # at 0.01 s (docs/performance.md). A stop reports the first bad sample's time either way, and
     # the run ends at most check_period after it. The run loop's chunks
     # are these periods (run_loop.py). distributor.on_infeasible = stop
     # checks after every step regardless.
