@@ -335,10 +335,10 @@ class SafetyConfig:
     # checks the simulator runs in C++; a check costs 150-260 us of CPU
     # (the simulator's setup of each AdvanceTo call, the checks in Python,
     # the caches they evict), 3-5 us a plant step at 0.05 s and 15-26 us
-    # at 0.01 s (docs/performance.md). A stop reports the first bad sample's time either way, and
-    # the run ends at most check_period after it. The run loop's chunks
-    # are these periods (run_loop.py). distributor.on_infeasible = stop
-    # checks after every step regardless.
+    # at 0.01 s (docs/performance.md). A stop reports the first bad
+    # sample's time either way, and the run ends at most check_period
+    # after it. The run loop's chunks are these periods (run_loop.py).
+    # distributor.on_infeasible = stop checks after every step regardless.
     check_period: typing.Optional[float] = 0.05
 
 
