@@ -10,12 +10,13 @@ of the Python left in a step. SpeculativeRun runs a second context of the
 same diagram with the switch pinned to the warm start
 (LoadDistribution.pin_warm_start), and checks after each chunk whether
 the warm start missed a step (its ``warm_start_misses`` statistic, state in
-the Context) or does not certify the distribution held at the chunk's end.
+the Context) or, with a control period of several plant steps, does not
+certify the distribution held at the chunk's end.
 A chunk with a miss is run again from its start in the unpinned context,
 as the diagram runs it, and the run goes on from there:
 
-    fast context (pinned):     t_c --chunk--> t_e   no miss, and t_e's
-                                    |               certified: keep
+    fast context (pinned):     t_c --chunk--> t_e   no miss (nor a held
+                                    |               one at t_e): keep
                                     +-- else: restore t_c, x(t_c)
     checked context (as built): t_c --chunk--> t_e   (WarmOrSolve every step)
                                                  |
@@ -95,6 +96,12 @@ class SpeculativeRun:
             self._distributor.pin_warm_start(fast_context)
             self._fast = Simulator(handles.diagram, fast_context)
             self._misses = self._distributor.warm_start_misses(fast_context)
+            # A control period of several plant steps holds each distribution
+            # over them, applied before the statistics count it at the next
+            # control instant: a chunk's end reads the one it applied last.
+            # With one plant step the distribution at a chunk's end is the
+            # next step's, counted in the next chunk.
+            self._held = self._distributor.period > handles.plant.time_step() + 1e-12
         self._live = self._fast if self.speculative else self._checked
 
     @property
@@ -113,10 +120,10 @@ class SpeculativeRun:
 
     def advance_to(self, t: float):
         """Advances the run to time t (one chunk). A chunk is kept when no
-        miss was counted in it and the distribution held at its end is
-        certified; else it is run again in the checked context (also when
-        the pinned run raised: the checked run raises what the diagram
-        raises)."""
+        miss was counted in it and, with a control period of several plant
+        steps, the distribution held at its end is certified; else it is
+        run again in the checked context (also when the pinned run raised:
+        the checked run raises what the diagram raises)."""
         if not self.speculative:
             self._checked.AdvanceTo(t)
             return
@@ -126,10 +133,8 @@ class SpeculativeRun:
         try:
             self._fast.AdvanceTo(t)
             self._misses = self._distributor.warm_start_misses(fast)
-            # No miss counted, and none held: with a control period longer
-            # than the plant step the distribution is held between control
-            # instants, applied before the statistics count it.
-            kept = self._misses == misses and self._distributor.warm_start_certified(fast)
+            kept = self._misses == misses and (
+                not self._held or self._distributor.warm_start_certified(fast))
         except Exception:  # the pinned run failed: the checked run says how
             kept = False
         if kept:

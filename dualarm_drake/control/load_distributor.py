@@ -292,6 +292,8 @@ class LoadDistribution(Diagram):
                  rows_turn=False, compiled_warm_start=True):
         super().__init__()
         self.qp = qp
+        #: The control period [s]: each distribution is held that long.
+        self.period = float(period)
         self.internal_force = tuple(float(v) for v in internal_force)
         leaf = LoadDistributor(qp, paper_g=paper_g, release_rate=release_rate, period=period)
         self.leaf = leaf
