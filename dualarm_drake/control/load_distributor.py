@@ -170,6 +170,12 @@ class LoadDistributor(LeafSystem):
         output.SetFromVector(self.distribute(self._input.Eval(context).tolist()))
 
 
+def _warm_start_chosen(certified: float) -> bool:
+    """WarmOrSolve's rule, which the run loop's check reads too: the warm
+    start's distribution is the step's where its ``certified`` flag is set."""
+    return certified > 0.5
+
+
 class WarmOrSolve(LeafSystem):
     """The PortSwitch selector of LoadDistribution: the C++ warm start's
     distribution where it certified the step, else the Python leaf's (which
@@ -184,7 +190,8 @@ class WarmOrSolve(LeafSystem):
                                        prerequisites_of_calc={self._certified.ticket()})
 
     def _calc(self, context, output):
-        output.set_value(self._warm if self._certified.Eval(context)[0] > 0.5 else self._solve)
+        chosen = _warm_start_chosen(self._certified.Eval(context)[0])
+        output.set_value(self._warm if chosen else self._solve)
 
 
 def _held_previous(period: float, initial) -> LinearSystem:
@@ -397,7 +404,7 @@ class LoadDistribution(Diagram):
         if self.warm_start is None:
             return False
         port = self.warm_start.GetOutputPort("certified")
-        return bool(port.Eval(self.warm_start.GetMyContextFromRoot(root_context))[0] > 0.5)
+        return _warm_start_chosen(port.Eval(self.warm_start.GetMyContextFromRoot(root_context))[0])
 
     def _statistic(self, root_context, name: str) -> float:
         """One entry of the statistics' state (STATISTICS)."""
