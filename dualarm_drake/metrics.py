@@ -31,6 +31,7 @@ CONTACT_SETTLE_TIME = 0.02
 def collect_logs(handles, root_context) -> dict:
     """Named arrays (samples along axis 0) from the diagram's loggers."""
     log = handles.logger.FindLog(root_context)
+    dist = handles.systems["distributor"]
     times = log.sample_times().copy()
     data = log.data()
     raw = {name: data[rows].T.copy() for name, rows in handles.log_layout.items()}
@@ -55,7 +56,7 @@ def collect_logs(handles, root_context) -> dict:
         "tau": np.hstack([raw["tau_act0"], raw["tau_act1"]]),
         "f_contact0": raw["f_contact"][:, 0:2], "f_contact1": raw["f_contact"][:, 2:4],
         "chi": chi_from_forces(np.hstack([raw["f_d0"], raw["f_d1"]]), raw["f_d"],
-                               handles.systems["distributor"].internal_force)[0],
+                               dist.internal_force)[0],
         "u": raw["u"], "integral": raw["integral"], "s": raw["s"],
         "active_set": raw["active_set"],
         "kkt": raw["kkt"], "kkt_residual": raw["kkt"][:, 0],
@@ -64,8 +65,8 @@ def collect_logs(handles, root_context) -> dict:
         "slip0": slips[0], "slip1": slips[1],
         # The distributor's run statistics where the run ended (its Context
         # keeps them; not a time series, hence the meta_ prefix).
-        "meta_statistics": np.array(handles.systems["distributor"].GetOutputPort("statistics").Eval(
-            handles.systems["distributor"].GetMyContextFromRoot(root_context)), float),
+        "meta_statistics": np.array(dist.GetOutputPort("statistics").Eval(
+            dist.GetMyContextFromRoot(root_context)), float),
         "f_disturbance": raw["disturbance"] if "disturbance" in raw else np.zeros((len(times), 2)),
         "torque_disturbance": (raw["disturbance_torque"][:, 0] if "disturbance_torque" in raw
                                else np.zeros(len(times))),
