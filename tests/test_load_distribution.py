@@ -12,6 +12,7 @@ from dualarm_drake.control.energy_qp import J_BLOCK, EnergyQP, GraspLimits
 from dualarm_drake.control.kkt import kkt_certificate, solve_on_active_set
 from dualarm_drake.control.load_distributor import LoadDistribution, NonFiniteInput
 from dualarm_drake.control.warm_start import active_set_code
+from distribution_contexts import LEVEL, fixed_context
 
 G = 9.81
 LIMITS = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0)
@@ -209,24 +210,13 @@ def test_tangential_margin_reserves_friction_capacity():
 
 
 #: The ContactGeometry signal of a level grasp (theta = 0).
-LEVEL = [-0.1, 0.0, 0.1, 0.0, 0.0]
-
-
-def _fixed(system, f_d, tau_prime, m_d=0.0, grasp=LEVEL):
-    context = system.CreateDefaultContext()
-    system.GetInputPort("f_d").FixValue(context, f_d)
-    system.GetInputPort("m_d").FixValue(context, [m_d])
-    system.GetInputPort("grasp").FixValue(context, grasp)
-    system.GetInputPort("tau_prime0").FixValue(context, tau_prime[:2])
-    system.GetInputPort("tau_prime1").FixValue(context, tau_prime[2:])
-    return context
 
 
 def test_load_distributor_system_outputs():
     qp = EnergyQP(LIMITS, solver="active_set")
     system = LoadDistribution(qp, internal_force=[5.0, 0.0])
     tau_prime = np.array([3 * G, 0.0, 3 * G, 0.0])
-    context = _fixed(system, [2.0, G], tau_prime)
+    context = fixed_context(system, [2.0, G], tau_prime)
     d = EnergyQP(LIMITS).solve([2.0, G], tau_prime)   # Clarabel, polished
     f0 = system.GetOutputPort("f_d0").Eval(context)
     f1 = system.GetOutputPort("f_d1").Eval(context)
@@ -300,14 +290,14 @@ def test_distributor_has_no_hidden_memory():
     def outputs(context):
         return [system.GetOutputPort(n).Eval(context).copy() for n in names]
 
-    a = _fixed(system, [2.0, G], [3 * G, 0, 3 * G, 0])
+    a = fixed_context(system, [2.0, G], [3 * G, 0, 3 * G, 0])
     first = outputs(a)
     # Other solves in between (another context, other data, a cold start)
     # change nothing.
-    other = _fixed(system, [-30.0, 25.0], [40.0, 5.0, 20.0, -5.0])
+    other = fixed_context(system, [-30.0, 25.0], [40.0, 5.0, 20.0, -5.0])
     outputs(other)
     qp.solve([7.0, -3.0], [1.0, 2.0, 3.0, 4.0])
-    b = _fixed(system, [2.0, G], [3 * G, 0, 3 * G, 0])
+    b = fixed_context(system, [2.0, G], [3 * G, 0, 3 * G, 0])
     clone = a.Clone()
     for ctx in (a, b, clone):
         for x, y in zip(outputs(ctx), first):
@@ -336,7 +326,7 @@ def test_statistics_count_an_infeasible_step():
     from pydrake.systems.analysis import Simulator
     qp = EnergyQP(GraspLimits(mu=0.0, min_normal_force=1.0), solver="active_set")
     system = LoadDistribution(qp)
-    context = _fixed(system, [0.0, 0.0], [3 * G, 0, 3 * G, 0])
+    context = fixed_context(system, [0.0, 0.0], [3 * G, 0, 3 * G, 0])
     stats = system.GetOutputPort("statistics")
     before = stats.Eval(context)
     assert before[:4].tolist() == [0, 0, 0, 0] and np.isnan(before[4:7]).all()
@@ -367,7 +357,7 @@ def test_statistics_count_an_infeasible_step():
 
 def test_distributor_refuses_a_nan_input():
     system = LoadDistribution(EnergyQP(LIMITS, solver="active_set"))
-    context = _fixed(system, [np.nan, G], [3 * G, 0, 3 * G, 0])
+    context = fixed_context(system, [np.nan, G], [3 * G, 0, 3 * G, 0])
     with pytest.raises(NonFiniteInput, match="non-finite input"):
         system.GetOutputPort("f_d0").Eval(context)
 
@@ -588,7 +578,7 @@ def test_distributor_with_moment_balance_equals_the_qp():
             else:
                 np.testing.assert_array_equal(outs[0], outs[1])
         # The diagram's inputs.
-        context = _fixed(system, [2.0, G], [3 * G, 0, 3 * G, 0], m_d=0.1,
+        context = fixed_context(system, [2.0, G], [3 * G, 0, 3 * G, 0], m_d=0.1,
                          grasp=[-0.09, 0.0, 0.09, 0.0, 0.2])
         assert system.solution(context)["status"][1] == 1
 

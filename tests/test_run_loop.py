@@ -9,10 +9,10 @@ import pytest
 
 from dualarm_drake.control.energy_qp import EnergyQP, GraspLimits
 from dualarm_drake.control.load_distributor import STATISTICS, LoadDistribution, split_packed
-from dualarm_drake.control.warm_start import active_set_code
 from dualarm_drake.run_loop import _merge
 from dualarm_drake.scenario import load_scenario, replace
 from dualarm_drake.simulate import simulate
+from distribution_contexts import held_context
 
 
 def _same_run(a, b):
@@ -89,12 +89,7 @@ def test_a_pinned_context_applies_the_warm_start_unevaluated_python():
     forces = qp.solve(f_d, tau_prime).f
     out = {}
     for pinned in (False, True):
-        context = system.CreateDefaultContext()
-        for port, value in (("f_d", f_d), ("m_d", [0.0]), ("grasp", [-0.1, 0.0, 0.1, 0.0, 0.0]),
-                            ("tau_prime0", tau_prime[:2]), ("tau_prime1", tau_prime[2:])):
-            system.GetInputPort(port).FixValue(context, value)
-        system.GetSubsystemByName("previous_step").GetMyMutableContextFromRoot(
-            context).SetDiscreteState(np.r_[forces, side, active_set_code(side)])
+        context = held_context(system, f_d, tau_prime, forces, side)
         if pinned:
             system.pin_warm_start(context)
         calls.clear()

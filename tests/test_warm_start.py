@@ -10,6 +10,7 @@ from dualarm_drake.control.energy_qp import EnergyQP, GraspLimits
 from dualarm_drake.control.grasp_matrix import squeeze
 from dualarm_drake.control.load_distributor import LoadDistribution, split_packed
 from dualarm_drake.control.warm_start import WarmStart, active_set_code, working_sets
+from distribution_contexts import held, held_context
 
 G = 9.81
 LIMITS = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0)
@@ -30,18 +31,13 @@ def _steps(n, seed):
                      rng.uniform(-5, 5)])
 
 
-def _held(forces, active_set):
-    """The previous_step hold's output: forces, active set, its code."""
-    return np.r_[forces, active_set, active_set_code(list(active_set))]
-
-
 def _warm(system, f_d, tau_prime, forces, active_set, theta=0.0):
     context = system.CreateDefaultContext()
     system.GetInputPort("grasp").FixValue(context, [-0.1, 0.0, 0.1, 0.0, theta])
     system.GetInputPort("f_d").FixValue(context, f_d)
     system.GetInputPort("tau_prime0").FixValue(context, tau_prime[:2])
     system.GetInputPort("tau_prime1").FixValue(context, tau_prime[2:])
-    system.GetInputPort("previous").FixValue(context, _held(forces, active_set))
+    system.GetInputPort("previous").FixValue(context, held(forces, active_set))
     return system.GetOutputPort("packed").Eval(context).copy()
 
 
@@ -87,7 +83,7 @@ def test_warm_start_equals_the_python_solver_on_the_held_active_set(limits, opti
             continue
         assert d.certified
         python = np.array(leaf.distribute(
-            np.r_[f_d, 0.0, tau_prime, 0.0, 0.0, 0.0, 0.0, 0.0, _held(forces, d.active_set)].tolist()))
+            np.r_[f_d, 0.0, tau_prime, 0.0, 0.0, 0.0, 0.0, 0.0, held(forces, d.active_set)].tolist()))
         out = _warm(system, f_d, tau_prime, forces, d.active_set)
         parts, reference = split_packed(out), split_packed(python)
         scale = 1 + np.abs(d.f).max()
@@ -133,7 +129,7 @@ def test_load_distribution_applies_the_python_step_where_the_warm_start_fails():
         for side in (qp.solve(f_d, tau_prime).active_set, [0.0] * 10):
             applied = []
             for system in (with_warm, without):
-                context = _distribution_context(system, f_d, tau_prime, forces, side)
+                context = held_context(system, f_d, tau_prime, forces, side)
                 applied.append(system.applied.Eval(
                     system.applied.get_system().GetMyContextFromRoot(context)).copy())
                 if system is with_warm:
@@ -149,18 +145,6 @@ def test_load_distribution_applies_the_python_step_where_the_warm_start_fails():
     assert served[0.0] >= 30 and served[1.0] >= 30
 
 
-def _distribution_context(system, f_d, tau_prime, forces, side, theta=0.0):
-    """A LoadDistribution context with the step's inputs fixed and the
-    previous step (forces, active set) held."""
-    context = system.CreateDefaultContext()
-    for name, value in (("f_d", f_d), ("m_d", [0.0]), ("grasp", [-0.1, 0.0, 0.1, 0.0, theta]),
-                        ("tau_prime0", tau_prime[:2]), ("tau_prime1", tau_prime[2:])):
-        system.GetInputPort(name).FixValue(context, value)
-    hold = system.GetSubsystemByName("previous_step")
-    hold.GetMyMutableContextFromRoot(context).SetDiscreteState(_held(forces, side))
-    return context
-
-
 def test_non_finite_or_turned_steps_are_not_the_warm_starts():
     """A NaN or infinite tau' or f_d is never certified by the warm start:
     the Python leaf takes the step and refuses it (NonFiniteInput). A
@@ -173,16 +157,16 @@ def test_non_finite_or_turned_steps_are_not_the_warm_starts():
     d = qp.solve(f_d, tau_prime)
     forces = d.f
     for bad in (np.array([np.nan, 0.0, 3 * G, 0.0]), np.array([np.inf, 0.0, 3 * G, 0.0])):
-        context = _distribution_context(system, f_d, bad, forces, d.active_set)
+        context = held_context(system, f_d, bad, forces, d.active_set)
         warm = system.warm_start.GetOutputPort("packed").Eval(
             system.warm_start.GetMyContextFromRoot(context))
         assert split_packed(warm)["status"][1] == 0
         with pytest.raises(NonFiniteInput):
             system.GetOutputPort("f_d0").Eval(context)
-    context = _distribution_context(system, [2.0, np.inf], tau_prime, forces, d.active_set)
+    context = held_context(system, [2.0, np.inf], tau_prime, forces, d.active_set)
     with pytest.raises(NonFiniteInput):
         system.GetOutputPort("f_d0").Eval(context)
-    turned = _distribution_context(system, f_d, tau_prime, forces, d.active_set, theta=0.3)
+    turned = held_context(system, f_d, tau_prime, forces, d.active_set, theta=0.3)
     out = system.solution(turned)
     grasp = [-0.1, 0.0, 0.1, 0.0, 0.3]
     floor = squeeze(forces.tolist(), 0.3) - 0.2          # in the turned faces' frames
