@@ -108,20 +108,21 @@ class WarmStart(Diagram):
     load_distributor.PACKED_OUTPUT) and ``certified`` (1: the status entry
     the LoadDistribution switch reads).
 
-    Three SymbolicVectorSystems, each fed by a Selector with only what its
-    formula reads (a SymbolicVectorSystem loads every input into its
-    environment at every evaluation, and every system costs Drake's
-    per-step bookkeeping, docs/performance.md):
+    Three SymbolicVectorSystems in a chain, each passing on what the next
+    one reads, so that no Selector stands between them (a
+    SymbolicVectorSystem loads every input into its environment at every
+    evaluation, a pass-through costs one entry; every system costs Drake's
+    per-step bookkeeping of some 10 k instructions, docs/performance.md):
 
-        [tau', f_d, held forces, code, theta] --> pick: [f; y_eq; y; hit;
-            case_id; lb_h3; lb_h4] of the working set whose code is the
-            held one: the static hold's set tested first, then a binary
-            search over the codes, whose leaves are that set's K_W^-1 [-b;
-            beq; h_W] (the contact rows' bounds with the squeeze floor of
-            the held forces) or its case_id (certificate.case_id)
-        [f, y_eq, y, lb_h3, lb_h4, tau', f_d] --> residuals: kkt_certificate
-        [hit, case_id, residuals, f_d] --> status: [residual, residuals,
-            status]
+        Selector: [tau', f_d, held forces, code, theta]
+          --> pick: [f; y_eq; y; hit; case_id; lb_h3; lb_h4; tau'; f_d] of
+              the working set whose code is the held one: the static
+              hold's set tested first, then a binary search over the codes,
+              whose leaves are that set's K_W^-1 [-b; beq; h_W] (the
+              contact rows' bounds with the squeeze floor of the held
+              forces) or its case_id (certificate.case_id)
+          --> residuals: [kkt_certificate; hit; case_id; f_d]
+          --> status: [residual, residuals, status]
         [f, status, held active set] --> Selector --> packed, certified
 
     Args:
@@ -210,46 +211,45 @@ class WarmStart(Diagram):
         picked.append(search(lambda k: sym.if_then_else(
             sym.logical_and(abs(code - codes[k]) < 0.5, usable), 1.0, 0.0)))
         picked.append(search(lambda k: sym.Expression(float(case_id(placed[k])))))
-        picked += [lb[0], lb[1]]
+        # lb_h3, lb_h4, then tau' and f_d passed on: the residuals read this
+        # output whole, with no Selector between (every system costs Drake's
+        # bookkeeping every step; a pass-through costs an entry).
+        picked += [lb[0], lb[1]] + tau_prime + f_d
         pick = SymbolicVectorSystem(input=z + [code, theta], output=_expressions(picked))
 
-        # residuals: the KKT certificate of the picked solution in the full problem.
+        # residuals: the KKT certificate of the picked solution in the full
+        # problem, then hit, case_id and f_d passed on to the status.
         p = list(sym.MakeVectorVariable(n_sol, "picked"))
         f, y_eq, y = p[:4], p[4:4 + n_eq], p[4 + n_eq:]
+        hit, case = sym.Variable("hit"), sym.Variable("case_id")
         cert = kkt_certificate(b, f_d, [tuple(row) for row in qp.A.tolist()], lb_linear, ub,
                                f, y_eq, y)
-        residuals = SymbolicVectorSystem(input=p + list(floor) + tau_prime + f_d,
-                                         output=_expressions(list(cert)))
+        residuals = SymbolicVectorSystem(
+            input=p + [hit, case] + list(floor) + tau_prime + f_d,
+            output=_expressions(list(cert) + [hit, case] + f_d))
 
         # status: [residual, the four residuals, status (7)].
-        hit, case = sym.Variable("hit"), sym.Variable("case_id")
         r = list(sym.MakeVectorVariable(4, "residuals"))
         residual = largest(r)
         defined_x, defined_y = chi_defined(f_d[0], f_d[1])
         certified = sym.if_then_else(sym.logical_and(hit > 0.5, residual <= qp.tol), 1.0, 0.0)
-        status = SymbolicVectorSystem(input=[hit, case] + r + f_d, output=_expressions(
+        status = SymbolicVectorSystem(input=r + [hit, case] + f_d, output=_expressions(
             [residual] + r + [1.0, certified, 0.0, case, indicator(defined_x),
                               indicator(defined_y), 0.0]))
 
-        # Selectors route the stages' inputs: inputs f_d (2), tau_prime0,
-        # tau_prime1 (2 each), previous (15: forces, active set, code),
-        # grasp (5: theta last).
+        # Selectors route the inputs and the outputs: inputs f_d (2),
+        # tau_prime0, tau_prime1 (2 each), previous (15: forces, active set,
+        # code), grasp (5: theta last).
         n_prev = 4 + n_held + 1
         F_D, T0, T1, PREV, GRASP = 0, 1, 2, 3, 4
         external = [("f_d", 2), ("tau_prime0", 2), ("tau_prime1", 2), ("previous", n_prev),
                     ("grasp", 5)]
         tau = [(T0, 0), (T0, 1), (T1, 0), (T1, 1)]
         fd = [(F_D, 0), (F_D, 1)]
-        n_pick = len(picked)
         pick_in = selector(external, {"z": tau + fd + [(PREV, i) for i in range(4)]
                                        + [(PREV, n_prev - 1), (GRASP, 4)]})
-        res_in = selector([("picked", n_pick)] + external[:3], {
-            "z": [(0, i) for i in range(n_sol)] + [(0, n_pick - 2), (0, n_pick - 1)]
-                 + [(i + 1, k) for i, k in tau] + [(i + 1, k) for i, k in fd]})
-        status_in = selector([("picked", n_pick), ("residuals", 4), ("f_d", 2)], {
-            "z": [(0, n_sol), (0, n_sol + 1)] + [(1, i) for i in range(4)] + [(2, 0), (2, 1)]})
         n_status = 1 + 4 + len(STATUS)
-        out = selector([("picked", n_pick), ("status", n_status), ("previous", n_prev)], {
+        out = selector([("picked", len(picked)), ("status", n_status), ("previous", n_prev)], {
             "packed": [(0, i) for i in range(4)] + [(1, i) for i in range(n_status)]
                       + [(2, 4 + i) for i in range(n_held)],
             "certified": [(1, 5 + STATUS.index("certified"))]})
@@ -257,22 +257,15 @@ class WarmStart(Diagram):
         builder = DiagramBuilder()
         add = builder.AddNamedSystem
         pick_in, pick = add("pick_input", pick_in), add("pick", pick)
-        res_in, residuals = add("residuals_input", res_in), add("residuals", residuals)
-        status_in, status = add("status_input", status_in), add("status", status)
+        residuals, status = add("residuals", residuals), add("status", status)
         out = add("outputs", out)
         connect = builder.Connect
         for k, (name, _) in enumerate(external):
             builder.ExportInput(pick_in.get_input_port(k), name)
-        for k in range(3):
-            builder.ConnectInput(external[k][0], res_in.get_input_port(k + 1))
-        builder.ConnectInput("f_d", status_in.get_input_port(2))
         builder.ConnectInput("previous", out.get_input_port(2))
         connect(pick_in.get_output_port(0), pick.get_input_port())
-        connect(pick.get_output_port(), res_in.get_input_port(0))
-        connect(res_in.get_output_port(0), residuals.get_input_port())
-        connect(pick.get_output_port(), status_in.get_input_port(0))
-        connect(residuals.get_output_port(), status_in.get_input_port(1))
-        connect(status_in.get_output_port(0), status.get_input_port())
+        connect(pick.get_output_port(), residuals.get_input_port())
+        connect(residuals.get_output_port(), status.get_input_port())
         connect(pick.get_output_port(), out.get_input_port(0))
         connect(status.get_output_port(), out.get_input_port(1))
         builder.ExportOutput(out.GetOutputPort("packed"), "packed")
