@@ -20,7 +20,7 @@ def ramp_run():
     return simulate(scenario=short_ramp())
 
 
-def assert_ramp_claims(s, *, final, cross_track, slip, kkt=1e-14):
+def assert_ramp_claims(s, *, final, cross_track, slip, kkt):
     """The ramp run's figures of merit in its summary: the requirements (final
     error < 1 mm, cross-track < 1 cm, slip < 1 mm, KKT residual <= the
     certificate's 1e-8) and, tighter, this run's own figures: final
@@ -37,8 +37,9 @@ def assert_ramp_claims(s, *, final, cross_track, slip, kkt=1e-14):
 
 def test_ramp_tracks_and_holds(ramp_run):
     # measured on the 2 m ramp (4 s): final 0.120 mm, cross-track 0.086 mm,
-    # slip 0.018 mm, KKT residual 6.0e-16
-    assert_ramp_claims(ramp_run.summary, final=2.5e-4, cross_track=1.7e-4, slip=3.5e-5)
+    # slip 0.018 mm, KKT residual 1.1e-15
+    assert_ramp_claims(ramp_run.summary, final=2.5e-4, cross_track=1.7e-4, slip=3.5e-5,
+                       kkt=2.5e-15)
     assert ramp_run.summary["distributor_steps"] == 4000
 
 
@@ -128,10 +129,21 @@ def test_same_scenario_and_seed_give_identical_logs():
 def test_paper_ramp_full():
     """The paper's experiment as shipped: (0, 0) to (10, 10) in 10 s."""
     run = simulate(scenario=load_scenario("paper_ramp"), figures=False)
+    s = run.summary
     # measured (the README's figures): final 0.103 mm, cross-track 0.110 mm,
-    # slip 0.049 mm, KKT residual 6.0e-16
-    assert_ramp_claims(run.summary, final=2e-4, cross_track=2.2e-4, slip=1e-4)
-    assert run.summary["tirt_error_max"] < 2.7e-4  # measured 0.134 mm, |x_t - x| all along
+    # slip 0.049 mm, KKT residual 1.15e-15
+    assert_ramp_claims(s, final=2e-4, cross_track=2.2e-4, slip=1e-4, kkt=2.5e-15)
+    assert s["tirt_error_max"] < 2.7e-4  # measured 0.134 mm, |x_t - x| all along
+    # The measured contact forces against the distribution, over the whole
+    # steady window (the ramp's middle is where they part most: 3.5 mN at
+    # t = 4.1 s), the friction margin of the 1.5 safety factor, and the
+    # moment the rails take.
+    assert s["contact_force_error_ss_max"] < 7e-3          # measured 3.54e-3 N
+    assert s["contact_force_error_ss_rel"] < 1.5e-3        # measured 7.2e-4
+    assert s["friction_margin_min"] == pytest.approx(1 / 3, abs=1e-3)  # measured 1/3 - 4.9e-4
+    assert s["contact_moment_ss_mean_abs"] < 5.2e-4        # measured 2.59e-4 N m
+    # The run loop: the Python solver on 5 steps, 3 of 240 chunks run again.
+    assert s["python_steps"] == 5 and s["rollbacks"] == 3
 
 
 def test_controller_slower_than_the_plant():

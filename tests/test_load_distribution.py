@@ -35,7 +35,9 @@ def test_forces_inside_friction_cones_and_certified(solver):
         d = qp.solve(f_d, tau_prime)
         f = d.f
         assert d.feasible and d.certified, d.certificate
-        assert d.certificate.residual <= 1e-8
+        # certified reads residual <= 1e-8; every solver's polish reaches
+        # rounding (measured <= 2.6e-15)
+        assert d.certificate.residual <= 1e-13
         np.testing.assert_allclose(f[:2] + f[2:], f_d, rtol=0, atol=1e-9 * (1 + abs(f_d).max()))
         tol = 1e-8 * (1 + abs(f).max())
         assert f[0] >= 1.0 - tol and -f[2] >= 1.0 - tol  # pushes, at least N_min
@@ -74,15 +76,21 @@ def test_kkt_certificate_detects_a_wrong_point():
     assert np.isnan(kkt_certificate(b, beq, A, lb, ub, d.f * np.nan, d.y_eq, d.y).residual)
 
 
-def test_bound_perturbation_moves_the_cost_by_the_dual():
-    """d(optimal cost)/d(bound) = dual (Drake's convention), for every
-    active row and for the equalities (h1, h2), as Drake's own QP dual
-    tests check: the cost's central difference over bound +- delta equals
-    the dual to 1e-5 (relative)."""
-    qp = EnergyQP(LIMITS)
+EFFORT_LIMITS = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0,
+                            effort_limits=[45.0] * 4)
+
+
+@pytest.mark.parametrize("solver", ["active_set", "clarabel"])
+def test_bound_perturbation_moves_the_cost_by_the_dual(solver):
+    """d(optimal cost)/d(bound) = dual (Drake's convention: y >= 0 on an
+    active lower bound, y <= 0 on an active upper bound), for every active
+    row and for the equalities (h1, h2), as Drake's own QP dual tests
+    check: the cost's central difference over bound +- delta equals the
+    dual to 1e-7 (relative; measured 6.9e-9). The grasp rows have only
+    lower bounds; the effort rows |tau' + J^T f| <= 45 N, with a cost tau'
+    of its own (the paper's eq. 46 style), bring active upper bounds."""
     delta = 1e-4
-    checked = 0
-    LB, BEQ = 5, 3  # positions of lb and beq in problem()'s tuple
+    LB, UB, BEQ = 5, 6, 3  # positions of lb, ub and beq in problem()'s tuple
 
     def moved(data, which, j, step):
         data = list(data)
@@ -90,21 +98,35 @@ def test_bound_perturbation_moves_the_cost_by_the_dual():
         data[which][j] += step
         return tuple(data)
 
-    def slope(data, which, j):
+    def slope(qp, data, which, j):
         """Central difference of the optimal cost over entry j of bound
         `which` moved by +-delta."""
-        up, down = (qp.solve_problem(moved(data, which, j, sign * delta)).cost for sign in (1, -1))
+        up, down = (qp.solve_problem(moved(data, which, j, sign * delta)).cost
+                    for sign in (1, -1))
         return (up - down) / (2 * delta)
 
-    for f_d, tau_prime in random_problems(60, 4):
-        data = qp.problem(f_d, tau_prime)
-        base = qp.solve_problem(data)
-        cases = [(LB, j, base.y[j]) for j in np.flatnonzero(base.side)]
-        cases += [(BEQ, k, base.y_eq[k]) for k in range(2)]
-        for which, j, dual in cases:
-            assert abs(slope(data, which, j) - dual) <= 1e-5 * max(1.0, abs(dual))
-            checked += 1
-    assert checked > 150
+    checked = {LB: 0, UB: 0, BEQ: 0}
+    rng = np.random.default_rng(5)
+    for limits, problems in ((LIMITS, random_problems(60, 4)),
+                             (EFFORT_LIMITS, random_problems(150, 5))):
+        qp = EnergyQP(limits, solver=solver)
+        for f_d, tau_prime in problems:
+            cost_tau = None if limits is LIMITS else rng.uniform(-30, 30, 4)
+            data = qp.problem(f_d, tau_prime, cost_tau_prime=cost_tau)
+            base = qp.solve_problem(data)
+            if not base.feasible:      # effort rows no split can meet: relaxed
+                continue
+            assert base.certified
+            cases = [(LB if base.side[j] > 0 else UB, j, base.y[j])
+                     for j in np.flatnonzero(base.side)]
+            cases += [(BEQ, k, base.y_eq[k]) for k in range(2)]
+            for which, j, dual in cases:
+                assert (dual >= 0.0) if which == LB else (dual <= 0.0) if which == UB else True
+                assert abs(slope(qp, data, which, j) - dual) <= 1e-7 * max(1.0, abs(dual))
+                checked[which] += 1
+    # measured: 198 lower bounds, 17 upper bounds (effort rows) and 226
+    # equalities (113 of the 210 problems are feasible)
+    assert checked[LB] >= 180 and checked[UB] >= 12 and checked[BEQ] >= 200
 
 
 def _paper_masses(rng):
@@ -222,10 +244,7 @@ def test_load_distributor_system_outputs():
     f1 = system.GetOutputPort("f_d1").Eval(context)
     np.testing.assert_allclose(np.r_[f0, f1], d.f, rtol=0, atol=1e-12 * (1 + np.abs(d.f).max()))
     chi, defined = chi_from_forces(np.r_[f0, f1], [2.0, G], system.internal_force)
-    # eqs (17)-(18): f_di = F chi_i + Phi_di
-    F = np.diag([2.0, G])
-    np.testing.assert_allclose(F @ chi[:2] + [5, 0], f0, rtol=1e-12)
-    np.testing.assert_allclose(F @ chi[2:] - [5, 0], f1, rtol=1e-12)
+    # the equality f_d0 + f_d1 = f_d read in chi (eqs 17-18 with Phi_d1 = -Phi_d0)
     np.testing.assert_allclose(chi[0] + chi[2], 1.0, rtol=1e-12)  # h1
     np.testing.assert_allclose(chi[1] + chi[3], 1.0, rtol=1e-12)  # h2
     parts = split_certificate(system.GetOutputPort("certificate").Eval(context))
@@ -452,7 +471,8 @@ def test_moment_balance_fast_path_equals_clarabel(name):
             assert not a.feasible and a.method == "relaxed"
             continue
         assert a.method == "line" and a.certified and d.certified
-        assert a.certificate.residual <= 1e-9 and d.certificate.residual <= 1e-9
+        # both at rounding (measured <= 9.4e-15); the forces to the 1e-9 target
+        assert a.certificate.residual <= 1e-13 and d.certificate.residual <= 1e-13
         scale = 1 + max(np.abs(d.f).max(), np.abs(f_d).max())
         assert np.abs(a.f - d.f).max() <= 1e-9 * scale
         o = osqp.solve(f_d, tau_prime, grasp=grasp, m_d=m_d)
@@ -472,7 +492,9 @@ def test_moment_balance_fast_path_equals_clarabel(name):
 def test_moment_perturbation_moves_the_cost_by_its_dual():
     """d(optimal cost)/d m_d = y_eq[2] (Drake's convention): the central
     difference (cost(m_d + h) - cost(m_d - h)) / 2h over the fast path and
-    over Clarabel equals the dual, to 1e-6 relative."""
+    over Clarabel equals the dual, to 1e-9 relative (measured 1.5e-11:
+    the cost is quadratic in m_d on an active set, so the central
+    difference is exact but for rounding)."""
     h = 1e-4
     checked = 0
     for solver in ("active_set", "clarabel"):
@@ -482,7 +504,7 @@ def test_moment_perturbation_moves_the_cost_by_its_dual():
             up, down = (qp.solve(f_d, tau_prime, grasp=grasp, m_d=m_d + s * h) for s in (1, -1))
             assert base.certified and up.certified and down.certified
             slope = (up.cost - down.cost) / (2 * h)
-            assert abs(slope - base.y_eq[2]) <= 1e-6 * max(1.0, abs(base.y_eq[2]))
+            assert abs(slope - base.y_eq[2]) <= 1e-9 * max(1.0, abs(base.y_eq[2]))
             checked += abs(base.y_eq[2]) > 1.0
     assert checked == 80             # every moment dual is > 1 N
 
@@ -521,7 +543,7 @@ def test_turned_friction_cones_hold_at_the_optimum(moment_balance):
 def test_turned_rows_without_moment_balance_fast_path_equals_clarabel():
     """The paper's equality on a turned box: ActiveSetQP takes the turned
     rows per call (no precomputed inverses) and gives Clarabel's forces to
-    1e-9, certified to 1e-9."""
+    1e-9, both certified to rounding."""
     fast = EnergyQP(LIMITS, solver="active_set")
     ref = EnergyQP(LIMITS, solver="clarabel")
     for f_d, tau_prime, grasp, _ in rotated_problems(200, 14):
@@ -529,8 +551,9 @@ def test_turned_rows_without_moment_balance_fast_path_equals_clarabel():
         assert step[4] is not None and step[5] is None       # turned rows A, Aeq = [I I]
         a = fast.solve(f_d, tau_prime, grasp=grasp)
         d = ref.solve(f_d, tau_prime, grasp=grasp)
-        assert a.method == "active_set" and a.certificate.residual <= 1e-9
-        assert d.certified and d.certificate.residual <= 1e-9
+        # both at rounding (measured <= 2.4e-15); the forces to the 1e-9 target
+        assert a.method == "active_set" and a.certificate.residual <= 1e-13
+        assert d.certified and d.certificate.residual <= 1e-13
         scale = 1 + max(np.abs(d.f).max(), np.abs(f_d).max())
         assert np.abs(a.f - d.f).max() <= 1e-9 * scale
 

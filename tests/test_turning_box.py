@@ -33,24 +33,34 @@ def assert_held_and_certified(S, kkt):
 
 def test_free_ramp_tracks_and_holds_the_orientation(free_ramp):
     S = free_ramp.summary
-    assert_held_and_certified(S, kkt=1e-14)                 # measured 1.6e-15
+    assert_held_and_certified(S, kkt=3e-15)                 # measured 1.44e-15
     assert S["final_position_error"] < 2e-4                 # measured 9.7e-5 m (< 1 mm asked)
     assert S["cross_track_error_max"] < 2.2e-4              # measured 1.05e-4 m
+    assert S["tirt_error_max"] < 3.1e-4                     # measured 1.55e-4 m, |x_t - x|
     assert S["slip_max"] < 1.5e-4                           # measured 7.4e-5 m (< 1 mm asked)
     assert S["orientation_error_ss_max"] < 5e-5             # measured 2.3e-5 rad (< 1 mrad asked)
     assert S["orientation_error_max"] < 2.5e-4              # measured 1.1e-4 rad
+    assert S["orientation_final_error"] < 1.2e-7            # measured 5.6e-8 rad
+    # The measured contact forces against the distribution, and the
+    # friction margin of the QP's 1.5 safety factor, in the turned frames.
+    assert S["contact_force_error_ss_max"] < 1e-2           # measured 4.98e-3 N
+    assert S["friction_margin_min"] == pytest.approx(1 / 3, abs=1e-3)  # measured 1/3 - 4.8e-4
     # The moment of the measured contact forces about the centre, steady.
     assert S["contact_moment_ss_mean_abs"] < 0.01           # asked
     assert S["contact_moment_ss_mean_abs"] < 7e-6           # measured 3.5e-6 N m
-    # The realised perturbation stays inside the computed bounds.
-    assert max(S["u_tilde_ratio"]) < 0.7                    # measured [0.34, 0.008, 0.31]
+    # The realised perturbation stays inside the computed bounds, per axis.
+    assert np.all(np.array(S["u_tilde_ratio"]) < [0.7, 0.02, 0.14])  # measured [0.34, 0.008, 0.069]
 
 
 def test_turn_ramp_turns_to_pi_over_6(turn_ramp):
     S, L = turn_ramp.summary, turn_ramp.logs
-    assert_held_and_certified(S, kkt=1e-14)                 # measured 2.8e-15
+    assert_held_and_certified(S, kkt=5.5e-15)               # measured 2.75e-15
     assert abs(L["theta_obj"][-1] - math.pi / 6) < 2e-6     # measured 8.1e-7 rad (< 1 mrad asked)
     assert S["final_position_error"] < 1e-4                 # measured 4.8e-5 m (< 1 mm asked)
+    assert S["cross_track_error_max"] < 7e-5                # measured 3.39e-5 m
+    assert S["tirt_error_max"] < 3.2e-4                     # measured 1.57e-4 m, |x_t - x|
+    assert S["contact_force_error_ss_max"] < 1e-2           # measured 5.03e-3 N
+    assert S["friction_margin_min"] == pytest.approx(1 / 3, abs=1e-3)  # measured 1/3 + 1.5e-4
     assert S["slip_max"] < 2.7e-4                           # measured 1.33e-4 m (< 1 mm asked)
     assert S["orientation_error_ss_max"] < 7e-6             # measured 3.5e-6 rad
     assert S["orientation_error_max"] < 5e-3                # measured 2.5e-3 rad
@@ -61,14 +71,20 @@ def test_turn_ramp_turns_to_pi_over_6(turn_ramp):
 def test_measured_forces_stay_inside_the_turned_cones(turn_ramp):
     """The forces each fingertip puts on the turning box (up to pi/6) lie
     inside the friction cone about its face's turned normal, with the QP's
-    safety factor's reserve once the contact has built up."""
+    safety factor's reserve once the contact has built up: in steady
+    motion on the QP's cone of mu / 1.5, at the ramp's corners a little
+    beyond it, never near the plant's."""
+    from dualarm_drake.metrics import steady_mask
     L, s = turn_ramp.logs, turn_ramp.scenario
     settled = L["t"] > 0.02
+    steady = steady_mask(L["t"], turn_ramp.handles.path)[settled]
+    assert steady.sum() > 5000
     for i in (0, 1):
         fn, ft = face_components(L[f"f_contact{i}"][settled], L["theta_obj"][settled], i)
         assert np.all(fn > 4.0)    # measured 8.3 N, at the ramp's corner
         ratio = np.abs(ft) / (s.contact.mu * fn)
-        assert ratio.max() < 0.8   # measured 0.70 at the corner (the QP's mu / 1.5 is 0.67)
+        assert ratio.max() < 0.8   # measured 0.70 at the corner
+        assert ratio[steady].max() <= 1 / 1.5 + 1e-3   # measured 0.6665
 
 
 def test_fingertips_roll_on_the_turning_faces(turn_ramp):
@@ -91,8 +107,11 @@ def test_a_torque_inside_the_bound_needs_the_moment_balance():
     with_mb, without = runs[True], runs[False]
     assert with_mb["status"] == "completed" and with_mb["grasp_held"]
     assert with_mb["orientation_error_max"] < 5.5e-3        # measured 2.7e-3 rad
-    assert with_mb["orientation_final_error"] < 1e-6         # measured 4e-8 rad
+    assert with_mb["orientation_final_error"] < 1e-7         # measured 4.3e-8 rad
     assert with_mb["slip_max"] < 1.5e-4                      # measured 7.2e-5 m
+    assert with_mb["u_tilde_ratio"][2] < 0.9                 # inside the bound: measured 0.72
     assert without["status"] == "stopped" and not without["grasp_held"]
     assert without["reason"].startswith("grasp lost at t = 10.1")  # measured 10.132 s
-    assert without["orientation_error_max"] > 15 * with_mb["orientation_error_max"]  # 86 / 2.7 mrad
+    # the README's figures, up to the check that stopped the run
+    assert without["orientation_error_max"] == pytest.approx(0.103, rel=0.1)  # measured 103 mrad
+    assert without["slip_max"] > load_scenario("free_ramp").safety.max_slip  # measured 16.4 mm

@@ -1,7 +1,7 @@
 # The paper's experiment (section 6, Fig. 5): the box follows the straight
 # line from (0, 0) to (10, 10) at constant velocity (1 m/s per axis, 10 s),
 # then holds. The paper gives no masses, gains or friction values; these
-# are ours (README, "The paper_ramp scenario").
+# are ours (README, "Scenarios", the paper_ramp column).
 name: paper_ramp
 duration: 12.0
 seed: 0
