@@ -54,15 +54,27 @@ def test_speculative_run_is_the_diagrams_run(name, overrides):
     assert fast.summary["rollbacks"] >= (0 if s.duration <= 0.008 else 1)
 
 
-def test_noisy_sensors_are_rolled_back_too():
+@pytest.mark.parametrize("name, check_period, duration", [
+    ("robust_ramp", 0.05, 0.05), ("paper_ramp", None, 0.1)])
+def test_noisy_sensors_are_rolled_back_too(name, check_period, duration):
     """The noise generators are state (abstract, RandomSource): a chunk
-    run again draws the same noise, so a noisy run is the diagram's own."""
-    s = replace(load_scenario("robust_ramp"), duration=0.05,
-                **{"sensors.position_noise": 1e-5, "sensors.velocity_noise": 1e-4,
-                   "sensors.object_pose_noise": [1e-5, 1e-4, 1e-4, 1e-3]})
+    run again draws the same noise, so a noisy run is the diagram's own;
+    also with one-step chunks, whose every end is a logged sample (the
+    sample of t_k reads the draw the updates of t_k apply, noise.WhiteNoise:
+    read straight from the source, paper_ramp's log at t = 42 ms showed a
+    warm-start distribution no step applied)."""
+    s = replace(load_scenario(name), duration=duration,
+                **{"sensors.position_noise": 1e-5 if name == "robust_ramp" else 1e-4,
+                   "sensors.velocity_noise": 1e-4 if name == "robust_ramp" else 0.0,
+                   "sensors.object_pose_noise": [1e-5, 1e-4, 1e-4, 1e-3],
+                   "safety.check_period": check_period})
     fast = simulate(scenario=s, figures=False)
-    _same_run(simulate(scenario=s, figures=False, speculate=False), fast)
+    checked = simulate(scenario=s, figures=False, speculate=False)
+    _same_run(checked, fast)
     assert fast.summary["rollbacks"] >= 1
+    # every step logged is one the loop applied: certified, at rounding
+    assert np.all(checked.logs["certified"] == 1.0)
+    assert np.nanmax(checked.logs["kkt_residual"]) < 1e-13
 
 
 def test_free_box_has_nothing_to_speculate_on():

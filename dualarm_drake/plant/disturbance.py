@@ -7,12 +7,11 @@ import math
 
 import numpy as np
 import pydrake.symbolic as sym
-from pydrake.common import RandomDistribution
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import (Demultiplexer, MatrixGain, RandomSource,
-                                        SymbolicVectorSystem)
+from pydrake.systems.primitives import Demultiplexer, MatrixGain, SymbolicVectorSystem
 
 from dualarm_drake.control.affine import add_affine, symbolic_values
+from dualarm_drake.plant.noise import WhiteNoise
 
 KINDS = ("none", "constant", "step", "sinusoid", "impulse")
 
@@ -99,12 +98,11 @@ class BoxDisturbance(Diagram):
 
 class NoisyJointSensor(Diagram):
     """A joint reading [q, v] + white noise of standard deviations
-    (position_noise, velocity_noise): a C++ RandomSource draws N(0, 1)
-    every sample period and holds it in between (its generator is state of
-    the Context), an affine map (affine.add_affine) adds [q, v] +
-    diag(sigma) w. The draws are seeded by set_random_state(), so the same
-    scenario and seed give the same readings, bit for bit, from any context
-    of the diagram.
+    (position_noise, velocity_noise): noise.WhiteNoise draws N(0, 1) every
+    sample period (its generator and hold are state of the Context), an
+    affine map (affine.add_affine) adds [q, v] + diag(sigma) w. The draws
+    are seeded by set_random_state(), so the same scenario and seed give
+    the same readings, bit for bit, from any context of the diagram.
 
     Input ``true_state``; output ``measured_state``.
     """
@@ -115,12 +113,11 @@ class NoisyJointSensor(Diagram):
         n = size // 2
         sigma = np.diag([position_noise] * n + [velocity_noise] * n)
         builder = DiagramBuilder()
-        self._source = builder.AddNamedSystem(
-            "noise", RandomSource(RandomDistribution.kGaussian, size, period))
+        self._noise = WhiteNoise(builder, "noise", size, period)
         add = add_affine(
             builder, f"{name}_reading", [("true_state", size), ("noise", size)], "measured_state",
             D=np.hstack([np.eye(size), sigma]), y0=np.zeros(size))
-        builder.Connect(self._source.get_output_port(), add.GetInputPort("noise"))
+        builder.Connect(self._noise.get_output_port(), add.GetInputPort("noise"))
         builder.ExportInput(add.GetInputPort("true_state"), "true_state")
         builder.ExportOutput(add.get_output_port(), "measured_state")
         builder.BuildInto(self)
@@ -128,5 +125,4 @@ class NoisyJointSensor(Diagram):
 
     def set_random_state(self, root_context, generator):
         """Draws the first sample from ``generator`` (a RandomGenerator)."""
-        self._source.SetRandomContext(self._source.GetMyMutableContextFromRoot(root_context),
-                                      generator)
+        self._noise.set_random_state(root_context, generator)

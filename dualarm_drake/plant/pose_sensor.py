@@ -10,11 +10,10 @@ so a box free to turn needs a sensor of its own.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common import RandomDistribution
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import RandomSource
 
 from dualarm_drake.control.affine import add_affine
+from dualarm_drake.plant.noise import WhiteNoise
 
 def pose_sensor_maps(rotation_free: bool, noise):
     """(D_state, D_noise, noisy_rows): pose = D_state box_state + D_noise w,
@@ -49,9 +48,9 @@ class ObjectPoseSensor(Diagram):
     sensors.object_pose_noise = [position m, angle rad, velocity m/s,
     angular rate rad/s].
 
-    As NoisyJointSensor: a C++ RandomSource draws N(0, 1) every ``period``
-    (the control period) and holds it in between, its generator state in
-    the Context, seeded by set_random_state(); an affine map
+    As NoisyJointSensor: noise.WhiteNoise draws N(0, 1) every ``period``
+    (the control period), its generator and hold state in the Context,
+    seeded by set_random_state(); an affine map
     (affine.add_affine) adds it. It does not sample the true state itself:
     a controller slower than the plant puts a ZeroOrderHold before it, as
     for the joints. Without noise
@@ -69,14 +68,13 @@ class ObjectPoseSensor(Diagram):
         D_state, D_noise, noisy = pose_sensor_maps(rotation_free, noise)
         n = D_state.shape[1]
         builder = DiagramBuilder()
-        self._source = None
+        self._noise = None
         if noisy:
-            self._source = builder.AddNamedSystem(
-                "noise", RandomSource(RandomDistribution.kGaussian, len(noisy), period))
+            self._noise = WhiteNoise(builder, "noise", len(noisy), period)
             read = add_affine(
                 builder, f"{name}_reading", [("box_state", n), ("noise", len(noisy))], "pose",
                 D=np.hstack([D_state, D_noise]), y0=np.zeros(6))
-            builder.Connect(self._source.get_output_port(), read.GetInputPort("noise"))
+            builder.Connect(self._noise.get_output_port(), read.GetInputPort("noise"))
         else:
             read = add_affine(
                 builder, f"{name}_reading", [("box_state", n)], "pose", D=D_state, y0=np.zeros(6))
@@ -89,6 +87,5 @@ class ObjectPoseSensor(Diagram):
     def set_random_state(self, root_context, generator):
         """Draws the first sample from ``generator`` (a RandomGenerator); a
         sensor without noise draws nothing."""
-        if self._source is not None:
-            self._source.SetRandomContext(
-                self._source.GetMyMutableContextFromRoot(root_context), generator)
+        if self._noise is not None:
+            self._noise.set_random_state(root_context, generator)
