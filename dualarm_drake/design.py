@@ -7,6 +7,7 @@ scenario once, in one pure function, before anything is wired.
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 
 import numpy as np
@@ -15,7 +16,7 @@ from dualarm_drake.control.energy_qp import EnergyQP, GraspLimits
 from dualarm_drake.control.reference import PiecewiseLinearPath
 from dualarm_drake.plant.model import (ARMS, arm_inertia, contact_penetration,
                                        fingertip_positions, fingertip_positions_from_joints)
-from dualarm_drake.scenario import Scenario
+from dualarm_drake.scenario import Scenario, ScenarioError
 from dualarm_drake.uncertainty import (model_object_inertia, normal_margin, tangential_margin,
                                        u_tilde_bound)
 
@@ -104,9 +105,10 @@ def grasp_limits(scenario: Scenario, u_ub) -> GraspLimits:
     d = scenario.distributor
     efforts = None
     if scenario.arm0.effort_limit is not None or scenario.arm1.effort_limit is not None:
-        big = 1e12
-        e0 = scenario.arm0.effort_limit or big
-        e1 = scenario.arm1.effort_limit or big
+        # an arm without a limit: its effort rows unbounded (an infinite
+        # bound, which every solver reads as no row)
+        e0 = math.inf if scenario.arm0.effort_limit is None else scenario.arm0.effort_limit
+        e1 = math.inf if scenario.arm1.effort_limit is None else scenario.arm1.effort_limit
         efforts = [e0, e0, e1, e1]
     margin = (d.tangential_margin if d.tangential_margin is not None
               else tangential_margin(scenario))
@@ -144,6 +146,13 @@ def design_controller(scenario: Scenario) -> ControllerDesign:
     u_ub = u_tilde_ub(s)
     limits = grasp_limits(s, u_ub)
     static = static_hold(s, make_energy_qp(s, limits))
+    limited = [f"{name}.effort_limit = {getattr(s, name).effort_limit:g}" for name in ARMS
+               if getattr(s, name).effort_limit is not None]
+    if limited and not static.feasible:
+        # Too low effort limits are a setting, found before the run; a grasp
+        # that cannot hold (mu = 0, say) is a run's result, and runs.
+        raise ScenarioError(f"{', '.join(limited)}: must let the arms hold the box at rest "
+                            "(no split of its weight meets the grasp's rows within them)")
     f = np.asarray(static.f, float)
     normal = (max(f[0], 0.0), max(-f[2], 0.0))
     pen = tuple(contact_penetration(s, normal[i], i) for i in range(2))

@@ -65,8 +65,7 @@ def collect_logs(handles, root_context) -> dict:
         "slip0": slips[0], "slip1": slips[1],
         # The distributor's run statistics where the run ended (its Context
         # keeps them; not a time series, hence the meta_ prefix).
-        "meta_statistics": np.array(dist.GetOutputPort("statistics").Eval(
-            dist.GetMyContextFromRoot(root_context)), float),
+        "meta_statistics": dist.statistics(root_context),
         "f_disturbance": raw["disturbance"] if "disturbance" in raw else np.zeros((len(times), 2)),
         "torque_disturbance": (raw["disturbance_torque"][:, 0] if "disturbance_torque" in raw
                                else np.zeros(len(times))),

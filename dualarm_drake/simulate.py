@@ -228,12 +228,6 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
             if first.severity() == EventStatus.Severity.kReachedTermination:
                 status = "interrupted" if interrupt.requested else "stopped"
                 reason = first.message()
-            dist = handles.systems["distributor"]
-            if (scenario.distributor.on_infeasible == "stop"
-                    and not dist.solution(loop.checked_context)["status"][0]):
-                status = "stopped"
-                reason = ("infeasible grasp at t = 0.000 s: no distribution meets the friction "
-                          "and contact constraints (distributor.on_infeasible = stop)")
             last_print = start
             for chunk_end in chunk_ends(scenario.duration, check_period(scenario)):
                 if status != "completed":

@@ -63,8 +63,8 @@ def validate_scenario(s: Scenario) -> None:
     if not isinstance(s.name, str):
         _fail("name", s.name, "a string")
     _positive("duration", s.duration)
-    if isinstance(s.seed, bool) or not isinstance(s.seed, int) or s.seed < 0:
-        _fail("seed", s.seed, "an integer >= 0")
+    if isinstance(s.seed, bool) or not isinstance(s.seed, int) or not 0 <= s.seed < 2 ** 32:
+        _fail("seed", s.seed, "an integer in [0, 4294967295] (Drake's RandomGenerator)")
 
     o = s.object
     _positive("object.mass", o.mass)
@@ -147,6 +147,8 @@ def validate_scenario(s: Scenario) -> None:
             _fail("controller.control_period", k.control_period,
                   f"an integer multiple of plant.time_step ({p.time_step})")
     T = s.control_period()
+    if s.duration < T * (1 - 1e-9):
+        _fail("duration", s.duration, f">= the control period ({T} s): at least one step")
     for i, w in enumerate(k.omega_max):
         if w * T > 0.5:
             _fail(f"controller.omega_max[{i}]", w,
@@ -181,6 +183,9 @@ def validate_scenario(s: Scenario) -> None:
     if d.squeeze_release_rate is not None:
         _positive("distributor.squeeze_release_rate", d.squeeze_release_rate)
     _positive("distributor.kkt_tolerance", d.kkt_tolerance)
+    if d.kkt_tolerance > 1e-3:
+        _fail("distributor.kkt_tolerance", d.kkt_tolerance,
+              "<= 1e-3 (a relative KKT residual; a looser one certifies anything)")
     if d.moment_balance is not None and not isinstance(d.moment_balance, bool):
         _fail("distributor.moment_balance", d.moment_balance, "true, false or null")
     _choice("distributor.on_infeasible", d.on_infeasible, ("continue", "stop"))
@@ -199,9 +204,15 @@ def validate_scenario(s: Scenario) -> None:
     _vector("disturbance.force", dist.force)
     _nonneg("disturbance.start_time", dist.start_time)
     _nonneg("disturbance.duration", dist.duration)
-    if dist.kind == "impulse" and dist.duration <= 0:
-        _fail("disturbance.duration", dist.duration, "> 0 for an impulse")
+    if dist.kind == "impulse" and dist.duration < s.plant.time_step * (1 - 1e-9):
+        _fail("disturbance.duration", dist.duration,
+              f">= plant.time_step ({s.plant.time_step} s) for an impulse (the plant "
+              "reads the force once a step: a shorter one would fall between steps)")
     _positive("disturbance.frequency", dist.frequency)
+    if dist.kind == "sinusoid" and dist.frequency > 0.1 / s.plant.time_step:
+        _fail("disturbance.frequency", dist.frequency,
+              f"<= 0.1 / plant.time_step = {0.1 / s.plant.time_step:g} Hz for a sinusoid "
+              "(ten samples a period; above, the plant's steps alias it)")
     _finite("disturbance.torque", dist.torque)
     if dist.torque != 0 and not free:
         _fail("disturbance.torque", dist.torque,
@@ -222,9 +233,19 @@ def validate_scenario(s: Scenario) -> None:
                   f">= plant.time_step ({s.plant.time_step}), or null (every step)")
     if s.logging.period is not None:
         _positive("logging.period", s.logging.period)
-        if s.logging.period < T * (1 - 1e-9):
+        ratio = s.logging.period / T
+        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
             _fail("logging.period", s.logging.period,
-                  f">= the control period ({T})")
+                  f"an integer multiple of the control period ({T} s), or null (every period)")
+        if s.logging.period > s.duration * (1 + 1e-9):
+            _fail("logging.period", s.logging.period,
+                  f"<= duration ({s.duration} s): a run logs its start and at least one more sample")
+    log_period = T if s.logging.period is None else s.logging.period
+    ratio = s.duration / log_period
+    if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
+        _fail("duration", s.duration,
+              f"an integer multiple of the log period ({log_period:g} s: logging.period, or the "
+              "control period when null), so that the run's end is a logged sample")
 
     r = s.reference
     if not isinstance(r.waypoints, list) or len(r.waypoints) < 2:

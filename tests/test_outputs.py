@@ -75,6 +75,30 @@ def test_stop_on_infeasible(tmp_path):
     assert code == 1
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "stopped" and summary["reason"].startswith("infeasible grasp at t = 0.000")
+    # the one step taken, relaxed, is counted and logged like any other
+    assert summary["infeasible_steps"] == summary["distributor_steps"] == 1
+    assert summary["first_infeasible_time"] == 0.0
+    logs = np.load(out / "log.npz")
+    assert list(logs["t"]) == [0.0, 0.001] and logs["feasible"][0] == 0
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")  # kp = 1e300 in the logs
+def test_a_failure_inside_the_distributor_still_leaves_logs(tmp_path):
+    """A non-finite command reaches the distributor (NonFiniteInput): the
+    run fails, says where the NaN came from, and writes its logs and
+    summary (the run statistics are read from their state, not by
+    evaluating the failed step again)."""
+    out = tmp_path / "nan"
+    code = main(["run", "paper_ramp", "--duration", "0.3", "--set", "controller.kp=[1e300, 25]",
+                 "--out", str(out), "--no-figures"])
+    assert code == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed"
+    assert summary["reason"] == ("non-finite value from boundary_layer_sliding_controller.u "
+                                 "at t = 0.002 s")
+    logs = np.load(out / "log.npz")
+    assert logs["t"][0] == 0.0 and len(logs["t"]) >= 2
+    assert np.all(np.isfinite(logs["f_d0"][:-1]))
 
 
 def test_stop_on_infeasible_mid_run(tmp_path):

@@ -40,7 +40,8 @@ BAD_SETS = [
     (["controller.kp=[.inf, 25]"], "controller.kp[0]", "finite"),
     (["object.mass=abc"], "object.mass", "float"),
     (["seed=1.5"], "seed", "int"),
-    (["seed=-1"], "seed", ">= 0"),
+    (["seed=-1"], "seed", "[0, 4294967295]"),
+    (["seed=4294967296"], "seed", "[0, 4294967295]"),
     (["controller.gain=3"], "controller.gain", "allowed keys"),
     (["objects.mass=3"], "objects", "allowed keys"),
     (["reference.waypoints=[[0, 0], [40, 0]]"], "reference.waypoints[1]", "reachable"),
@@ -54,10 +55,19 @@ BAD_SETS = [
     (["distributor.solver=cplex"], "distributor.solver", "'clarabel'"),
     (["distributor.on_infeasible=ignore"], "distributor.on_infeasible", "'continue', 'stop'"),
     (["logging.period=0.0001"], "logging.period", "control period"),
+    (["logging.period=0.0015"], "logging.period", "integer multiple of the control period"),
+    (["logging.period=0.5", "duration=0.3"], "logging.period", "<= duration"),
+    (["duration=0.0005"], "duration", ">= the control period"),
+    (["duration=0.3005"], "duration", "integer multiple of the log period"),
+    (["distributor.kkt_tolerance=1"], "distributor.kkt_tolerance", "<= 1e-3"),
     (["safety.check_period=0"], "safety.check_period", "> 0"),
     (["safety.check_period=0.0001"], "safety.check_period", "plant.time_step"),
     (["uncertainty.object_mass_error=1.5"], "uncertainty.object_mass_error", "< 1"),
-    (["disturbance.kind=impulse"], "disturbance.duration", "> 0 for an impulse"),
+    (["disturbance.kind=impulse"], "disturbance.duration", ">= plant.time_step"),
+    (["disturbance.kind=impulse", "disturbance.duration=0.0003"], "disturbance.duration",
+     ">= plant.time_step"),
+    (["disturbance.kind=sinusoid", "disturbance.frequency=1000"], "disturbance.frequency",
+     "<= 0.1 / plant.time_step"),
     (["arm0.joint_upper=-20"], "arm0.joint_upper", "> arm0.joint_lower"),
     (["object.mass"], "object.mass", "KEY=VALUE"),
     # The box free to turn: object.rotation, object.inertia, the orientation path.
@@ -249,3 +259,18 @@ def test_free_box_fields():
         replace(s, **{"object.rotation": "locked"})
     with pytest.raises(ScenarioError, match=r"reference.orientations = 0.5: must be null or a list of 2"):
         replace(s, **{"reference.orientations": 0.5})
+
+
+def test_effort_limits_too_low_to_hold_the_box_are_refused_before_the_run(tmp_path):
+    """Effort limits no split of the box's weight can meet: one line naming
+    the field, exit 2, nothing written (design_controller solves the
+    static hold before the output folder is made)."""
+    from dualarm_drake.cli import main
+    from dualarm_drake.design import design_controller
+    with pytest.raises(ScenarioError, match=r"arm0.effort_limit = 1: must let the arms hold"):
+        design_controller(load_scenario("paper_ramp", ["arm0.effort_limit=1"]))
+    out = tmp_path / "run"
+    assert main(["run", "paper_ramp", "--set", "arm0.effort_limit=1", "--out", str(out)]) == 2
+    assert not out.exists()
+    # a limit the hold meets runs (its infeasible steps relaxed, not a failure)
+    design_controller(load_scenario("paper_ramp", ["arm0.effort_limit=45"]))

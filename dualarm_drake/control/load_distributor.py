@@ -50,6 +50,7 @@ from dualarm_drake.control.certificate import (ACTIVE_SET_ROWS, CERTIFICATE_SIZE
                                                certificate_slices, split_certificate)
 from dualarm_drake.control.chi import chi_defined
 from dualarm_drake.control.energy_qp import EnergyQP, NonFiniteInput
+from dualarm_drake.control.generic import where
 from dualarm_drake.control.grasp_matrix import squeeze
 from dualarm_drake.control.warm_start import WarmStart, active_set_code
 
@@ -254,12 +255,20 @@ def _run_statistics(period: float) -> SymbolicVectorSystem:
                 if_then_else(feasible, t_last, t),
                 python + python_k,
                 misses + if_then_else(warm_certified, 0.0, 1.0)]
-    output = [steps, infeasible, uncertified, refined,
-              if_then_else(steps - infeasible > 0.5, r_max, nan),
-              if_then_else(infeasible > 0.5, t_first, nan),
-              if_then_else(infeasible > 0.5, t_last, nan), python, misses]
-    return SymbolicVectorSystem(time=t, state=x, input=u, dynamics=dynamics, output=output,
-                                time_period=period)
+    return SymbolicVectorSystem(time=t, state=x, input=u, dynamics=dynamics,
+                                output=statistics_output(x, nan), time_period=period)
+
+
+def statistics_output(x, nan):
+    """The ``statistics`` output (STATISTICS) of the run statistics'
+    state x: the state, with ``nan`` for r_max before the first feasible
+    step and for the infeasible times before the first infeasible one.
+    Floats (LoadDistribution.statistics) or symbolic (the system's output)."""
+    steps, infeasible, uncertified, refined, r_max, t_first, t_last, python, misses = x
+    return [steps, infeasible, uncertified, refined,
+            where(steps - infeasible > 0.5, r_max, nan),
+            where(infeasible > 0.5, t_first, nan),
+            where(infeasible > 0.5, t_last, nan), python, misses]
 
 
 class LoadDistribution(Diagram):
@@ -411,12 +420,19 @@ class LoadDistribution(Diagram):
         state = self._stats.GetMyContextFromRoot(root_context).get_discrete_state_vector()
         return state.GetAtIndex(STATISTICS.index(name))
 
+    def statistics(self, root_context) -> np.ndarray:
+        """The ``statistics`` output (STATISTICS) at a root context, read
+        from the statistics' state alone (statistics_output): unlike the
+        port, it does not evaluate this step's distribution, so it can be
+        read after a step that failed."""
+        state = self._stats.GetMyContextFromRoot(root_context).get_discrete_state_vector()
+        return np.array(statistics_output(state.CopyToVector().tolist(), math.nan), float)
+
     def infeasible_steps(self, root_context) -> int:
         """Infeasible steps counted so far (the statistics' state)."""
         return int(self._statistic(root_context, "infeasible_steps"))
 
     def first_infeasible_time(self, root_context) -> float:
         """Time of the first infeasible step (NaN before one), from the
-        ``statistics`` output."""
-        value = self.GetOutputPort("statistics").Eval(self.GetMyContextFromRoot(root_context))
-        return float(value[STATISTICS.index("first_infeasible_time")])
+        statistics."""
+        return float(self.statistics(root_context)[STATISTICS.index("first_infeasible_time")])
