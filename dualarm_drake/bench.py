@@ -382,10 +382,10 @@ def main(args) -> int:
     from dualarm_drake.outputs import write_json
     from dualarm_drake.replay import replay_actuation
     from dualarm_drake.scenario import load_scenario
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    duration = args.duration or 4.0
+    from dualarm_drake.outputs import writable_dir
     scenario = load_scenario(args.scenario, args.overrides)
+    out = writable_dir(Path(args.out))
+    duration = args.duration or 4.0
     physics, closed, replay, runs = [], [], [], []
     for _ in range(args.repeats):
         physics.append(physics_only_us_per_step(scenario, duration))

@@ -552,8 +552,7 @@ def tradeoff(scenario: Scenario, out_dir: Path, *, omegas=None, etas=None,
     grows and thickens with eta (which also raises ut_ub, eq 92 through
     uncertainty.py when ut_ub is computed). Returns tradeoff.json's content.
     """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = outputs.writable_dir(Path(out_dir))
     duration = min(scenario.duration, TRADEOFF_DURATION) if duration is None else duration
     omegas, etas = tradeoff_grid(scenario, omegas, etas)
     grid = [(w, e) for e in etas for w in omegas]

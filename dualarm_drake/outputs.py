@@ -30,15 +30,30 @@ META = "meta_"
 
 
 def prepare_out_dir(out_dir: Path, *, overwrite: bool) -> Path:
+    """The output folder, made and checked writable before anything is
+    built (ScenarioError, one line, otherwise). An earlier run's files are
+    kept unless ``overwrite``; write_run removes them before it writes."""
     out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ScenarioError(f"--out {out_dir}: exists and is not a folder")
     existing = [f for f in RUN_FILES if (out_dir / f).exists()]
     if existing and not overwrite:
         raise ScenarioError(
             f"--out {out_dir}: already holds {', '.join(existing)}; pass --overwrite "
             "to replace them, or choose another folder")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    return writable_dir(out_dir)
+
+
+def writable_dir(out_dir: Path) -> Path:
+    """``out_dir``, made if missing and checked writable, or ScenarioError
+    (one line) before anything is built or run."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ScenarioError(f"--out {out_dir}: exists and is not a folder")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out_dir):
+            pass
+    except OSError as e:
+        raise ScenarioError(f"--out {out_dir}: cannot be written ({e.strerror or e})") from None
     return out_dir
 
 
@@ -143,6 +158,12 @@ def log_metadata(scenario) -> dict:
 
 def write_run(run, out_dir: Path, *, figures: bool = True):
     out_dir = Path(out_dir)
+    # An earlier run's files (--overwrite) go first, once this run has its
+    # results: none of them (a figure of other settings, an animation of
+    # another motion) may stand beside this run's logs.
+    for name in RUN_FILES:
+        with contextlib.suppress(FileNotFoundError):
+            (out_dir / name).unlink()
     with atomic_path(out_dir / "log.npz") as tmp:
         with open(tmp, "wb") as f:
             np.savez(f, **run.logs, **log_metadata(run.scenario))

@@ -251,11 +251,8 @@ def sweep(scenario: Scenario, samples: int, out_dir: Path, *, workers: int = 1,
         raise ScenarioError(f"--samples {samples}: must be >= 1")
     if workers < 1:
         raise ScenarioError(f"--workers {workers}: must be >= 1")
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ScenarioError(f"--out {out_dir}: exists and is not a folder")
-    runs_dir = out_dir / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = outputs.writable_dir(Path(out_dir))
+    runs_dir = outputs.writable_dir(out_dir / "runs")
     text = dump_scenario(scenario)
     stored = out_dir / "scenario.yaml"
     if stored.exists() and stored.read_text() != text:

@@ -47,6 +47,20 @@ def test_run_writes_logs_summary_and_figures(tmp_path):
     assert main(["run", "paper_ramp", "--out", str(out), "--duration", "0.1",
                  "--overwrite", "--no-figures"]) == 0
     assert json.loads((out / "summary.json").read_text())["duration"] == 0.1
+    # ...and then none of the earlier run's files stays beside the new logs.
+    assert not (out / "fig5_trajectories.png").exists()
+    assert not (out / "time_histories.png").exists()
+
+
+def test_an_output_folder_that_cannot_be_written_is_refused_first(tmp_path):
+    """--out below a file, or at a file: one line, exit 2, before the run."""
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    for out in (blocker / "sub", blocker):
+        for command in (["run", "paper_ramp"], ["diagram", "paper_ramp"],
+                        ["compare", "robust_ramp"]):
+            assert main(command + ["--out", str(out)]) == 2
+    assert blocker.read_text() == ""
 
 
 def test_no_friction_reports_infeasible_and_lost_grasp(tmp_path):
@@ -83,7 +97,7 @@ def test_stop_on_infeasible(tmp_path):
     assert list(logs["t"]) == [0.0, 0.001] and logs["feasible"][0] == 0
 
 
-@pytest.mark.filterwarnings("ignore:overflow encountered")  # kp = 1e300 in the logs
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # kp = 1e300 overflows in the logs
 def test_a_failure_inside_the_distributor_still_leaves_logs(tmp_path):
     """A non-finite command reaches the distributor (NonFiniteInput): the
     run fails, says where the NaN came from, and writes its logs and
