@@ -490,6 +490,29 @@ def _first_bad_field(text: str, node: dict, origin: str, section=None):
     return None
 
 
+def _check_keys(text: str, origin: str, where: bool):
+    """ScenarioError for a key that is not a name (a number; a dotted
+    path, which only --set takes) or is given twice in one mapping (YAML's
+    loaders keep the last one silently)."""
+    def walk(node, path):
+        if isinstance(node, yaml.MappingNode):
+            seen = set()
+            for key, value in node.value:
+                name = f"{path}.{key.value}" if path else str(key.value)
+                at = f" at line {key.start_mark.line + 1}" if where else ""
+                if key.tag != "tag:yaml.org,2002:str" or "." in key.value:
+                    raise ScenarioError(f"{origin}: unknown key {name!r}{at}: keys are names, "
+                                        "and a file nests its sections (object: {mass: 3})")
+                if key.value in seen:
+                    raise ScenarioError(f"{origin}: duplicate key {name!r}{at}")
+                seen.add(key.value)
+                walk(value, name)
+        elif isinstance(node, yaml.SequenceNode):
+            for item in node.value:
+                walk(item, path)
+    walk(yaml.compose(text, Loader=yaml.SafeLoader), "")
+
+
 def _merge(defaults: Scenario, text: str, origin: str, where=True) -> Scenario:
     """``defaults`` updated by the YAML document ``text`` through Drake's
     yaml_load_typed (unknown keys rejected, fields it leaves out kept).
@@ -497,12 +520,16 @@ def _merge(defaults: Scenario, text: str, origin: str, where=True) -> Scenario:
     ``where``, a syntax error's line and column)."""
     text = text if text.strip() else "{}"  # (Drake takes data="" for no data)
     try:
+        _check_keys(text, origin, where)
+    except yaml.YAMLError:
+        pass  # reported below, with its line
+    try:
         return yaml_load_typed(schema=Scenario, data=text, defaults=defaults)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None) if where else None
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise ScenarioError(f"{origin}: not valid YAML: {getattr(e, 'problem', None) or e}{at}") from None
-    except (RuntimeError, ValueError, TypeError, AssertionError) as e:
+    except (RuntimeError, ValueError, TypeError, AssertionError, AttributeError) as e:
         error = e
     document = yaml_load(data=text)
     if document is None:  # only comments

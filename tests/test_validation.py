@@ -274,3 +274,18 @@ def test_effort_limits_too_low_to_hold_the_box_are_refused_before_the_run(tmp_pa
     assert not out.exists()
     # a limit the hold meets runs (its infeasible steps relaxed, not a failure)
     design_controller(load_scenario("paper_ramp", ["arm0.effort_limit=45"]))
+
+
+@pytest.mark.parametrize("text, message", [
+    ("object.mass: 3\n", "unknown key 'object.mass' at line 1"),
+    ("3: 4\n", "unknown key '3' at line 1"),
+    ("object: {mass: 1, mass: 2}\n", "duplicate key 'object.mass' at line 1"),
+    ("duration: 1.0\nobject:\n  mass: 1\n  mass: 2\n", "duplicate key 'object.mass' at line 4"),
+])
+def test_a_scenario_file_with_a_key_that_is_not_one_is_refused(tmp_path, text, message):
+    """Keys in a file are names, nested by section, each given once (YAML
+    would keep the last of two, silently)."""
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(str(path))
