@@ -264,7 +264,7 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         "scenario": s.name,
         "seed": s.seed,
         "mode": s.controller.mode,
-        "duration": float(t[-1]) if len(t) else 0.0,
+        "duration": float(t[-1]) if len(t) else None,  # simulated, to the last sample
         "duration_requested": s.duration,
         "samples": int(len(t)),
         "object_final_position": [float(v) for v in final],
@@ -312,7 +312,7 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         "friction_margin_min_all": mn(np.concatenate([m0, m1])),
         "contact_force_error_ss_max": mx(f_err[steady]),
         "contact_force_error_ss_rel": mx((f_err[steady] / np.maximum(f_ref[steady], 1.0))),
-        "energy": float(np.sum(0.5 * np.sum(tau ** 2, axis=1) * dt)) if len(t) else 0.0,
+        "energy": float(np.sum(0.5 * np.sum(tau ** 2, axis=1) * dt)) if len(t) > 1 else None,
         "chatter_index": None if np.isnan(chatter) else chatter,
         "boundary_layer": [float(v) for v in phi],
         "boundary_layer_fraction": (float(np.mean(np.all(np.abs(logs["s"][steady]) <= phi, axis=1)))
