@@ -140,6 +140,28 @@ def test_grasp_held_in_every_mode(comparison):
 
 
 @pytest.mark.slow
+def test_robust_ramp_as_the_readme_gives_it(tmp_path):
+    """The README's robust_ramp table: the 12 s run in the three modes,
+    each figure to about twice what it measured."""
+    result = compare(load_scenario("robust_ramp"), tmp_path / "full", workers=2, figures=False)
+    sat, sign, off = (result["modes"][m] for m in MODES)
+    # measured: steady tracking 0.185 / 0.252 / 5.38 mm
+    assert sat["tracking_error_ss_max"] < 3.7e-4
+    assert sign["tracking_error_ss_max"] < 5e-4
+    assert 2.7e-3 < off["tracking_error_ss_max"] < 1.1e-2
+    assert result["checks"]["off_over_sat_tracking_error_ss"] >= 15      # measured 29
+    # measured: sat's steady TIRT error (0.041, 0.145) mm
+    assert np.all(np.asarray(sat["tirt_error_ss_axis_max"]) < [8.2e-5, 2.9e-4])
+    # measured: chatter 2.9 (sat) and 4.8e4 m/s^3 (sign), 16,000 times
+    assert sat["chatter_index"] < 6.0
+    assert result["checks"]["sign_over_sat_chatter"] >= 8000
+    # measured: slip 0.22 / 0.13 / 0.77 mm, the grasp held in every mode
+    assert result["checks"]["grasp_held_all"]
+    for m, limit in (("sat", 4.4e-4), ("sign", 2.6e-4), ("off", 1.6e-3)):
+        assert result["modes"][m]["slip_max"] < limit, m
+
+
+@pytest.mark.slow
 def test_tradeoff_thinner_layer_tracks_better(tmp_path):
     """eqs 101-104: a larger omega_max thins phi and the steady error."""
     s = short_robust_ramp(duration=1.5)
