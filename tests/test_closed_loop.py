@@ -57,7 +57,8 @@ def test_measured_contact_forces_follow_the_distribution(ramp_run):
         assert np.all(np.abs(measured - desired) <= 1e-4)  # measured 4.4e-5 N
         normal = measured[:, 0] * (1 if i == 0 else -1)
         assert np.all(normal > 10.0)                        # measured 14.5 N
-        assert np.all(np.abs(measured[:, 1]) <= ramp_run.scenario.contact.mu * normal)
+        # inside the QP's cone of mu / 1.5, not only the plant's mu
+        assert np.all(np.abs(measured[:, 1]) <= (ramp_run.scenario.contact.mu / 1.5 + 1e-5) * normal)
     s = ramp_run.summary
     assert s["contact_force_error_ss_max"] < 1e-4           # measured 4.4e-5 N
     assert s["contact_force_error_ss_rel"] < 2e-5           # measured 8.9e-6

@@ -33,13 +33,13 @@ def _same_run(a, b):
 # Python solver takes them): inside a 10 ms chunk; with 8 ms chunks, at
 # the first chunk's end (logged pinned, then run again); and at the last
 # sample of a run that ends there. robust_ramp also misses t = 0.
-@pytest.mark.parametrize("name, overrides", [
-    ("paper_ramp", {"duration": 0.05}),
-    ("paper_ramp", {"duration": 0.03, "safety.check_period": 0.008}),
-    ("paper_ramp", {"duration": 0.008, "safety.check_period": 0.008}),
-    ("robust_ramp", {"duration": 0.05}),
+@pytest.mark.parametrize("name, overrides, rollbacks", [
+    ("paper_ramp", {"duration": 0.05}, 1),            # both misses in the first chunk
+    ("paper_ramp", {"duration": 0.03, "safety.check_period": 0.008}, 2),
+    ("paper_ramp", {"duration": 0.008, "safety.check_period": 0.008}, 0),  # taken at finish
+    ("robust_ramp", {"duration": 0.05}, 1),
 ])
-def test_speculative_run_is_the_diagrams_run(name, overrides):
+def test_speculative_run_is_the_diagrams_run(name, overrides, rollbacks):
     s = replace(load_scenario(name), **overrides)
     checked = simulate(scenario=s, figures=False, speculate=False)
     fast = simulate(scenario=s, figures=False, speculate=True)
@@ -51,7 +51,7 @@ def test_speculative_run_is_the_diagrams_run(name, overrides):
     assert python.sum() >= 1  # a logged step is the Python solver's
     stats = dict(zip(STATISTICS, fast.logs["meta_statistics"]))
     assert stats["warm_start_misses"] == stats["python_steps"]
-    assert fast.summary["rollbacks"] >= (0 if s.duration <= 0.008 else 1)
+    assert fast.summary["rollbacks"] == rollbacks
 
 
 @pytest.mark.parametrize("name, check_period, duration", [

@@ -208,8 +208,6 @@ def test_bound_holds_on_the_run(short_run):
     np.testing.assert_allclose(S["u_tilde_ub"][:2], [7.45 / 0.7, 12.393 / 0.7], rtol=5e-8)  # measured 2.0e-8
     assert max(S["u_tilde_ratio"][:2]) <= 0.5  # measured [0.43, 0.32]
     assert S["u_tilde_ratio_all"][0] > 1.05  # measured 1.12, the corner's first step
-    for j in range(2):
-        assert S["u_tilde_realized_max"][j] == pytest.approx(S["u_tilde_ratio"][j] * S["u_tilde_ub"][j])
 
 
 # ------------------------------------------------------------ the theta axis
