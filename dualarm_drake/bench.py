@@ -379,13 +379,20 @@ def sweep_efficiency(scenario, out_dir, samples=16, duration=3.0):
 
 
 def main(args) -> int:
-    from dualarm_drake.outputs import write_json
+    from dualarm_drake.outputs import writable_dir, write_json
     from dualarm_drake.replay import replay_actuation
-    from dualarm_drake.scenario import load_scenario
-    from dualarm_drake.outputs import writable_dir
+    from dualarm_drake.scenario import ScenarioError, load_scenario, replace, validate_scenario
     scenario = load_scenario(args.scenario, args.overrides)
-    out = writable_dir(Path(args.out))
     duration = args.duration or 4.0
+    # Every run length bench times (the full one, its half and quarter) is
+    # checked before the first run: a multiple of the log period.
+    for d in (duration, duration / 2, duration / 4):
+        try:
+            validate_scenario(replace(scenario, duration=d))
+        except ScenarioError as e:
+            raise ScenarioError(f"--duration {duration:g}: bench also times runs of {d:g} s, "
+                                f"and {e}") from None
+    out = writable_dir(Path(args.out))
     physics, closed, replay, runs = [], [], [], []
     for _ in range(args.repeats):
         physics.append(physics_only_us_per_step(scenario, duration))

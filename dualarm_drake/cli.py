@@ -91,8 +91,8 @@ def _diagram(args) -> int:
     from dualarm_drake.scenario import load_scenario
     scenario = load_scenario(args.scenario, args.overrides, args.duration)
     from dualarm_drake.outputs import writable_dir
-    writable_dir(args.out)
     handles = build_diagram(scenario)
+    writable_dir(args.out)
     dot = args.out / "diagram.dot"
     dot.write_text(handles.diagram.GetGraphvizString(max_depth=1))
     written = [dot]

@@ -185,9 +185,7 @@ def compare(scenario: Scenario, out_dir: Path, *, overwrite: bool = False,
     """Runs ``scenario`` in the three MODES into out_dir/<mode>/ and writes
     compare.json, compare.md and the comparison figures; returns
     compare.json's content."""
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ScenarioError(f"--out {out_dir}: exists and is not a folder")
+    out_dir = outputs.writable_dir(Path(out_dir))
     scenarios = {m: replace(scenario, **{"controller.mode": m}) for m in MODES}
     for m in MODES:  # refuse before anything runs
         outputs.prepare_out_dir(out_dir / m, overwrite=overwrite)
@@ -443,8 +441,7 @@ def compare_moment_balance(scenario: Scenario, out_dir: Path, *, overwrite: bool
         raise ScenarioError(
             f"--moment-balance: scenario {scenario.name} has object.rotation = "
             f"'{scenario.object.rotation}'; must be 'free' (e.g. free_ramp, or --set object.rotation=free)")
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ScenarioError(f"--out {out_dir}: exists and is not a folder")
+    out_dir = outputs.writable_dir(out_dir)
     scenarios = {name: replace(scenario, **{"distributor.moment_balance": mb})
                  for name, mb in BALANCE_VARIANTS}
     for name in scenarios:  # refuse before anything runs

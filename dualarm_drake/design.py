@@ -148,9 +148,11 @@ def design_controller(scenario: Scenario) -> ControllerDesign:
     static = static_hold(s, make_energy_qp(s, limits))
     limited = [f"{name}.effort_limit = {getattr(s, name).effort_limit:g}" for name in ARMS
                if getattr(s, name).effort_limit is not None]
-    if limited and not static.feasible:
-        # Too low effort limits are a setting, found before the run; a grasp
-        # that cannot hold (mu = 0, say) is a run's result, and runs.
+    if limited and not static.feasible and static_hold(s, make_energy_qp(
+            s, dataclasses.replace(limits, effort_limits=None))).feasible:
+        # Effort limits too low to hold the box at rest are a setting, found
+        # before the run; a grasp that cannot hold whatever the limits (mu =
+        # 0, say) is a run's result, and runs.
         raise ScenarioError(f"{', '.join(limited)}: must let the arms hold the box at rest "
                             "(no split of its weight meets the grasp's rows within them)")
     f = np.asarray(static.f, float)

@@ -66,7 +66,7 @@ from dualarm_drake.monitoring.grasp import SlipGauge, fingertip_contact_forces
 from dualarm_drake.plant.disturbance import BoxDisturbance, NoisyJointSensor
 from dualarm_drake.plant.pose_sensor import ObjectPoseSensor
 from dualarm_drake.plant.model import ARM_BASE_X, ARMS, J, PlantHandles, add_plant, set_initial_state
-from dualarm_drake.scenario import Scenario
+from dualarm_drake.scenario import Scenario, ScenarioError
 
 
 @dataclasses.dataclass
@@ -106,7 +106,12 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
     d = design_controller(s) if design is None else design
     T = s.control_period()
     builder = DiagramBuilder()
-    ph = add_plant(builder, s)
+    try:
+        ph = add_plant(builder, s)
+    except RuntimeError as e:  # Drake's own checks: a mass or inertia it refuses, say
+        first = str(e).strip().splitlines()[0] if str(e).strip() else repr(e)
+        raise ScenarioError(f"the scenario's plant cannot be built (object, arm0, arm1): "
+                            f"{first}") from None
     plant = ph.plant
     sys = {}
 

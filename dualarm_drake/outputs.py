@@ -1,6 +1,7 @@
 """Writing a run's folder: log.npz, log.csv, summary.json, figures. Every
 file is written to a temporary name and renamed, so a reader never sees a
-half-written file."""
+half-written file (an interrupted write can leave some of a run's files
+missing, never a truncated one)."""
 
 from __future__ import annotations
 
@@ -30,8 +31,8 @@ META = "meta_"
 
 
 def prepare_out_dir(out_dir: Path, *, overwrite: bool) -> Path:
-    """The output folder, made and checked writable before anything is
-    built (ScenarioError, one line, otherwise). An earlier run's files are
+    """The output folder, made and checked writable before the run
+    (ScenarioError, one line, otherwise). An earlier run's files are
     kept unless ``overwrite``; write_run removes them before it writes."""
     out_dir = Path(out_dir)
     existing = [f for f in RUN_FILES if (out_dir / f).exists()]

@@ -248,7 +248,7 @@ class DistributorConfig:
     internal_force: list[float] = _pair(5.0, 0.0)
     # Cost uses tau'_i = g_i (the paper's eq 46) instead of the actual tau'_i.
     paper_tau_prime: bool = False
-    # Relative tolerance of the KKT certificate.
+    # Relative tolerance of the KKT certificate, at most 1e-3.
     kkt_tolerance: float = 1.0e-8
     # Balance the moment too: the equality G f = w_d = [f_d; m_d] with the
     # grasp matrix G of the contact points about the box's centre. false
@@ -294,10 +294,10 @@ class DisturbanceConfig:
     force: list[float] = _pair(0.0, 0.0)
     # When the force starts [s] (not used by "constant").
     start_time: float = 0.0
-    # How long it lasts [s]: the impulse's width; for "step" 0 means until
-    # the end of the run.
+    # How long it lasts [s]: the impulse's width, at least one plant step;
+    # for "step" 0 means until the end of the run.
     duration: float = 0.0
-    # Frequency of the sinusoid [Hz].
+    # Frequency of the sinusoid [Hz], at most 0.1 / plant.time_step.
     frequency: float = 1.0
     # Torque about z on the box [N m], with the same kind and timing as
     # the force (a free box only).
@@ -346,7 +346,8 @@ class SafetyConfig:
 class LoggingConfig:
     """Drake VectorLogSinks on every signal."""
 
-    # Sampling period of the logs [s]; null means every control period.
+    # Sampling period of the logs [s]: an integer multiple of the control
+    # period, at most the duration; null means every control period.
     period: typing.Optional[float] = None
 
 
@@ -356,9 +357,10 @@ class Scenario:
 
     # A label written into summary.json.
     name: str = "unnamed"
-    # Simulated time [s].
+    # Simulated time [s]: at least one control period, and an integer
+    # multiple of the log period (so that the run's end is logged).
     duration: float = 12.0
-    # Seed of every random number the run draws.
+    # Seed of every random number the run draws, in [0, 2^32 - 1].
     seed: int = 0
     object: ObjectConfig = field(default_factory=ObjectConfig)
     arm0: ArmConfig = field(default_factory=ArmConfig)
@@ -498,6 +500,9 @@ def _check_keys(text: str, origin: str, where: bool):
         if isinstance(node, yaml.MappingNode):
             seen = set()
             for key, value in node.value:
+                if key.tag == "tag:yaml.org,2002:merge":  # <<: *anchor, merged under
+                    walk(value, path)                      # keys given here
+                    continue
                 name = f"{path}.{key.value}" if path else str(key.value)
                 at = f" at line {key.start_mark.line + 1}" if where else ""
                 if key.tag != "tag:yaml.org,2002:str" or "." in key.value:

@@ -20,7 +20,7 @@ from dualarm_drake.design import design_controller
 from dualarm_drake.diagram import DiagramHandles, build_diagram, set_initial_conditions
 from dualarm_drake.metrics import collect_logs, summarize
 from dualarm_drake.run_loop import SpeculativeRun, chunk_ends
-from dualarm_drake.scenario import Scenario, ScenarioError, validate_scenario
+from dualarm_drake.scenario import Scenario, validate_scenario
 
 #: What Drake's symbolic evaluation raises on a NaN.
 _SYMBOLIC_NAN = "NaN is detected during Symbolic computation"
@@ -208,11 +208,7 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
 
     validate_scenario(scenario)
     design = design_controller(scenario)  # before anything is written
-    try:
-        handles = build_diagram(scenario, design)
-    except RuntimeError as e:  # Drake's own checks (a mass or inertia it refuses, say)
-        first = str(e).strip().splitlines()[0] if str(e).strip() else repr(e)
-        raise ScenarioError(f"the scenario cannot be built: {first}") from None
+    handles = build_diagram(scenario, design)
     if out_dir is not None:
         out_dir = outputs.prepare_out_dir(Path(out_dir), overwrite=overwrite)
     simulator = Simulator(handles.diagram)

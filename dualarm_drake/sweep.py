@@ -251,6 +251,9 @@ def sweep(scenario: Scenario, samples: int, out_dir: Path, *, workers: int = 1,
         raise ScenarioError(f"--samples {samples}: must be >= 1")
     if workers < 1:
         raise ScenarioError(f"--workers {workers}: must be >= 1")
+    if scenario.seed + samples - 1 >= 2 ** 32:
+        raise ScenarioError(f"seed = {scenario.seed}: must be <= {2 ** 32 - samples} for "
+                            f"--samples {samples} (sample i runs with seed + i, below 2^32)")
     out_dir = outputs.writable_dir(Path(out_dir))
     runs_dir = outputs.writable_dir(out_dir / "runs")
     text = dump_scenario(scenario)

@@ -240,7 +240,7 @@ def validate_scenario(s: Scenario) -> None:
         if s.logging.period > s.duration * (1 + 1e-9):
             _fail("logging.period", s.logging.period,
                   f"<= duration ({s.duration} s): a run logs its start and at least one more sample")
-    log_period = T if s.logging.period is None else s.logging.period
+    log_period = s.log_period()
     ratio = s.duration / log_period
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
         _fail("duration", s.duration,

@@ -52,15 +52,30 @@ def test_run_writes_logs_summary_and_figures(tmp_path):
     assert not (out / "time_histories.png").exists()
 
 
-def test_an_output_folder_that_cannot_be_written_is_refused_first(tmp_path):
-    """--out below a file, or at a file: one line, exit 2, before the run."""
+def test_an_output_folder_that_cannot_be_written_is_refused_first(tmp_path, capsys):
+    """--out below a file, or at a file: one line naming --out, exit 2,
+    before anything runs or is written."""
     blocker = tmp_path / "a_file"
     blocker.write_text("")
     for out in (blocker / "sub", blocker):
         for command in (["run", "paper_ramp"], ["diagram", "paper_ramp"],
-                        ["compare", "robust_ramp"]):
+                        ["compare", "robust_ramp"], ["bench", "paper_ramp"]):
+            capsys.readouterr()
             assert main(command + ["--out", str(out)]) == 2
-    assert blocker.read_text() == ""
+            err = capsys.readouterr().err.strip().splitlines()
+            assert len(err) == 1 and err[0].startswith(f"dualarm-sim: error: --out {out}"), err
+    assert blocker.read_text() == "" and sorted(tmp_path.iterdir()) == [blocker]
+
+
+def test_a_plant_drake_refuses_to_build_is_one_line_before_the_folder(tmp_path, capsys):
+    """A mass whose inertia Drake finds unphysical: one line, exit 2, no
+    output folder made."""
+    for command in ("run", "diagram"):
+        out = tmp_path / command
+        assert main([command, "paper_ramp", "--set", "object.mass=1e300", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "plant cannot be built" in err[0], err
+        assert not out.exists()
 
 
 def test_no_friction_reports_infeasible_and_lost_grasp(tmp_path):

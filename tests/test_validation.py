@@ -2,6 +2,7 @@
 before anything is simulated."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -274,6 +275,23 @@ def test_effort_limits_too_low_to_hold_the_box_are_refused_before_the_run(tmp_pa
     assert not out.exists()
     # a limit the hold meets runs (its infeasible steps relaxed, not a failure)
     design_controller(load_scenario("paper_ramp", ["arm0.effort_limit=45"]))
+    # and a grasp that cannot hold whatever the limits is the run's result
+    design_controller(load_scenario("paper_ramp", ["arm0.effort_limit=1000",
+                                                   "contact.controller_mu=0"]))
+
+
+def test_one_arm_effort_limited_the_other_unbounded():
+    """arm0.effort_limit alone: arm 1's effort rows are unbounded (an
+    infinite bound, not a large number, which stalled Clarabel), and the
+    carry runs, its steps beyond arm 0's limit relaxed and counted."""
+    from dualarm_drake.design import grasp_limits, u_tilde_ub
+    from dualarm_drake.simulate import simulate
+    s = load_scenario("paper_ramp", ["arm0.effort_limit=45", "duration=0.3"])
+    assert grasp_limits(s, u_tilde_ub(s)).effort_limits == [45.0, 45.0, math.inf, math.inf]
+    S = simulate(scenario=s, figures=False).summary
+    assert S["status"] == "completed" and S["grasp_held"]
+    assert 50 <= S["infeasible_steps"] <= 200 and S["uncertified_steps"] == 0  # measured 108
+    assert S["kkt_residual_max"] < 1e-14                                       # measured 8.5e-16
 
 
 @pytest.mark.parametrize("text, message", [
@@ -289,3 +307,29 @@ def test_a_scenario_file_with_a_key_that_is_not_one_is_refused(tmp_path, text, m
     path.write_text(text)
     with pytest.raises(ScenarioError, match=message):
         load_scenario(str(path))
+
+
+def test_yaml_merge_keys_are_names_too(tmp_path):
+    """<<: *anchor merges a mapping under the keys given beside it."""
+    path = tmp_path / "merge.yaml"
+    path.write_text("arm0: &arm {link1_mass: 2.0, effort_limit: 1000}\n"
+                    "arm1: {<<: *arm, effort_limit: 900}\n")
+    s = load_scenario(str(path))
+    assert s.arm1.link1_mass == 2.0 and s.arm1.effort_limit == 900 and s.arm0.effort_limit == 1000
+
+
+def test_a_sweep_whose_seeds_pass_2_to_the_32_is_refused_first(tmp_path):
+    from dualarm_drake.sweep import sweep
+    with pytest.raises(ScenarioError, match=r"seed = 4294967295: must be <= 4294967294"):
+        sweep(load_scenario("robust_ramp", ["seed=4294967295"]), 2, tmp_path / "sweep")
+    assert not (tmp_path / "sweep").exists()
+
+
+def test_bench_checks_every_run_length_it_times_first(tmp_path, capsys):
+    """bench times duration, duration / 2 and duration / 4: each must be a
+    multiple of the log period, checked before the first timed run."""
+    from dualarm_drake.cli import main
+    assert main(["bench", "paper_ramp", "--duration", "0.25", "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--duration 0.25: bench also times runs of 0.0625 s" in err[0]
+    assert not (tmp_path / "b").exists()

@@ -470,12 +470,11 @@ class EnergyQP:
             # accuracy.
             result = self._solver.Solve(self.prog, None, self._options_retry)
             status = result.get_solution_result()
-        if status in _INFEASIBLE or not result.is_success():
-            # Infeasible, or a failure the retry did not mend (Clarabel ends
-            # some infeasible effort rows in "insufficient progress"): the
-            # least-violating split, flagged infeasible and uncertified, so
-            # that distributor.on_infeasible decides.
+        if status in _INFEASIBLE:
             return self._solve_relaxed(data)
+        if not result.is_success():
+            raise RuntimeError(f"LoadDistributor: {method} failed ({status}) "
+                               f"for f_d = {beq}, b = {b}")
         f = result.GetSolution(self._f)
         y_eq = result.GetDualSolution(self._eq)
         y = result.GetDualSolution(self._ineq)
