@@ -158,6 +158,14 @@ def design_controller(scenario: Scenario) -> ControllerDesign:
     f = np.asarray(static.f, float)
     normal = (max(f[0], 0.0), max(-f[2], 0.0))
     pen = tuple(contact_penetration(s, normal[i], i) for i in range(2))
+    for i, name in enumerate(ARMS):
+        radius = getattr(s, name).fingertip_radius
+        if not (math.isfinite(pen[i]) and pen[i] < radius):
+            raise ScenarioError(
+                "distributor.min_normal_force, normal_margin, tangential_margin and "
+                f"controller.u_tilde_ub: must let the box be held without crushing it (the static "
+                f"hold squeezes {name} with {normal[i]:.4g} N, {pen[i]:.3g} m into the box, past "
+                f"its fingertip radius {radius} m; lower them, or raise contact.stiffness)")
     box0 = np.asarray(s.object.initial_position, float)
     tips0 = list(fingertip_positions(s, box0, pen))
     for i, name in enumerate(ARMS):

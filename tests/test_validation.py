@@ -333,3 +333,16 @@ def test_bench_checks_every_run_length_it_times_first(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--duration 0.25: bench also times runs of 0.0625 s" in err[0]
     assert not (tmp_path / "b").exists()
+
+
+@pytest.mark.parametrize("override", ["controller.u_tilde_ub=[1e300, 1e300]",
+                                      "distributor.min_normal_force=1e300",
+                                      "distributor.tangential_margin=[1e300, 0]",
+                                      "distributor.min_normal_force=5000"])
+def test_a_squeeze_that_would_crush_the_box_is_refused_before_the_run(override):
+    """Margins or bounds whose static hold presses a fingertip deeper than
+    its radius (2000 N at 1e5 N/m and 2 cm): one line naming the fields
+    that set the squeeze, before the run (SAP's NaN named none of them)."""
+    from dualarm_drake.design import design_controller
+    with pytest.raises(ScenarioError, match=r"must let the box be held without crushing it"):
+        design_controller(load_scenario("paper_ramp", [override]))
