@@ -218,7 +218,8 @@ class DistributorConfig:
     # With solver active_set and rows that do not turn (a locked box, no
     # moment balance): solve and certify each step on the previous step's
     # active set in C++ systems (control/warm_start.py), the Python solver
-    # only for the steps that fails on. false: the Python solver every step.
+    # only for the steps where that fails. false: the Python solver every
+    # step.
     compiled_warm_start: bool = True
     # Include the friction rows h5-h8 (eqs 25-28). false gives the paper's
     # simplified problem of eqs 64-81.
