@@ -162,10 +162,11 @@ def design_controller(scenario: Scenario) -> ControllerDesign:
         radius = getattr(s, name).fingertip_radius
         if not (math.isfinite(pen[i]) and pen[i] < radius):
             raise ScenarioError(
-                "distributor.min_normal_force, normal_margin, tangential_margin and "
-                f"controller.u_tilde_ub: must let the box be held without crushing it (the static "
-                f"hold squeezes {name} with {normal[i]:.4g} N, {pen[i]:.3g} m into the box, past "
-                f"its fingertip radius {radius} m; lower them, or raise contact.stiffness)")
+                "object.mass, the arms' link masses, distributor.min_normal_force, normal_margin, "
+                "tangential_margin and controller.u_tilde_ub: must let the box be held without "
+                f"crushing it (the static hold squeezes {name} with {normal[i]:.4g} N, "
+                f"{pen[i]:.3g} m into the box, past its fingertip radius {radius} m; lower them, "
+                "or raise contact.stiffness)")
     box0 = np.asarray(s.object.initial_position, float)
     tips0 = list(fingertip_positions(s, box0, pen))
     for i, name in enumerate(ARMS):

@@ -67,15 +67,28 @@ def test_an_output_folder_that_cannot_be_written_is_refused_first(tmp_path, caps
     assert blocker.read_text() == "" and sorted(tmp_path.iterdir()) == [blocker]
 
 
-def test_a_plant_drake_refuses_to_build_is_one_line_before_the_folder(tmp_path, capsys):
-    """A mass whose inertia Drake finds unphysical: one line, exit 2, no
-    output folder made."""
+def test_a_plant_drake_refuses_to_build_is_one_line_before_the_folder(tmp_path, capsys,
+                                                                       monkeypatch):
+    """Drake refusing to build the plant (its own checks, e.g. a spatial
+    inertia it finds unphysical, stood in for here): one line, exit 2, no
+    output folder made; an absurd mass is refused before, by the squeeze
+    it needs."""
+    import dualarm_drake.diagram as diagram
+
+    def refuse(builder, scenario):
+        raise RuntimeError("Spatial inertia fails SpatialInertia::IsPhysicallyValid().\n"
+                           "mass = 1e+300, ...")
+    monkeypatch.setattr(diagram, "add_plant", refuse)
     for command in ("run", "diagram"):
         out = tmp_path / command
-        assert main([command, "paper_ramp", "--set", "object.mass=1e300", "--out", str(out)]) == 2
+        assert main([command, "paper_ramp", "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "plant cannot be built" in err[0], err
+        assert err == ["dualarm-sim: error: the scenario's plant cannot be built (object, arm0, "
+                       "arm1): Spatial inertia fails SpatialInertia::IsPhysicallyValid()."], err
         assert not out.exists()
+    monkeypatch.undo()
+    assert main(["run", "paper_ramp", "--set", "object.mass=1e300", "--out", str(out)]) == 2
+    assert "object.mass" in capsys.readouterr().err and not out.exists()
 
 
 def test_no_friction_reports_infeasible_and_lost_grasp(tmp_path):
