@@ -52,7 +52,8 @@ moved by 1.5x between runs here); the medians are in "medians".
   the closed loop, by ablation: the same closed loop with that one system
   replaced by a C++ TrajectorySource replaying its logged outputs (which
   retraces the same motion bit for bit: ``per_system_retraced``), its cost
-  the difference to the full loop; "logging" is the loop with its logger
+  the median difference to a run of the full loop just before it (half-
+  length runs, at least 7 pairs); "logging" is the loop with its logger
   sampling once a run; "rest" is what no single ablation removes (the
   simulator's event dispatch over every system, the multiplexers, the
   replay sources' own evaluation), closed_loop - physics_replay - the
@@ -293,10 +294,11 @@ def _timed_loop(scenario, design, edit=None, x_measured=None):
 def per_system_us(scenario, duration, repeats, physics_replay_us):
     """per_system_us (see the module docstring), with each ablation's
     check that it retraced the full loop's motion bit for bit. Each
-    variant runs ``repeats`` times, interleaved with the full loop, and
-    the fastest run of each counts: a difference of two ~250 us figures is
-    a few us, below this shared host's noise for medians, while the
-    fastest of several runs is the one least disturbed by other tenants."""
+    variant runs ``repeats`` times, each run right after a run of the full
+    loop, and a block's cost is the median of those pairs' differences: a
+    difference of two ~250 us figures is a few us, and a pair run back to
+    back shares the host's speed of that moment, where the fastest runs of
+    two series need not."""
     from dualarm_drake.design import design_controller
     from dualarm_drake.scenario import replace
     s = replace(scenario, duration=duration, **{"logging.period": None})
@@ -310,14 +312,17 @@ def per_system_us(scenario, duration, repeats, physics_replay_us):
     retraced = {}
     quiet = replace(s, **{"logging.period": duration})
     for _ in range(repeats):
-        full.append(_timed_loop(s, design, x_measured=x0)[0])
-        for k in keys:
-            us, _, x, _ = _timed_loop(s, design, _replace_by_replay(k, times, data, layout), x0)
-            ablated[k].append(us)
-            retraced[k] = bool(np.array_equal(x, states))
-        ablated["logging"].append(_timed_loop(quiet, design, x_measured=x0)[0])
+        for k in keys + ["logging"]:
+            before = _timed_loop(s, design, x_measured=x0)[0]
+            full.append(before)
+            if k == "logging":
+                us = _timed_loop(quiet, design, x_measured=x0)[0]
+            else:
+                us, _, x, _ = _timed_loop(s, design, _replace_by_replay(k, times, data, layout), x0)
+                retraced[k] = bool(np.array_equal(x, states))
+            ablated[k].append(before - us)
     loop = min(full)
-    out = {k: loop - min(v) for k, v in ablated.items()}
+    out = {k: float(np.median(v)) for k, v in ablated.items()}
     out["rest"] = loop - physics_replay_us - sum(out.values())
     return {"per_system_us": out, "per_system_loop_us_per_step": loop,
             "per_system_retraced": retraced}
