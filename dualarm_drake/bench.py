@@ -411,7 +411,7 @@ def main(args) -> int:
     p, c = min(physics), min(closed)
     r = min(replay) if replay else None
     distributor = distributor_timings(scenario, runs[0])
-    # Half-length runs, at least 7 of each: the fastest of each counts.
+    # Half-length runs, at least 7 pairs of each (per_system_us).
     systems = (per_system_us(scenario, duration / 2, max(args.repeats, 7), min(replay))
                if r is not None else {})
     per_second = {}

@@ -88,9 +88,9 @@ def _diagram(args) -> int:
     import shutil
     import subprocess
     from dualarm_drake.diagram import build_diagram
+    from dualarm_drake.outputs import writable_dir
     from dualarm_drake.scenario import load_scenario
     scenario = load_scenario(args.scenario, args.overrides, args.duration)
-    from dualarm_drake.outputs import writable_dir
     handles = build_diagram(scenario)
     writable_dir(args.out)
     dot = args.out / "diagram.dot"

@@ -30,6 +30,12 @@ def _finite(path, value):
         _fail(path, value, "a finite number")
 
 
+def _whole(ratio) -> bool:
+    """Whether a ratio of two times (a period over a step) is a whole
+    number, to rounding."""
+    return abs(ratio - round(ratio)) <= 1e-9
+
+
 def _positive(path, value):
     _finite(path, value)
     if value <= 0:
@@ -143,7 +149,7 @@ def validate_scenario(s: Scenario) -> None:
         if ratio < 1 - 1e-9:
             _fail("controller.control_period", k.control_period,
                   f">= plant.time_step ({p.time_step})")
-        if abs(ratio - round(ratio)) > 1e-9:
+        if not _whole(ratio):
             _fail("controller.control_period", k.control_period,
                   f"an integer multiple of plant.time_step ({p.time_step})")
     T = s.control_period()
@@ -234,15 +240,14 @@ def validate_scenario(s: Scenario) -> None:
     if s.logging.period is not None:
         _positive("logging.period", s.logging.period)
         ratio = s.logging.period / T
-        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
+        if ratio < 1 - 1e-9 or not _whole(ratio):
             _fail("logging.period", s.logging.period,
                   f"an integer multiple of the control period ({T} s), or null (every period)")
         if s.logging.period > s.duration * (1 + 1e-9):
             _fail("logging.period", s.logging.period,
                   f"<= duration ({s.duration} s): a run logs its start and at least one more sample")
     log_period = s.log_period()
-    ratio = s.duration / log_period
-    if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
+    if not _whole(s.duration / log_period):
         _fail("duration", s.duration,
               f"an integer multiple of the log period ({log_period:g} s: logging.period, or the "
               "control period when null), so that the run's end is a logged sample")
