@@ -10,11 +10,17 @@ run --animate could not write its animation (stderr says why);
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 from pathlib import Path
 
 EXIT_OK, EXIT_PROBLEM, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: The subcommands each module adds (add_arguments) and runs (main).
+COMMANDS = {"compare": "dualarm_drake.experiments.compare",
+            "sweep": "dualarm_drake.experiments.sweep",
+            "bench": "dualarm_drake.experiments.bench",
+            "animate": "dualarm_drake.report.animate"}
 
 
 def _scenario_args(p, default="paper_ramp"):
@@ -44,10 +50,9 @@ def _parser():
 
     p = sub.add_parser("scenarios", help="list the shipped scenarios")
 
-    for name, module in (("compare", "compare"), ("sweep", "sweep"), ("bench", "bench"),
-                         ("animate", "animate")):
+    for name, module in COMMANDS.items():
         try:
-            mod = __import__(f"dualarm_drake.{module}", fromlist=["add_arguments"])
+            mod = importlib.import_module(module)
         except ImportError:
             continue
         p = sub.add_parser(name, help=mod.__doc__.strip().splitlines()[0])
@@ -56,8 +61,8 @@ def _parser():
 
 
 def _run(args) -> int:
-    from dualarm_drake.scenario import load_scenario
-    from dualarm_drake.simulate import simulate
+    from dualarm_drake.scenario.config import load_scenario
+    from dualarm_drake.simulation.simulate import simulate
     scenario = load_scenario(args.scenario, args.overrides, args.duration)
     run = simulate(scenario=scenario, out_dir=args.out, overwrite=args.overwrite,
                    progress=True, figures=not args.no_figures)
@@ -67,7 +72,7 @@ def _run(args) -> int:
         "grasp_held", "infeasible_steps", "kkt_residual_max", "realtime_factor")}, indent=2))
     print(f"wrote {args.out}/", file=sys.stderr)
     if args.animate:
-        from dualarm_drake.animate import animate
+        from dualarm_drake.report.animate import animate
         try:
             animate(args.out)
         except Exception as e:  # the run's files are written; say so and exit 1
@@ -87,9 +92,9 @@ def run_exit_status(summary) -> int:
 def _diagram(args) -> int:
     import shutil
     import subprocess
-    from dualarm_drake.diagram import build_diagram
-    from dualarm_drake.outputs import writable_dir
-    from dualarm_drake.scenario import load_scenario
+    from dualarm_drake.simulation.diagram import build_diagram
+    from dualarm_drake.report.files import writable_dir
+    from dualarm_drake.scenario.config import load_scenario
     scenario = load_scenario(args.scenario, args.overrides, args.duration)
     handles = build_diagram(scenario)
     writable_dir(args.out)
@@ -109,7 +114,7 @@ def _diagram(args) -> int:
 
 
 def main(argv=None) -> int:
-    from dualarm_drake.scenario import ScenarioError, shipped_scenarios
+    from dualarm_drake.scenario.config import ScenarioError, shipped_scenarios
     args = _parser().parse_args(argv)
     try:
         if args.command == "run":
@@ -119,7 +124,7 @@ def main(argv=None) -> int:
         if args.command == "scenarios":
             print("\n".join(shipped_scenarios()))
             return EXIT_OK
-        mod = __import__(f"dualarm_drake.{args.command}", fromlist=["main"])
+        mod = importlib.import_module(COMMANDS[args.command])
         return mod.main(args)
     except ScenarioError as e:
         print(f"dualarm-sim: error: {e}", file=sys.stderr)

@@ -25,8 +25,8 @@ import time
 
 import numpy as np
 
-from dualarm_drake.control.fast_qp import ActiveSetQP
-from dualarm_drake.control.energy_qp import EnergyQP, GraspLimits
+from dualarm_drake.controller.distribution.fast_qp import ActiveSetQP
+from dualarm_drake.controller.distribution.energy_qp import EnergyQP, GraspLimits
 
 CONFIGS = {
     "grasp (m=6)": GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0),

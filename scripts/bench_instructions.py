@@ -41,12 +41,12 @@ from pathlib import Path
 CASE = r"""
 import sys
 import numpy as np
-from dualarm_drake.bench import (_replace_by_replay, _timed_loop,
+from dualarm_drake.experiments.bench import (_replace_by_replay, _timed_loop,
                                  physics_only_us_per_step)
-from dualarm_drake.design import design_controller
-from dualarm_drake.replay import replay_actuation
-from dualarm_drake.scenario import load_scenario, replace
-from dualarm_drake.simulate import simulate
+from dualarm_drake.controller.design import design_controller
+from dualarm_drake.simulation.replay import replay_actuation
+from dualarm_drake.scenario.config import load_scenario, replace
+from dualarm_drake.simulation.simulate import simulate
 case, name, duration, record = sys.argv[1], sys.argv[2], float(sys.argv[3]), sys.argv[4]
 s = replace(load_scenario(name), duration=duration)
 if case == "physics_only":
@@ -102,8 +102,8 @@ def main() -> int:
     if shutil.which("valgrind") is None:
         print("valgrind is not installed (apt-get install valgrind)", file=sys.stderr)
         return 2
-    from dualarm_drake.bench import LOGGED_OUTPUTS
-    from dualarm_drake.scenario import load_scenario
+    from dualarm_drake.experiments.bench import LOGGED_OUTPUTS
+    from dualarm_drake.scenario.config import load_scenario
     steps = round(args.duration / load_scenario(args.scenario).plant.time_step)
     cases = ["physics_only", "physics_replay", "closed_loop"]
     blocks = list(LOGGED_OUTPUTS) + ["logging"]

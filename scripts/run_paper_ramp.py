@@ -13,8 +13,8 @@ import sys
 from pathlib import Path
 
 from dualarm_drake.cli import run_exit_status
-from dualarm_drake.scenario import ScenarioError, load_scenario
-from dualarm_drake.simulate import simulate
+from dualarm_drake.scenario.config import ScenarioError, load_scenario
+from dualarm_drake.simulation.simulate import simulate
 
 
 def main():

@@ -3,7 +3,7 @@ the distributor's tests (pytest puts this folder on the import path)."""
 
 import numpy as np
 
-from dualarm_drake.control.warm_start import active_set_code
+from dualarm_drake.controller.distribution.warm_start import active_set_code
 
 #: The ``grasp`` of a level box held at +-0.1 m.
 LEVEL = [-0.1, 0.0, 0.1, 0.0, 0.0]

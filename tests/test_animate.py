@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from dualarm_drake import animate as anim
+from dualarm_drake.report import animate as anim
 from dualarm_drake.cli import main
-from dualarm_drake.outputs import csv_columns
-from dualarm_drake.scenario import load_scenario
-from dualarm_drake.simulate import simulate
+from dualarm_drake.report.files import csv_columns
+from dualarm_drake.scenario.config import load_scenario
+from dualarm_drake.simulation.simulate import simulate
 
 BOX_RGB = np.array([0xD9, 0x82, 0x2B])  # the box's face colour in animate.Scene
 

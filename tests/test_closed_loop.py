@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from dualarm_drake.scenario import load_scenario, replace
-from dualarm_drake.simulate import simulate
+from dualarm_drake.scenario.config import load_scenario, replace
+from dualarm_drake.simulation.simulate import simulate
 
 
 def short_ramp(**changes):
@@ -48,7 +48,7 @@ def test_measured_contact_forces_follow_the_distribution(ramp_run):
     0.1 mN (measured 0.044 mN, on forces of ~15 N) and stay inside the
     friction cone, on the QP's cone of mu / 1.5: the friction margin is
     1 - 1/1.5 = 1/3 (measured 1/3 - 6e-6)."""
-    from dualarm_drake.metrics import steady_mask
+    from dualarm_drake.monitoring.metrics import steady_mask
     L = ramp_run.logs
     steady = steady_mask(L["t"], ramp_run.handles.path)
     assert steady.sum() > 1000
@@ -74,7 +74,7 @@ def test_distribution_minimises_energy_along_the_run(ramp_run):
     in 16 directions and along each fingertip's friction-cone edge (both
     cones are active in steady motion, so moving tangential load alone is
     infeasible: the edges are where the feasible perturbations are)."""
-    from dualarm_drake.control.energy_qp import JT
+    from dualarm_drake.controller.distribution.energy_qp import JT
     run, L = ramp_run, ramp_run.logs
     qp = run.handles.systems["distributor"].qp
     mu = qp.limits.mu_eff
@@ -206,7 +206,7 @@ def test_logged_actuation_is_the_applied_one(name):
     """The plant alone, driven open loop by the logged joint forces (and the
     scenario's disturbance), retraces the closed loop's motion bit for bit:
     the logs hold exactly what was applied, sample for sample."""
-    from dualarm_drake.replay import replay_actuation
+    from dualarm_drake.simulation.replay import replay_actuation
     run = simulate(scenario=replace(load_scenario(name), duration=0.5))
     _, x = replay_actuation(run)
     plant, ph, L = run.handles.plant, run.handles.plant_handles, run.logs
@@ -252,8 +252,8 @@ def test_two_contexts_of_one_diagram_run_the_same():
     fresh run of the scenario."""
     from pydrake.systems.analysis import Simulator
 
-    from dualarm_drake.diagram import build_diagram, set_initial_conditions
-    from dualarm_drake.metrics import collect_logs
+    from dualarm_drake.simulation.diagram import build_diagram, set_initial_conditions
+    from dualarm_drake.monitoring.metrics import collect_logs
     s = replace(load_scenario("robust_ramp"), duration=0.4,
                 **{"sensors.position_noise": 1e-5, "sensors.velocity_noise": 1e-4,
                    "sensors.object_pose_noise": [1e-5, 1e-4, 1e-4, 1e-3]})

@@ -9,8 +9,8 @@ import pytest
 from PIL import Image
 
 from dualarm_drake import cli
-from dualarm_drake.compare import BALANCE_FIELDS, BALANCE_VARIANTS
-from dualarm_drake.scenario import scenario_from_yaml
+from dualarm_drake.experiments.compare import BALANCE_FIELDS, BALANCE_VARIANTS
+from dualarm_drake.scenario.config import scenario_from_yaml
 
 #: free_ramp for 2.5 s with a 0.05 N m torque step on the box from t =
 #: 0.5 s, inside the bound the theta axis's ut_ub is computed from.

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
-from dualarm_drake.control.energy_qp import J_BLOCK, EnergyQP, GraspLimits, grasp_rows
-from dualarm_drake.control.fast_qp import ActiveSetQP, Solution
+from dualarm_drake.controller.distribution.energy_qp import J_BLOCK, EnergyQP, GraspLimits, grasp_rows
+from dualarm_drake.controller.distribution.fast_qp import ActiveSetQP, Solution
 
 BASE = dict(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0)
 AEQ = np.hstack([np.eye(2), np.eye(2)])

@@ -11,10 +11,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from dualarm_drake.monitoring.grasp import SlipGauge, face_coordinate, slip
-from dualarm_drake.plant.disturbance import BoxDisturbance, disturbance_wrench
-from dualarm_drake.plant.model import J, add_plant, arm_inertia, fingertip_positions, set_initial_state
-from dualarm_drake.plant.pose_sensor import ObjectPoseSensor
-from dualarm_drake.scenario import DisturbanceConfig, load_scenario, replace
+from dualarm_drake.station.disturbance import BoxDisturbance, disturbance_wrench
+from dualarm_drake.station.plant import J, add_plant, arm_inertia, fingertip_positions, set_initial_state
+from dualarm_drake.station.pose_sensor import ObjectPoseSensor
+from dualarm_drake.scenario.config import DisturbanceConfig, load_scenario, replace
 
 FREE = {"object.rotation": "free"}
 

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from dualarm_drake.control.affine import AffineBlock, FormulaBlock
-from dualarm_drake.control.energy_qp import GraspLimits, grasp_row_coefficients, grasp_rows
-from dualarm_drake.control.grasp_matrix import (ContactGeometry, contact_geometry,
+from dualarm_drake.blocks import AffineBlock, FormulaBlock
+from dualarm_drake.controller.distribution.energy_qp import GraspLimits, grasp_row_coefficients, grasp_rows
+from dualarm_drake.controller.laws.grasp_matrix import (ContactGeometry, contact_geometry,
                                                 contact_points, face_frames, grasp_matrix,
                                                 moment_row)
 

@@ -5,8 +5,8 @@ while the grasp holds."""
 import numpy as np
 import pytest
 
-from dualarm_drake.scenario import load_scenario, replace
-from dualarm_drake.simulate import simulate
+from dualarm_drake.scenario.config import load_scenario, replace
+from dualarm_drake.simulation.simulate import simulate
 
 
 @pytest.fixture(scope="module")

@@ -5,13 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from dualarm_drake.control.certificate import case_id, split_certificate
-from dualarm_drake.control.chi import chi_from_forces
-from dualarm_drake.control.closed_form import paper_closed_form
-from dualarm_drake.control.energy_qp import J_BLOCK, EnergyQP, GraspLimits
-from dualarm_drake.control.kkt import kkt_certificate, solve_on_active_set
-from dualarm_drake.control.load_distributor import LoadDistribution, NonFiniteInput
-from dualarm_drake.control.warm_start import active_set_code
+from dualarm_drake.controller.distribution.certificate import case_id, split_certificate
+from dualarm_drake.controller.laws.chi import chi_from_forces
+from dualarm_drake.controller.laws.closed_form import paper_closed_form
+from dualarm_drake.controller.distribution.energy_qp import J_BLOCK, EnergyQP, GraspLimits
+from dualarm_drake.controller.distribution.kkt import kkt_certificate, solve_on_active_set
+from dualarm_drake.controller.distribution.load_distributor import LoadDistribution, NonFiniteInput
+from dualarm_drake.controller.distribution.warm_start import active_set_code
 from distribution_contexts import LEVEL, fixed_context
 
 G = 9.81

@@ -1,4 +1,4 @@
-"""The figures of merit (dualarm_drake.metrics) against hand computation
+"""The figures of merit (dualarm_drake.monitoring.metrics) against hand computation
 on small synthetic arrays, and the realised perturbation u~ and the final
 error against a real run."""
 
@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from dualarm_drake.control.reference import PiecewiseLinearPath
-from dualarm_drake.metrics import (CONTACT_SETTLE_TIME, chatter_index, force_step_times,
+from dualarm_drake.controller.laws.reference import PiecewiseLinearPath
+from dualarm_drake.monitoring.metrics import (CONTACT_SETTLE_TIME, chatter_index, force_step_times,
                                    friction_margin, realized_perturbation, steady_mask,
                                    u_tilde_counted)
-from dualarm_drake.scenario import DisturbanceConfig, dump_scenario, load_scenario, replace
-from dualarm_drake.simulate import simulate
-from dualarm_drake.sweep import aggregate, run_sample
+from dualarm_drake.scenario.config import DisturbanceConfig, dump_scenario, load_scenario, replace
+from dualarm_drake.simulation.simulate import simulate
+from dualarm_drake.experiments.sweep import aggregate, run_sample
 
 EXACT = dict(rtol=0, atol=1e-12)
 

@@ -73,7 +73,7 @@ def test_a_plant_drake_refuses_to_build_is_one_line_before_the_folder(tmp_path, 
     inertia it finds unphysical, stood in for here): one line, exit 2, no
     output folder made; an absurd mass is refused before, by the squeeze
     it needs."""
-    import dualarm_drake.diagram as diagram
+    import dualarm_drake.simulation.diagram as diagram
 
     def refuse(builder, scenario):
         raise RuntimeError("Spatial inertia fails SpatialInertia::IsPhysicallyValid().\n"
@@ -193,9 +193,9 @@ def test_nan_stops_the_run_naming_its_system(tmp_path, monkeypatch):
     disturbance_wrench: patched, it turns NaN from t = 0.05 s.)"""
     import pydrake.symbolic as sym
 
-    from dualarm_drake.plant import disturbance
-    from dualarm_drake.scenario import load_scenario
-    from dualarm_drake.simulate import simulate
+    from dualarm_drake.station import disturbance
+    from dualarm_drake.scenario.config import load_scenario
+    from dualarm_drake.simulation.simulate import simulate
     wrench = disturbance.disturbance_wrench
 
     def broken(config, t):
@@ -230,8 +230,8 @@ def test_impulse_beyond_friction_loses_the_grasp(tmp_path):
     # The run is checked every safety.check_period, but the reason gives the
     # first logged sample beyond safety.max_slip, and the run stops within
     # one check period of it.
-    from dualarm_drake.scenario import load_scenario, replace
-    from dualarm_drake.simulate import check_period
+    from dualarm_drake.scenario.config import load_scenario, replace
+    from dualarm_drake.simulation.simulate import check_period
     scenario = replace(load_scenario("paper_ramp"), **{"safety.check_period": 0.01})
     max_slip = scenario.safety.max_slip
     beyond = np.flatnonzero((np.abs(logs["slip0"]) > max_slip) | (np.abs(logs["slip1"]) > max_slip))
@@ -245,10 +245,10 @@ def test_derived_logs_equal_the_ports():
     equal what the systems' own ports give at the final context, bit for
     bit, and the reported grasp-loss time is that of the first logged
     sample beyond safety.max_slip."""
-    from dualarm_drake.control.certificate import split_certificate
-    from dualarm_drake.control.chi import chi_from_forces
-    from dualarm_drake.scenario import load_scenario, replace
-    from dualarm_drake.simulate import simulate
+    from dualarm_drake.controller.distribution.certificate import split_certificate
+    from dualarm_drake.controller.laws.chi import chi_from_forces
+    from dualarm_drake.scenario.config import load_scenario, replace
+    from dualarm_drake.simulation.simulate import simulate
     run = simulate(scenario=replace(load_scenario("robust_ramp"), duration=0.3), figures=False)
     L, h, ctx = run.logs, run.handles, run.context
     dist, sl = h.systems["distributor"], h.systems["sliding"]

@@ -8,9 +8,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from dualarm_drake.plant.model import (J, add_plant, arm_inertia,
+from dualarm_drake.station.plant import (J, add_plant, arm_inertia,
                                        joint_positions_for_object, set_initial_state)
-from dualarm_drake.scenario import load_scenario, replace
+from dualarm_drake.scenario.config import load_scenario, replace
 
 
 def _open_loop(scenario, normal_force, duration=1.0):
@@ -118,7 +118,7 @@ def test_fingertip_contact_forces_match_the_contact_results(contact_model):
     """The diagram's measured fingertip forces (generalized contact forces
     through -J_i^-T, C++ primitives) equal the per-pair sum of the plant's
     ContactResults, at rest and while the box is carried."""
-    from dualarm_drake.diagram import build_diagram, set_initial_conditions
+    from dualarm_drake.simulation.diagram import build_diagram, set_initial_conditions
     s = replace(load_scenario("paper_ramp"), **{"contact.model": contact_model,
                                                "reference.waypoints": [[0.0, 0.0], [0.2, 0.1]],
                                                "reference.segment_durations": [0.3]})

@@ -9,10 +9,10 @@ import pytest
 from matplotlib import patches
 from PIL import Image
 
-from dualarm_drake import plots
-from dualarm_drake.animate import box_corners, face_frame
-from dualarm_drake.scenario import load_scenario
-from dualarm_drake.simulate import simulate
+from dualarm_drake.report import plots
+from dualarm_drake.report.animate import box_corners, face_frame
+from dualarm_drake.scenario.config import load_scenario
+from dualarm_drake.simulation.simulate import simulate
 
 #: The turn_ramp run's length: theta_r reaches pi/6 * 0.3 = 0.157 rad.
 TURN_DURATION = 3.0

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from dualarm_drake import cli
-from dualarm_drake.compare import MODES, compare, error_bounds, error_gains, tradeoff
-from dualarm_drake.scenario import dump_scenario, load_scenario, replace, scenario_from_yaml
-from dualarm_drake.sweep import MissingDependency, draw_sample, make_executor, run_sample, sweep
+from dualarm_drake.experiments.compare import MODES, compare, error_bounds, error_gains, tradeoff
+from dualarm_drake.scenario.config import dump_scenario, load_scenario, replace, scenario_from_yaml
+from dualarm_drake.experiments.sweep import MissingDependency, draw_sample, make_executor, run_sample, sweep
 
 #: robust_ramp on a 2 m ramp: 2 s of motion, 1.5 s of hold; steady
 #: samples are t in [1, 2) and [3, 3.5].
@@ -277,7 +277,7 @@ def test_sweep_rerun_skips_and_failure_is_recorded(local_sweep):
 
 @pytest.mark.slow
 def test_sweep_refuses_another_scenario_in_the_same_folder(local_sweep):
-    from dualarm_drake.scenario import ScenarioError
+    from dualarm_drake.scenario.config import ScenarioError
     out, _ = local_sweep
     with pytest.raises(ScenarioError, match="another scenario"):
         sweep(short_robust_ramp(duration=1.0), 4, out, work=must_not_run)
@@ -328,7 +328,7 @@ def test_cli_registers_compare_and_sweep(tmp_path, capsys):
 def test_sweep_replaces_its_pool_and_finishes(tmp_path, monkeypatch, local_sweep):
     """With one sample per worker before a fresh pool, a sweep of 3 runs on
     2 pools and finishes with the same records as the single pool."""
-    import dualarm_drake.sweep as sweep_module
+    import dualarm_drake.experiments.sweep as sweep_module
     monkeypatch.setattr(sweep_module, "MAX_TASKS_PER_CHILD", 1)
     result = sweep(sweep_scenario(), 3, tmp_path, workers=2)
     assert result["runs"] == 3 and result["failures"] == 0

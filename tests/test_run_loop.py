@@ -7,11 +7,11 @@ not, without evaluating the Python solver."""
 import numpy as np
 import pytest
 
-from dualarm_drake.control.energy_qp import EnergyQP, GraspLimits
-from dualarm_drake.control.load_distributor import STATISTICS, LoadDistribution, split_packed
-from dualarm_drake.run_loop import _merge
-from dualarm_drake.scenario import load_scenario, replace
-from dualarm_drake.simulate import simulate
+from dualarm_drake.controller.distribution.energy_qp import EnergyQP, GraspLimits
+from dualarm_drake.controller.distribution.load_distributor import STATISTICS, LoadDistribution, split_packed
+from dualarm_drake.simulation.run_loop import _merge
+from dualarm_drake.scenario.config import load_scenario, replace
+from dualarm_drake.simulation.simulate import simulate
 from distribution_contexts import held_context
 
 
@@ -142,7 +142,7 @@ def test_a_failure_in_a_chunk_run_again_ends_the_log_there(monkeypatch):
     """The Python solver raising in a chunk run again (standing in for a
     solver failure): the run fails where the diagram's does, and its log
     ends there too (no pinned sample past the failure)."""
-    from dualarm_drake.control import load_distributor
+    from dualarm_drake.controller.distribution import load_distributor
     s = replace(load_scenario("paper_ramp"), duration=0.03)
     calls = {"n": 0}
     distribute = load_distributor.LoadDistributor.distribute

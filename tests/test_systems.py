@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from dualarm_drake.control.arm_actuation import ArmActuation
-from dualarm_drake.control.estimator import LeaderObjectEstimator
-from dualarm_drake.control.object_law import ObjectForceLaw
-from dualarm_drake.control.reference import PiecewiseLinearPath, ReferenceTrajectory, tirt_step
-from dualarm_drake.control.sliding import BoundaryLayerSlidingController
-from dualarm_drake.plant.model import J
+from dualarm_drake.controller.laws.arm_actuation import ArmActuation
+from dualarm_drake.controller.laws.estimator import LeaderObjectEstimator
+from dualarm_drake.controller.laws.object_law import ObjectForceLaw
+from dualarm_drake.controller.laws.reference import PiecewiseLinearPath, ReferenceTrajectory, tirt_step
+from dualarm_drake.controller.laws.sliding import BoundaryLayerSlidingController
+from dualarm_drake.station.plant import J
 
 # Per task axis [x, y, theta].
 KP, KV = np.array([25.0, 16.0, 30.0]), np.array([10.0, 8.0, 11.0])
@@ -200,7 +200,7 @@ def test_arm_follows_the_turning_box_by_finite_differences():
     """fingertip_target: x_r - R(theta_r) d, and its velocity and
     acceleration, against central differences of the position along a
     turning reference; the turning ArmActuation uses it."""
-    from dualarm_drake.control.arm_actuation import fingertip_target
+    from dualarm_drake.controller.laws.arm_actuation import fingertip_target
     d = np.array([0.12, -0.03])
 
     def pose(t):  # x_r, theta_r and derivatives of a smooth test motion
@@ -237,8 +237,8 @@ def test_jacobians_are_orthogonal():
 
 
 def test_diagram_has_no_algebraic_loop_and_named_ports():
-    from dualarm_drake.diagram import build_diagram
-    from dualarm_drake.scenario import load_scenario
+    from dualarm_drake.simulation.diagram import build_diagram
+    from dualarm_drake.scenario.config import load_scenario
     handles = build_diagram(load_scenario("paper_ramp"))
     names = {handles.diagram.GetSubsystemByName(n).get_name() for n in (
         "reference_trajectory", "boundary_layer_sliding_controller", "object_force_law",

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from dualarm_drake.control.grasp_matrix import face_components
-from dualarm_drake.scenario import load_scenario
-from dualarm_drake.simulate import simulate
+from dualarm_drake.controller.laws.grasp_matrix import face_components
+from dualarm_drake.scenario.config import load_scenario
+from dualarm_drake.simulation.simulate import simulate
 
 TORQUE_STEP = ["disturbance.kind=step", "disturbance.torque=0.05", "disturbance.start_time=3.0",
                "uncertainty.disturbance_torque=0.05", "controller.orientation.u_tilde_ub=null"]
@@ -74,7 +74,7 @@ def test_measured_forces_stay_inside_the_turned_cones(turn_ramp):
     safety factor's reserve once the contact has built up: in steady
     motion on the QP's cone of mu / 1.5, at the ramp's corners a little
     beyond it, never near the plant's."""
-    from dualarm_drake.metrics import steady_mask
+    from dualarm_drake.monitoring.metrics import steady_mask
     L, s = turn_ramp.logs, turn_ramp.scenario
     settled = L["t"] > 0.02
     steady = steady_mask(L["t"], turn_ramp.handles.path)[settled]

@@ -1,4 +1,4 @@
-"""The bound ut_ub on the perturbation u~ (eq 92, dualarm_drake.uncertainty)
+"""The bound ut_ub on the perturbation u~ (eq 92, dualarm_drake.controller.uncertainty)
 against a brute-force worst case over the bounded parameters, against the
 u~ a run realises, and the grasp reserves against hand computation."""
 
@@ -7,11 +7,11 @@ import itertools
 import numpy as np
 import pytest
 
-from dualarm_drake.metrics import CONTACT_SETTLE_TIME, force_step_times, u_tilde_counted
-from dualarm_drake.plant.model import J, arm_inertia
-from dualarm_drake.scenario import load_scenario, replace
-from dualarm_drake.simulate import simulate
-from dualarm_drake.uncertainty import (arm_rotational_inertia_range, max_tirt_acceleration,
+from dualarm_drake.monitoring.metrics import CONTACT_SETTLE_TIME, force_step_times, u_tilde_counted
+from dualarm_drake.station.plant import J, arm_inertia
+from dualarm_drake.scenario.config import load_scenario, replace
+from dualarm_drake.simulation.simulate import simulate
+from dualarm_drake.controller.uncertainty import (arm_rotational_inertia_range, max_tirt_acceleration,
                                        model_object_inertia, normal_margin, tangential_margin,
                                        u_tilde_bound, u_tilde_bound_theta)
 

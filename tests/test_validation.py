@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from dualarm_drake.scenario import ScenarioError, load_scenario
+from dualarm_drake.scenario.config import ScenarioError, load_scenario
 
 #: (--set overrides, the field the message must name, a word of the range)
 BAD_SETS = [
@@ -200,7 +200,7 @@ def test_design_failure_is_bad_input_before_anything_is_written(tmp_path, capsys
     """A scenario the controller design cannot serve (a ScenarioError while
     the design is derived) is a one-line error, exit 2, no output folder:
     the design is computed before the folder is made."""
-    from dualarm_drake import design
+    from dualarm_drake.controller import design
     from dualarm_drake.cli import EXIT_BAD_INPUT, main
 
     def refuse(scenario):
@@ -216,7 +216,7 @@ def test_design_failure_is_bad_input_before_anything_is_written(tmp_path, capsys
 
 
 def test_replace_rejects_unknown_paths_and_wrong_types():
-    from dualarm_drake.scenario import replace
+    from dualarm_drake.scenario.config import replace
     s = load_scenario("paper_ramp")
     with pytest.raises(ScenarioError, match=r"unknown key 'controller.gain': allowed keys at 'controller' are mode, kp"):
         replace(s, **{"controller.gain": 3})
@@ -231,7 +231,7 @@ def test_replace_rejects_unknown_paths_and_wrong_types():
 
 
 def test_scenario_yaml_round_trip_keeps_nulls():
-    from dualarm_drake.scenario import dump_scenario, scenario_from_yaml
+    from dualarm_drake.scenario.config import dump_scenario, scenario_from_yaml
     s = load_scenario("paper_ramp", ["controller.u_tilde_ub=null", "arm0.effort_limit=80",
                                      "distributor.squeeze_release_rate=null"])
     again = scenario_from_yaml(dump_scenario(s))
@@ -243,7 +243,7 @@ def test_free_box_fields():
     """The fields of a box free to turn (object.rotation = free): accepted
     where they can act, their validation through replace() too (no YAML
     typing there)."""
-    from dualarm_drake.scenario import replace
+    from dualarm_drake.scenario.config import replace
     s = load_scenario("paper_ramp", [
         "object.rotation=free", "object.inertia=0.02", "reference.orientations=[0, 0.5236]",
         "disturbance.torque=0.05", "uncertainty.disturbance_torque=0.05",
@@ -267,7 +267,7 @@ def test_effort_limits_too_low_to_hold_the_box_are_refused_before_the_run(tmp_pa
     the field, exit 2, nothing written (design_controller solves the
     static hold before the output folder is made)."""
     from dualarm_drake.cli import main
-    from dualarm_drake.design import design_controller
+    from dualarm_drake.controller.design import design_controller
     with pytest.raises(ScenarioError, match=r"arm0.effort_limit = 1: must let the arms hold"):
         design_controller(load_scenario("paper_ramp", ["arm0.effort_limit=1"]))
     out = tmp_path / "run"
@@ -284,8 +284,8 @@ def test_one_arm_effort_limited_the_other_unbounded():
     """arm0.effort_limit alone: arm 1's effort rows are unbounded (an
     infinite bound, not a large number, which stalled Clarabel), and the
     carry runs, its steps beyond arm 0's limit relaxed and counted."""
-    from dualarm_drake.design import grasp_limits, u_tilde_ub
-    from dualarm_drake.simulate import simulate
+    from dualarm_drake.controller.design import grasp_limits, u_tilde_ub
+    from dualarm_drake.simulation.simulate import simulate
     s = load_scenario("paper_ramp", ["arm0.effort_limit=45", "duration=0.3"])
     assert grasp_limits(s, u_tilde_ub(s)).effort_limits == [45.0, 45.0, math.inf, math.inf]
     S = simulate(scenario=s, figures=False).summary
@@ -319,7 +319,7 @@ def test_yaml_merge_keys_are_names_too(tmp_path):
 
 
 def test_a_sweep_whose_seeds_pass_2_to_the_32_is_refused_first(tmp_path):
-    from dualarm_drake.sweep import sweep
+    from dualarm_drake.experiments.sweep import sweep
     with pytest.raises(ScenarioError, match=r"seed = 4294967295: must be <= 4294967294"):
         sweep(load_scenario("robust_ramp", ["seed=4294967295"]), 2, tmp_path / "sweep")
     assert not (tmp_path / "sweep").exists()
@@ -343,6 +343,6 @@ def test_a_squeeze_that_would_crush_the_box_is_refused_before_the_run(override):
     """Margins or bounds whose static hold presses a fingertip deeper than
     its radius (2000 N at 1e5 N/m and 2 cm): one line naming the fields
     that set the squeeze, before the run (SAP's NaN named none of them)."""
-    from dualarm_drake.design import design_controller
+    from dualarm_drake.controller.design import design_controller
     with pytest.raises(ScenarioError, match=r"must let the box be held without crushing it"):
         design_controller(load_scenario("paper_ramp", [override]))

@@ -6,10 +6,10 @@ figures where the Python solver puts them."""
 import numpy as np
 import pytest
 
-from dualarm_drake.control.energy_qp import EnergyQP, GraspLimits
-from dualarm_drake.control.grasp_matrix import squeeze
-from dualarm_drake.control.load_distributor import LoadDistribution, split_packed
-from dualarm_drake.control.warm_start import WarmStart, active_set_code, working_sets
+from dualarm_drake.controller.distribution.energy_qp import EnergyQP, GraspLimits
+from dualarm_drake.controller.laws.grasp_matrix import squeeze
+from dualarm_drake.controller.distribution.load_distributor import LoadDistribution, split_packed
+from dualarm_drake.controller.distribution.warm_start import WarmStart, active_set_code, working_sets
 from distribution_contexts import held, held_context
 
 G = 9.81
@@ -150,7 +150,7 @@ def test_non_finite_or_turned_steps_are_not_the_warm_starts():
     the Python leaf takes the step and refuses it (NonFiniteInput). A
     turned grasp (theta != 0) on a QP of level rows goes to the Python leaf
     too, which solves it with the turned rows."""
-    from dualarm_drake.control.load_distributor import NonFiniteInput
+    from dualarm_drake.controller.distribution.load_distributor import NonFiniteInput
     qp = EnergyQP(LIMITS, solver="active_set")
     system = LoadDistribution(qp, release_rate=200.0)
     f_d, tau_prime = np.array([2.0, G]), np.array([3 * G, 0.0, 3 * G, 0.0])
@@ -184,8 +184,8 @@ def test_paper_ramp_with_the_warm_start_is_the_python_solvers_run():
     2e-10 m (measured 7e-11 m), the forces to 1e-6 N (measured 3e-7 N of up
     to 35 N); and they are paper_ramp's of the README (final error 0.1033
     mm, slip 0.0491 mm) to 1e-10 m."""
-    from dualarm_drake.scenario import load_scenario, replace
-    from dualarm_drake.simulate import simulate
+    from dualarm_drake.scenario.config import load_scenario, replace
+    from dualarm_drake.simulation.simulate import simulate
     runs = [simulate(scenario=replace(load_scenario("paper_ramp"),
                                       **{"distributor.compiled_warm_start": flag}), figures=False)
             for flag in (True, False)]
@@ -210,7 +210,7 @@ def test_generic_helpers_are_pythons_own_on_floats():
     the pydrake counterpart, which evaluates to the same number."""
     import math
     import pydrake.symbolic as sym
-    from dualarm_drake.control.generic import finite_constant, largest, maximum, minimum, where
+    from dualarm_drake.controller.generic import finite_constant, largest, maximum, minimum, where
     nan = math.nan
     for a, b in ((1.0, 2.0), (2.0, 1.0), (-0.0, 0.0), (nan, 1.0), (1.0, nan), (-math.inf, 3.0)):
         assert repr(maximum(a, b)) == repr(max(a, b)) and repr(minimum(a, b)) == repr(min(a, b))
@@ -228,7 +228,7 @@ def test_symbolic_certificate_is_the_float_certificate():
     evaluates to the float certificate of the same numbers, to rounding,
     for optimal and for perturbed (wrong) points, effort rows included."""
     import pydrake.symbolic as sym
-    from dualarm_drake.control.kkt import kkt_certificate
+    from dualarm_drake.controller.distribution.kkt import kkt_certificate
     qp = EnergyQP(EFFORT, solver="active_set")
     A = [tuple(r) for r in qp.A.tolist()]
     m = len(A)

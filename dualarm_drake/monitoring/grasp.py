@@ -7,8 +7,8 @@ import typing
 
 import numpy as np
 
-from dualarm_drake.control.affine import AffineBlock
-from dualarm_drake.control.grasp_matrix import face_frames
+from dualarm_drake.blocks import AffineBlock
+from dualarm_drake.controller.laws.grasp_matrix import face_frames
 
 
 def fingertip_contact_forces(J) -> AffineBlock:
@@ -143,7 +143,7 @@ class SlipGauge:
     def for_plant(cls, plant_handles, scenario, tips0, box0) -> "SlipGauge":
         """The gauge of a plant (PlantHandles) whose fingertip centres start
         at tips0 and the box's centre at box0, theta = 0 (set_initial_state)."""
-        from dualarm_drake.plant.model import ARMS
+        from dualarm_drake.station.plant import ARMS
         plant, ph = plant_handles.plant, plant_handles
         q = ph.box_position_indices
         joints = [[plant.GetJointByName(f"{a}_joint{j}", m).position_start() for j in (1, 2)]
@@ -161,7 +161,7 @@ class SlipGauge:
         """slip() of the arms' joint positions tip_q[i] = (q_i1, q_i2)."""
         if theta is None:
             return slip([(None, q[0]) for q in tip_q], box_xy, None, self.initial_offsets)
-        from dualarm_drake.plant.model import fingertip_positions_from_joints
+        from dualarm_drake.station.plant import fingertip_positions_from_joints
         tips = [fingertip_positions_from_joints(i, q) for i, q in enumerate(tip_q)]
         return slip(tips, box_xy, theta, self.initial_offsets, self.initial_theta, self.radii)
 

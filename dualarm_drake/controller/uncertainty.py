@@ -1,0 +1,283 @@
+"""A conservative bound ut_ub on the perturbation u~ (eq 92), computed from
+bounds on the model errors and the disturbance (the paper's first open
+difficulty).
+
+Derivation. Write m0 for the true box mass, m^0 for the controller's model
+(|m^0 - m0| <= eps0 m0), f_ext for the external force on the box
+(|f_ext,j| <= F_j). Arm i applies (eqs 29-31, docs/theory.md §7)
+
+    tau_act,i = H^_i J_i^-1 a_i + g^_i + J_i^T f_di,
+    a_i       = xdd_r + Kv (xd_r,i - xd_i) + Kp (x_r,i - x_i),
+
+its own PD acceleration command, which does not contain u. In task space
+(J_i orthogonal; M_i = J_i H_i J_i^T = diag(m_i2, m_i1 + m_i2) the arm's
+task-space mass, dM_i = M^_i - M_i its model's error) and with the grasp
+rigid (the fingertips move with the box, xdd_i = xdd, and a_i equals the
+box's a_pd = xdd_r + Kv (xd_r - xd) + Kp (x_r - x) = a' + u, eq 3), arm i
+puts on the box
+
+    f_arm,i = f_di + M_i (a_pd - xdd) + dM_i (a_pd + g) - f_fric,i:
+
+it delivers f_di only when it accelerates as its own loop asks. Eq (1),
+with f_d0 + f_d1 = f_d = m^0 (a' + g) (eq 2), M = M_0 + M_1, dM = dM_0 +
+dM_1 and f_fric the joints' unmodelled friction along the axis, gives
+
+    (m0 + M) xdd = m^0 a' + (M + dM) a_pd + (m^0 - m0 + dM) g + f_ext - f_fric.
+
+Eq (82) defines u~ by xdd = a' - u~ (u enters a' with a minus sign), so
+
+    u~ = [(m0 - m^0 - dM)(a_pd + g) - (m0 - m^0 + M) u + f_fric - f_ext] / (m0 + M).
+
+The u term is the arms' PD loops (eqs 31, 35) resisting, with their whole
+task-space mass, the change of the box's acceleration that u asks for:
+only m^0 / (m0 + M) of u reaches xdd. (Taking f_arm0 + f_arm1 = f_d up
+to the arms' model error and dividing by m0 alone would miss that term
+and the arms' inertia: on robust_ramp, from 20 ms after the start and
+after the corner, such a model is off the logged u~ by up to 5.3 m/s^2,
+this one by 0.1 m/s^2, and its ut_ub = [9.58, 13.79] could be exceeded by
+the true plant, where this one gives [10.64, 17.70].)
+
+Once the error is on the sliding surface (e, ed ~ 0), a_pd = xdd_t +
+Kv ed + Kp e ~ xdd_t, so |a_pd,j| <= A_j, the largest TIRT acceleration
+|xdd_t,j| on the path (computed by running eq 83 on the path), and
+|u_j| <= ut_ub,j + eta_j (u = (Kp - C) e + (Kv - B) ed - rho, eq 93).
+With d = m0 - m^0, |dM_j| <= eps_a M_j (|H^_i - H_i| <= eps_a H_i,
+|g^_i - g_i| <= eps_a g_i) and at most f_fric of unmodelled friction per
+joint (two joints per axis):
+
+    |u~_j| <= [(|d| + eps_a M_j)(A_j + g_j) + |d + M_j| (ut_ub,j + eta_j)
+               + F_j + 2 f_fric] / (m0 + M_j).
+
+ut_ub,j is the least value that bounds this for every admitted box mass
+(a fixed point: u~ depends on ut_ub through u),
+
+    ut_ub,j = max over m0 of [(|d| + eps_a M_j)(A_j + g_j) + |d + M_j| eta_j
+                              + F_j + 2 f_fric] / (m0 + M_j - |d + M_j|),
+
+m0 in [m^0/(1+eps0), m^0/(1-eps0)] (the masses |m^0 - m0| <= eps0 m0
+admits). The denominator is m^0 where d >= -M_j and 2 (m0 + M_j) - m^0 > 0
+below (eps0 < 1), so the bound is always finite; the ratio is monotone in
+m0 between the breakpoints d = 0 and d = -M_j, so the max is at an end of
+the interval or at m0 = m^0 - M_j. The bound is attained by the worst
+admitted plant (every error at its bound, a_pd = +-A, u = -+(ut_ub + eta)
+with matching signs) and is conservative otherwise: it adds worst cases
+axis by axis and takes u and a_pd at their bounds together. It assumes a
+rigid grasp: within a few milliseconds of a step of f_d (the start, a
+corner of the path, the edge of a step disturbance) the compliant contact
+has not yet built the new force and u~ can exceed it (robust_ramp's corner
+at t = 10 s: |u~_x| = 11.9 m/s^2 for one 1 ms step; metrics.
+CONTACT_SETTLE_TIME).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from dualarm_drake.station.plant import arm_task_mass
+
+
+def max_tirt_acceleration(scenario) -> np.ndarray:
+    """max_t |xdd_t| per axis [x, y, theta] of eq. (83) run on the
+    reference path from rest at object.initial_position (orientation 0),
+    where the TIRT starts (reference.tirt_step, the formula
+    ReferenceTrajectory is built from)."""
+    r, k, o = scenario.reference, scenario.controller, scenario.controller.orientation
+    key = (tuple(map(tuple, r.waypoints)), tuple(r.segment_durations), r.start_time,
+           None if r.orientations is None else tuple(r.orientations),
+           scenario.control_period(), (*k.kp, o.kp), (*k.kv, o.kv),
+           (*scenario.object.initial_position, 0.0))
+    return np.array(_max_tirt_acceleration(*key))
+
+
+@functools.lru_cache(maxsize=16)
+def _max_tirt_acceleration(waypoints, durations, start_time, orientations, T, kp, kv, x0):
+    """(Cached: ut_ub and the tangential reserve both need it.) Run until
+    the TIRT has settled after the path's end."""
+    from dualarm_drake.controller.laws.reference import PiecewiseLinearPath, tirt_accelerations
+    path = PiecewiseLinearPath(waypoints, durations, start_time, orientations)
+    horizon = path.end_time + 5.0 * float(np.max(np.asarray(kv) / np.asarray(kp))) + T
+    return tuple(np.max(np.abs(tirt_accelerations(path, kp, kv, T, horizon, x0=x0)), axis=0))
+
+
+def u_tilde_bound(scenario) -> np.ndarray:
+    """ut_ub per axis from scenario.uncertainty (see the module docstring)."""
+    u = scenario.uncertainty
+    g = np.array([0.0, scenario.plant.gravity])
+    eps0, eps_a = u.object_mass_error, u.arm_mass_error
+    m_model = scenario.model_object_mass()
+    M = sum(np.diag(arm_task_mass(scenario, i)) for i in range(2))  # M_0 + M_1, [x, y]
+    A = max_tirt_acceleration(scenario)
+    eta = np.asarray(scenario.controller.eta, float)
+    F = np.asarray(u.disturbance_force, float) + 2.0 * u.joint_friction
+    lo, hi = m_model / (1.0 + eps0), m_model / (1.0 - eps0)
+    bound = np.zeros(2)
+    for j in range(2):
+        for m0 in (lo, hi, min(max(m_model - M[j], lo), hi)):
+            d = m0 - m_model
+            num = (abs(d) + eps_a * M[j]) * (A[j] + g[j]) + abs(d + M[j]) * eta[j] + F[j]
+            bound[j] = max(bound[j], num / (m0 + M[j] - abs(d + M[j])))
+    return bound
+
+
+def tangential_margin(scenario) -> np.ndarray:
+    """[delta_0, delta_1]: the tangential force each fingertip may have to
+    carry beyond f_diy because of arm i's own errors, which f_d does not
+    see. From eqs (29)-(31) with the model H^_i, g^_i (|H^_i - H_i| <=
+    eps_a H_i): along y, the arm's actuator misjudges its own weight and
+    inertia by at most eps_a (m_i1 + m_i2)(g + A_y), and joint 1's
+    unmodelled friction adds at most its bound:
+
+        delta_i = eps_a (m_i1 + m_i2) (g + A_y) + f_fric.
+    """
+    u = scenario.uncertainty
+    A_y = max_tirt_acceleration(scenario)[1]
+    g = scenario.plant.gravity
+    return np.array([u.arm_mass_error * arm_task_mass(scenario, i)[1, 1] * (g + A_y)
+                     + u.joint_friction for i in range(2)])
+
+
+def normal_margin(scenario, u_tilde_ub) -> np.ndarray:
+    """[nu_0, nu_1]: the normal force fingertip i can lose to a perturbation
+    of the object's acceleration. From eqs (29)-(32), arm i's contact
+    force is f_arm,i = f_di + J_i H_i J_i^T (a_i - xdd), the arm's
+    commanded acceleration a_i against the box's actual one; along x the
+    arm's task-space mass is m_i2 and |a_i - xdd| is the perturbation u~
+    the sliding controller is there to reject, |u~_x| <= ut_ub,x (eq 92).
+    Without that rejection (mode "off", or before s reaches the layer) the
+    fingertip pressing the least can lose
+
+        nu_i = m_i2 ut_ub,x,
+
+    which the contact rows keep in reserve above min_normal_force.
+    """
+    ub_x = float(np.asarray(u_tilde_ub, float)[0])
+    return np.array([arm_task_mass(scenario, i, model=True)[0, 0] * ub_x for i in range(2)])
+
+
+# ------------------------------------------------------------ the theta axis
+
+
+def model_object_inertia(scenario) -> float:
+    """I^0, the controller's box inertia about z [kg m^2]: Scenario.
+    object_inertia() scaled like the mass, I^0 = I_0 m^0 / m0 (the model's
+    box is the true one with the model's mass)."""
+    return scenario.object_inertia() * scenario.model_object_mass() / scenario.object.mass
+
+
+def arm_rotational_inertia(scenario, theta) -> float:
+    """J(theta) = sum_i (e_z x r_i)^T M_i (e_z x r_i) [kg m^2]: the arms'
+    task-space masses M_i = diag(m_i2, m_i1 + m_i2) (J_i H_i J_i^T) seen
+    through the lever arms r_i = -+ (w/2) R(theta) e_x of contact points at
+    the faces' centres, e_z x r_i = -+ (w/2) t: with a rigid grasp the
+    fingertips move with the box's material points at the contacts, so an
+    angular acceleration of the box accelerates each arm along the face by
+    (w/2) thetadd, and the arm's PD loop resists it with its whole mass
+    along t: J = (w/2)^2 sum_i (m_i2 + m_i1 cos^2 theta)."""
+    return _arm_rotational_inertia_cos2(scenario, np.cos(theta) ** 2)
+
+
+def _arm_rotational_inertia_cos2(scenario, c2) -> float:
+    """arm_rotational_inertia at cos^2 theta = c2."""
+    w = scenario.object.size[0]
+    return float((0.5 * w) ** 2 * sum(a.link2_mass + a.link1_mass * c2
+                                      for a in (scenario.arm0, scenario.arm1)))
+
+
+def _cos2_range(lo, hi):
+    """(min, max) of cos^2 over [lo, hi]."""
+    pts = [lo, hi] + [k * np.pi / 2 for k in range(int(np.ceil(2 * lo / np.pi)),
+                                                   int(np.floor(2 * hi / np.pi)) + 1)]
+    c2 = np.cos(np.asarray(pts)) ** 2
+    return float(c2.min()), float(c2.max())
+
+
+def arm_rotational_inertia_range(scenario):
+    """(J_lo, J_hi): arm_rotational_inertia over the orientations the
+    reference visits (between its waypoints' theta and the start's 0)."""
+    r = scenario.reference
+    th = [0.0] + [float(v) for v in (r.orientations or [])]
+    c2_lo, c2_hi = _cos2_range(min(th), max(th))
+    return (_arm_rotational_inertia_cos2(scenario, c2_lo),
+            _arm_rotational_inertia_cos2(scenario, c2_hi))
+
+
+def u_tilde_bound_theta(scenario) -> float:
+    """ut_ub of the theta axis [rad/s^2] (eq 92's bound for the third task
+    axis), the module's derivation carried over to the box's rotation.
+
+    The object law's third row asks m_d = I^0 a'_theta (a'_theta eq 3's
+    theta row, with u_theta), I^0 = model_object_inertia(scenario) =
+    Scenario.object_inertia() m^0 / m0; the distributor's moment row makes
+    sum_i r_i x f_di = m_d. The true inertia I_0 is admitted within the
+    object mass error, |I^0 - I_0| <= eps0 I_0 (eps0 applied to the
+    inertia). With a rigid grasp each fingertip moves with the box's
+    material point at its contact, so the part of arm i's force (module
+    docstring, f_arm,i = f_di + M_i (a_i - xdd_i) + dM_i (a_i + g) - ...)
+    that an angular acceleration excites has the moment J_i (alpha_pd -
+    thetadd) + dJ_i alpha_pd about the centre (arm_rotational_inertia: J_i
+    = (e_z x r_i)^T M_i (e_z x r_i), |dJ_i| <= eps_a J_i), alpha_pd =
+    a'_theta + u_theta the rotational part of the arms' commanded
+    accelerations (their loops do not contain u). With tau_ext the
+    torque on the box (|tau_ext| <= uncertainty.disturbance_torque = T):
+
+        (I_0 + J) thetadd = I^0 a'_theta + (J + dJ) alpha_pd + tau_ext,
+
+    and with thetadd = a'_theta - u~_theta (eq 82), d = I_0 - I^0,
+
+        u~_theta = [(d - dJ) alpha_pd - (d + J) u_theta - tau_ext] / (I_0 + J),
+
+    the x, y law without gravity. On the sliding surface |alpha_pd| <= A,
+    the largest |thetadd_t| (max_tirt_acceleration's theta axis: eq. 83
+    with controller.orientation's kp, kv run on the orientation path from
+    rest at theta = 0, where the box starts), and |u_theta| <=
+    ut_ub + eta (controller.orientation.eta), so the fixed point is
+
+        ut_ub = max over I_0, J of [(|d| + eps_a J) A + |d + J| eta + T]
+                                    / (I_0 + J - |d + J|),
+
+    I_0 in [I^0/(1+eps0), I^0/(1-eps0)], J in arm_rotational_inertia_range
+    (the orientations the reference visits). The ratio is linear-fractional
+    in (I_0, J) on each piece cut by d = 0 and d + J = 0, so the max is at
+    a vertex of those pieces: the corners of the box and the lines' ends,
+    which are all evaluated. The denominator is I^0 where d + J >= 0 and
+    2 (I_0 + J) - I^0 > 0 below (eps0 < 1): always finite.
+
+    Covered: the box's inertia error (via eps0), the arms' inertia through
+    the lever arms and its model error eps_a, the torque bound, the theta
+    TIRT's acceleration, eta. Neglected (they are not in the bound):
+    - the moments of the arms' translational force errors through the
+      lever arms: the arms' weight and inertia model errors along the face
+      (dM_i (a_pd + g)), their joint friction f_fric,i and, for arms of
+      different masses, their PD loops' M_i (a_pd - xdd) resisting the
+      box's translation; for two equal arms with equal relative errors
+      these cancel (r_1 = -r_0), otherwise each adds up to (w/2)
+      |eps_a M_i,t (A_y + g) + f_fric| to the moment;
+    - contact points off the centre's height (normal forces' lever arms),
+      the lever arm's change with penetration and with rolling (r theta);
+    - centripetal terms (thetad^2 r_i) and a grasp that is not rigid
+      (contact compliance: the first milliseconds after a step);
+    - it assumes the arms' loops track their contact targets on the
+      rotated face with the theta axis's acceleration alpha_pd (a'_theta +
+      u_theta on the sliding surface, as a_pd for x, y).
+    """
+    u = scenario.uncertainty
+    eps0, eps_a = u.object_mass_error, u.arm_mass_error
+    I_model = model_object_inertia(scenario)
+    J_lo, J_hi = arm_rotational_inertia_range(scenario)
+    A = float(max_tirt_acceleration(scenario)[2])
+    eta = scenario.controller.orientation.eta
+    T = u.disturbance_torque
+    lo, hi = I_model / (1.0 + eps0), I_model / (1.0 - eps0)
+
+    def clip(v, a, b):
+        return min(max(v, a), b)
+
+    bound = 0.0
+    for I0 in (lo, hi, I_model, clip(I_model - J_lo, lo, hi), clip(I_model - J_hi, lo, hi)):
+        for J in (J_lo, J_hi, clip(I_model - I0, J_lo, J_hi)):
+            d = I0 - I_model
+            num = (abs(d) + eps_a * J) * A + abs(d + J) * eta + T
+            bound = max(bound, num / (I0 + J - abs(d + J)))
+    return bound

@@ -1,0 +1,461 @@
+"""Benchmark the control stack against the physics alone, in one process.
+
+    dualarm-sim bench --out DIR [SCENARIO] [--duration S] [--set KEY=VALUE ...]
+
+These machines are shared and noisy: every figure is reported beside a
+baseline measured in the same run, the ratios are what to read, and the
+clock is this process's CPU time (time.process_time), which another
+process's load does not inflate the way it does wall time. Each case runs
+--repeats times, interleaved with the others, and the fastest run of each
+counts (the run the host's other tenants disturbed least: medians of 3
+moved by 1.5x between runs here); the medians are in "medians".
+
+- physics_only_us_per_step: the same plant and contact, stepped with
+  constant actuation (the static-hold joint forces), no Python system;
+- closed_loop_us_per_step: the scenario as the product runs it (all
+  LeafSystems, the KKT certificate every step, logging), CPU time of
+  Simulator.AdvanceTo per plant step;
+- closed_loop_over_physics = physics_only / closed_loop (1.0: the control
+  stack costs nothing);
+- physics_replay_us_per_step: the same plant stepping through the closed
+  loop's own motion (its logged actuation replayed by a C++
+  TrajectorySource, which retraces the motion bit for bit: replay.py).
+  A moving, changing contact costs SAP more than the static hold, so this
+  is the physics share of closed_loop; control_stack_us_per_step =
+  closed_loop - physics_replay is what the controller costs, and
+  closed_loop_over_replay = physics_replay / closed_loop;
+  closed_loop_rollbacks: the chunks simulate()'s run loop ran again
+  unpinned (run_loop.py), in each closed-loop run;
+- distributor_us_median: one step through the distributor alone (the
+  LoadDistribution system: the C++ warm start, the Python leaf only where
+  that cannot certify; its inputs fixed, its applied output evaluated), on
+  the inputs recorded from the closed loop; distributor_python_us_median:
+  the Python LoadDistributor leaf's solve alone on the same steps, and
+  distributor_python_share the share of those steps the warm start left
+  to it;
+  the largest force difference to the certified Clarabel path
+  (EnergyQP(solver="clarabel"));
+  fresh_program_us_median: a
+  MathematicalProgram built from scratch and solved with Clarabel each
+  call (the naive baseline), on the same inputs; their ratio, and the
+  largest force difference between the two;
+- time_per_sim_second at three durations (linear growth means no hidden
+  per-step growth);
+- sweep_efficiency: a Monte Carlo sweep with 2 workers against 1
+  (T1 / (2 T2); 1.0 is perfect), with each sample's mean run CPU and
+  wall time at 1 and 2 workers and the machine's steal fraction over each
+  sweep (sweep_run_time_per_sample: on a shared host the wall time can
+  grow with both cores busy while the CPU time does not);
+- peak_rss_mb of a run in a fresh process, at two log periods and two
+  durations (how the log period bounds memory);
+- per_system_us: what each controller system costs per plant step inside
+  the closed loop, by ablation: the same closed loop with that one system
+  replaced by a C++ TrajectorySource replaying its logged outputs (which
+  retraces the same motion bit for bit: ``per_system_retraced``), its cost
+  the median difference to a run of the full loop just before it (half-
+  length runs, at least 7 pairs); "logging" is the loop with its logger
+  sampling once a run; "rest" is what no single ablation removes (the
+  simulator's event dispatch over every system, the multiplexers, the
+  replay sources' own evaluation), closed_loop - physics_replay - the
+  named systems.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: This process's CPU time: on a shared machine, other processes' load
+#: inflates wall time but not (much) this.
+CLOCK = time.process_time
+
+
+def add_arguments(p, scenario_args):
+    scenario_args(p)
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--repeats", type=int, default=5,
+                   help="interleaved timed repeats of each case (the fastest counts)")
+    p.add_argument("--no-sweep", action="store_true", help="skip the sweep efficiency case")
+    p.add_argument("--no-memory", action="store_true", help="skip the peak RSS runs")
+
+
+def physics_only_us_per_step(scenario, duration):
+    """The plant alone with the static-hold actuation."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from dualarm_drake.controller.design import design_controller
+    from dualarm_drake.station.plant import J, add_plant, arm_inertia, set_initial_state
+    builder = DiagramBuilder()
+    h = add_plant(builder, scenario)
+    d = design_controller(scenario)
+    f = d.f_static
+    for i, m in enumerate(h.arms):
+        tau = arm_inertia(scenario, i)[1] + J[i].T @ f[2 * i:2 * i + 2]
+        src = builder.AddSystem(ConstantVectorSource(tau))
+        builder.Connect(src.get_output_port(), h.plant.get_actuation_input_port(m))
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    set_initial_state(h, h.plant.GetMyMutableContextFromRoot(sim.get_mutable_context()),
+                      scenario, d.initial_normal_forces, penetrations=d.penetrations)
+    sim.Initialize()
+    start = CLOCK()
+    sim.AdvanceTo(duration)
+    return 1e6 * (CLOCK() - start) / round(duration / scenario.plant.time_step)
+
+
+def closed_loop_us_per_step(scenario, duration):
+    """simulate() as the product runs it; the clock runs over its
+    Simulator.AdvanceTo calls and its checks (logging and certificate
+    included, building and writing excluded)."""
+    from dualarm_drake.scenario.config import replace
+    from dualarm_drake.simulation.simulate import simulate
+    run = simulate(scenario=replace(scenario, duration=duration), figures=False, clock=CLOCK)
+    steps = round(duration / scenario.plant.time_step)
+    return 1e6 * run.summary["cpu_time_s"] / steps, run
+
+
+def distributor_timings(scenario, run, samples=2000):
+    """Median us of one step through the distributor alone, on the closed
+    loop's recorded inputs and held previous step: the LoadDistribution
+    system as the scenario builds it (the C++ warm start, the Python leaf
+    where that cannot certify), its inputs fixed and its applied output
+    evaluated; the same of the Python LoadDistributor leaf's solve alone;
+    and a fresh MathematicalProgram + Clarabel (the paper's program: level
+    rows, force balance), with the largest force differences between
+    them. No squeeze release limit, so that all three solve the same
+    problem."""
+    from pydrake.solvers import ClarabelSolver, MathematicalProgram
+
+    from dualarm_drake.controller.distribution.energy_qp import J_BLOCK, EnergyQP
+    from dualarm_drake.controller.laws.grasp_matrix import contact_geometry
+    from dualarm_drake.controller.distribution.load_distributor import LoadDistribution, split_packed
+    from dualarm_drake.controller.distribution.warm_start import active_set_code
+    from dualarm_drake.controller.design import make_energy_qp
+    L = run.logs
+    idx = np.linspace(0, len(L["t"]) - 1, min(samples, len(L["t"]))).astype(int)
+    f_d, tau_prime = L["f_d"][idx], L["tau_prime"][idx]
+    m_d = L["m_d"][idx]
+    # The ContactGeometry signal from the logged joints and object estimate.
+    radii = (scenario.arm0.fingertip_radius, scenario.arm1.fingertip_radius)
+    turning = scenario.object.rotation == "free"
+    grasp = np.array([contact_geometry(L["q0"][k], L["q1"][k], L["x_obj_est"][k],
+                                       float(L["theta_est"][k]) if turning else 0.0, radii)
+                      for k in idx])
+    # The previous logged sample's forces and active set (the loop feeds
+    # back the previous step's: its warm start).
+    before = np.maximum(idx - 1, 0)
+    previous = np.hstack([L["f_d0"][before], L["f_d1"][before], L["active_set"][before],
+                          active_set_code(L["active_set"][before].T)[:, None]])
+    system = LoadDistribution(make_energy_qp(scenario), rows_turn=turning,
+                              compiled_warm_start=scenario.distributor.compiled_warm_start)
+    context = system.CreateDefaultContext()
+    hold = system.GetSubsystemByName("previous_step").GetMyMutableContextFromRoot(context)
+    inputs = [system.GetInputPort(n) for n in ("f_d", "m_d", "tau_prime0", "tau_prime1", "grasp")]
+    applied = system.applied
+    applied_context = applied.get_system().GetMyContextFromRoot(context)
+    leaf = system.leaf
+    leaf_context = leaf.GetMyContextFromRoot(context)
+    step_us, python_us, forces, python_steps = [], [], [], 0
+    for k in range(len(idx)):
+        for port, value in zip(inputs, (f_d[k], m_d[k:k + 1], tau_prime[k, :2], tau_prime[k, 2:],
+                                        grasp[k])):
+            port.FixValue(context, value)
+        hold.SetDiscreteState(previous[k])
+        t0 = CLOCK()
+        value = applied.Eval(applied_context)
+        step_us.append(CLOCK() - t0)
+        parts = split_packed(value)
+        forces.append(parts["f"].copy())
+        python_steps += int(parts["status"][6])
+        t0 = CLOCK()
+        leaf.get_output_port().Eval(leaf_context)
+        python_us.append(CLOCK() - t0)
+
+    solver = ClarabelSolver()
+    fresh, fresh_forces = [], []
+    A = system.qp.A
+    for k in range(len(idx)):
+        t0 = CLOCK()
+        prog = MathematicalProgram()
+        f = prog.NewContinuousVariables(4, "f")
+        prog.AddQuadraticCost(np.eye(4), J_BLOCK @ tau_prime[k], f, is_convex=True)
+        prog.AddLinearEqualityConstraint(np.hstack([np.eye(2), np.eye(2)]), f_d[k], f)
+        prog.AddLinearConstraint(A, *system.qp.bounds(tau_prime[k]), f)
+        result = solver.Solve(prog)
+        fresh_forces.append(result.GetSolution(f))
+        fresh.append(CLOCK() - t0)
+    clarabel = EnergyQP(system.qp.limits, solver="clarabel",
+                        moment_balance=system.qp.moment_balance)
+    certified_clarabel = np.array([clarabel.solve(f_d[k], tau_prime[k], grasp=grasp[k],
+                                                  m_d=m_d[k]).f for k in range(len(idx))])
+
+    def rel(a, b):
+        a, b = np.asarray(a), np.asarray(b)
+        return float(np.max(np.abs(a - b) / (1.0 + np.abs(b).max(axis=1, keepdims=True))))
+    return {"distributor_us_median": 1e6 * statistics.median(step_us),
+            "distributor_python_us_median": 1e6 * statistics.median(python_us),
+            "distributor_python_share": python_steps / len(idx),
+            "fresh_program_us_median": 1e6 * statistics.median(fresh),
+            "fresh_over_distributor": statistics.median(fresh) / statistics.median(step_us),
+            "distributor_vs_clarabel_path_max_force_difference": rel(forces, certified_clarabel),
+            "distributor_vs_fresh_max_force_difference": rel(forces, fresh_forces),
+            "solver": system.qp.solver_name}
+
+
+#: Each ablated system's outputs as logged signals (log_layout keys; a
+#: tuple is their concatenation).
+LOGGED_OUTPUTS = {
+    "reference": {"reference": "reference", "tirt": "tirt"},
+    "estimator": {"x_measured": "x_measured"},
+    "sliding": {"u": "u", "s": "s", "integral": "integral"},
+    "object_law": {"f_d": "f_d", "m_d": "m_d", "w_d": ("f_d", "m_d")},
+    "distributor": {"f_d0": "f_d0", "f_d1": "f_d1",
+                    "certificate": ("kkt", "status", "active_set")},
+    "arm0_actuation": {"tau_prime": "tau_prime0", "tau_act": "tau_act0"},
+    "arm1_actuation": {"tau_prime": "tau_prime1", "tau_act": "tau_act1"},
+    "contact": {"f_contact": "f_contact"},
+}
+
+
+def _replay_source(times, values):
+    """A C++ TrajectorySource holding values[k] (rows: samples) over
+    [t_k, t_k+1): the logged output of a system at each plant step."""
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+    h = times[1] - times[0]
+    return TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+        np.append(times, times[-1] + h), np.vstack([values, values[-1]]).T))
+
+
+def _replace_by_replay(key, times, data, layout):
+    """An ``edit`` for build_diagram: system ``key`` removed, each of its
+    connected outputs fed from a replay of its logged values instead."""
+    from pydrake.systems.primitives import Demultiplexer
+
+    def edit(builder, systems):
+        system = systems[key]
+        outgoing = [(dest, index, src_port) for (dest, index), (src, src_port)
+                    in builder.connection_map().items() if src is system]
+        ports = LOGGED_OUTPUTS[key]
+        names = sorted({system.get_output_port(p).get_name() for _, _, p in outgoing})
+        rows = [np.vstack([data[layout[k]] for k in (ports[n] if isinstance(ports[n], tuple)
+                                                     else (ports[n],))]) for n in names]
+        source = builder.AddNamedSystem(f"{key}_replay", _replay_source(times, np.vstack(rows).T))
+        split = builder.AddNamedSystem(f"{key}_replay_split", Demultiplexer([len(r) for r in rows]))
+        builder.Connect(source.get_output_port(), split.get_input_port())
+        builder.RemoveSystem(system)
+        for dest, index, src_port in outgoing:
+            name = system.get_output_port(src_port).get_name()
+            builder.Connect(split.get_output_port(names.index(name)), dest.get_input_port(index))
+        systems[key] = None
+    return edit
+
+
+def _timed_loop(scenario, design, edit=None, x_measured=None):
+    """(CPU us per plant step of AdvanceTo, the log, the logged plant
+    states, the handles) of the closed loop, with ``edit`` applied to its
+    wiring and the TIRT started at x_measured (default: as measured)."""
+    import gc
+
+    from pydrake.systems.analysis import Simulator
+
+    from dualarm_drake.simulation.diagram import build_diagram, set_initial_conditions
+    from dualarm_drake.simulation.run_loop import SpeculativeRun, chunk_ends
+    from dualarm_drake.simulation.simulate import check_period
+    h = build_diagram(scenario, design, edit=edit)
+    sim = Simulator(h.diagram)
+    set_initial_conditions(h, sim.get_mutable_context(), scenario, x_measured)
+    loop = SpeculativeRun(h, sim)  # in chunks, as simulate() runs it
+    loop.initialize()
+    steps = round(scenario.duration / scenario.plant.time_step)
+    gc.disable()
+    try:
+        t0 = CLOCK()
+        for t in chunk_ends(scenario.duration, check_period(scenario)):
+            loop.advance_to(t)
+        root = loop.finish()
+        us = 1e6 * (CLOCK() - t0) / steps
+    finally:
+        gc.enable()
+    log = h.logger.FindLog(root)
+    states = np.vstack([log.data()[h.log_layout[k]] for k in ("box_state", "arm0_state", "arm1_state")])
+    return us, log, states, h
+
+
+def per_system_us(scenario, duration, repeats, physics_replay_us):
+    """per_system_us (see the module docstring), with each ablation's
+    check that it retraced the full loop's motion bit for bit. Each
+    variant runs ``repeats`` times, each run right after a run of the full
+    loop, and a block's cost is the median of those pairs' differences: a
+    difference of two ~250 us figures is a few us, and a pair run back to
+    back shares the host's speed of that moment, where the fastest runs of
+    two series need not."""
+    from dualarm_drake.controller.design import design_controller
+    from dualarm_drake.scenario.config import replace
+    s = replace(scenario, duration=duration, **{"logging.period": None})
+    design = design_controller(s)
+    full_us, log, states, h = _timed_loop(s, design)
+    x0 = log.data()[h.log_layout["x_measured"], 0]
+    times, data, layout = log.sample_times(), log.data(), h.log_layout
+    keys = [k for k in LOGGED_OUTPUTS if k in h.systems]
+    ablated = {k: [] for k in keys + ["logging"]}
+    full = [full_us]
+    retraced = {}
+    quiet = replace(s, **{"logging.period": duration})
+    for _ in range(repeats):
+        for k in keys + ["logging"]:
+            before = _timed_loop(s, design, x_measured=x0)[0]
+            full.append(before)
+            if k == "logging":
+                us = _timed_loop(quiet, design, x_measured=x0)[0]
+            else:
+                us, _, x, _ = _timed_loop(s, design, _replace_by_replay(k, times, data, layout), x0)
+                retraced[k] = bool(np.array_equal(x, states))
+            ablated[k].append(before - us)
+    loop = min(full)
+    out = {k: float(np.median(v)) for k, v in ablated.items()}
+    out["rest"] = loop - physics_replay_us - sum(out.values())
+    return {"per_system_us": out, "per_system_loop_us_per_step": loop,
+            "per_system_retraced": retraced}
+
+
+def peak_rss_mb(scenario_name, overrides, duration, log_period):
+    """Peak resident memory of a run in a fresh process."""
+    # VmHWM, the peak of this process image: getrusage's ru_maxrss would
+    # carry the parent's (the benchmark's) size across fork and exec.
+    code = ("from dualarm_drake.scenario.config import load_scenario\n"
+            "from dualarm_drake.simulation.simulate import simulate\n"
+            f"s = load_scenario({scenario_name!r}, {list(overrides)!r} + "
+            f"['logging.period={log_period}'], duration={duration})\n"
+            "simulate(scenario=s, figures=False)\n"
+            "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
+            "print(int(hwm.split()[1]) / 1024)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def _cpu_ticks():
+    """(steal, all) jiffies of this machine from /proc/stat, or None."""
+    try:
+        fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    except (OSError, ValueError):
+        return None
+    # user nice system idle iowait irq softirq steal (guest and guest_nice
+    # are already counted in user and nice).
+    return fields[7] if len(fields) > 7 else 0, sum(fields[:8])
+
+
+def sweep_efficiency(scenario, out_dir, samples=16, duration=3.0):
+    """T1 / (2 T2) of the same sweep with 1 and 2 local workers (wall
+    time: the work is in the worker processes)."""
+    from dualarm_drake.experiments import sweep
+    from dualarm_drake.scenario.config import replace
+    short = replace(scenario, duration=duration)
+    times, per_sample = {}, {}
+    for workers in (1, 2):
+        folder = out_dir / f"sweep_w{workers}"
+        shutil.rmtree(folder, ignore_errors=True)  # a sweep skips finished samples
+        ticks = _cpu_ticks()
+        start = time.perf_counter()
+        sweep.sweep(short, samples, folder, workers=workers)
+        times[workers] = time.perf_counter() - start
+        after = _cpu_ticks()
+        runs = [json.loads((folder / "runs" / f"{i}.json").read_text()) for i in range(samples)]
+        # Each sample's own run (AdvanceTo) times: with both cores busy, a
+        # CPU time that stays while the wall time grows is the host giving
+        # each worker less of a core, not the sweep's own overhead.
+        per_sample[workers] = {
+            key: statistics.mean(r["summary"][src] for r in runs if "summary" in r)
+            for key, src in (("cpu_s", "cpu_time_s"), ("wall_s", "wall_time_s"))}
+        if ticks and after and after[1] > ticks[1]:
+            # The hypervisor's "steal": time this VM's CPUs were runnable
+            # but given to another guest.
+            per_sample[workers]["host_steal_fraction"] = (after[0] - ticks[0]) / (after[1] - ticks[1])
+    return times[1] / (2.0 * times[2]), times, per_sample
+
+
+def main(args) -> int:
+    from dualarm_drake.report.files import writable_dir, write_json
+    from dualarm_drake.simulation.replay import replay_actuation
+    from dualarm_drake.scenario.config import ScenarioError, load_scenario, replace, validate_scenario
+    scenario = load_scenario(args.scenario, args.overrides)
+    duration = args.duration or 4.0
+    # Every run length bench times (the full one, its half and quarter) is
+    # checked before the first run: a multiple of the log period.
+    for d in (duration, duration / 2, duration / 4):
+        try:
+            validate_scenario(replace(scenario, duration=d))
+        except ScenarioError as e:
+            raise ScenarioError(f"--duration {duration:g}: bench also times runs of {d:g} s, "
+                                f"and {e}") from None
+    out = writable_dir(Path(args.out))
+    physics, closed, replay, runs = [], [], [], []
+    for _ in range(args.repeats):
+        physics.append(physics_only_us_per_step(scenario, duration))
+        us, run = closed_loop_us_per_step(scenario, duration)
+        closed.append(us)
+        runs.append(run)
+        if abs(scenario.log_period() - scenario.plant.time_step) < 1e-12:
+            replay.append(replay_actuation(run, clock=CLOCK)[0])
+    # The fastest of the interleaved repeats: on a shared host the run the
+    # other tenants disturbed least (medians beside, in "medians").
+    p, c = min(physics), min(closed)
+    r = min(replay) if replay else None
+    distributor = distributor_timings(scenario, runs[0])
+    # Half-length runs, at least 7 pairs of each (per_system_us).
+    systems = (per_system_us(scenario, duration / 2, max(args.repeats, 7), min(replay))
+               if r is not None else {})
+    per_second = {}
+    for d in (duration / 4, duration / 2, duration):
+        us = min(closed_loop_us_per_step(scenario, d)[0] for _ in range(args.repeats))
+        per_second[f"{d:g}"] = us * 1e-6 * round(1.0 / scenario.plant.time_step)
+    result = {
+        "scenario": scenario.name,
+        "duration": duration,
+        "physics_only_us_per_step": p,
+        "closed_loop_us_per_step": c,
+        "closed_loop_over_physics": p / c,
+        # None when the log period is coarser than the plant step (no replay).
+        "physics_replay_us_per_step": r,
+        "closed_loop_over_replay": None if r is None else r / c,
+        "control_stack_us_per_step": None if r is None else c - r,
+        # Chunks the run loop ran again (run_loop.py), in each closed-loop run.
+        "closed_loop_rollbacks": runs[0].summary["rollbacks"],
+        **distributor,
+        **systems,
+        "time_per_sim_second": per_second,
+        "repeats": {"physics_only_us_per_step": physics, "closed_loop_us_per_step": closed,
+                    "physics_replay_us_per_step": replay},
+        "medians": {"physics_only_us_per_step": statistics.median(physics),
+                    "closed_loop_us_per_step": statistics.median(closed),
+                    "physics_replay_us_per_step": statistics.median(replay) if replay else None},
+    }
+    if not args.no_sweep:
+        eff, times, per_sample = sweep_efficiency(scenario, out)
+        result["sweep_efficiency"] = eff
+        result["sweep_wall_times_s"] = times
+        result["sweep_run_time_per_sample"] = per_sample
+    if not args.no_memory:
+        result["peak_rss_mb"] = peak_rss_mb(args.scenario, args.overrides, scenario.duration, 0.001)
+        result["peak_rss_mb_by_log_period"] = {
+            f"duration {d:g} s, log period {lp:g} s": peak_rss_mb(args.scenario, args.overrides, d, lp)
+            for d in (scenario.duration, 4 * scenario.duration) for lp in (0.001, 0.01)}
+    write_json(out / "bench.json", result)
+    width = max(len(k) for k in result)
+    for key, value in result.items():
+        if isinstance(value, float):
+            print(f"{key:<{width}}  {value:12.4g}")
+        elif not isinstance(value, dict):
+            print(f"{key:<{width}}  {value}")
+        else:
+            print(f"{key:<{width}}  {json.dumps(value)}")
+    return 0

@@ -1,0 +1,445 @@
+"""Seeded Monte Carlo over a scenario's uncertainty bounds, locally or on a dask cluster.
+
+``dualarm-sim sweep SCENARIO --samples N --out DIR [--workers K]
+[--scheduler ADDRESS]`` runs N copies of the scenario, each with a true
+plant drawn within the bounds the controller is told about
+(scenario.uncertainty, the bounds behind ut_ub of eq 92,
+dualarm_drake.controller.uncertainty), and checks what the robust controller of
+section 6 promises: the error stays small, the grasp holds, nothing turns
+NaN.
+
+Sampling. Sample i runs with seed = scenario.seed + i (the seed of the
+sensors' noise) and draws its plant from numpy.random.default_rng(
+(scenario.seed, i)), always in this order, so that sample i is the same
+plant whatever N, the worker count or the executor:
+
+- the box's true mass object.mass, uniform in [m^0/(1+eps0), m^0/(1-eps0)],
+  with m^0 = the controller's model (controller.model_object_mass, kept
+  fixed) and eps0 = uncertainty.object_mass_error. That is exactly the set
+  |m^0 - m0| <= eps0 m0 that uncertainty.py's bound admits (a range
+  m^0 (1 +- eps0) would not be: m^0 (1 - eps0) breaks it);
+- each arm's arm*.model_mass_scale (the model's masses over the true ones),
+  uniform in 1 +- uncertainty.arm_mass_error: |H^_i - H_i| <= eps_a H_i;
+- the disturbance force disturbance.force, each component uniform in
+  +-uncertainty.disturbance_force. A scenario without a disturbance
+  (kind none) gets a constant one; a step, sinusoid or impulse keeps its
+  time profile with the drawn amplitude;
+- each arm's viscous joint friction arm*.joint_damping, uniform in
+  [0, uncertainty.joint_friction / (1.5 v)], v the path's largest speed
+  along an axis: the friction force d |qd| stays within the bound for
+  joint speeds up to 1.5 v (the TIRT's velocity overshoots a velocity step
+  of the path by exp(-2) = 13.5 % when critically damped);
+- for a box free to turn, the disturbance torque disturbance.torque,
+  uniform in +-uncertainty.disturbance_torque, with the force's profile.
+  With object.inertia given, it scales with the drawn mass (a box of the
+  same shape), so that the controller's model inertia stays the scenario's.
+
+A zero bound draws the nominal value. Everything else (the controller, its
+computed ut_ub, the sensors' noise levels) is the scenario's.
+
+Execution. Each sample is one call of :func:`run_sample`, a top-level
+function of plain data (the scenario as YAML text and the sample index),
+submitted to a concurrent.futures executor: a ProcessPoolExecutor of
+--workers processes (spawned, each imports Drake once), or, with
+--scheduler, ``dask.distributed.Client(ADDRESS).get_executor()`` (the
+``cluster`` extra). A run keeps no logs or figures (simulate(out_dir=None,
+figures=False)); its record, the summary plus the sampled parameters, is
+written to DIR/runs/<i>.json (atomically) as soon as it finishes. A
+sample that raises is recorded there with its "error" and the others go on.
+Running the command again skips the samples already recorded (a larger N
+extends the sweep), retrying only those the executor lost (a crashed
+worker, "error_kind": "executor"); --retry-failed retries every error.
+DIR/sweep.json aggregates the N samples; DIR/sweep_hist.png shows their
+distribution.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import json
+import math
+import multiprocessing
+import sys
+import time
+import traceback
+import typing
+from pathlib import Path
+
+import numpy as np
+
+from dualarm_drake.report import files as outputs
+from dualarm_drake.scenario.config import (Scenario, ScenarioError, dump_scenario, load_scenario,
+                                    replace)
+
+#: The margin on the path's speed used to bound the joint damping (module
+#: docstring).
+SPEED_MARGIN = 1.5
+#: Logged signals allowed to hold NaN: chi is undefined where F is
+#: singular, and the distributor's statistics use NaN for "not yet"
+#: (kkt_residual_max before the first feasible step, the infeasible times
+#: before the first infeasible one); u_tilde is undefined in its last row
+#: (no next state) and between samples further apart than the control
+#: period (metrics.realized_perturbation); a relaxed (infeasible) step has
+#: no KKT certificate (kkt, kkt_residual: NaN).
+NAN_ALLOWED_LOGS = ("chi", "meta_statistics", "u_tilde", "kkt", "kkt_residual")
+#: Summary fields the aggregate reports the worst sample of.
+WORST_FIELDS = ("tracking_error_ss_max", "tirt_error_ss_max", "slip_max", "chatter_index")
+#: Samples a local worker process runs before it is replaced by a fresh
+#: one: a process that has built and run many diagrams keeps ~2 MB more
+#: per run (measured: 200 -> 390 MB over 100 runs), and a fresh process
+#: costs ~2 s of imports.
+MAX_TASKS_PER_CHILD = 25
+#: Executor failures (not the sample's fault): retried on the next run.
+EXECUTOR_ERRORS = ("BrokenProcessPool", "BrokenExecutor", "CancelledError", "KilledWorker",
+                   "CommClosedError", "FutureCancelledError")
+
+
+class MissingDependency(ImportError):
+    """An optional dependency (dask.distributed) is not installed."""
+
+
+class ExecutorError(RuntimeError):
+    """The executor cannot be had (e.g. no scheduler at the address)."""
+
+
+# ------------------------------------------------------------- sampling
+
+
+def draw_sample(scenario: Scenario, index: int) -> typing.Tuple[Scenario, dict]:
+    """Sample ``index``'s scenario and its drawn parameters (module docstring)."""
+    rng = np.random.default_rng((scenario.seed, index))
+    u = scenario.uncertainty
+    m_model = scenario.model_object_mass()
+    eps0, eps_a = u.object_mass_error, u.arm_mass_error
+    mass = rng.uniform(m_model / (1.0 + eps0), m_model / (1.0 - eps0))
+    scales = rng.uniform(1.0 - eps_a, 1.0 + eps_a, size=2)
+    F = np.asarray(u.disturbance_force, float)
+    force = rng.uniform(-F, F)
+    r = scenario.reference
+    speed = float(np.max(np.abs(np.diff(np.asarray(r.waypoints, float), axis=0)
+                                / np.asarray(r.segment_durations, float)[:, None])))
+    d_max = u.joint_friction / (SPEED_MARGIN * speed) if speed > 0 else 0.0
+    damping = rng.uniform(0.0, d_max, size=2)
+    torque = rng.uniform(-u.disturbance_torque, u.disturbance_torque)
+    kind = scenario.disturbance.kind if scenario.disturbance.kind != "none" else "constant"
+    params = {
+        "seed": scenario.seed + index,
+        "object.mass": float(mass),
+        "controller.model_object_mass": float(m_model),
+        "arm0.model_mass_scale": float(scales[0]),
+        "arm1.model_mass_scale": float(scales[1]),
+        "disturbance.kind": kind,
+        "disturbance.force": [float(f) for f in force],
+        "arm0.joint_damping": float(damping[0]),
+        "arm1.joint_damping": float(damping[1]),
+    }
+    if scenario.object.rotation == "free":
+        params["disturbance.torque"] = float(torque)
+    if scenario.object.inertia is not None:
+        # The true inertia scales with the drawn mass (a box of the same
+        # shape), so the controller's model (design: I0_hat = I0 m^0 / m0)
+        # stays what the scenario says.
+        params["object.inertia"] = float(scenario.object.inertia * mass / scenario.object.mass)
+    return replace(scenario, **params), params
+
+
+def _nonfinite(data, path=""):
+    """Dotted paths of the non-finite numbers in nested dicts and lists."""
+    if isinstance(data, dict):
+        return [p for k, v in data.items() for p in _nonfinite(v, f"{path}.{k}" if path else k)]
+    if isinstance(data, (list, tuple)):
+        return [p for i, v in enumerate(data) for p in _nonfinite(v, f"{path}[{i}]")]
+    if isinstance(data, (float, np.floating)) and not math.isfinite(data):
+        return [path]
+    return []
+
+
+def run_sample(scenario_yaml: str, index: int) -> dict:
+    """Draws and simulates sample ``index`` of the scenario given as YAML
+    text; returns its record: index, seed, parameters and summary, with
+    the summary's non-finite fields (``nonfinite``, written as null) and
+    the logged signals holding a non-finite value (``nonfinite_logs``). A
+    run that raises returns a record with "error" and "traceback" instead
+    of a summary. Plain data in and out: a process pool or a dask worker
+    can run it."""
+    from dualarm_drake.scenario.config import scenario_from_yaml
+    from dualarm_drake.simulation.simulate import simulate
+    start = time.perf_counter()
+    record = {"index": index}
+    try:
+        base = scenario_from_yaml(scenario_yaml)
+        record["seed"] = base.seed + index
+        scenario, record["parameters"] = draw_sample(base, index)
+        run = simulate(scenario=scenario, out_dir=None, figures=False)
+        record["nonfinite"] = _nonfinite(run.summary)
+        record["nonfinite_logs"] = sorted(
+            k for k, v in run.logs.items()
+            if k not in NAN_ALLOWED_LOGS and not np.all(np.isfinite(np.asarray(v, float))))
+        record["summary"] = outputs.finite_or_none(run.summary)
+    except Exception as e:  # recorded, the sweep goes on
+        record["error"] = f"{type(e).__name__}: {e}"
+        record["error_kind"] = "run"
+        record["traceback"] = traceback.format_exc()
+    record["wall_time_s"] = time.perf_counter() - start
+    return record
+
+
+# ------------------------------------------------------------- executors
+
+
+def make_executor(workers: int, scheduler: typing.Optional[str] = None):
+    """(executor, description, worker count, close()) of a local process
+    pool, or of the dask.distributed cluster at ``scheduler``."""
+    if scheduler is None:
+        pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        return (pool, f"ProcessPoolExecutor(max_workers={workers})", workers,
+                lambda: pool.shutdown(wait=True, cancel_futures=True))
+    try:
+        from dask.distributed import Client
+    except ImportError as e:
+        raise MissingDependency(
+            f"--scheduler needs dask.distributed, which is not installed ({e}); install the "
+            "project's 'cluster' extra: pip install -e .[cluster]") from None
+    try:
+        client = Client(scheduler, timeout=30)
+    except (OSError, TimeoutError) as e:
+        raise ExecutorError(f"--scheduler {scheduler}: cannot connect ({e})") from None
+    executor = client.get_executor(pure=False)
+    n = int(sum(client.nthreads().values()))
+
+    def close():
+        executor.shutdown(wait=True)
+        client.close()
+    return executor, f"dask.distributed {scheduler}", n, close
+
+
+def _error_kind(exc: BaseException) -> str:
+    return "executor" if type(exc).__name__ in EXECUTOR_ERRORS else "run"
+
+
+# ------------------------------------------------------------- the sweep
+
+
+def _read_record(path: Path):
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _finished(record, retry_failed: bool) -> bool:
+    """Whether a recorded sample is final: it ran to its end (an
+    interrupted run, e.g. by a Ctrl-C reaching the workers, is not), or it
+    raised and retry_failed is off (an executor's loss is always retried)."""
+    if record is None:
+        return False
+    if "error" not in record:
+        return record.get("summary", {}).get("status") != "interrupted"
+    return not retry_failed and record.get("error_kind") == "run"
+
+
+def sweep(scenario: Scenario, samples: int, out_dir: Path, *, workers: int = 1,
+          scheduler: typing.Optional[str] = None, work: typing.Callable = run_sample,
+          retry_failed: bool = False, progress: bool = False) -> dict:
+    """Runs samples 0 .. samples-1 of ``scenario`` (skipping those already
+    in out_dir/runs/), writes out_dir/sweep.json and sweep_hist.png and
+    returns sweep.json's content. ``work(scenario_yaml, index) -> record``
+    is the per-sample function (run_sample; a test may pass another
+    top-level function)."""
+    if samples < 1:
+        raise ScenarioError(f"--samples {samples}: must be >= 1")
+    if workers < 1:
+        raise ScenarioError(f"--workers {workers}: must be >= 1")
+    if scenario.seed + samples - 1 >= 2 ** 32:
+        raise ScenarioError(f"seed = {scenario.seed}: must be <= {2 ** 32 - samples} for "
+                            f"--samples {samples} (sample i runs with seed + i, below 2^32)")
+    out_dir = outputs.writable_dir(Path(out_dir))
+    runs_dir = outputs.writable_dir(out_dir / "runs")
+    text = dump_scenario(scenario)
+    stored = out_dir / "scenario.yaml"
+    if stored.exists() and stored.read_text() != text:
+        raise ScenarioError(
+            f"--out {out_dir}: holds a sweep of another scenario ({stored}); choose another "
+            "folder (the recorded runs would not be comparable)")
+    outputs.write_text(stored, text)
+
+    records = {i: _read_record(runs_dir / f"{i}.json") for i in range(samples)}
+    todo = [i for i in range(samples) if not _finished(records[i], retry_failed)]
+    skipped = samples - len(todo)
+    start = time.perf_counter()
+    description, n_workers = "none (every sample already recorded)", 0
+    # A local pool is replaced by a fresh one every MAX_TASKS_PER_CHILD
+    # samples per worker (not with max_tasks_per_child: on Python 3.11 a
+    # pool that has to replace its workers can hang, as one did here after
+    # its 50th sample).
+    batch = len(todo) if scheduler is not None else MAX_TASKS_PER_CHILD * workers
+    done = 0
+    for first in range(0, len(todo), batch):
+        executor, description, n_workers, close = make_executor(workers, scheduler)
+        try:
+            futures = {executor.submit(work, text, i): i for i in todo[first:first + batch]}
+            for future in concurrent.futures.as_completed(futures):
+                done += 1
+                i = futures[future]
+                try:
+                    record = future.result()
+                except Exception as e:
+                    record = {"index": i, "seed": scenario.seed + i,
+                              "error": f"{type(e).__name__}: {e}", "error_kind": _error_kind(e)}
+                outputs.write_json(runs_dir / f"{i}.json", outputs.finite_or_none(record))
+                records[i] = record
+                if progress:
+                    print(f"[sweep] {done}/{len(todo)} (sample {i}: "
+                          f"{record.get('error') or record['summary']['status']}), "
+                          f"{time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)
+        finally:
+            close()
+    wall = time.perf_counter() - start
+    result = aggregate(scenario, [records[i] for i in range(samples)])
+    result.update({"ran": len(todo), "skipped": skipped, "wall_time_s": wall,
+                   "executor": description, "workers": n_workers})
+    outputs.write_json(out_dir / "sweep.json", outputs.finite_or_none(result))
+    plot_histograms(scenario, [records[i] for i in range(samples)], out_dir / "sweep_hist.png")
+    return result
+
+
+def _worst(runs, key):
+    values = [(r["summary"].get(key), r) for r in runs if r["summary"].get(key) is not None]
+    if not values:
+        return None
+    value, r = max(values, key=lambda vr: vr[0])
+    return {"value": value, "index": r["index"], "parameters": r.get("parameters")}
+
+
+def _axis_max(runs, key):
+    """[max over the runs of summary[key][j] for each axis j], None for an
+    axis no run reports."""
+    lists = [r["summary"][key] for r in runs if r["summary"].get(key) is not None]
+    out = []
+    for j in range(max((len(v) for v in lists), default=2)):
+        values = [v[j] for v in lists if j < len(v) and v[j] is not None]
+        out.append(max(values) if values else None)
+    return out
+
+
+def aggregate(scenario: Scenario, records: typing.Sequence[dict]) -> dict:
+    """sweep.json's figures over the records of one sweep."""
+    present = [r for r in records if r is not None]
+    runs = [r for r in present if "summary" in r]
+    errors = [r for r in present if "error" in r]
+    nan_runs = [r["index"] for r in runs if r.get("nonfinite") or r.get("nonfinite_logs")
+                or "non-finite" in (r["summary"].get("reason") or "")]
+    status = {}
+    for r in runs:
+        status[r["summary"]["status"]] = status.get(r["summary"]["status"], 0) + 1
+    held = [bool(r["summary"]["grasp_held"]) for r in runs]
+    u = scenario.uncertainty
+    return {
+        "scenario": scenario.name,
+        "seed": scenario.seed,
+        "samples": len(records),
+        "count": len(present),
+        "runs": len(runs),
+        "failures": len(errors),
+        "failed_samples": [{"index": r["index"], "error": r["error"],
+                            "error_kind": r.get("error_kind")} for r in errors],
+        "statuses": status,
+        "not_completed": [r["index"] for r in runs if r["summary"]["status"] != "completed"],
+        "grasp_held_fraction": (sum(held) / len(held)) if held else None,
+        "grasp_lost_samples": [r["index"] for r, h in zip(runs, held) if not h],
+        "nan_found": bool(nan_runs),
+        "nan_runs": len(nan_runs),
+        "nan_samples": nan_runs,
+        "worst": {k: _worst(runs, k) for k in WORST_FIELDS},
+        "mean": {k: (float(np.mean(v)) if v else None) for k, v in (
+            (k, [r["summary"][k] for r in runs if r["summary"].get(k) is not None]) for k in WORST_FIELDS)},
+        "bounds": {"object_mass_error": u.object_mass_error, "arm_mass_error": u.arm_mass_error,
+                   "disturbance_force": list(u.disturbance_force),
+                   "joint_friction": u.joint_friction,
+                   "disturbance_torque": u.disturbance_torque},
+        "u_tilde_ub": runs[0]["summary"]["u_tilde_ub"] if runs else None,
+        # The worst sample's realised |u~_j| / ut_ub,j per axis (eq 92 held
+        # in every sample where <= 1; metrics.summarize's u_tilde_ratio).
+        "u_tilde_ratio_max": _axis_max(runs, "u_tilde_ratio"),
+        "u_tilde_ratio_all_max": _axis_max(runs, "u_tilde_ratio_all"),
+        "run_wall_time_s_total": float(sum(r.get("wall_time_s", 0.0) for r in present)),
+    }
+
+
+def plot_histograms(scenario: Scenario, records, path: Path):
+    """sweep_hist.png: the distributions of the steady tracking and TIRT
+    errors, slip and chatter index, and the tracking error against the
+    drawn box mass."""
+    from dualarm_drake.report import plots  # noqa: F401  (the Agg backend)
+    import matplotlib.pyplot as plt
+    runs = [r for r in records if r is not None and "summary" in r]
+
+    def values(key, scale=1.0):
+        return np.array([r["summary"][key] * scale for r in runs if r["summary"].get(key) is not None])
+
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
+    panels = (("tracking_error_ss_max", 1e3, "steady tracking error max [mm]"),
+              ("tirt_error_ss_max", 1e3, "steady TIRT error max [mm]"),
+              ("slip_max", 1e3, "slip max [mm]"))
+    for ax, (key, scale, label) in zip(axes.flat, panels):
+        v = values(key, scale)
+        if v.size:
+            ax.hist(v, bins=min(30, max(5, v.size // 5)), color="C0", alpha=0.8)
+        ax.set_xlabel(label)
+        ax.set_ylabel("samples")
+    ax = axes[1, 1]
+    pairs = [(r["parameters"]["object.mass"], r["summary"]["tracking_error_ss_max"] * 1e3,
+              r["parameters"]["disturbance.force"][1]) for r in runs
+             if r.get("parameters") and r["summary"].get("tracking_error_ss_max") is not None]
+    if pairs:
+        m, e, fy = np.array(pairs).T
+        sc = ax.scatter(m, e, c=fy, cmap="coolwarm", s=14)
+        fig.colorbar(sc, ax=ax, label="disturbance f_y [N]")
+    ax.set_xlabel("true box mass [kg]")
+    ax.set_ylabel("steady tracking error max [mm]")
+    for ax in axes.flat:
+        ax.grid(True, alpha=0.3)
+    n_err = sum(1 for r in records if r is not None and "error" in r)
+    fig.suptitle(f"{scenario.name}: {len(runs)} sampled plants ({n_err} errors), "
+                 f"{scenario.duration:g} s each")
+    fig.tight_layout()
+    outputs.save_figure(fig, path)
+
+
+# ------------------------------------------------------------- command line
+
+
+def add_arguments(parser, scenario_args):
+    scenario_args(parser, default="robust_ramp")
+    parser.add_argument("--samples", type=int, required=True, help="number of sampled plants N")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="local worker processes (default 1; ignored with --scheduler)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="run on the dask.distributed scheduler at ADDRESS, e.g. tcp://host:8786 "
+                             "(needs the 'cluster' extra)")
+    parser.add_argument("--retry-failed", action="store_true",
+                        help="re-run the samples recorded with an error")
+
+
+def main(args) -> int:
+    """Exit status 0 when every sample ran, completed, held the grasp and
+    stayed finite; 1 otherwise (sweep.json says which); 2 bad input or a
+    missing dependency."""
+    scenario = load_scenario(args.scenario, args.overrides, args.duration)
+    try:
+        result = sweep(scenario, args.samples, args.out, workers=args.workers,
+                       scheduler=args.scheduler, retry_failed=args.retry_failed, progress=True)
+    except (MissingDependency, ExecutorError) as e:
+        print(f"dualarm-sim: error: {e}", file=sys.stderr)
+        return 2
+    worst = result["worst"]
+    print(json.dumps({k: result[k] for k in (
+        "samples", "runs", "failures", "nan_runs", "grasp_held_fraction", "wall_time_s",
+        "workers", "executor", "skipped")} | {
+        f"worst_{k}": (worst[k] or {}).get("value") for k in WORST_FIELDS}, indent=2))
+    print(f"wrote {args.out}/sweep.json, {args.out}/sweep_hist.png", file=sys.stderr)
+    ok = (result["failures"] == 0 and not result["nan_found"] and not result["not_completed"]
+          and result["grasp_held_fraction"] == 1.0)
+    return 0 if ok else 1

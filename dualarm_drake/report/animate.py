@@ -1,0 +1,267 @@
+"""Animate a run (arms, box, contact forces, friction cones) as a GIF or MP4.
+
+``dualarm-sim animate RUN_DIR [--out FILE] [--fps N] [--speed X]`` draws,
+from RUN_DIR/log.npz alone (its time series and the meta_ geometry keys of
+outputs.log_metadata), no Meshcat. Two panels: the whole workspace (the arms
+on their rails, the box, the paths of the reference x_ref and the TIRT x_t)
+and a close-up that follows the box, with the measured contact forces
+f_contact_i (the force arm i puts on the box) as arrows at the contact
+points and each contact's friction cone |f_t| <= mu f_n (eqs 23-24),
+half-angle atan(mu). Frames are the logged samples nearest to
+t = 0, speed/fps, 2 speed/fps, ... up to the log's end.
+
+A box free to turn (object.rotation = free) is drawn at its logged pose
+(x_obj, theta_obj), the friction cones about each face's rotated normal
+(face_frame), so that they turn with the box, and the arrows start at the
+logged contact points p_contact0, p_contact1 when the log holds them
+(else at the fingertip's point nearest its face, tip centre + r n_i).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib import animation, patches  # noqa: E402
+from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar  # noqa: E402
+
+from dualarm_drake.controller.laws.arm_actuation import rotate  # noqa: E402
+from dualarm_drake.controller.laws.grasp_matrix import face_frames  # noqa: E402
+from dualarm_drake.report.files import META, atomic_path  # noqa: E402
+from dualarm_drake.scenario.config import ScenarioError  # noqa: E402
+
+#: Time series the drawing reads.
+LOG_KEYS = ("t", "x_ref", "x_t", "x_obj", "q0", "q1", "x_ee0", "x_ee1", "f_contact0", "f_contact1")
+#: Time series it reads when present (else the box is drawn at theta = 0
+#: and the arrows start at tip centre + r_i n_i): theta_obj rotates the box
+#: and its cones, p_contact_i places the arrows.
+OPTIONAL_KEYS = ("theta_obj", "p_contact0", "p_contact1")
+META_KEYS = tuple(META + k for k in ("arm_base_x", "link1_size", "fingertip_radius", "box_size", "mu"))
+#: Most frames one animation may have: PillowWriter holds every frame in
+#: memory (~1 MB each at 800 x 400), so this also guards against a tiny --speed.
+MAX_FRAMES = 2000
+ARM_COLORS = ("C0", "C2")
+
+
+def _positive(name, value):
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ScenarioError(f"{name} = {value!r}: must be a finite number > 0")
+
+
+def load_log(run_dir) -> dict:
+    """The arrays of run_dir/log.npz that the drawing needs."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ScenarioError(f"RUN_DIR {run_dir}: no such folder")
+    if not (run_dir / "log.npz").is_file():
+        raise ScenarioError(f"RUN_DIR {run_dir}: holds no log.npz (a run folder from dualarm-sim run)")
+    with np.load(run_dir / "log.npz") as f:
+        missing = [k for k in LOG_KEYS + META_KEYS if k not in f.files]
+        if missing:
+            raise ScenarioError(f"RUN_DIR {run_dir}: log.npz lacks {', '.join(missing)} "
+                                "(written by an older version? run it again)")
+        return {k: f[k] for k in LOG_KEYS + META_KEYS + OPTIONAL_KEYS if k in f.files}
+
+
+def frame_indices(t, fps: float, speed: float) -> np.ndarray:
+    """Indices of the logged samples nearest to t = 0, speed/fps, ... <= t[-1]."""
+    n = math.floor(t[-1] * fps / speed + 1e-9) + 1
+    if n > MAX_FRAMES:
+        raise ScenarioError(f"--fps / --speed: {n} frames; must give at most {MAX_FRAMES} "
+                            "(raise --speed or lower --fps)")
+    want = np.arange(n) * (speed / fps)
+    k = np.clip(np.searchsorted(t, want), 1, len(t) - 1)
+    return np.where(want - t[k - 1] <= t[k] - want, k - 1, k)
+
+
+def force_scale(L) -> tuple:
+    """(metres per newton, legend force [N]): the largest measured force is
+    drawn about 2 box sizes long, on a 1-2-5 scale."""
+    f = np.hypot(*np.vstack([L["f_contact0"], L["f_contact1"]]).T)
+    f_max = np.nanmax(f[np.isfinite(f)], initial=0.0) or 1.0
+    m_per_n = _nice(2.0 * L[META + "box_size"].max() / f_max)
+    return m_per_n, _nice(0.5 * L[META + "box_size"].max() / m_per_n)
+
+
+def _nice(x: float) -> float:
+    """The largest of 1, 2, 5 times a power of ten that is <= x."""
+    e = 10.0 ** math.floor(math.log10(x))
+    return max(m * e for m in (1, 2, 5) if m * e <= x * (1 + 1e-12))
+
+
+def box_corners(center, size, theta=0.0):
+    """(4, 2) corners of the box of `size` centred at `center`, rotated theta."""
+    half = 0.5 * np.asarray(size) * [[-1, -1], [1, -1], [1, 1], [-1, 1]]
+    return np.asarray(center) + rotate(theta, half.T)[0].T
+
+
+def face_frame(theta, i):
+    """(n_i, t) of grasp_matrix.face_frames as arrays (N x 2 for N samples
+    of theta): the inward normal of the face fingertip i touches and the
+    face's tangent, world coordinates."""
+    n, t = face_frames(np.asarray(theta, float))[i], face_frames(np.asarray(theta, float))[2]
+    return np.stack(n, axis=-1), np.stack(t, axis=-1)
+
+
+def contacts(L, k):
+    """Contact points and inward normals (face_frame) of both fingertips at
+    sample k, and the box's theta there (0 for a log without theta_obj).
+    The points are the logged p_contact_i when the log holds them, else the
+    point of fingertip i nearest the face it touches, tip centre + r_i n_i."""
+    theta = float(L["theta_obj"][k]) if "theta_obj" in L else 0.0
+    normals = tuple(face_frame(theta, i)[0] for i in (0, 1))
+    if all(f"p_contact{i}" in L for i in (0, 1)):
+        return [np.asarray(L[f"p_contact{i}"][k], float) for i in (0, 1)], normals, theta
+    r = L[META + "fingertip_radius"]
+    return [L[f"x_ee{i}"][k] + r[i] * normals[i] for i in (0, 1)], normals, theta
+
+
+def cone_polygon(point, normal, mu, length):
+    """Triangle of the friction cone at `point` around `normal`, half-angle
+    atan(mu), `length` long along its edges."""
+    a = math.atan(mu)
+    return np.array([point, point + length * rotate(a, normal)[0],
+                     point + length * rotate(-a, normal)[0]])
+
+
+def _extent(L, pad=0.3):
+    pts = np.vstack([L["x_ee0"], L["x_ee1"], L["x_obj"], L["x_ref"],
+                     np.column_stack([L[META + "arm_base_x"], [0.0, 0.0]])])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    return pts.min(axis=0) - pad, pts.max(axis=0) + pad
+
+
+class Scene:
+    """The figure's artists, drawn once and moved to sample k by update(k)."""
+
+    def __init__(self, L, title=""):
+        self.L = L
+        self.m_per_n, legend_n = force_scale(L)
+        size = L[META + "box_size"]
+        self.half = 1.6 * size.max() + L[META + "fingertip_radius"].max()
+        self.cone_len = size[0]  # across the box
+        self.fig, (self.ax0, self.ax1) = plt.subplots(1, 2, figsize=(10, 5), width_ratios=(1.2, 1))
+        lo, hi = _extent(L)
+        self.ax0.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), xlabel="x [m]", ylabel="y [m]",
+                     title="workspace")
+        self.ax1.set(xlabel="x [m]", title="close-up: contact forces and friction cones")
+        self.time = self.fig.suptitle("")
+        self.title = title
+        self.turns = "theta_obj" in L and bool(np.any(L["theta_obj"] != 0))  # say theta in the title
+        self.arms = [self._arm(ax, i) for ax in (self.ax0, self.ax1) for i in (0, 1)]
+        self.boxes = [ax.add_patch(patches.Polygon(np.zeros((4, 2)), fc="#d9822b", ec="k", lw=1,
+                                                   zorder=3, label="box")) for ax in (self.ax0, self.ax1)]
+        self.paths = [(ax.plot([], [], "k-", lw=1, label="x_ref path")[0],
+                       ax.plot([], [], "m--", lw=1, label="x_t (TIRT) path")[0],
+                       ax.plot([], [], "kx", ms=8, mew=2, zorder=6, label="x_ref")[0],
+                       ax.plot([], [], "mo", ms=7, mfc="none", mew=1.5, zorder=6, label="x_t")[0])
+                      for ax in (self.ax0, self.ax1)]
+        self.ax0.plot(*L["x_ref"].T, "k:", lw=0.6, alpha=0.5)
+        self.window = self.ax0.add_patch(patches.Rectangle((0, 0), 2 * self.half, 2 * self.half,
+                                                           fill=False, ec="0.4", ls="--", lw=0.8))
+        self.cones, self.arrows = [], []
+        for i in (0, 1):
+            self.cones.append(self.ax1.add_patch(patches.Polygon(
+                np.zeros((3, 2)), fc=(1, 1, 1, 0.35), ec=ARM_COLORS[i], lw=1.2, zorder=3.5,
+                label=f"friction cone, atan(μ = {float(L[META + 'mu']):g})" if i == 0 else None)))
+            self.arrows.append(self.ax1.add_patch(patches.FancyArrowPatch(
+                (0, 0), (0, 0), arrowstyle="-|>", mutation_scale=15, color="r", lw=2, zorder=5,
+                label="f_contact (arm on box)" if i == 0 else None)))
+        self.ax1.add_artist(AnchoredSizeBar(self.ax1.transData, legend_n * self.m_per_n,
+                                            f"{legend_n:g} N ({1 / self.m_per_n:g} N/m)",
+                                            "lower right", frameon=False, size_vertical=0.004))
+        for ax in (self.ax0, self.ax1):
+            ax.set_aspect("equal", adjustable="box")
+            ax.grid(True, alpha=0.3)
+        self.ax1.legend(loc="upper left", fontsize=7)
+        # Fixed margins: a layout engine would lay out (draw) every frame twice.
+        self.fig.subplots_adjust(left=0.07, right=0.99, bottom=0.11, top=0.87, wspace=0.15)
+
+    def _arm(self, ax, i):
+        """Rail along y at the base, base block, carriage (joint 1, at
+        (base x, q_i1)), rod (link 2, carriage to fingertip; arm 0's drawn
+        wider, as the rods may overlap) and fingertip of arm i."""
+        L, c = self.L, ARM_COLORS[i]
+        bx, (w, h) = L[META + "arm_base_x"][i], L[META + "link1_size"]
+        ax.axvline(bx, color="0.6", lw=2, zorder=0)
+        if ax is self.ax0:
+            y0 = ax.get_ylim()[0]
+            ax.add_patch(patches.Rectangle((bx - w, y0), 2 * w, 0.4 * h, fc="0.3", zorder=1))
+        return (ax.add_patch(patches.Rectangle((0, 0), w, h, fc=c, ec="k", lw=0.5, zorder=2)),
+                ax.plot([], [], "-", color=c, lw=(5, 2)[i], solid_capstyle="butt", zorder=2)[0],
+                ax.add_patch(patches.Circle((0, 0), L[META + "fingertip_radius"][i], fc=c, ec="k",
+                                            lw=0.5, zorder=4, label=f"arm {i}" if ax is self.ax1 else None)))
+
+    def update(self, k):
+        L = self.L
+        w, h = L[META + "link1_size"]
+        for n, (carriage, rod, tip) in enumerate(self.arms):
+            i = n % 2
+            base = np.array([L[META + "arm_base_x"][i], L[f"q{i}"][k, 0]])
+            carriage.set_xy(base - [0.5 * w, 0.5 * h])
+            rod.set_data(*np.column_stack([base, L[f"x_ee{i}"][k]]))
+            tip.center = L[f"x_ee{i}"][k]
+        points, normals, theta = contacts(L, k)
+        for box in self.boxes:
+            box.set_xy(box_corners(L["x_obj"][k], L[META + "box_size"], theta))
+        for ref, tirt, ref_m, tirt_m in self.paths:
+            ref.set_data(*L["x_ref"][:k + 1].T)
+            tirt.set_data(*L["x_t"][:k + 1].T)
+            ref_m.set_data(*L["x_ref"][k:k + 1].T)
+            tirt_m.set_data(*L["x_t"][k:k + 1].T)
+        for i in (0, 1):
+            self.cones[i].set_xy(cone_polygon(points[i], normals[i], float(L[META + "mu"]), self.cone_len))
+            self.arrows[i].set_positions(points[i], points[i] + self.m_per_n * L[f"f_contact{i}"][k])
+        c = L["x_obj"][k]
+        if np.all(np.isfinite(c)):
+            self.ax1.set(xlim=(c[0] - self.half, c[0] + self.half), ylim=(c[1] - self.half, c[1] + self.half))
+            self.window.set_xy(c - self.half)
+        turned = f"   θ = {theta:+.4f} rad" if self.turns else ""
+        self.time.set_text(f"{self.title}   t = {L['t'][k]:6.3f} s{turned}")
+
+
+def animate(run_dir, out=None, fps=20, speed=1.0) -> Path:
+    """Draws the run in run_dir (its log.npz) to `out` (default
+    run_dir/animation.gif; .gif with Pillow, .mp4 with ffmpeg), one frame
+    per speed/fps simulated seconds, played at fps. Returns out's path.
+    Raises ScenarioError, before writing anything, on bad arguments."""
+    _positive("--fps", fps)
+    _positive("--speed", speed)
+    run_dir = Path(run_dir)
+    out = run_dir / "animation.gif" if out is None else Path(out)
+    if out.suffix.lower() not in (".gif", ".mp4"):
+        raise ScenarioError(f"--out {out}: must end in .gif or .mp4")
+    if out.suffix.lower() == ".mp4" and not animation.FFMpegWriter.isAvailable():
+        raise ScenarioError(f"--out {out}: an .mp4 needs ffmpeg, which is not installed (write a .gif)")
+    L = load_log(run_dir)
+    frames = frame_indices(L["t"], fps, speed)
+    scene = Scene(L, title=f"{run_dir.resolve().name}  (speed x{speed:g})")
+    writer = (animation.PillowWriter(fps=fps) if out.suffix.lower() == ".gif"
+              else animation.FFMpegWriter(fps=fps))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        with atomic_path(out) as tmp, writer.saving(scene.fig, str(tmp), dpi=80):
+            for k in frames:
+                scene.update(k)
+                writer.grab_frame()
+    finally:
+        plt.close(scene.fig)
+    return out
+
+
+def add_arguments(p, _scenario_args=None):
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run's output folder (with log.npz)")
+    p.add_argument("--out", type=Path, default=None, help="GIF or .mp4 file (default: RUN_DIR/animation.gif)")
+    p.add_argument("--fps", type=float, default=20.0, help="frames per second (default: %(default)s)")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="simulated seconds per wall-clock second (default: %(default)s)")
+
+
+def main(args) -> int:
+    print(animate(args.run_dir, args.out, args.fps, args.speed))
+    return 0

@@ -1,0 +1,184 @@
+"""Writing a run's folder: log.npz, log.csv, summary.json, figures. Every
+file is written to a temporary name and renamed, so a reader never sees a
+half-written file (an interrupted write can leave some of a run's files
+missing, never a truncated one)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from dualarm_drake.scenario.config import ScenarioError, dump_scenario
+
+#: Files a run writes; an output folder holding any of them is not
+#: overwritten without overwrite=True.
+RUN_FILES = ("log.npz", "log.csv", "summary.json", "scenario.yaml",
+             "fig5_trajectories.png", "time_histories.png", "animation.gif")
+#: Columns of log.csv: the components of a signal by its width, and the
+#: signals whose components are named otherwise.
+AXES = {2: ("x", "y"), 3: ("x", "y", "theta")}
+COMPONENTS = {"f_face0": ("n", "t"), "f_face1": ("n", "t")}
+#: Prefix of log.npz's keys that are not time series (log_metadata, and the
+#: distributor's run statistics at the end, metrics.collect_logs); log.csv
+#: skips them.
+META = "meta_"
+
+
+def prepare_out_dir(out_dir: Path, *, overwrite: bool) -> Path:
+    """The output folder, made and checked writable before the run
+    (ScenarioError, one line, otherwise). An earlier run's files are
+    kept unless ``overwrite``; write_run removes them before it writes."""
+    out_dir = Path(out_dir)
+    existing = [f for f in RUN_FILES if (out_dir / f).exists()]
+    if existing and not overwrite:
+        raise ScenarioError(
+            f"--out {out_dir}: already holds {', '.join(existing)}; pass --overwrite "
+            "to replace them, or choose another folder")
+    return writable_dir(out_dir)
+
+
+def writable_dir(out_dir: Path) -> Path:
+    """``out_dir``, made if missing and checked writable, or ScenarioError
+    (one line) before anything is built or run."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ScenarioError(f"--out {out_dir}: exists and is not a folder")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out_dir):
+            pass
+    except OSError as e:
+        raise ScenarioError(f"--out {out_dir}: cannot be written ({e.strerror or e})") from None
+    return out_dir
+
+
+@contextlib.contextmanager
+def atomic_path(path: Path):
+    """Yields a temporary path beside ``path``; renames it onto ``path`` on
+    success, removes it on failure."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 is not what a results file wants
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_text(path: Path, text: str):
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+def save_figure(fig, path: Path):
+    """A matplotlib figure written atomically as PNG (110 dpi), then closed."""
+    import matplotlib.pyplot as plt
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def write_json(path: Path, data):
+    write_text(path, json.dumps(data, indent=2, default=_json_default, allow_nan=False) + "\n")
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {o!r}")
+
+
+def finite_or_none(data):
+    """JSON has no NaN: a non-finite figure becomes null (never silently a
+    number)."""
+    if isinstance(data, dict):
+        return {k: finite_or_none(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [finite_or_none(v) for v in data]
+    if isinstance(data, (float, np.floating)) and not np.isfinite(data):
+        return None
+    return data
+
+
+#: The logged signals with one column per task axis x, y, theta.
+THREE_AXIS = ("u", "s", "integral", "u_tilde")
+
+
+def csv_columns(logs: dict):
+    """(header names, 2-D array) of every logged signal, one column per
+    component: x_ref_x, x_ref_y, u_theta, f_face0_n, tau_0 ... tau_3, t."""
+    names, cols = [], []
+    for key, arr in logs.items():
+        if key.startswith(META):
+            continue
+        arr = np.asarray(arr, float)
+        if arr.ndim == 1:
+            names.append(key)
+            cols.append(arr[:, None])
+        else:
+            width = arr.shape[1]
+            suffix = COMPONENTS.get(key) or (AXES.get(width) if key in THREE_AXIS or width == 2
+                                             else None) or [str(i) for i in range(width)]
+            names += [f"{key}_{s}" for s in suffix]
+            cols.append(arr)
+    return names, np.hstack(cols) if cols else np.zeros((0, 0))
+
+
+def log_metadata(scenario) -> dict:
+    """log.npz's geometry keys (prefixed META), so that a run can be drawn
+    from log.npz alone (animate.py):
+        meta_arm_base_x (2,) [m]: x of each arm's joint-1 axis (plant.model.ARM_BASE_X)
+        meta_link1_size (2,) [m]: the joint-1 carriage's visual box, x by y (models/dual_arm.sdf)
+        meta_fingertip_radius (2,) [m]: arm0, arm1 fingertip radii
+        meta_box_size (2,) [m]: the box's width (x) and height (y), object.size
+        meta_mu () : the plant's Coulomb friction coefficient contact.mu (eqs 23-24)
+    """
+    import xml.etree.ElementTree as ET
+    from dualarm_drake.station.plant import ARM_BASE_X, MODEL_FILE
+    link1 = ET.parse(MODEL_FILE).getroot().find(".//link[@name='arm0_link1']/visual/geometry/box/size")
+    return {f"{META}arm_base_x": np.array(ARM_BASE_X, float),
+            f"{META}link1_size": np.array(link1.text.split()[:2], float),
+            f"{META}fingertip_radius": np.array([scenario.arm0.fingertip_radius,
+                                                 scenario.arm1.fingertip_radius], float),
+            f"{META}box_size": np.array(scenario.object.size, float),
+            f"{META}mu": np.array(scenario.contact.mu, float)}
+
+
+def write_run(run, out_dir: Path, *, figures: bool = True):
+    out_dir = Path(out_dir)
+    # An earlier run's files (--overwrite) go first, once this run has its
+    # results: none of them (a figure of other settings, an animation of
+    # another motion) may stand beside this run's logs.
+    for name in RUN_FILES:
+        with contextlib.suppress(FileNotFoundError):
+            (out_dir / name).unlink()
+    with atomic_path(out_dir / "log.npz") as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, **run.logs, **log_metadata(run.scenario))
+    names, table = csv_columns(run.logs)
+    buf = io.StringIO()
+    np.savetxt(buf, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    write_text(out_dir / "log.csv", buf.getvalue())
+    write_text(out_dir / "scenario.yaml", dump_scenario(run.scenario))
+    summary = dict(run.summary)
+    if figures:
+        try:
+            from dualarm_drake.report import plots
+            plots.fig5_trajectories(run, out_dir / "fig5_trajectories.png")
+            plots.time_histories(run, out_dir / "time_histories.png")
+        except Exception as e:  # a figure must not cost the logs
+            summary["figure_error"] = f"{type(e).__name__}: {e}"
+    write_json(out_dir / "summary.json", finite_or_none(summary))

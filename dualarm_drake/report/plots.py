@@ -1,0 +1,377 @@
+"""Figures of a run (matplotlib, Agg: no display needed)."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from dualarm_drake.controller.laws.grasp_matrix import face_components  # noqa: E402
+from dualarm_drake.report.files import save_figure  # noqa: E402
+
+
+def load_run(run_dir):
+    """A run folder (log.npz, summary.json, scenario.yaml) as an object with
+    the .scenario, .logs and .summary the figures read, so that they can be
+    drawn again without simulating (the meta_ keys are left out of .logs)."""
+    import json
+    import types
+    from pathlib import Path
+    from dualarm_drake.report.files import META
+    from dualarm_drake.scenario.config import scenario_from_yaml
+    run_dir = Path(run_dir)
+    with np.load(run_dir / "log.npz") as f:
+        logs = {k: f[k] for k in f.files if not k.startswith(META)}
+    return types.SimpleNamespace(scenario=scenario_from_yaml((run_dir / "scenario.yaml").read_text()),
+                                 logs=logs, summary=json.loads((run_dir / "summary.json").read_text()))
+
+
+#: Instants at which the trajectory figure draws the box and the fingertips
+#: (evenly spaced in time over the run, the first and last sample included).
+POSE_COUNT = 6
+BOX_COLOR = "#d9822b"  # animate.Scene's box
+ARM_COLORS = ("C0", "C2")
+
+
+def pose_indices(t, count=POSE_COUNT):
+    """Indices of the logged samples nearest to `count` instants evenly
+    spaced over [t[0], t[-1]] (fewer when the log is shorter)."""
+    t = np.asarray(t, float)
+    if len(t) == 0:
+        return np.zeros(0, int)
+    want = np.linspace(t[0], t[-1], count)
+    return np.unique(np.clip(np.searchsorted(t, want), 0, len(t) - 1))
+
+
+def _draw_pose(ax, L, k, size, radii, *, alpha=0.35, zorder=3, label=True):
+    """The box (object.size at x_obj, turned by theta_obj) and both
+    fingertips at sample k; returns the box's patch."""
+    from matplotlib import patches
+    from dualarm_drake.report.animate import box_corners
+    box = ax.add_patch(patches.Polygon(box_corners(L["x_obj"][k], size, L["theta_obj"][k]),
+                                       closed=True, fc=BOX_COLOR, ec="k", lw=0.8, alpha=alpha,
+                                       zorder=zorder, label="box at the marked instants" if label else None))
+    for i in (0, 1):
+        ax.add_patch(patches.Circle(L[f"x_ee{i}"][k], radii[i], fc=ARM_COLORS[i], ec="k", lw=0.5,
+                                    zorder=zorder + 0.5,
+                                    label=f"fingertip {i}" if label else None))
+    return box
+
+
+def trajectories_figure(run):
+    """The paper's Fig. 5: paths of arm 0's and arm 1's end-effectors and of
+    the object, with the reference line; beyond the paper, the box drawn to
+    scale (object.size at x_obj, turned by theta_obj) with both fingertips
+    at POSE_COUNT instants, and an inset close-up of the last instant with
+    the box's reference pose (x_r, theta_r) outlined. Returns the figure
+    (the caller saves or closes it)."""
+    from matplotlib import patches
+    from dualarm_drake.report.animate import box_corners
+    L, sc = run.logs, run.scenario
+    size = np.asarray(sc.object.size, float)
+    radii = (sc.arm0.fingertip_radius, sc.arm1.fingertip_radius)
+    fig, ax = plt.subplots(figsize=(6.4, 6.0))
+    wp = np.asarray(sc.reference.waypoints)
+    ax.plot(wp[:, 0], wp[:, 1], "k:", lw=1, label="reference path $x_r$")
+    ax.plot(L["x_ee0"][:, 0], L["x_ee0"][:, 1], "C0-", lw=2, label="arm 0 end-effector")
+    ax.plot(L["x_ee1"][:, 0], L["x_ee1"][:, 1], "C2-", lw=2, label="arm 1 end-effector")
+    ax.plot(L["x_obj"][:, 0], L["x_obj"][:, 1], "C1--", lw=2, label="object (plant)")
+    ks = [k for k in pose_indices(L["t"]) if np.all(np.isfinite(L["x_obj"][k]))
+          and np.isfinite(L["theta_obj"][k])]
+    for n, k in enumerate(ks):
+        _draw_pose(ax, L, k, size, radii, label=n == 0)
+        ax.annotate(f"{L['t'][k]:.3g} s", L["x_obj"][k] + [0.6 * size.max(), -0.6 * size.max()],
+                    fontsize=7, ha="left", va="top")
+    # The view holds what the run reached (a short or stopped run covers
+    # part of the path; the rest of the reference line leaves the view).
+    pts = np.vstack([L["x_ee0"], L["x_ee1"], L["x_obj"], L["x_ref"]])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts):  # a square view, to scale
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        c, half = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo))
+        half += max(0.05 * half, 1.5 * float(size.max()))
+        ax.set(xlim=(c[0] - half, c[0] + half), ylim=(c[1] - half, c[1] + half))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", adjustable="box")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+    s = run.summary
+    title = (f"{sc.name}: mode {sc.controller.mode}, "
+             f"final error {1e3 * s['final_position_error']:.3f} mm")
+    if sc.object.rotation == "free":
+        err = s.get("orientation_final_error")
+        title += (f"\nθ final {L['theta_obj'][-1]:+.4f} rad, |θ_r − θ| final "
+                  f"{'-' if err is None else format(1e3 * err, '.3g')} mrad")
+    else:
+        title += "\n(object.rotation = locked: the box does not turn)"
+    ax.set_title(title, fontsize=10)
+    if ks:
+        k = ks[-1]
+        inset = ax.inset_axes([0.6, 0.03, 0.38, 0.38])
+        _draw_pose(inset, L, k, size, radii, alpha=0.8, label=False)
+        inset.add_patch(patches.Polygon(box_corners(L["x_ref"][k], size, L["theta_ref"][k]),
+                                        closed=True, fill=False, ec="k", ls="--", lw=1, zorder=5))
+        half = 0.75 * size.max() + max(radii) + 0.02
+        c = L["x_obj"][k]
+        inset.set(xlim=(c[0] - half, c[0] + half), ylim=(c[1] - half, c[1] + half), aspect="equal")
+        inset.tick_params(labelsize=6)
+        inset.set_title(f"t = {L['t'][k]:.3g} s; dashed: reference pose (x_r, θ_r)", fontsize=7)
+    return fig
+
+
+def fig5_trajectories(run, path):
+    """trajectories_figure(run), saved to path."""
+    save_figure(trajectories_figure(run), path)
+
+
+#: Share plots mask samples whose |f_d,j| is below this fraction of the
+#: box's modelled weight m^0 g: f_di,j / f_d,j is meaningless near 0.
+SHARE_MIN_FRACTION = 0.1
+#: Share axis range: a share outside it (an arm pushing against the other
+#: more than the axis needs) is drawn at the edge.
+SHARE_RANGE = (-0.5, 1.5)
+
+
+def load_shares(f_d, f_di, min_force):
+    """f_di,j / f_d,j per axis, NaN where |f_d,j| < min_force, clipped to
+    SHARE_RANGE: arm i's share of the load along each axis (chi of eq 9
+    without the internal force, which the QP absorbs), readable where chi
+    spikes as f_d,j crosses 0."""
+    f_d, f_di = np.asarray(f_d, float), np.asarray(f_di, float)
+    big = np.abs(f_d) >= min_force
+    share = np.divide(f_di, f_d, out=np.full(f_d.shape, np.nan), where=big)
+    return np.clip(share, *SHARE_RANGE)
+
+
+def _clipped_note(values, lim, what="transients"):
+    """' (<what> up to <peak> clipped)' when |values| exceeds lim, else ''."""
+    finite = np.asarray(values, float)[np.isfinite(values)]
+    peak = float(np.max(np.abs(finite))) if finite.size else 0.0
+    return f" ({what} up to {peak:.3g} clipped)" if peak > lim else ""
+
+
+def _panel_tracking(ax, run):
+    L = run.logs
+    ax.semilogy(L["t"], np.maximum(L["tracking_error"], 1e-12), label="|x_r - x_obj|")
+    ax.semilogy(L["t"], np.maximum(L["tirt_error"], 1e-12), label="|x_t - x_obj| (TIRT error)")
+    ax.set_ylabel("tracking error [m]")
+    ax.legend(loc="upper right")
+
+
+def _panel_u(ax, run):
+    L = run.logs
+    for j, axis in enumerate("xy"):
+        ax.plot(L["t"], L["u"][:, j], label=f"u_{axis}")
+    ax.set_ylabel("u [m/s²]")
+    ax.legend(loc="upper right")
+
+
+def _panel_s(ax, run):
+    L = run.logs
+    phi = np.asarray(run.summary["boundary_layer"])
+    for j, (axis, c) in enumerate((("x", "C0"), ("y", "C1"))):
+        ax.plot(L["t"], L["s"][:, j], c, label=f"s_{axis}")
+        ax.axhline(phi[j], color=c, ls="--", lw=0.8, label=f"±φ_{axis} (boundary layer)")
+        ax.axhline(-phi[j], color=c, ls="--", lw=0.8)
+    lim = 5 * np.max(phi[:2])
+    ax.set_ylim(-lim, lim)
+    ax.set_ylabel("s [m/s]")
+    ax.legend(loc="upper right")
+
+
+def _panel_u_tilde(ax, run):
+    L = run.logs
+    ub = np.asarray(run.summary["u_tilde_ub"])
+    for j, (axis, c) in enumerate((("x", "C0"), ("y", "C1"))):
+        ax.plot(L["t"], L["u_tilde"][:, j], c, lw=1,
+                label=rf"$\tilde u_{axis} = a'_{axis} - \ddot x_{axis}$")
+        ax.axhline(ub[j], color=c, ls="--", lw=0.8, label=rf"$\pm\tilde u^{{ub}}_{axis}$")
+        ax.axhline(-ub[j], color=c, ls="--", lw=0.8)
+    lim = 1.3 * max(float(np.max(ub[:2])), 1e-3)
+    ax.set_ylim(-lim, lim)
+    ax.set_ylabel(r"$\tilde u$ [m/s²]")
+    ax.set_title("realised perturbation (eq 82) against its bound (eq 92)"
+                 + _clipped_note(L["u_tilde"][:, :2], lim, "contact transients"),
+                 fontsize=9)
+    ax.legend(loc="upper right", ncol=2, fontsize=8)
+
+
+def _panel_orientation(ax, run):
+    """theta_r, theta_t, theta (plant) [rad]; theta_r - theta on a twin axis [mrad]."""
+    L = run.logs
+    t = L["t"]
+    ax.plot(t, L["theta_ref"], "k-", lw=0.8, label="θ_r (reference)")
+    ax.plot(t, L["theta_t"], "m--", lw=1.2, label="θ_t (TIRT)")
+    ax.plot(t, L["theta_obj"], "C1", lw=1.8, label="θ (plant)")
+    ax.set_ylabel("orientation [rad]")
+    twin = ax.twinx()
+    twin.plot(t, 1e3 * L["orientation_error"], "C3", lw=0.8, alpha=0.8, label="θ_r − θ (right)")
+    twin.set_ylabel("θ_r − θ [mrad]", color="C3")
+    twin.tick_params(axis="y", colors="C3")
+    lines = ax.get_legend_handles_labels()
+    more = twin.get_legend_handles_labels()
+    ax.legend(lines[0] + more[0], lines[1] + more[1], loc="upper left", ncol=4, fontsize=8)
+    ax.set_title("box orientation (beyond the paper: object.rotation = free)", fontsize=9)
+
+
+def _panel_theta_axis(ax, run):
+    """The theta axis's sliding controller: s_theta against +-phi_theta
+    (left) and u_theta, u~_theta against +-ut_ub_theta (right, rad/s^2)."""
+    L = run.logs
+    t = L["t"]
+    phi = float(np.asarray(run.summary["boundary_layer"])[2])
+    ub = float(np.asarray(run.summary["u_tilde_ub"])[2])
+    ax.plot(t, L["s"][:, 2], "C4", lw=1.2, label="s_θ (left)")
+    ax.axhline(phi, color="C4", ls="--", lw=0.8, label="±φ_θ")
+    ax.axhline(-phi, color="C4", ls="--", lw=0.8)
+    s_lim = 5 * phi
+    ax.set_ylim(-s_lim, s_lim)
+    ax.set_ylabel("s_θ [rad/s]", color="C4")
+    ax.tick_params(axis="y", colors="C4")
+    twin = ax.twinx()
+    twin.plot(t, L["u"][:, 2], "C5", lw=1.2, label="u_θ (right)")
+    twin.plot(t, L["u_tilde"][:, 2], "C8", lw=0.8, label=r"$\tilde u_\theta$ (right)")
+    twin.axhline(ub, color="C8", ls=":", lw=1, label=r"$\pm\tilde u^{ub}_\theta$")
+    twin.axhline(-ub, color="C8", ls=":", lw=1)
+    finite_u = L["u"][:, 2][np.isfinite(L["u"][:, 2])]
+    u_lim = 1.3 * max(ub, float(np.max(np.abs(finite_u), initial=0.0)), 1e-3)
+    twin.set_ylim(-u_lim, u_lim)
+    twin.set_ylabel("u_θ, ũ_θ [rad/s²]")
+    lines, more = ax.get_legend_handles_labels(), twin.get_legend_handles_labels()
+    ax.legend(lines[0] + more[0], lines[1] + more[1], loc="upper left", ncol=5, fontsize=7)
+    notes = [n for n in (_clipped_note(L["s"][:, 2], s_lim, "s_θ")[2:-1],
+                         _clipped_note(L["u_tilde"][:, 2], u_lim, "ũ_θ")[2:-1]) if n]
+    ax.set_title("θ axis: s_θ and u_θ (eqs 87, 97), ũ_θ against its bound (eq 92)"
+                 + (f" ({'; '.join(notes)})" if notes else ""), fontsize=9)
+
+
+def _panel_moment(ax, run):
+    """m_d (the object law's desired moment), the measured contact forces'
+    moment about the box centre m_contact and the applied torque
+    disturbance (when any)."""
+    L, sc = run.logs, run.scenario
+    t = L["t"]
+    ax.plot(t, L["m_d"], "C3", lw=1.2, label="m_d (desired)")
+    ax.plot(t, L["m_contact"], "C0", lw=1, label="m_contact (measured contact forces)")
+    if np.any(L["torque_disturbance"] != 0):
+        ax.plot(t, L["torque_disturbance"], "k:", lw=1, label="torque disturbance")
+    ax.axhline(0.0, color="0.5", lw=0.6)
+    ax.set_ylabel("moment about the box centre [N m]")
+    notes = []
+    if sc.object.rotation == "locked":
+        notes.append("object.rotation = locked: the rails absorb the moment")
+    elif not sc.moment_balance():
+        notes.append("distributor.moment_balance = false: the distributor ignores m_d")
+    ax.set_title("moment on the box" + (f" ({'; '.join(notes)})" if notes else ""), fontsize=9)
+    ax.legend(loc="upper right", ncol=3, fontsize=8)
+
+
+def _panel_tangential(ax, run):
+    """Each arm's desired tangential force against its friction cone, in the
+    frame of the face it touches (face_components; turned by the plant's
+    theta_obj, so for a locked box f_t = f_y and f_n = +-f_x as before)."""
+    L, s = run.logs, run.scenario
+    t = L["t"]
+    mu_qp = s.controller_mu() / s.distributor.friction_safety_factor
+    for i, c in ((0, "C0"), (1, "C2")):
+        fn, ft = face_components(L[f"f_d{i}"], L["theta_obj"], i)
+        ax.plot(t, ft, c, label=f"f_d{i},t (along the face)")
+        ax.plot(t, mu_qp * fn, c + "--", lw=0.8, label=f"±μ/SF f_d{i},n (cone)")
+        ax.plot(t, -mu_qp * fn, c + "--", lw=0.8)
+    ax.set_ylabel("tangential force [N]")
+    if s.object.rotation == "free":
+        ax.set_title("desired forces in each face's frame (turned by θ)", fontsize=9)
+    ax.legend(loc="upper right", ncol=2)
+
+
+def _panel_contact(ax, run):
+    L = run.logs
+    for key, c in (("0", "C0"), ("1", "C2")):
+        for j, ls in ((0, "-"), (1, ":")):
+            ax.plot(L["t"], L[f"f_contact{key}"][:, j], c, ls=ls, lw=1.5,
+                    label=f"measured f_arm{key}{'xy'[j]}")
+            ax.plot(L["t"], L[f"f_d{key}"][:, j], "k", ls=ls, lw=0.6,
+                    label=f"desired f_d{key}{'xy'[j]}" if key == "0" else None)
+    ax.set_ylabel("contact force [N]")
+    ax.legend(loc="upper right", ncol=3, fontsize=7)
+
+
+def _panel_share(ax, run):
+    L, s = run.logs, run.scenario
+    # Along x the squeeze dominates f_dix (the share is far outside
+    # [0, 1] whenever defined; the contact-force panel shows it).
+    min_force = SHARE_MIN_FRACTION * s.model_object_mass() * s.plant.gravity
+    for key, c in (("0", "C0"), ("1", "C2")):
+        share = load_shares(L["f_d"], L[f"f_d{key}"], min_force)
+        ax.plot(L["t"], share[:, 1], c, lw=1.5, label=f"f_d{key}y / f_dy (arm {key})")
+    ax.set_ylim(SHARE_RANGE[0] - 0.05, SHARE_RANGE[1] + 0.05)
+    ax.set_ylabel("share of f_dy")
+    ax.set_title(f"each arm's share of the vertical load, where |f_dy| >= {min_force:.3g} N "
+                 f"({SHARE_MIN_FRACTION:g} m⁰g), clipped to [{SHARE_RANGE[0]:g}, "
+                 f"{SHARE_RANGE[1]:g}]; along x the squeeze dominates; χ is in the logs",
+                 fontsize=8)
+    ax.legend(loc="upper right", ncol=4, fontsize=8)
+
+
+#: The panels of time_histories.png: (name, drawing function).
+PANELS = {"tracking": _panel_tracking, "u": _panel_u, "s": _panel_s, "u_tilde": _panel_u_tilde,
+          "orientation": _panel_orientation, "theta_axis": _panel_theta_axis,
+          "moment": _panel_moment, "tangential": _panel_tangential,
+          "contact": _panel_contact, "share": _panel_share}
+
+def panel_layout(run):
+    """The panels time_histories draws, as columns of PANELS names.
+
+    A box free to turn (object.rotation = free): two columns, the
+    translation's (tracking error, u, s, u~, load share) and the
+    orientation's and forces' (theta, the theta axis's s, u, u~, the
+    moment, the tangential and contact forces). A locked box (theta = 0
+    throughout, the paper's model): one column without the orientation
+    panels (zeros at full scale say nothing), with the moment panel (the
+    moment the rails absorb, m_d being 0)."""
+    if run.scenario.object.rotation == "free":
+        return [["tracking", "u", "s", "u_tilde", "share"],
+                ["orientation", "theta_axis", "moment", "tangential", "contact"]]
+    return [["tracking", "u", "s", "u_tilde", "tangential", "contact", "share", "moment"]]
+
+
+def time_histories_figure(run):
+    """Tracking error, u and s with the boundary layer, the realised
+    perturbation u~ against +-ut_ub, the arms' forces against their
+    friction-cone bounds, measured against desired contact forces, and
+    each arm's share of f_dy (chi, which spikes to ~1e4 where f_dx
+    crosses 0, is left to the logs); for a free box also theta_r, theta_t
+    and theta with the orientation error, the theta axis's s, u and u~,
+    and the moment (m_d, m_contact when logged). panel_layout says which
+    panels go where. Returns the figure (the caller saves or closes it)."""
+    columns = panel_layout(run)
+    nrows, ncols = max(len(c) for c in columns), len(columns)
+    width = 9.0 if ncols == 1 else 16.0
+    fig, axes = plt.subplots(nrows, ncols, figsize=(width, 0.8 + 2.45 * nrows), sharex=True,
+                             squeeze=False)
+    for j, names in enumerate(columns):
+        for i in range(nrows):
+            ax = axes[i, j]
+            if i >= len(names):
+                ax.set_visible(False)
+                continue
+            PANELS[names[i]](ax, run)
+            ax.grid(True, alpha=0.3)
+            ax.set_gid(names[i])  # names the panel (tests find it by this)
+        axes[len(names) - 1, j].set_xlabel("t [s]")
+        axes[len(names) - 1, j].xaxis.set_tick_params(labelbottom=True)
+    s = run.scenario
+    rotation = ("box free to turn" if s.object.rotation == "free"
+                else "box locked (θ = 0: orientation panels omitted)")
+    height = fig.get_figheight()
+    fig.suptitle(f"{s.name}: mode {s.controller.mode}, {rotation}")
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.3 / height))  # room for the suptitle
+    return fig
+
+
+def time_histories(run, path):
+    """time_histories_figure(run), saved to path."""
+    save_figure(time_histories_figure(run), path)

@@ -1,0 +1,296 @@
+"""Validation of a :class:`~dualarm_drake.scenario.config.Scenario`: every field
+checked before anything is built or written.
+
+:func:`validate_scenario` raises :class:`ScenarioError` naming the first bad
+field, its value and the allowed range, as one line
+("object.mass = -1: must be > 0").
+"""
+
+from __future__ import annotations
+
+import math
+import typing
+
+if typing.TYPE_CHECKING:
+    from dualarm_drake.scenario.config import ArmConfig, Scenario
+
+
+class ScenarioError(ValueError):
+    """A scenario field is missing, unknown, of the wrong type or out of range."""
+
+
+def _fail(path: str, value, allowed: str):
+    raise ScenarioError(f"{path} = {value!r}: must be {allowed}")
+
+
+def _finite(path, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        _fail(path, value, "a number")
+    if not math.isfinite(value):
+        _fail(path, value, "a finite number")
+
+
+def _whole(ratio) -> bool:
+    """Whether a ratio of two times (a period over a step) is a whole
+    number, to rounding."""
+    return abs(ratio - round(ratio)) <= 1e-9
+
+
+def _positive(path, value):
+    _finite(path, value)
+    if value <= 0:
+        _fail(path, value, "> 0")
+
+
+def _nonneg(path, value):
+    _finite(path, value)
+    if value < 0:
+        _fail(path, value, ">= 0")
+
+
+def _vector(path, value, n=2, check=_finite):
+    if not isinstance(value, list) or len(value) != n:
+        _fail(path, value, f"a list of {n} numbers")
+    for i, v in enumerate(value):
+        check(f"{path}[{i}]", v)
+
+
+def _choice(path, value, allowed):
+    if value not in allowed:
+        _fail(path, value, "one of " + ", ".join(repr(a) for a in allowed))
+
+
+def validate_scenario(s: Scenario) -> None:
+    """Checks every field; raises ScenarioError naming the first bad one."""
+    from dualarm_drake.controller.distribution.energy_qp import SOLVERS
+    from dualarm_drake.controller.laws.estimator import SOURCES
+    from dualarm_drake.controller.laws.sliding import MODES
+    from dualarm_drake.station.disturbance import KINDS
+    if not isinstance(s.name, str):
+        _fail("name", s.name, "a string")
+    _positive("duration", s.duration)
+    if isinstance(s.seed, bool) or not isinstance(s.seed, int) or not 0 <= s.seed < 2 ** 32:
+        _fail("seed", s.seed, "an integer in [0, 4294967295] (Drake's RandomGenerator)")
+
+    o = s.object
+    _positive("object.mass", o.mass)
+    _vector("object.size", o.size, check=_positive)
+    _positive("object.depth", o.depth)
+    _vector("object.initial_position", o.initial_position)
+    _choice("object.rotation", o.rotation, ("locked", "free"))
+    if o.inertia is not None:
+        _positive("object.inertia", o.inertia)
+    free = o.rotation == "free"
+
+    for name in ("arm0", "arm1"):
+        a: ArmConfig = getattr(s, name)
+        _positive(f"{name}.link1_mass", a.link1_mass)
+        _positive(f"{name}.link2_mass", a.link2_mass)
+        _positive(f"{name}.fingertip_radius", a.fingertip_radius)
+        if a.fingertip_radius > 0.5 * min(o.size):
+            _fail(f"{name}.fingertip_radius", a.fingertip_radius,
+                  f"<= half the box's smaller side ({0.5 * min(o.size)})")
+        _finite(f"{name}.joint_lower", a.joint_lower)
+        _finite(f"{name}.joint_upper", a.joint_upper)
+        if a.joint_upper <= a.joint_lower:
+            _fail(f"{name}.joint_upper", a.joint_upper,
+                  f"> {name}.joint_lower ({a.joint_lower})")
+        if a.effort_limit is not None:
+            _positive(f"{name}.effort_limit", a.effort_limit)
+        _positive(f"{name}.model_mass_scale", a.model_mass_scale)
+        _nonneg(f"{name}.joint_damping", a.joint_damping)
+
+    from dualarm_drake.station.plant import fingertip_positions_from_joints
+    for i, name in enumerate(("arm0", "arm1")):
+        q = getattr(s, name).initial_joint_positions
+        if q is None:
+            continue
+        _vector(f"{name}.initial_joint_positions", q)
+        tip = fingertip_positions_from_joints(i, q)
+        r = getattr(s, name).fingertip_radius
+        face = o.initial_position[0] + (-0.5 if i == 0 else 0.5) * o.size[0]
+        gap = (face - tip[0]) * (1 if i == 0 else -1) - r  # > 0: apart
+        if not -0.25 * r <= gap <= 1e-9:
+            _fail(f"{name}.initial_joint_positions", q,
+                  f"a pose whose fingertip touches the box: it is {gap:+.4g} m from "
+                  f"the box face (allowed: 0 down to -{0.25 * r:g} m of penetration)")
+        if abs(tip[1] - o.initial_position[1]) > 0.5 * o.size[1]:
+            _fail(f"{name}.initial_joint_positions", q,
+                  f"a pose whose fingertip is on the box face: y = {tip[1]:g} is off "
+                  f"the face (|y - {o.initial_position[1]}| <= {0.5 * o.size[1]})")
+
+    c = s.contact
+    _nonneg("contact.mu", c.mu)
+    if c.controller_mu is not None:
+        _nonneg("contact.controller_mu", c.controller_mu)
+    _choice("contact.model", c.model, ("point", "hydroelastic"))
+    _positive("contact.stiffness", c.stiffness)
+    _nonneg("contact.dissipation", c.dissipation)
+    _positive("contact.relaxation_time", c.relaxation_time)
+    _positive("contact.hydroelastic_modulus", c.hydroelastic_modulus)
+
+    p = s.plant
+    _positive("plant.time_step", p.time_step)
+    if p.time_step > 0.01:
+        _fail("plant.time_step", p.time_step, "<= 0.01 s for stiff contact")
+    _choice("plant.discrete_contact_approximation",
+            p.discrete_contact_approximation, ("sap", "similar", "lagged"))
+    _positive("plant.gravity", p.gravity)
+
+    k = s.controller
+    _choice("controller.mode", k.mode, MODES)
+    for key in ("kp", "kv", "B", "C", "eta", "omega_max"):
+        _vector(f"controller.{key}", getattr(k, key), check=_positive)
+    if k.u_tilde_ub is not None:
+        _vector("controller.u_tilde_ub", k.u_tilde_ub, check=_nonneg)
+    if k.control_period is not None:
+        _positive("controller.control_period", k.control_period)
+        ratio = k.control_period / p.time_step
+        if ratio < 1 - 1e-9:
+            _fail("controller.control_period", k.control_period,
+                  f">= plant.time_step ({p.time_step})")
+        if not _whole(ratio):
+            _fail("controller.control_period", k.control_period,
+                  f"an integer multiple of plant.time_step ({p.time_step})")
+    T = s.control_period()
+    if s.duration < T * (1 - 1e-9):
+        _fail("duration", s.duration, f">= the control period ({T} s): at least one step")
+    for i, w in enumerate(k.omega_max):
+        if w * T > 0.5:
+            _fail(f"controller.omega_max[{i}]", w,
+                  f"<= 0.5 / control_period = {0.5 / T:g} rad/s (the control "
+                  "rate cannot realise a faster boundary layer)")
+    if k.model_object_mass is not None:
+        _positive("controller.model_object_mass", k.model_object_mass)
+    ko = k.orientation
+    for key in ("kp", "kv", "B", "C", "eta", "omega_max"):
+        _positive(f"controller.orientation.{key}", getattr(ko, key))
+    if ko.u_tilde_ub is not None:
+        _nonneg("controller.orientation.u_tilde_ub", ko.u_tilde_ub)
+    if ko.omega_max * T > 0.5:
+        _fail("controller.orientation.omega_max", ko.omega_max,
+              f"<= 0.5 / control_period = {0.5 / T:g} rad/s (the control "
+              "rate cannot realise a faster boundary layer)")
+
+    d = s.distributor
+    _choice("distributor.solver", d.solver, SOLVERS)
+    for key in ("friction_constraints", "paper_tau_prime", "compiled_warm_start"):
+        if not isinstance(getattr(d, key), bool):
+            _fail(f"distributor.{key}", getattr(d, key), "true or false")
+    _finite("distributor.friction_safety_factor", d.friction_safety_factor)
+    if d.friction_safety_factor < 1:
+        _fail("distributor.friction_safety_factor", d.friction_safety_factor, ">= 1")
+    _nonneg("distributor.min_normal_force", d.min_normal_force)
+    _vector("distributor.internal_force", d.internal_force)
+    if d.tangential_margin is not None:
+        _vector("distributor.tangential_margin", d.tangential_margin, check=_nonneg)
+    if d.normal_margin is not None:
+        _vector("distributor.normal_margin", d.normal_margin, check=_nonneg)
+    if d.squeeze_release_rate is not None:
+        _positive("distributor.squeeze_release_rate", d.squeeze_release_rate)
+    _positive("distributor.kkt_tolerance", d.kkt_tolerance)
+    if d.kkt_tolerance > 1e-3:
+        _fail("distributor.kkt_tolerance", d.kkt_tolerance,
+              "<= 1e-3 (a relative KKT residual; a looser one certifies anything)")
+    if d.moment_balance is not None and not isinstance(d.moment_balance, bool):
+        _fail("distributor.moment_balance", d.moment_balance, "true, false or null")
+    _choice("distributor.on_infeasible", d.on_infeasible, ("continue", "stop"))
+
+    u = s.uncertainty
+    for key in ("object_mass_error", "arm_mass_error"):
+        _nonneg(f"uncertainty.{key}", getattr(u, key))
+        if getattr(u, key) >= 1:
+            _fail(f"uncertainty.{key}", getattr(u, key), "< 1")
+    _vector("uncertainty.disturbance_force", u.disturbance_force, check=_nonneg)
+    _nonneg("uncertainty.joint_friction", u.joint_friction)
+    _nonneg("uncertainty.disturbance_torque", u.disturbance_torque)
+
+    dist = s.disturbance
+    _choice("disturbance.kind", dist.kind, KINDS)
+    _vector("disturbance.force", dist.force)
+    _nonneg("disturbance.start_time", dist.start_time)
+    _nonneg("disturbance.duration", dist.duration)
+    if dist.kind == "impulse" and dist.duration < s.plant.time_step * (1 - 1e-9):
+        _fail("disturbance.duration", dist.duration,
+              f">= plant.time_step ({s.plant.time_step} s) for an impulse (the plant "
+              "reads the force once a step: a shorter one would fall between steps)")
+    _positive("disturbance.frequency", dist.frequency)
+    if dist.kind == "sinusoid" and dist.frequency > 0.1 / s.plant.time_step:
+        _fail("disturbance.frequency", dist.frequency,
+              f"<= 0.1 / plant.time_step = {0.1 / s.plant.time_step:g} Hz for a sinusoid "
+              "(ten samples a period; above, the plant's steps alias it)")
+    _finite("disturbance.torque", dist.torque)
+    if dist.torque != 0 and not free:
+        _fail("disturbance.torque", dist.torque,
+              "0 while object.rotation = 'locked' (the rails take every moment: "
+              "set object.rotation = free for a torque to act)")
+
+    _nonneg("sensors.position_noise", s.sensors.position_noise)
+    _nonneg("sensors.velocity_noise", s.sensors.velocity_noise)
+    _vector("sensors.object_pose_noise", s.sensors.object_pose_noise, n=4, check=_nonneg)
+    _choice("sensors.object_position", s.sensors.object_position, SOURCES)
+
+    if s.safety.max_slip is not None:
+        _positive("safety.max_slip", s.safety.max_slip)
+    if s.safety.check_period is not None:
+        _positive("safety.check_period", s.safety.check_period)
+        if s.safety.check_period < s.plant.time_step * (1 - 1e-9):
+            _fail("safety.check_period", s.safety.check_period,
+                  f">= plant.time_step ({s.plant.time_step}), or null (every step)")
+    if s.logging.period is not None:
+        _positive("logging.period", s.logging.period)
+        ratio = s.logging.period / T
+        if ratio < 1 - 1e-9 or not _whole(ratio):
+            _fail("logging.period", s.logging.period,
+                  f"an integer multiple of the control period ({T} s), or null (every period)")
+        if s.logging.period > s.duration * (1 + 1e-9):
+            _fail("logging.period", s.logging.period,
+                  f"<= duration ({s.duration} s): a run logs its start and at least one more sample")
+    log_period = s.log_period()
+    if not _whole(s.duration / log_period):
+        _fail("duration", s.duration,
+              f"an integer multiple of the log period ({log_period:g} s: logging.period, or the "
+              "control period when null), so that the run's end is a logged sample")
+
+    r = s.reference
+    if not isinstance(r.waypoints, list) or len(r.waypoints) < 2:
+        _fail("reference.waypoints", r.waypoints, "a list of at least 2 [x, y] points")
+    for i, w in enumerate(r.waypoints):
+        _vector(f"reference.waypoints[{i}]", w)
+    if not isinstance(r.segment_durations, list) or \
+            len(r.segment_durations) != len(r.waypoints) - 1:
+        _fail("reference.segment_durations", r.segment_durations,
+              f"a list of {len(r.waypoints) - 1} durations (one per segment)")
+    for i, t in enumerate(r.segment_durations):
+        _positive(f"reference.segment_durations[{i}]", t)
+    _nonneg("reference.start_time", r.start_time)
+    if r.orientations is not None:
+        if not isinstance(r.orientations, list) or len(r.orientations) != len(r.waypoints):
+            _fail("reference.orientations", r.orientations,
+                  f"null or a list of {len(r.waypoints)} angles [rad] (one per waypoint)")
+        for i, th in enumerate(r.orientations):
+            _finite(f"reference.orientations[{i}]", th)
+        if not free and any(th != 0 for th in r.orientations):
+            _fail("reference.orientations", r.orientations,
+                  "null or all 0 while object.rotation = 'locked' (the box cannot "
+                  "turn: set object.rotation = free)")
+
+    # The box's start (the TIRT absorbs an offset from waypoints[0], eq 83)
+    # and the reference must stay inside both arms' joint travel.
+    _reachable(s, "object.initial_position", o.initial_position)
+    for i, w in enumerate(r.waypoints):
+        _reachable(s, f"reference.waypoints[{i}]", w)
+
+
+def _reachable(s: Scenario, path: str, box_xy) -> None:
+    """Both arms can grasp the box centred at box_xy within their joint
+    limits (plant.model.joint_positions_for_object)."""
+    from dualarm_drake.station.plant import joint_positions_for_object
+    for arm, q in joint_positions_for_object(s, box_xy).items():
+        lim = getattr(s, arm)
+        for j, qj in enumerate(q):
+            if not lim.joint_lower <= qj <= lim.joint_upper:
+                _fail(path, box_xy,
+                      f"reachable: {arm} joint {j + 1} would need "
+                      f"q = {qj:.3f} m, outside [{lim.joint_lower}, "
+                      f"{lim.joint_upper}] ({arm}.joint_lower/upper)")
