@@ -51,10 +51,7 @@ def _parser():
     p = sub.add_parser("scenarios", help="list the shipped scenarios")
 
     for name, module in COMMANDS.items():
-        try:
-            mod = importlib.import_module(module)
-        except ImportError:
-            continue
+        mod = importlib.import_module(module)
         p = sub.add_parser(name, help=mod.__doc__.strip().splitlines()[0])
         mod.add_arguments(p, _scenario_args)
     return parser

@@ -43,7 +43,7 @@ import sys
 import numpy as np
 from dualarm_drake.experiments.bench import (_replace_by_replay, _timed_loop,
                                  physics_only_us_per_step)
-from dualarm_drake.controller.design import design_controller
+from dualarm_drake.simulation.diagram import design_for
 from dualarm_drake.simulation.replay import replay_actuation
 from dualarm_drake.scenario.config import load_scenario, replace
 from dualarm_drake.simulation.simulate import simulate
@@ -57,7 +57,7 @@ elif case in ("closed_loop", "physics_replay"):
         replay_actuation(run)
 else:  # the per-block cases: the record's loop, one block replayed
     s = replace(s, **{"logging.period": None})
-    d = design_controller(s)
+    d = design_for(s)
     if case == "record":
         us, log, x, h = _timed_loop(s, d)
         np.savez(record, times=log.sample_times(), data=log.data(),

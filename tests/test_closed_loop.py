@@ -74,9 +74,9 @@ def test_distribution_minimises_energy_along_the_run(ramp_run):
     in 16 directions and along each fingertip's friction-cone edge (both
     cones are active in steady motion, so moving tangential load alone is
     infeasible: the edges are where the feasible perturbations are)."""
-    from dualarm_drake.controller.distribution.energy_qp import JT
     run, L = ramp_run, ramp_run.logs
     qp = run.handles.systems["distributor"].qp
+    JT = qp.JT  # blockdiag(J_i^T) of the controller plant's arms
     mu = qp.limits.mu_eff
     release = run.scenario.distributor.squeeze_release_rate * run.scenario.control_period()
     angles = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)

@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
-from dualarm_drake.controller.distribution.energy_qp import J_BLOCK, EnergyQP, GraspLimits, grasp_rows
+from arms import PAPER_J
+from dualarm_drake.controller.distribution.energy_qp import EnergyQP, GraspLimits, grasp_rows, joint_map
+
+J_BLOCK = joint_map(PAPER_J).T
 from dualarm_drake.controller.distribution.fast_qp import ActiveSetQP, Solution
 
 BASE = dict(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0)
@@ -58,7 +61,7 @@ def licq(A, lb, ub, f, scale):
 def test_rows_are_the_distributors():
     A, lb, ub, names = grasp_rows(GraspLimits(**BASE))
     assert A.shape == (6, 4) and names[0] == "h3"
-    qp = EnergyQP(CONFIGS["grasp_effort"][0])
+    qp = EnergyQP(CONFIGS["grasp_effort"][0], PAPER_J)
     assert qp.A.shape == (10, 4)
     assert ActiveSetQP(qp.A).A == tuple(tuple(r) for r in qp.A.tolist())
 
@@ -68,7 +71,7 @@ def test_matches_certified_clarabel(name):
     limits, separate_cost = CONFIGS[name]
     # kkt_tolerance far below Clarabel's own accuracy: the reference is the
     # KKT solve on Clarabel's active set, exact to rounding.
-    ref = EnergyQP(limits, solver="clarabel", kkt_tolerance=1e-12)
+    ref = EnergyQP(limits, PAPER_J, solver="clarabel", kkt_tolerance=1e-12)
     fast = ActiveSetQP(ref.A)
     rng = np.random.default_rng(sum(map(ord, name)))
     compared = unique = infeasible = 0
@@ -131,7 +134,7 @@ def test_degenerate_vertex_h3_h4():
     both rows are active and only y3 + y4 is unique. f must still match and
     the solution must certify."""
     limits = GraspLimits(**BASE)
-    ref = EnergyQP(limits, solver="clarabel", kkt_tolerance=1e-12)
+    ref = EnergyQP(limits, PAPER_J, solver="clarabel", kkt_tolerance=1e-12)
     fast = ActiveSetQP(ref.A)
     rng = np.random.default_rng(7)
     degenerate = 0
@@ -177,7 +180,7 @@ def test_infeasible_returns_none(f_dy):
 @pytest.mark.parametrize("name", ["grasp", "grasp_effort_cost"])
 def test_warm_start_is_one_kkt_solve(name):
     limits, separate_cost = CONFIGS[name]
-    ref = EnergyQP(limits)
+    ref = EnergyQP(limits, PAPER_J)
     rng = np.random.default_rng(11)
     solved = 0
     fast = ActiveSetQP(ref.A)
@@ -204,7 +207,7 @@ def test_warm_start_is_one_kkt_solve(name):
 
 def test_small_trajectory_mostly_one_solve():
     """Along a smooth path of f_d the active set rarely changes."""
-    ref = EnergyQP(GraspLimits(**BASE))
+    ref = EnergyQP(GraspLimits(**BASE), PAPER_J)
     fast = ActiveSetQP(ref.A)
     ones, warm = 0, None
     ts = np.linspace(0.0, 2 * np.pi, 400)

@@ -10,9 +10,11 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
+from arms import PAPER_ARMS
 from dualarm_drake.monitoring.grasp import SlipGauge, face_coordinate, slip
 from dualarm_drake.station.disturbance import BoxDisturbance, disturbance_wrench
-from dualarm_drake.station.plant import J, add_plant, arm_inertia, fingertip_positions, set_initial_state
+from dualarm_drake.robot.grasp_pose import fingertip_positions
+from dualarm_drake.station.plant import add_plant, set_initial_state, static_penetrations
 from dualarm_drake.station.pose_sensor import ObjectPoseSensor
 from dualarm_drake.scenario.config import DisturbanceConfig, load_scenario, replace
 
@@ -91,7 +93,7 @@ def test_free_box_starts_level_at_rest():
     s = _free(**{"object.initial_position": [0.3, -0.2]})
     h = add_plant(DiagramBuilder(), s)
     ctx = h.plant.CreateDefaultContext()
-    set_initial_state(h, ctx, s, [14.7, 14.7])
+    set_initial_state(h, ctx, s, static_penetrations(s, [14.7, 14.7]))
     np.testing.assert_array_equal(h.plant.GetPositions(ctx, h.box), [0.3, -0.2, 0.0])
     np.testing.assert_array_equal(h.plant.GetVelocities(ctx), np.zeros(7))
 
@@ -200,7 +202,9 @@ def test_slip_locked_box_is_the_paper_formula_bit_for_bit():
     box = rng.normal(size=(4, 50))
     arm0, arm1 = rng.normal(size=(4, 50)), rng.normal(size=(4, 50))
     offsets = (0.0123, -0.0045)
-    gauge = SlipGauge(box_y_index=1, tip_y_indices=(2, 4), initial_offsets=offsets)
+    kin = tuple(a.linear_kinematics() for a in PAPER_ARMS)
+    gauge = SlipGauge(kinematics=kin, joint_indices=((2, 3), (4, 5)), box_indices=(0, 1),
+                      initial_offsets=offsets)
     got = gauge.from_instance_states(box, arm0, arm1)
     for i, arm in enumerate((arm0, arm1)):
         assert np.array_equal(got[i], arm[0] - box[1] - offsets[i])
@@ -285,9 +289,9 @@ def test_fingertips_roll_on_a_turning_box():
     h = add_plant(builder, s)
     N, g = 14.7, s.plant.gravity
     for i, m in enumerate(h.arms):
-        _, gi = arm_inertia(s, i)
+        arm, q = h.arm_models[i], np.zeros(2)
         f = np.array([N if i == 0 else -N, 0.5 * s.object.mass * g])
-        src = builder.AddSystem(ConstantVectorSource(gi + J[i].T @ f))
+        src = builder.AddSystem(ConstantVectorSource(arm.gravity(q) + arm.jacobian(q).T @ f))
         builder.Connect(src.get_output_port(), h.plant.get_actuation_input_port(m))
     push = builder.AddSystem(BoxDisturbance(s.disturbance, h.plant.num_velocities(),
                                             h.box_velocity_indices))
@@ -295,9 +299,8 @@ def test_fingertips_roll_on_a_turning_box():
                     h.plant.get_applied_generalized_force_input_port())
     sim = Simulator(builder.Build())
     ctx = h.plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
-    set_initial_state(h, ctx, s, [N, N])
-    tips0 = [h.plant.GetPositions(ctx, m) for m in h.arms]
-    tips0 = [J[0] @ tips0[0] + [-1, 0], J[1] @ tips0[1] + [1, 0]]
+    set_initial_state(h, ctx, s, static_penetrations(s, [N, N]))
+    tips0 = [a.fingertip(h.plant.GetPositions(ctx, m)) for a, m in zip(h.arm_models, h.arms)]
     gauge = SlipGauge.for_plant(h, s, tips0, s.object.initial_position)
     sim.Initialize()
     worst_speed, t = 0.0, 0.0
@@ -314,5 +317,5 @@ def test_fingertips_roll_on_a_turning_box():
     assert t < 0.5                                      # measured 0.41 s
     assert worst_speed < 2e-5                           # measured 5.9e-6 m/s
     assert np.max(np.abs(gauge.from_state(x))) < 2e-5   # measured 9.6e-6 m
-    old = [x[i] - x[1] - o for i, o in zip(gauge.tip_y_indices, gauge.initial_offsets)]
+    old = [x[j[0]] - x[1] - o for j, o in zip(gauge.joint_indices, gauge.initial_offsets)]
     assert np.min(np.abs(old)) > 0.01                   # measured 10.2 mm

@@ -7,11 +7,14 @@ import math
 import numpy as np
 import pytest
 
+from arms import PAPER_ARMS
 from dualarm_drake.blocks import AffineBlock, FormulaBlock
 from dualarm_drake.controller.distribution.energy_qp import GraspLimits, grasp_row_coefficients, grasp_rows
 from dualarm_drake.controller.laws.grasp_matrix import (ContactGeometry, contact_geometry,
                                                 contact_points, face_frames, grasp_matrix,
                                                 moment_row)
+
+KINEMATICS = tuple(a.linear_kinematics() for a in PAPER_ARMS)
 
 RADII = (0.02, 0.03)
 
@@ -38,10 +41,10 @@ CASES = [  # (q0, q1, box centre, theta)
 def test_contact_points_and_grasp_matrix_by_hand(q0, q1, box, theta):
     q0, q1, box = (np.array(v, float) for v in (q0, q1, box))
     p0, p1, r0, r1 = by_hand(q0, q1, box, theta)
-    got0, got1 = contact_points(q0, q1, theta, RADII)
+    got0, got1 = contact_points(q0, q1, theta, RADII, KINEMATICS)
     np.testing.assert_allclose(got0, p0, rtol=0, atol=1e-12)
     np.testing.assert_allclose(got1, p1, rtol=0, atol=1e-12)
-    grasp = contact_geometry(q0, q1, box, theta, RADII)
+    grasp = contact_geometry(q0, q1, box, theta, RADII, KINEMATICS)
     np.testing.assert_allclose(grasp, [r0[0], r0[1], r1[0], r1[1], theta], rtol=0, atol=1e-12)
     G = grasp_matrix(grasp)
     expected = np.array([[1, 0, 1, 0], [0, 1, 0, 1], [-r0[1], r0[0], -r1[1], r1[0]]], float)
@@ -75,7 +78,7 @@ def test_contact_geometry_block_is_the_formula(turning):
     """The C++ block (a SymbolicVectorSystem of the formula when the box
     turns, an affine block when it is locked) equals the numpy formula; a
     locked box's face frames do not turn, whatever theta reads."""
-    block = ContactGeometry(RADII, turning=turning)
+    block = ContactGeometry(RADII, KINEMATICS, turning=turning)
     assert isinstance(block, FormulaBlock if turning else AffineBlock)
     context = block.CreateDefaultContext()
     rng = np.random.default_rng(1)

@@ -5,10 +5,11 @@ import math
 import numpy as np
 import pytest
 
+from arms import PAPER_J
 from dualarm_drake.controller.distribution.certificate import case_id, split_certificate
 from dualarm_drake.controller.laws.chi import chi_from_forces
 from dualarm_drake.controller.laws.closed_form import paper_closed_form
-from dualarm_drake.controller.distribution.energy_qp import J_BLOCK, EnergyQP, GraspLimits
+from dualarm_drake.controller.distribution.energy_qp import EnergyQP, GraspLimits, joint_map
 from dualarm_drake.controller.distribution.kkt import kkt_certificate, solve_on_active_set
 from dualarm_drake.controller.distribution.load_distributor import LoadDistribution, NonFiniteInput
 from dualarm_drake.controller.distribution.warm_start import active_set_code
@@ -29,7 +30,7 @@ def random_problems(n, seed):
 
 @pytest.mark.parametrize("solver", ["clarabel", "osqp", "active_set"])
 def test_forces_inside_friction_cones_and_certified(solver):
-    qp = EnergyQP(LIMITS, solver=solver)
+    qp = EnergyQP(LIMITS, PAPER_J, solver=solver)
     mu = LIMITS.mu_eff
     for f_d, tau_prime in random_problems(200, 1):
         d = qp.solve(f_d, tau_prime)
@@ -46,7 +47,7 @@ def test_forces_inside_friction_cones_and_certified(solver):
 
 
 def test_solvers_agree():
-    qps = {s: EnergyQP(LIMITS, solver=s) for s in ("clarabel", "osqp", "active_set")}
+    qps = {s: EnergyQP(LIMITS, PAPER_J, solver=s) for s in ("clarabel", "osqp", "active_set")}
     for f_d, tau_prime in random_problems(200, 2):
         ref = qps["clarabel"].solve(f_d, tau_prime).f
         for name in ("osqp", "active_set"):
@@ -56,7 +57,7 @@ def test_solvers_agree():
 
 
 def test_kkt_certificate_detects_a_wrong_point():
-    qp = EnergyQP(LIMITS)
+    qp = EnergyQP(LIMITS, PAPER_J)
     f_d, tau_prime = np.array([3.0, 9.81]), np.array([29.43, 0, 29.43, 0])
     d = qp.solve(f_d, tau_prime)
     b, beq, lb, ub = qp.step_data(f_d, tau_prime)[:4]
@@ -109,7 +110,7 @@ def test_bound_perturbation_moves_the_cost_by_the_dual(solver):
     rng = np.random.default_rng(5)
     for limits, problems in ((LIMITS, random_problems(60, 4)),
                              (EFFORT_LIMITS, random_problems(150, 5))):
-        qp = EnergyQP(limits, solver=solver)
+        qp = EnergyQP(limits, PAPER_J, solver=solver)
         for f_d, tau_prime in problems:
             cost_tau = None if limits is LIMITS else rng.uniform(-30, 30, 4)
             data = qp.problem(f_d, tau_prime, cost_tau_prime=cost_tau)
@@ -137,7 +138,7 @@ def test_no_friction_rows_equals_the_papers_cases_2_and_3():
     """Friction rows removed, N_min = 0, tau'_i = g_i (eq 46): the QP equals
     Cases 2 / 3 (eqs 68-81, docs/theory.md §10) to 1e-9 relative, for
     1000 random non-degenerate (f_d, masses, Phi_d)."""
-    qp = EnergyQP(GraspLimits(mu=0.5, min_normal_force=0.0, friction_constraints=False))
+    qp = EnergyQP(GraspLimits(mu=0.5, min_normal_force=0.0, friction_constraints=False), PAPER_J)
     rng = np.random.default_rng(5)
     cases = set()
     for _ in range(1000):
@@ -165,7 +166,7 @@ def test_no_friction_rows_equals_the_papers_cases_2_and_3():
 
 
 def test_cases_1_and_4_have_no_kkt_point():
-    qp = EnergyQP(GraspLimits(mu=0.5, min_normal_force=0.0, friction_constraints=False))
+    qp = EnergyQP(GraspLimits(mu=0.5, min_normal_force=0.0, friction_constraints=False), PAPER_J)
     rng = np.random.default_rng(6)
     for _ in range(200):
         f_d = rng.uniform(-50, 50, 2)
@@ -187,7 +188,7 @@ def test_cases_1_and_4_have_no_kkt_point():
 def test_special_case_fdx_zero_is_well_posed():
     """f_dx = 0 (constant-velocity ramp): the paper's Psi is singular; in the
     forces the QP has one answer, and chi_x is reported as undefined."""
-    qp = EnergyQP(LIMITS)
+    qp = EnergyQP(LIMITS, PAPER_J)
     d = qp.solve([0.0, G], [3 * G, 0, 3 * G, 0])
     assert d.certified
     np.testing.assert_allclose(d.f, [1.5 * G, G / 2, -1.5 * G, G / 2], rtol=1e-9)
@@ -198,7 +199,7 @@ def test_special_case_fdx_zero_is_well_posed():
 
 
 def test_infeasible_grasp_is_flagged_and_least_violating():
-    qp = EnergyQP(GraspLimits(mu=0.0, min_normal_force=1.0))
+    qp = EnergyQP(GraspLimits(mu=0.0, min_normal_force=1.0), PAPER_J)
     d = qp.solve([0.0, G], [3 * G, 0, 3 * G, 0])
     assert not d.feasible and not d.certified and d.method == "relaxed"
     # Not a KKT point of the grasp's QP: no certificate (NaN), never zeros.
@@ -211,11 +212,11 @@ def test_infeasible_grasp_is_flagged_and_least_violating():
 def test_effort_limits_are_rows():
     limits = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0,
                          effort_limits=[35.0, 40.0, 60.0, 40.0])
-    qp = EnergyQP(limits)
+    qp = EnergyQP(limits, PAPER_J)
     tau_prime = np.array([3 * G, 0.0, 3 * G, 0.0])
     # Unlimited, each arm would lift 7.5 N: tau01 = 3 g + 7.5 > 35.
     d = qp.solve([2.0, 15.0], tau_prime)
-    tau = tau_prime + J_BLOCK.T @ d.f
+    tau = tau_prime + joint_map(PAPER_J) @ d.f
     assert np.all(np.abs(tau) <= np.array([35, 40, 60, 40]) + 1e-7)
     np.testing.assert_allclose(tau[0], 35.0, rtol=1e-9)
     assert d.certified
@@ -225,7 +226,7 @@ def test_effort_limits_are_rows():
 def test_tangential_margin_reserves_friction_capacity():
     limits = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0,
                          tangential_margin=(2.0, 3.0))
-    d = EnergyQP(limits).solve([0.0, G], [3 * G, 0, 3 * G, 0])
+    d = EnergyQP(limits, PAPER_J).solve([0.0, G], [3 * G, 0, 3 * G, 0])
     mu = limits.mu_eff
     assert mu * d.f[0] - abs(d.f[1]) >= 2.0 - 1e-8
     assert -mu * d.f[2] - abs(d.f[3]) >= 3.0 - 1e-8
@@ -235,11 +236,11 @@ def test_tangential_margin_reserves_friction_capacity():
 
 
 def test_load_distributor_system_outputs():
-    qp = EnergyQP(LIMITS, solver="active_set")
+    qp = EnergyQP(LIMITS, PAPER_J, solver="active_set")
     system = LoadDistribution(qp, internal_force=[5.0, 0.0])
     tau_prime = np.array([3 * G, 0.0, 3 * G, 0.0])
     context = fixed_context(system, [2.0, G], tau_prime)
-    d = EnergyQP(LIMITS).solve([2.0, G], tau_prime)   # Clarabel, polished
+    d = EnergyQP(LIMITS, PAPER_J).solve([2.0, G], tau_prime)   # Clarabel, polished
     f0 = system.GetOutputPort("f_d0").Eval(context)
     f1 = system.GetOutputPort("f_d1").Eval(context)
     np.testing.assert_allclose(np.r_[f0, f1], d.f, rtol=0, atol=1e-12 * (1 + np.abs(d.f).max()))
@@ -265,7 +266,7 @@ def test_distributor_equals_the_qp_solved_directly(solver):
     for bit, on 100 random steps: forces, KKT residuals, active set, case;
     with the squeeze release limit and the paper's cost tau' (eq. 46) the
     QP is solved with min_normal and cost_tau_prime."""
-    qp = EnergyQP(LIMITS, solver=solver)
+    qp = EnergyQP(LIMITS, PAPER_J, solver=solver)
     g = [np.array([3 * G, 0.0]), np.array([2 * G, 0.0])]
     for options in ({}, {"release_rate": 200.0, "paper_g": g}):
         system = LoadDistribution(qp, **options)
@@ -299,7 +300,7 @@ def test_distributor_has_no_hidden_memory():
     cloned context give the same outputs bit for bit, whatever was
     evaluated before; advancing a context advances only its own state."""
     from pydrake.systems.analysis import Simulator
-    qp = EnergyQP(LIMITS, solver="active_set")
+    qp = EnergyQP(LIMITS, PAPER_J, solver="active_set")
     static = qp.solve([0.0, G], [3 * G, 0, 3 * G, 0])
     system = LoadDistribution(qp, release_rate=200.0, initial_forces=static.f,
                               initial_side=static.side)
@@ -343,7 +344,7 @@ def test_statistics_count_an_infeasible_step():
     the run statistics count it (steps, infeasible, times) while
     kkt_residual_max stays the max over the feasible steps, finite."""
     from pydrake.systems.analysis import Simulator
-    qp = EnergyQP(GraspLimits(mu=0.0, min_normal_force=1.0), solver="active_set")
+    qp = EnergyQP(GraspLimits(mu=0.0, min_normal_force=1.0), PAPER_J, solver="active_set")
     system = LoadDistribution(qp)
     context = fixed_context(system, [0.0, 0.0], [3 * G, 0, 3 * G, 0])
     stats = system.GetOutputPort("statistics")
@@ -375,7 +376,7 @@ def test_statistics_count_an_infeasible_step():
 
 
 def test_distributor_refuses_a_nan_input():
-    system = LoadDistribution(EnergyQP(LIMITS, solver="active_set"))
+    system = LoadDistribution(EnergyQP(LIMITS, PAPER_J, solver="active_set"))
     context = fixed_context(system, [np.nan, G], [3 * G, 0, 3 * G, 0])
     with pytest.raises(NonFiniteInput, match="non-finite input"):
         system.GetOutputPort("f_d0").Eval(context)
@@ -384,7 +385,7 @@ def test_distributor_refuses_a_nan_input():
 def test_chi_of_logged_samples_is_the_steps_chi():
     """chi_from_forces on N x 4 forces and N x 2 f_d equals the per-step
     call row by row, NaN where F is singular."""
-    qp = EnergyQP(LIMITS, solver="active_set")
+    qp = EnergyQP(LIMITS, PAPER_J, solver="active_set")
     rows, f_ds = [], []
     for f_d, tau_prime in random_problems(50, 10):
         f_d = f_d.copy()
@@ -404,7 +405,7 @@ def test_active_set_takes_numpy_data_and_the_papers_cost():
     """The active-set path from numpy problem data (solve_problem, as the
     bound-perturbation and polishing code call it) and with the paper's
     cost tau' (eq. 46, cost_tau_prime) gives the Clarabel path's forces."""
-    fast, ref = EnergyQP(LIMITS, solver="active_set"), EnergyQP(LIMITS, solver="clarabel")
+    fast, ref = EnergyQP(LIMITS, PAPER_J, solver="active_set"), EnergyQP(LIMITS, PAPER_J, solver="clarabel")
     rng = np.random.default_rng(3)
     for _ in range(50):
         f_d = np.array([rng.uniform(-20, 20), rng.uniform(0, 40)])
@@ -459,9 +460,9 @@ def test_moment_balance_fast_path_equals_clarabel(name):
     (general Aeq = G), both with G f = w_d; infeasible steps are relaxed by
     both (the fast path hands them over)."""
     limits = MOMENT_LIMITS[name]
-    fast = EnergyQP(limits, solver="active_set", moment_balance=True)
-    ref = EnergyQP(limits, solver="clarabel", moment_balance=True)
-    osqp = EnergyQP(limits, solver="osqp", moment_balance=True)
+    fast = EnergyQP(limits, PAPER_J, solver="active_set", moment_balance=True)
+    ref = EnergyQP(limits, PAPER_J, solver="clarabel", moment_balance=True)
+    osqp = EnergyQP(limits, PAPER_J, solver="osqp", moment_balance=True)
     compared = infeasible = bound = 0
     for f_d, tau_prime, grasp, m_d in rotated_problems(200, 11):
         a = fast.solve(f_d, tau_prime, grasp=grasp, m_d=m_d)
@@ -498,7 +499,7 @@ def test_moment_perturbation_moves_the_cost_by_its_dual():
     h = 1e-4
     checked = 0
     for solver in ("active_set", "clarabel"):
-        qp = EnergyQP(LIMITS, solver=solver, moment_balance=True)
+        qp = EnergyQP(LIMITS, PAPER_J, solver=solver, moment_balance=True)
         for f_d, tau_prime, grasp, m_d in rotated_problems(40, 12):
             base = qp.solve(f_d, tau_prime, grasp=grasp, m_d=m_d)
             up, down = (qp.solve(f_d, tau_prime, grasp=grasp, m_d=m_d + s * h) for s in (1, -1))
@@ -521,7 +522,7 @@ def test_turned_friction_cones_hold_at_the_optimum(moment_balance):
     mu = limits.mu_eff
     outside_level = 0
     for solver in ("active_set", "clarabel"):
-        qp = EnergyQP(limits, solver=solver, moment_balance=moment_balance)
+        qp = EnergyQP(limits, PAPER_J, solver=solver, moment_balance=moment_balance)
         for f_d, tau_prime, grasp, m_d in rotated_problems(150, 13):
             d = qp.solve(f_d, tau_prime, grasp=grasp, m_d=m_d)
             assert d.feasible and d.certified
@@ -544,8 +545,8 @@ def test_turned_rows_without_moment_balance_fast_path_equals_clarabel():
     """The paper's equality on a turned box: ActiveSetQP takes the turned
     rows per call (no precomputed inverses) and gives Clarabel's forces to
     1e-9, both certified to rounding."""
-    fast = EnergyQP(LIMITS, solver="active_set")
-    ref = EnergyQP(LIMITS, solver="clarabel")
+    fast = EnergyQP(LIMITS, PAPER_J, solver="active_set")
+    ref = EnergyQP(LIMITS, PAPER_J, solver="clarabel")
     for f_d, tau_prime, grasp, _ in rotated_problems(200, 14):
         step = fast.step_data(f_d, tau_prime, grasp=grasp)
         assert step[4] is not None and step[5] is None       # turned rows A, Aeq = [I I]
@@ -563,7 +564,7 @@ def test_level_box_without_moment_balance_is_the_papers_path_bit_for_bit():
     precomputed rows (A = None), whatever the lever arms and m_d, and gives
     the same bits as a solve without any geometry; the per-call rows path
     given the same rows gives the same bits too."""
-    qp = EnergyQP(LIMITS, solver="active_set")
+    qp = EnergyQP(LIMITS, PAPER_J, solver="active_set")
     for f_d, tau_prime in random_problems(100, 15):
         step = qp.step_data(f_d, tau_prime, grasp=[-0.09, 0.004, 0.1, -0.003, 0.0], m_d=0.7)
         assert step[4] is None and step[5] is None           # A = qp.A, Aeq = [I I]
@@ -577,7 +578,7 @@ def test_distributor_with_moment_balance_equals_the_qp():
     """The leaf with m_d and grasp in its packed input gives the QP's own
     solve bit for bit; without the moment balance m_d is not read."""
     for moment_balance in (True, False):
-        qp = EnergyQP(LIMITS, solver="active_set", moment_balance=moment_balance)
+        qp = EnergyQP(LIMITS, PAPER_J, solver="active_set", moment_balance=moment_balance)
         system = LoadDistribution(qp, release_rate=200.0)
         leaf = system.leaf
         for f_d, tau_prime, grasp, m_d in rotated_problems(50, 16):
@@ -610,7 +611,7 @@ def test_moment_the_friction_cannot_give_is_relaxed():
     """mu = 0 leaves no tangential force, so contacts level with the centre
     can give no moment: m_d != 0 is infeasible, the fast path hands it to
     the relaxed program, which keeps G f = w_d and is flagged."""
-    qp = EnergyQP(GraspLimits(mu=0.0, min_normal_force=1.0), solver="active_set",
+    qp = EnergyQP(GraspLimits(mu=0.0, min_normal_force=1.0), PAPER_J, solver="active_set",
                   moment_balance=True)
     grasp = [-0.09, 0.0, 0.09, 0.0, 0.0]
     ok = qp.solve([0.0, 0.0], [3 * G, 0, 3 * G, 0], grasp=grasp, m_d=0.0)

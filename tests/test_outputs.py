@@ -73,12 +73,12 @@ def test_a_plant_drake_refuses_to_build_is_one_line_before_the_folder(tmp_path, 
     inertia it finds unphysical, stood in for here): one line, exit 2, no
     output folder made; an absurd mass is refused before, by the squeeze
     it needs."""
-    import dualarm_drake.simulation.diagram as diagram
+    import dualarm_drake.station.station as station
 
     def refuse(builder, scenario):
         raise RuntimeError("Spatial inertia fails SpatialInertia::IsPhysicallyValid().\n"
                            "mass = 1e+300, ...")
-    monkeypatch.setattr(diagram, "add_plant", refuse)
+    monkeypatch.setattr(station, "add_plant", refuse)
     for command in ("run", "diagram"):
         out = tmp_path / command
         assert main([command, "paper_ramp", "--out", str(out)]) == 2

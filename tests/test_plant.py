@@ -8,8 +8,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from dualarm_drake.station.plant import (J, add_plant, arm_inertia,
-                                       joint_positions_for_object, set_initial_state)
+from dualarm_drake.robot.grasp_pose import joint_positions_for_object
+from dualarm_drake.station.plant import add_plant, set_initial_state, static_penetrations
 from dualarm_drake.scenario.config import load_scenario, replace
 
 
@@ -20,14 +20,15 @@ def _open_loop(scenario, normal_force, duration=1.0):
     h = add_plant(builder, scenario)
     g = scenario.plant.gravity
     for i, m in enumerate(h.arms):
-        _, gi = arm_inertia(scenario, i)
+        arm = h.arm_models[i]  # the plant's own arm: its true g_i and J_i
+        q = np.zeros(arm.num_joints)
         f = np.array([normal_force if i == 0 else -normal_force, 0.5 * scenario.object.mass * g])
-        src = builder.AddSystem(ConstantVectorSource(gi + J[i].T @ f))
+        src = builder.AddSystem(ConstantVectorSource(arm.gravity(q) + arm.jacobian(q).T @ f))
         builder.Connect(src.get_output_port(), h.plant.get_actuation_input_port(m))
     diagram = builder.Build()
     sim = Simulator(diagram)
     ctx = h.plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
-    set_initial_state(h, ctx, scenario, [normal_force, normal_force])
+    set_initial_state(h, ctx, scenario, static_penetrations(scenario, [normal_force] * 2))
     y0 = h.plant.GetPositions(ctx, h.box)[1]
     sim.AdvanceTo(duration)
     return h, ctx, h.plant.GetPositions(ctx, h.box)[1] - y0
@@ -72,10 +73,11 @@ def test_masses_come_from_the_scenario():
 
 def test_initial_configuration_touches_the_box():
     s = load_scenario("paper_ramp")
-    q = joint_positions_for_object(s, [0.0, 0.0])
+    h = add_plant(DiagramBuilder(), s)
+    q = joint_positions_for_object(h.kinematics, s, [0.0, 0.0])
     w, r = s.object.size[0], s.arm0.fingertip_radius
-    np.testing.assert_allclose(J[0] @ q["arm0"] + [-1, 0], [-w / 2 - r, 0])
-    np.testing.assert_allclose(J[1] @ q["arm1"] + [1, 0], [w / 2 + r, 0])
+    np.testing.assert_allclose(h.arm_models[0].fingertip(q[0]), [-w / 2 - r, 0], atol=1e-15)
+    np.testing.assert_allclose(h.arm_models[1].fingertip(q[1]), [w / 2 + r, 0], atol=1e-15)
 
 
 def test_friction_holds_the_box_when_squeezed_enough():

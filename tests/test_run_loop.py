@@ -7,6 +7,7 @@ not, without evaluating the Python solver."""
 import numpy as np
 import pytest
 
+from arms import PAPER_J
 from dualarm_drake.controller.distribution.energy_qp import EnergyQP, GraspLimits
 from dualarm_drake.controller.distribution.load_distributor import STATISTICS, LoadDistribution, split_packed
 from dualarm_drake.simulation.run_loop import _merge
@@ -90,7 +91,7 @@ def test_a_pinned_context_applies_the_warm_start_unevaluated_python():
     the unpinned distributor applies the Python solve (python = 1), the
     pinned one the warm start's uncertified output (certified = 0,
     python = 0) without evaluating the Python leaf."""
-    qp = EnergyQP(GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0),
+    qp = EnergyQP(GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0), PAPER_J,
                   solver="active_set")
     system = LoadDistribution(qp, release_rate=200.0)
     calls = []

@@ -10,7 +10,7 @@ from dualarm_drake.controller.laws.estimator import LeaderObjectEstimator
 from dualarm_drake.controller.laws.object_law import ObjectForceLaw
 from dualarm_drake.controller.laws.reference import PiecewiseLinearPath, ReferenceTrajectory, tirt_step
 from dualarm_drake.controller.laws.sliding import BoundaryLayerSlidingController
-from dualarm_drake.station.plant import J
+from arms import PAPER_J as J
 
 # Per task axis [x, y, theta].
 KP, KV = np.array([25.0, 16.0, 30.0]), np.array([10.0, 8.0, 11.0])
@@ -240,7 +240,9 @@ def test_diagram_has_no_algebraic_loop_and_named_ports():
     from dualarm_drake.simulation.diagram import build_diagram
     from dualarm_drake.scenario.config import load_scenario
     handles = build_diagram(load_scenario("paper_ramp"))
-    names = {handles.diagram.GetSubsystemByName(n).get_name() for n in (
+    assert handles.diagram.GetSubsystemByName("station") is handles.station
+    assert handles.diagram.GetSubsystemByName("controller") is handles.controller
+    names = {handles.controller.GetSubsystemByName(n).get_name() for n in (
         "reference_trajectory", "boundary_layer_sliding_controller", "object_force_law",
         "load_distributor", "leader_object_estimator", "arm0_actuation", "arm1_actuation")}
     assert len(names) == 7

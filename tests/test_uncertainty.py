@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from dualarm_drake.monitoring.metrics import CONTACT_SETTLE_TIME, force_step_times, u_tilde_counted
-from dualarm_drake.station.plant import J, arm_inertia
+from arms import PAPER_J as J
+
+
+def arm_inertia(s, i):
+    """The true H_i = diag(m_i1 + m_i2, m_i2) of arm i (eq 29), by hand."""
+    a = getattr(s, f"arm{i}")
+    return np.diag([a.link1_mass + a.link2_mass, a.link2_mass]), None
 from dualarm_drake.scenario.config import load_scenario, replace
 from dualarm_drake.simulation.simulate import simulate
 from dualarm_drake.controller.uncertainty import (arm_rotational_inertia_range, max_tirt_acceleration,

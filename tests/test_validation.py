@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from dualarm_drake.scenario.config import ScenarioError, load_scenario
+from dualarm_drake.simulation.diagram import design_for
 
 #: (--set overrides, the field the message must name, a word of the range)
 BAD_SETS = [
@@ -104,8 +105,11 @@ BAD_SETS = [
 @pytest.mark.parametrize("overrides, field, allowed", BAD_SETS,
                          ids=[" ".join(o) for o, _, _ in BAD_SETS])
 def test_bad_override_names_field_and_range(overrides, field, allowed):
+    """Each refused in one line naming its field: by the schema (load_scenario),
+    or, for the grasp's geometry (the reach of the arms, a given initial pose),
+    by the station and the design, before anything runs (design_for)."""
     with pytest.raises(ScenarioError) as err:
-        load_scenario("paper_ramp", overrides)
+        design_for(load_scenario("paper_ramp", overrides))
     message = str(err.value)
     assert field in message and allowed in message, message
 
@@ -203,7 +207,7 @@ def test_design_failure_is_bad_input_before_anything_is_written(tmp_path, capsys
     from dualarm_drake.controller import design
     from dualarm_drake.cli import EXIT_BAD_INPUT, main
 
-    def refuse(scenario):
+    def refuse(scenario, *masses):
         raise ScenarioError("uncertainty.arm_mass_error = 0.2: out of range")
 
     monkeypatch.setattr(design, "u_tilde_bound", refuse)
@@ -267,16 +271,16 @@ def test_effort_limits_too_low_to_hold_the_box_are_refused_before_the_run(tmp_pa
     the field, exit 2, nothing written (design_controller solves the
     static hold before the output folder is made)."""
     from dualarm_drake.cli import main
-    from dualarm_drake.controller.design import design_controller
+    from dualarm_drake.simulation.diagram import design_for
     with pytest.raises(ScenarioError, match=r"arm0.effort_limit = 1: must let the arms hold"):
-        design_controller(load_scenario("paper_ramp", ["arm0.effort_limit=1"]))
+        design_for(load_scenario("paper_ramp", ["arm0.effort_limit=1"]))
     out = tmp_path / "run"
     assert main(["run", "paper_ramp", "--set", "arm0.effort_limit=1", "--out", str(out)]) == 2
     assert not out.exists()
     # a limit the hold meets runs (its infeasible steps relaxed, not a failure)
-    design_controller(load_scenario("paper_ramp", ["arm0.effort_limit=45"]))
+    design_for(load_scenario("paper_ramp", ["arm0.effort_limit=45"]))
     # and a grasp that cannot hold whatever the limits is the run's result
-    design_controller(load_scenario("paper_ramp", ["arm0.effort_limit=1000",
+    design_for(load_scenario("paper_ramp", ["arm0.effort_limit=1000",
                                                    "contact.controller_mu=0"]))
 
 
@@ -343,6 +347,6 @@ def test_a_squeeze_that_would_crush_the_box_is_refused_before_the_run(override):
     """Margins or bounds whose static hold presses a fingertip deeper than
     its radius (2000 N at 1e5 N/m and 2 cm): one line naming the fields
     that set the squeeze, before the run (SAP's NaN named none of them)."""
-    from dualarm_drake.controller.design import design_controller
+    from dualarm_drake.simulation.diagram import design_for
     with pytest.raises(ScenarioError, match=r"must let the box be held without crushing it"):
-        design_controller(load_scenario("paper_ramp", [override]))
+        design_for(load_scenario("paper_ramp", [override]))

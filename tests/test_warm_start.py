@@ -6,6 +6,7 @@ figures where the Python solver puts them."""
 import numpy as np
 import pytest
 
+from arms import PAPER_J
 from dualarm_drake.controller.distribution.energy_qp import EnergyQP, GraspLimits
 from dualarm_drake.controller.laws.grasp_matrix import squeeze
 from dualarm_drake.controller.distribution.load_distributor import LoadDistribution, split_packed
@@ -46,12 +47,12 @@ def test_working_sets_are_the_independent_pairs_of_grasp_rows():
     three that are parallel in the plane of feasible forces (h3 with h4,
     h5 with h8, h6 with h7): 1 + 6 + 12 = 19 sets, each code distinct.
     Effort rows never enter a working set."""
-    sets = working_sets(EnergyQP(LIMITS, solver="active_set"))
+    sets = working_sets(EnergyQP(LIMITS, PAPER_J, solver="active_set"))
     assert len(sets) == 19
     pairs = {tuple(j for j, s in enumerate(side) if s) for side in sets if sum(map(abs, side)) == 2}
     assert not pairs & {(0, 1), (2, 5), (3, 4)} and len(pairs) == 12
     assert all(s in (0, 1) for side in sets for s in side)
-    qp = EnergyQP(EFFORT, solver="active_set")
+    qp = EnergyQP(EFFORT, PAPER_J, solver="active_set")
     assert all(not any(side[6:]) for side in working_sets(qp)) and len(working_sets(qp)) == 19
     codes = [active_set_code(list(map(float, side)) + [0.0] * 4) for side in sets]
     assert len(set(codes)) == len(codes)
@@ -69,7 +70,7 @@ def test_warm_start_equals_the_python_solver_on_the_held_active_set(limits, opti
     1.3e-15), its active set, case and chi flags are the same, python = 0.
     Held active set not the optimal one: certified = 0, whatever the forces
     it computed. A turned box (theta != 0) is never certified here."""
-    qp = EnergyQP(limits, solver="active_set")
+    qp = EnergyQP(limits, PAPER_J, solver="active_set")
     system = WarmStart(qp, **options)
     leaf = LoadDistribution(qp, paper_g=None if "paper_g" not in options else
                             [PAPER_G[:2], PAPER_G[2:]],
@@ -120,7 +121,7 @@ def test_load_distribution_applies_the_python_step_where_the_warm_start_fails():
     gives the Python leaf's packed output bit for bit (python = 1); both
     are certified, and the two systems built with and without the warm
     start agree to 5e-15 of the force scale."""
-    qp = EnergyQP(LIMITS, solver="active_set")
+    qp = EnergyQP(LIMITS, PAPER_J, solver="active_set")
     with_warm = LoadDistribution(qp, release_rate=200.0)
     without = LoadDistribution(qp, release_rate=200.0, compiled_warm_start=False)
     assert with_warm.warm_start is not None and without.warm_start is None
@@ -151,7 +152,7 @@ def test_non_finite_or_turned_steps_are_not_the_warm_starts():
     turned grasp (theta != 0) on a QP of level rows goes to the Python leaf
     too, which solves it with the turned rows."""
     from dualarm_drake.controller.distribution.load_distributor import NonFiniteInput
-    qp = EnergyQP(LIMITS, solver="active_set")
+    qp = EnergyQP(LIMITS, PAPER_J, solver="active_set")
     system = LoadDistribution(qp, release_rate=200.0)
     f_d, tau_prime = np.array([2.0, G]), np.array([3 * G, 0.0, 3 * G, 0.0])
     d = qp.solve(f_d, tau_prime)
@@ -229,7 +230,7 @@ def test_symbolic_certificate_is_the_float_certificate():
     for optimal and for perturbed (wrong) points, effort rows included."""
     import pydrake.symbolic as sym
     from dualarm_drake.controller.distribution.kkt import kkt_certificate
-    qp = EnergyQP(EFFORT, solver="active_set")
+    qp = EnergyQP(EFFORT, PAPER_J, solver="active_set")
     A = [tuple(r) for r in qp.A.tolist()]
     m = len(A)
     f, y_eq, y = (list(sym.MakeVectorVariable(n, name)) for n, name in ((4, "f"), (2, "ye"), (m, "y")))

@@ -1,7 +1,11 @@
-"""The controller design a scenario implies: everything derived from the
-scenario once, in one pure function, before anything is wired.
+"""The controller design a scenario implies: everything derived once, in
+pure functions, before anything is wired, from what a robot would know:
+the scenario, the controller plant (the arms' own model,
+robot/controller_plant.py) and the station's measured state at t = 0.
 
-    scenario --design_controller()--> ControllerDesign --build_diagram()--> Diagram
+    scenario --static_hold()--> the initial squeeze (the station starts pressing it)
+    scenario + InitialMeasurement --design_controller()--> ControllerDesign
+                                  --make_controller()--> the controller Diagram
 """
 
 from __future__ import annotations
@@ -12,18 +16,81 @@ import typing
 
 import numpy as np
 
-from dualarm_drake.controller.distribution.energy_qp import EnergyQP, GraspLimits
+from dualarm_drake.controller.distribution.energy_qp import Distribution, EnergyQP, GraspLimits
 from dualarm_drake.controller.laws.reference import PiecewiseLinearPath
-from dualarm_drake.station.plant import (ARMS, arm_inertia, contact_penetration,
-                                       fingertip_positions, fingertip_positions_from_joints)
-from dualarm_drake.scenario.config import Scenario, ScenarioError
-from dualarm_drake.controller.uncertainty import (model_object_inertia, normal_margin, tangential_margin,
-                                       u_tilde_bound)
+from dualarm_drake.controller.uncertainty import (model_object_inertia, normal_margin,
+                                                  tangential_margin, u_tilde_bound,
+                                                  u_tilde_bound_theta)
+from dualarm_drake.robot.arm_model import ArmModel, LinearKinematics
+from dualarm_drake.robot.controller_plant import controller_arm_models
+from dualarm_drake.robot.description import ARMS
+from dualarm_drake.robot.grasp_pose import check_reach
+from dualarm_drake.scenario.config import Scenario
+from dualarm_drake.scenario.validation import ScenarioError
+
+
+@dataclasses.dataclass(frozen=True)
+class InitialMeasurement:
+    """What the robot measures at t = 0, before the run: the station's
+    measured ports (station/station.py), read once.
+
+    Args:
+        arm_states: each arm's [q; qd] (arm{i}.state_measured).
+        box_pose: [x, y, theta, xd, yd, thetad] (box.pose_measured).
+    """
+
+    arm_states: typing.Tuple[np.ndarray, ...]
+    box_pose: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class ArmDesign:
+    """One arm as the controller models it (section 4), from the controller
+    plant: the paper's prismatic arm, whose kinematics are linear.
+
+    Args:
+        model: the ArmModel on the controller plant.
+        kinematics: p(q) = J q + b (LinearKinematics).
+        H: the mass matrix H_i (eq 29), constant for this arm.
+        g: the gravity forces g_i (eq 29), constant for this arm.
+        task_mass: M_i = (J H^-1 J^T)^-1, the fingertip's apparent mass.
+    """
+
+    model: ArmModel
+    kinematics: LinearKinematics
+    H: np.ndarray
+    g: np.ndarray
+    task_mass: np.ndarray
+
+    @property
+    def J(self) -> np.ndarray:
+        return self.kinematics.J
+
+    @property
+    def base(self) -> np.ndarray:
+        return self.kinematics.b
+
+
+def arm_designs(scenario: Scenario) -> typing.Tuple[ArmDesign, ...]:
+    """Each arm's ArmDesign on a controller plant of the scenario. The laws
+    as built here need an arm whose fingertip moves linearly in its joints
+    (the paper's arms); another is refused in one line."""
+    out = []
+    for name, arm in zip(ARMS, controller_arm_models(scenario)):
+        try:
+            kin = arm.linear_kinematics()
+        except ValueError as e:
+            raise ScenarioError(f"{name}: must be an arm of prismatic joints ({e})") from None
+        q = np.zeros(arm.num_joints)
+        H = arm.mass_matrix(q)
+        out.append(ArmDesign(model=arm, kinematics=kin, H=H, g=arm.gravity(q),
+                             task_mass=kin.task_mass(H)))
+    return tuple(out)
 
 
 @dataclasses.dataclass(frozen=True)
 class ControllerDesign:
-    """The derived parameters of one scenario's controller and start.
+    """The derived parameters of one scenario's controller.
 
     Args:
         control_period: T, the controllers' period [s].
@@ -40,21 +107,20 @@ class ControllerDesign:
         u_tilde_ub: ut_ub per axis [x, y, theta] (eq 92), as given or
             computed from the uncertainty bounds (uncertainty.py).
         limits: the distributor's grasp margins (GraspLimits).
+        arms: each arm's ArmDesign, from the controller plant.
         f_static: the distribution of the box at rest, [f_d0; f_d1]: the
             initial squeeze, and the distributor's "previous step" at t = 0.
         static_side: the active set of that distribution.
-        initial_normal_forces: the fingertips' normal forces at t = 0 [N].
-        penetrations: each fingertip's static penetration into the box [m]
-            under initial_normal_forces (plant.model.set_initial_state
-            places the fingertips with them).
-        box0: the box centre at t = 0.
-        tips0: the fingertip centres at t = 0.
+        initial_normal_forces: the fingertips' normal forces at t = 0 [N],
+            the squeeze the station starts pressing.
+        box0: the box centre at t = 0, as measured.
+        tips0: the fingertip centres at t = 0, from the measured joints
+            (the arms' kinematics).
         grasp_offsets: d_i = box centre - fingertip centre at t = 0.
         fingertip_radii: (r_0, r_1) [m].
         rolls: how far each fingertip centre moves along its face per
             radian the box turns, rolling without slip: (+r_0, -r_1) for a
             free box, (0, 0) locked (arm_actuation.rolling_offset).
-        arm_models: the controller's (H_i, g_i) of each arm (eq 29).
         paper_g: the g_i the cost uses instead of tau'_i
             (distributor.paper_tau_prime), or None.
     """
@@ -69,27 +135,36 @@ class ControllerDesign:
     path: PiecewiseLinearPath
     u_tilde_ub: np.ndarray
     limits: GraspLimits
+    arms: typing.Tuple[ArmDesign, ...]
     f_static: np.ndarray
     static_side: np.ndarray
     initial_normal_forces: typing.Tuple[float, float]
-    penetrations: typing.Tuple[float, float]
     box0: np.ndarray
     tips0: typing.Tuple[np.ndarray, np.ndarray]
     grasp_offsets: typing.Tuple[np.ndarray, np.ndarray]
     fingertip_radii: typing.Tuple[float, float]
     rolls: typing.Tuple[float, float]
-    arm_models: typing.Tuple[tuple, tuple]
     paper_g: typing.Optional[typing.List[np.ndarray]]
 
+    @property
+    def arm_models(self):
+        """((H_i, g_i), ...) of each arm (eq 29)."""
+        return tuple((a.H, a.g) for a in self.arms)
 
-def u_tilde_ub(scenario: Scenario) -> np.ndarray:
-    """ut_ub [x, y, theta] as given, or computed from the uncertainty bounds."""
+    @property
+    def kinematics(self):
+        """Each arm's LinearKinematics."""
+        return tuple(a.kinematics for a in self.arms)
+
+
+def u_tilde_ub(scenario: Scenario, task_masses=None) -> np.ndarray:
+    """ut_ub [x, y, theta] as given, or computed from the uncertainty bounds
+    (task_masses: the arms', uncertainty.arm_task_masses when not given)."""
     given = scenario.controller.u_tilde_ub
-    xy = np.asarray(given if given is not None else u_tilde_bound(scenario), float)
+    xy = np.asarray(given if given is not None else u_tilde_bound(scenario, task_masses), float)
     theta = scenario.controller.orientation.u_tilde_ub
     if theta is None:
-        from dualarm_drake.controller.uncertainty import u_tilde_bound_theta
-        theta = u_tilde_bound_theta(scenario)
+        theta = u_tilde_bound_theta(scenario, task_masses)
     return np.r_[xy, float(theta)]
 
 
@@ -100,7 +175,7 @@ def axis_gains(scenario: Scenario) -> typing.Dict[str, np.ndarray]:
             for key in ("kp", "kv", "B", "C", "eta", "omega_max")}
 
 
-def grasp_limits(scenario: Scenario, u_ub) -> GraspLimits:
+def grasp_limits(scenario: Scenario, u_ub, task_masses=None) -> GraspLimits:
     """The distributor's grasp margins, given ut_ub."""
     d = scenario.distributor
     efforts = None
@@ -111,9 +186,9 @@ def grasp_limits(scenario: Scenario, u_ub) -> GraspLimits:
         e1 = math.inf if scenario.arm1.effort_limit is None else scenario.arm1.effort_limit
         efforts = [e0, e0, e1, e1]
     margin = (d.tangential_margin if d.tangential_margin is not None
-              else tangential_margin(scenario))
+              else tangential_margin(scenario, task_masses))
     normal = (d.normal_margin if d.normal_margin is not None
-              else normal_margin(scenario, u_ub[:2]))
+              else normal_margin(scenario, u_ub[:2], task_masses))
     return GraspLimits(mu=scenario.controller_mu(),
                        tangential_margin=tuple(float(m) for m in margin),
                        normal_margin=tuple(float(m) for m in normal),
@@ -123,66 +198,76 @@ def grasp_limits(scenario: Scenario, u_ub) -> GraspLimits:
                        effort_limits=efforts)
 
 
-def make_energy_qp(scenario: Scenario, limits: typing.Optional[GraspLimits] = None) -> EnergyQP:
+def make_energy_qp(scenario: Scenario, limits: typing.Optional[GraspLimits] = None,
+                   arms: typing.Optional[typing.Sequence[ArmDesign]] = None) -> EnergyQP:
     """The scenario's distributor QP (limits: its grasp margins, computed
-    when not given)."""
+    when not given; arms: the arms' designs, whose J_i set the energy's
+    Hessian blockdiag(J_i J_i^T) and the effort rows)."""
+    arms = arm_designs(scenario) if arms is None else arms
     if limits is None:
-        limits = grasp_limits(scenario, u_tilde_ub(scenario))
-    return EnergyQP(limits, solver=scenario.distributor.solver,
+        masses = tuple(a.task_mass for a in arms)
+        limits = grasp_limits(scenario, u_tilde_ub(scenario, masses), masses)
+    return EnergyQP(limits, tuple(a.J for a in arms), solver=scenario.distributor.solver,
                     kkt_tolerance=scenario.distributor.kkt_tolerance,
                     moment_balance=scenario.moment_balance())
 
 
-def static_hold(scenario: Scenario, qp: EnergyQP):
-    """The distributor's answer for the box at rest: the initial squeeze."""
+def static_hold(scenario: Scenario, qp: typing.Optional[EnergyQP] = None,
+                arms: typing.Optional[typing.Sequence[ArmDesign]] = None) -> Distribution:
+    """The distributor's answer for the box at rest: the initial squeeze
+    (f_d = m^0 g up, each arm's tau'_i = g_i of its model)."""
+    arms = arm_designs(scenario) if arms is None else arms
+    qp = make_energy_qp(scenario, arms=arms) if qp is None else qp
     f_d = np.array([0.0, scenario.model_object_mass() * scenario.plant.gravity])
-    tau_prime = np.concatenate([arm_inertia(scenario, i, model=True)[1] for i in range(2)])
-    return qp.solve(f_d, tau_prime)
+    return qp.solve(f_d, np.concatenate([a.g for a in arms]))
 
 
-def design_controller(scenario: Scenario) -> ControllerDesign:
-    """Everything build_diagram needs that follows from the scenario."""
+def normal_forces(distribution: Distribution) -> typing.Tuple[float, float]:
+    """Each fingertip's normal force n_i . f_di of a level box's
+    distribution (f_d0x and -f_d1x), 0 where it pulls."""
+    f = np.asarray(distribution.f, float)
+    return (max(f[0], 0.0), max(-f[2], 0.0))
+
+
+def design_controller(scenario: Scenario, initial: InitialMeasurement) -> ControllerDesign:
+    """Everything make_controller needs, from the scenario, the controller
+    plant and the measured state at t = 0 (``initial``): the grasp offsets
+    d_i from the measured fingertips (the arms' kinematics at the measured
+    joints) and the measured box pose. Refuses, in one line
+    (ScenarioError), a path outside the arms' reach and effort limits too
+    low to hold the box at rest."""
     s = scenario
-    u_ub = u_tilde_ub(s)
-    limits = grasp_limits(s, u_ub)
-    static = static_hold(s, make_energy_qp(s, limits))
+    arms = arm_designs(s)
+    kin = tuple(a.kinematics for a in arms)
+    check_reach(s, kin, "object.initial_position", s.object.initial_position)
+    for i, w in enumerate(s.reference.waypoints):
+        check_reach(s, kin, f"reference.waypoints[{i}]", w)
+    masses = tuple(a.task_mass for a in arms)
+    u_ub = u_tilde_ub(s, masses)
+    limits = grasp_limits(s, u_ub, masses)
+    static = static_hold(s, make_energy_qp(s, limits, arms), arms)
     limited = [f"{name}.effort_limit = {getattr(s, name).effort_limit:g}" for name in ARMS
                if getattr(s, name).effort_limit is not None]
     if limited and not static.feasible and static_hold(s, make_energy_qp(
-            s, dataclasses.replace(limits, effort_limits=None))).feasible:
+            s, dataclasses.replace(limits, effort_limits=None), arms), arms).feasible:
         # Effort limits too low to hold the box at rest are a setting, found
         # before the run; a grasp that cannot hold whatever the limits (mu =
         # 0, say) is a run's result, and runs.
         raise ScenarioError(f"{', '.join(limited)}: must let the arms hold the box at rest "
                             "(no split of its weight meets the grasp's rows within them)")
-    f = np.asarray(static.f, float)
-    normal = (max(f[0], 0.0), max(-f[2], 0.0))
-    pen = tuple(contact_penetration(s, normal[i], i) for i in range(2))
-    for i, name in enumerate(ARMS):
-        radius = getattr(s, name).fingertip_radius
-        if not (math.isfinite(pen[i]) and pen[i] < radius):
-            raise ScenarioError(
-                "object.mass, the arms' link masses, distributor.min_normal_force, normal_margin, "
-                "tangential_margin and controller.u_tilde_ub: must let the box be held without "
-                f"crushing it (the static hold squeezes {name} with {normal[i]:.4g} N, "
-                f"{pen[i]:.3g} m into the box, past its fingertip radius {radius} m; lower them, "
-                "or raise contact.stiffness)")
-    box0 = np.asarray(s.object.initial_position, float)
-    tips0 = list(fingertip_positions(s, box0, pen))
-    for i, name in enumerate(ARMS):
-        given = getattr(s, name).initial_joint_positions
-        if given is not None:
-            tips0[i] = fingertip_positions_from_joints(i, given)
-    models = tuple(arm_inertia(s, i, model=True) for i in range(2))
+    box0 = np.asarray(initial.box_pose[:2], float)
+    tips0 = tuple(k.fingertip(np.asarray(x[:len(x) // 2], float))
+                  for k, x in zip(kin, initial.arm_states))
     return ControllerDesign(
         control_period=s.control_period(), model_object_mass=s.model_object_mass(),
         model_object_inertia=model_object_inertia(s),
         gravity=s.plant.gravity, rotation_free=s.object.rotation == "free",
-        moment_balance=s.moment_balance(), gains=axis_gains(s), path=PiecewiseLinearPath.from_config(s.reference),
-        u_tilde_ub=u_ub, limits=limits, f_static=f, static_side=np.asarray(static.side),
-        initial_normal_forces=normal, penetrations=pen, box0=box0, tips0=tuple(tips0),
-        grasp_offsets=tuple(box0 - tip for tip in tips0), arm_models=models,
+        moment_balance=s.moment_balance(), gains=axis_gains(s),
+        path=PiecewiseLinearPath.from_config(s.reference), u_tilde_ub=u_ub, limits=limits,
+        arms=arms, f_static=np.asarray(static.f, float), static_side=np.asarray(static.side),
+        initial_normal_forces=normal_forces(static), box0=box0, tips0=tips0,
+        grasp_offsets=tuple(box0 - tip for tip in tips0),
         fingertip_radii=(s.arm0.fingertip_radius, s.arm1.fingertip_radius),
         rolls=((s.arm0.fingertip_radius, -s.arm1.fingertip_radius)
                if s.object.rotation == "free" else (0.0, 0.0)),
-        paper_g=[g for _, g in models] if s.distributor.paper_tau_prime else None)
+        paper_g=[a.g for a in arms] if s.distributor.paper_tau_prime else None)

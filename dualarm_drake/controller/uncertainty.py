@@ -72,10 +72,26 @@ CONTACT_SETTLE_TIME).
 from __future__ import annotations
 
 import functools
+import typing
 
 import numpy as np
 
-from dualarm_drake.station.plant import arm_task_mass
+from dualarm_drake.controller.laws.reference import PiecewiseLinearPath, tirt_accelerations
+from dualarm_drake.robot.controller_plant import controller_arm_models
+
+
+def arm_task_masses(scenario) -> typing.Tuple[np.ndarray, ...]:
+    """M_i = (J_i H_i^-1 J_i^T)^-1 (2 x 2) of each arm, the fingertip's
+    apparent mass along [x, y], read off the controller plant (the model's
+    masses, arm_i.model_mass_scale; robot/arm_model.py). For the paper's
+    prismatic arms J_i H_i J_i^T = diag(m_i2, m_i1 + m_i2), the same at
+    every configuration. The bounds below hold for an admitted true arm
+    within uncertainty.arm_mass_error of this model."""
+    out = []
+    for arm in controller_arm_models(scenario):
+        kin = arm.linear_kinematics()
+        out.append(kin.task_mass(arm.mass_matrix(np.zeros(arm.num_joints))))
+    return tuple(out)
 
 
 def max_tirt_acceleration(scenario) -> np.ndarray:
@@ -95,19 +111,20 @@ def max_tirt_acceleration(scenario) -> np.ndarray:
 def _max_tirt_acceleration(waypoints, durations, start_time, orientations, T, kp, kv, x0):
     """(Cached: ut_ub and the tangential reserve both need it.) Run until
     the TIRT has settled after the path's end."""
-    from dualarm_drake.controller.laws.reference import PiecewiseLinearPath, tirt_accelerations
     path = PiecewiseLinearPath(waypoints, durations, start_time, orientations)
     horizon = path.end_time + 5.0 * float(np.max(np.asarray(kv) / np.asarray(kp))) + T
     return tuple(np.max(np.abs(tirt_accelerations(path, kp, kv, T, horizon, x0=x0)), axis=0))
 
 
-def u_tilde_bound(scenario) -> np.ndarray:
-    """ut_ub per axis from scenario.uncertainty (see the module docstring)."""
+def u_tilde_bound(scenario, task_masses=None) -> np.ndarray:
+    """ut_ub per axis from scenario.uncertainty (see the module docstring);
+    task_masses: arm_task_masses(scenario), computed when not given."""
+    masses = arm_task_masses(scenario) if task_masses is None else task_masses
     u = scenario.uncertainty
     g = np.array([0.0, scenario.plant.gravity])
     eps0, eps_a = u.object_mass_error, u.arm_mass_error
     m_model = scenario.model_object_mass()
-    M = sum(np.diag(arm_task_mass(scenario, i)) for i in range(2))  # M_0 + M_1, [x, y]
+    M = sum(np.diag(m) for m in masses)  # M_0 + M_1, [x, y]
     A = max_tirt_acceleration(scenario)
     eta = np.asarray(scenario.controller.eta, float)
     F = np.asarray(u.disturbance_force, float) + 2.0 * u.joint_friction
@@ -121,7 +138,7 @@ def u_tilde_bound(scenario) -> np.ndarray:
     return bound
 
 
-def tangential_margin(scenario) -> np.ndarray:
+def tangential_margin(scenario, task_masses=None) -> np.ndarray:
     """[delta_0, delta_1]: the tangential force each fingertip may have to
     carry beyond f_diy because of arm i's own errors, which f_d does not
     see. From eqs (29)-(31) with the model H^_i, g^_i (|H^_i - H_i| <=
@@ -131,14 +148,15 @@ def tangential_margin(scenario) -> np.ndarray:
 
         delta_i = eps_a (m_i1 + m_i2) (g + A_y) + f_fric.
     """
+    masses = arm_task_masses(scenario) if task_masses is None else task_masses
     u = scenario.uncertainty
     A_y = max_tirt_acceleration(scenario)[1]
     g = scenario.plant.gravity
-    return np.array([u.arm_mass_error * arm_task_mass(scenario, i)[1, 1] * (g + A_y)
-                     + u.joint_friction for i in range(2)])
+    return np.array([u.arm_mass_error * m[1, 1] * (g + A_y) + u.joint_friction
+                     for m in masses])
 
 
-def normal_margin(scenario, u_tilde_ub) -> np.ndarray:
+def normal_margin(scenario, u_tilde_ub, task_masses=None) -> np.ndarray:
     """[nu_0, nu_1]: the normal force fingertip i can lose to a perturbation
     of the object's acceleration. From eqs (29)-(32), arm i's contact
     force is f_arm,i = f_di + J_i H_i J_i^T (a_i - xdd), the arm's
@@ -152,8 +170,9 @@ def normal_margin(scenario, u_tilde_ub) -> np.ndarray:
 
     which the contact rows keep in reserve above min_normal_force.
     """
+    masses = arm_task_masses(scenario) if task_masses is None else task_masses
     ub_x = float(np.asarray(u_tilde_ub, float)[0])
-    return np.array([arm_task_mass(scenario, i, model=True)[0, 0] * ub_x for i in range(2)])
+    return np.array([m[0, 0] * ub_x for m in masses])
 
 
 # ------------------------------------------------------------ the theta axis
@@ -166,7 +185,7 @@ def model_object_inertia(scenario) -> float:
     return scenario.object_inertia() * scenario.model_object_mass() / scenario.object.mass
 
 
-def arm_rotational_inertia(scenario, theta) -> float:
+def arm_rotational_inertia(scenario, theta, task_masses=None) -> float:
     """J(theta) = sum_i (e_z x r_i)^T M_i (e_z x r_i) [kg m^2]: the arms'
     task-space masses M_i = diag(m_i2, m_i1 + m_i2) (J_i H_i J_i^T) seen
     through the lever arms r_i = -+ (w/2) R(theta) e_x of contact points at
@@ -175,14 +194,20 @@ def arm_rotational_inertia(scenario, theta) -> float:
     angular acceleration of the box accelerates each arm along the face by
     (w/2) thetadd, and the arm's PD loop resists it with its whole mass
     along t: J = (w/2)^2 sum_i (m_i2 + m_i1 cos^2 theta)."""
-    return _arm_rotational_inertia_cos2(scenario, np.cos(theta) ** 2)
+    masses = arm_task_masses(scenario) if task_masses is None else task_masses
+    return _arm_rotational_inertia_cos2(scenario, np.cos(theta) ** 2, masses)
 
 
-def _arm_rotational_inertia_cos2(scenario, c2) -> float:
-    """arm_rotational_inertia at cos^2 theta = c2."""
+def _arm_rotational_inertia_cos2(scenario, c2, task_masses) -> float:
+    """arm_rotational_inertia at cos^2 theta = c2: t^T M_i t with t =
+    (-sin, cos), M_i's diagonal (its off-diagonal is 0 for the paper's
+    arms, and would need the sign of sin cos)."""
     w = scenario.object.size[0]
-    return float((0.5 * w) ** 2 * sum(a.link2_mass + a.link1_mass * c2
-                                      for a in (scenario.arm0, scenario.arm1)))
+    for m in task_masses:
+        if m[0, 1] != 0.0 or m[1, 0] != 0.0:
+            raise ValueError("arm_rotational_inertia: an arm whose task-space mass couples "
+                             "x and y is not covered by this bound")
+    return float((0.5 * w) ** 2 * sum(m[0, 0] + (m[1, 1] - m[0, 0]) * c2 for m in task_masses))
 
 
 def _cos2_range(lo, hi):
@@ -193,17 +218,18 @@ def _cos2_range(lo, hi):
     return float(c2.min()), float(c2.max())
 
 
-def arm_rotational_inertia_range(scenario):
+def arm_rotational_inertia_range(scenario, task_masses=None):
     """(J_lo, J_hi): arm_rotational_inertia over the orientations the
     reference visits (between its waypoints' theta and the start's 0)."""
     r = scenario.reference
     th = [0.0] + [float(v) for v in (r.orientations or [])]
     c2_lo, c2_hi = _cos2_range(min(th), max(th))
-    return (_arm_rotational_inertia_cos2(scenario, c2_lo),
-            _arm_rotational_inertia_cos2(scenario, c2_hi))
+    masses = arm_task_masses(scenario) if task_masses is None else task_masses
+    return (_arm_rotational_inertia_cos2(scenario, c2_lo, masses),
+            _arm_rotational_inertia_cos2(scenario, c2_hi, masses))
 
 
-def u_tilde_bound_theta(scenario) -> float:
+def u_tilde_bound_theta(scenario, task_masses=None) -> float:
     """ut_ub of the theta axis [rad/s^2] (eq 92's bound for the third task
     axis), the module's derivation carried over to the box's rotation.
 
@@ -265,7 +291,7 @@ def u_tilde_bound_theta(scenario) -> float:
     u = scenario.uncertainty
     eps0, eps_a = u.object_mass_error, u.arm_mass_error
     I_model = model_object_inertia(scenario)
-    J_lo, J_hi = arm_rotational_inertia_range(scenario)
+    J_lo, J_hi = arm_rotational_inertia_range(scenario, task_masses)
     A = float(max_tirt_acceleration(scenario)[2])
     eta = scenario.controller.orientation.eta
     T = u.disturbance_torque

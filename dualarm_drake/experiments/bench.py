@@ -62,6 +62,7 @@ moved by 1.5x between runs here); the medians are in "medians".
 
 from __future__ import annotations
 
+import gc
 import json
 import shutil
 import statistics
@@ -71,6 +72,25 @@ import time
 from pathlib import Path
 
 import numpy as np
+from pydrake.solvers import ClarabelSolver, MathematicalProgram
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from dualarm_drake.controller.design import make_energy_qp
+from dualarm_drake.controller.distribution.energy_qp import EnergyQP
+from dualarm_drake.controller.distribution.load_distributor import LoadDistribution, split_packed
+from dualarm_drake.controller.distribution.warm_start import active_set_code
+from dualarm_drake.controller.laws.grasp_matrix import contact_geometry
+from dualarm_drake.experiments import sweep
+from dualarm_drake.report.files import writable_dir, write_json
+from dualarm_drake.scenario.config import ScenarioError, load_scenario, replace, validate_scenario
+from dualarm_drake.simulation.diagram import build_diagram, design_for, set_initial_conditions
+from dualarm_drake.simulation.replay import replay_actuation
+from dualarm_drake.simulation.run_loop import SpeculativeRun, chunk_ends
+from dualarm_drake.simulation.simulate import check_period, simulate
+from dualarm_drake.station.plant import add_plant, set_initial_state, static_penetrations
 
 #: This process's CPU time: on a shared machine, other processes' load
 #: inflates wall time but not (much) this.
@@ -88,24 +108,19 @@ def add_arguments(p, scenario_args):
 
 def physics_only_us_per_step(scenario, duration):
     """The plant alone with the static-hold actuation."""
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
-
-    from dualarm_drake.controller.design import design_controller
-    from dualarm_drake.station.plant import J, add_plant, arm_inertia, set_initial_state
     builder = DiagramBuilder()
     h = add_plant(builder, scenario)
-    d = design_controller(scenario)
+    d = design_for(scenario)
     f = d.f_static
-    for i, m in enumerate(h.arms):
-        tau = arm_inertia(scenario, i)[1] + J[i].T @ f[2 * i:2 * i + 2]
+    for i, (m, arm) in enumerate(zip(h.arms, h.arm_models)):
+        q = np.zeros(arm.num_joints)  # the plant's own g_i and J_i (constant)
+        tau = arm.gravity(q) + arm.jacobian(q).T @ f[2 * i:2 * i + 2]
         src = builder.AddSystem(ConstantVectorSource(tau))
         builder.Connect(src.get_output_port(), h.plant.get_actuation_input_port(m))
     diagram = builder.Build()
     sim = Simulator(diagram)
     set_initial_state(h, h.plant.GetMyMutableContextFromRoot(sim.get_mutable_context()),
-                      scenario, d.initial_normal_forces, penetrations=d.penetrations)
+                      scenario, static_penetrations(scenario, d.initial_normal_forces))
     sim.Initialize()
     start = CLOCK()
     sim.AdvanceTo(duration)
@@ -116,8 +131,6 @@ def closed_loop_us_per_step(scenario, duration):
     """simulate() as the product runs it; the clock runs over its
     Simulator.AdvanceTo calls and its checks (logging and certificate
     included, building and writing excluded)."""
-    from dualarm_drake.scenario.config import replace
-    from dualarm_drake.simulation.simulate import simulate
     run = simulate(scenario=replace(scenario, duration=duration), figures=False, clock=CLOCK)
     steps = round(duration / scenario.plant.time_step)
     return 1e6 * run.summary["cpu_time_s"] / steps, run
@@ -133,13 +146,6 @@ def distributor_timings(scenario, run, samples=2000):
     rows, force balance), with the largest force differences between
     them. No squeeze release limit, so that all three solve the same
     problem."""
-    from pydrake.solvers import ClarabelSolver, MathematicalProgram
-
-    from dualarm_drake.controller.distribution.energy_qp import J_BLOCK, EnergyQP
-    from dualarm_drake.controller.laws.grasp_matrix import contact_geometry
-    from dualarm_drake.controller.distribution.load_distributor import LoadDistribution, split_packed
-    from dualarm_drake.controller.distribution.warm_start import active_set_code
-    from dualarm_drake.controller.design import make_energy_qp
     L = run.logs
     idx = np.linspace(0, len(L["t"]) - 1, min(samples, len(L["t"]))).astype(int)
     f_d, tau_prime = L["f_d"][idx], L["tau_prime"][idx]
@@ -147,8 +153,9 @@ def distributor_timings(scenario, run, samples=2000):
     # The ContactGeometry signal from the logged joints and object estimate.
     radii = (scenario.arm0.fingertip_radius, scenario.arm1.fingertip_radius)
     turning = scenario.object.rotation == "free"
+    kin = run.handles.design.kinematics
     grasp = np.array([contact_geometry(L["q0"][k], L["q1"][k], L["x_obj_est"][k],
-                                       float(L["theta_est"][k]) if turning else 0.0, radii)
+                                       float(L["theta_est"][k]) if turning else 0.0, radii, kin)
                       for k in idx])
     # The previous logged sample's forces and active set (the loop feeds
     # back the previous step's: its warm start).
@@ -187,7 +194,7 @@ def distributor_timings(scenario, run, samples=2000):
         t0 = CLOCK()
         prog = MathematicalProgram()
         f = prog.NewContinuousVariables(4, "f")
-        prog.AddQuadraticCost(np.eye(4), J_BLOCK @ tau_prime[k], f, is_convex=True)
+        prog.AddQuadraticCost(system.qp.Q, system.qp.J_block @ tau_prime[k], f, is_convex=True)
         prog.AddLinearEqualityConstraint(np.hstack([np.eye(2), np.eye(2)]), f_d[k], f)
         prog.AddLinearConstraint(A, *system.qp.bounds(tau_prime[k]), f)
         result = solver.Solve(prog)
@@ -229,8 +236,6 @@ LOGGED_OUTPUTS = {
 def _replay_source(times, values):
     """A C++ TrajectorySource holding values[k] (rows: samples) over
     [t_k, t_k+1): the logged output of a system at each plant step."""
-    from pydrake.systems.primitives import TrajectorySource
-    from pydrake.trajectories import PiecewisePolynomial
     h = times[1] - times[0]
     return TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
         np.append(times, times[-1] + h), np.vstack([values, values[-1]]).T))
@@ -238,15 +243,20 @@ def _replay_source(times, values):
 
 def _replace_by_replay(key, times, data, layout):
     """An ``edit`` for build_diagram: system ``key`` removed, each of its
-    connected outputs fed from a replay of its logged values instead."""
-    from pydrake.systems.primitives import Demultiplexer
+    connected or exported outputs fed from a replay of its logged values
+    instead (in the builder that holds it: the controller's, or the closed
+    loop's for the monitors)."""
 
-    def edit(builder, systems):
-        system = systems[key]
+    def edit(builder, systems, exports):
+        system = systems.get(key)
+        if system is None:
+            return
         outgoing = [(dest, index, src_port) for (dest, index), (src, src_port)
                     in builder.connection_map().items() if src is system]
+        exported = {port: output for port, (k, output) in (exports or {}).items() if k == key}
         ports = LOGGED_OUTPUTS[key]
-        names = sorted({system.get_output_port(p).get_name() for _, _, p in outgoing})
+        names = sorted({system.get_output_port(p).get_name() for _, _, p in outgoing}
+                       | set(exported.values()))
         rows = [np.vstack([data[layout[k]] for k in (ports[n] if isinstance(ports[n], tuple)
                                                      else (ports[n],))]) for n in names]
         source = builder.AddNamedSystem(f"{key}_replay", _replay_source(times, np.vstack(rows).T))
@@ -256,6 +266,8 @@ def _replace_by_replay(key, times, data, layout):
         for dest, index, src_port in outgoing:
             name = system.get_output_port(src_port).get_name()
             builder.Connect(split.get_output_port(names.index(name)), dest.get_input_port(index))
+        for port, output in exported.items():
+            exports[port] = (split, split.get_output_port(names.index(output)).get_name())
         systems[key] = None
     return edit
 
@@ -264,13 +276,6 @@ def _timed_loop(scenario, design, edit=None, x_measured=None):
     """(CPU us per plant step of AdvanceTo, the log, the logged plant
     states, the handles) of the closed loop, with ``edit`` applied to its
     wiring and the TIRT started at x_measured (default: as measured)."""
-    import gc
-
-    from pydrake.systems.analysis import Simulator
-
-    from dualarm_drake.simulation.diagram import build_diagram, set_initial_conditions
-    from dualarm_drake.simulation.run_loop import SpeculativeRun, chunk_ends
-    from dualarm_drake.simulation.simulate import check_period
     h = build_diagram(scenario, design, edit=edit)
     sim = Simulator(h.diagram)
     set_initial_conditions(h, sim.get_mutable_context(), scenario, x_measured)
@@ -299,10 +304,8 @@ def per_system_us(scenario, duration, repeats, physics_replay_us):
     difference of two ~250 us figures is a few us, and a pair run back to
     back shares the host's speed of that moment, where the fastest runs of
     two series need not."""
-    from dualarm_drake.controller.design import design_controller
-    from dualarm_drake.scenario.config import replace
     s = replace(scenario, duration=duration, **{"logging.period": None})
-    design = design_controller(s)
+    design = design_for(s)
     full_us, log, states, h = _timed_loop(s, design)
     x0 = log.data()[h.log_layout["x_measured"], 0]
     times, data, layout = log.sample_times(), log.data(), h.log_layout
@@ -357,8 +360,6 @@ def _cpu_ticks():
 def sweep_efficiency(scenario, out_dir, samples=16, duration=3.0):
     """T1 / (2 T2) of the same sweep with 1 and 2 local workers (wall
     time: the work is in the worker processes)."""
-    from dualarm_drake.experiments import sweep
-    from dualarm_drake.scenario.config import replace
     short = replace(scenario, duration=duration)
     times, per_sample = {}, {}
     for workers in (1, 2):
@@ -384,9 +385,6 @@ def sweep_efficiency(scenario, out_dir, samples=16, duration=3.0):
 
 
 def main(args) -> int:
-    from dualarm_drake.report.files import writable_dir, write_json
-    from dualarm_drake.simulation.replay import replay_actuation
-    from dualarm_drake.scenario.config import ScenarioError, load_scenario, replace, validate_scenario
     scenario = load_scenario(args.scenario, args.overrides)
     duration = args.duration or 4.0
     # Every run length bench times (the full one, its half and quarter) is

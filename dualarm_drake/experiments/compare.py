@@ -74,12 +74,20 @@ import sys
 import typing
 from pathlib import Path
 
-import numpy as np
+import matplotlib
 
-from dualarm_drake.report import files as outputs
-from dualarm_drake.controller.laws.sliding import MODES  # compared, in this (table) order
-from dualarm_drake.scenario.config import (Scenario, ScenarioError, dump_scenario, load_scenario,
-                                    replace)
+matplotlib.use("Agg")  # as report.plots: no display needed
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.ticker import NullFormatter  # noqa: E402
+
+from dualarm_drake.controller.laws.reference import PiecewiseLinearPath  # noqa: E402
+from dualarm_drake.controller.laws.sliding import MODES  # noqa: E402  (compared, in this table order)
+from dualarm_drake.monitoring.metrics import SETTLE_TIME, steady_mask  # noqa: E402
+from dualarm_drake.report import files as outputs  # noqa: E402
+from dualarm_drake.scenario.config import (Scenario, ScenarioError, dump_scenario,  # noqa: E402
+                                           load_scenario, replace, scenario_from_yaml)
+from dualarm_drake.simulation.simulate import simulate  # noqa: E402
 
 #: Figures of merit copied from each run's summary.json.
 SUMMARY_FIELDS = ("status", "reason", "tracking_error_ss_max", "tracking_error_rms",
@@ -140,8 +148,6 @@ def _run_job(scenario_yaml: str, out_dir: typing.Optional[str], overwrite: bool,
              figures: bool) -> dict:
     """One simulate() call from plain data (a top-level function, so that a
     process pool can run it); returns the run's summary."""
-    from dualarm_drake.scenario.config import scenario_from_yaml
-    from dualarm_drake.simulation.simulate import simulate
     run = simulate(scenario=scenario_from_yaml(scenario_yaml),
                    out_dir=None if out_dir is None else Path(out_dir),
                    overwrite=overwrite, figures=figures)
@@ -168,8 +174,6 @@ def mode_figures(scenario: Scenario, summary: dict, logs) -> dict:
     """The figures of merit of one mode: those of SUMMARY_FIELDS and, per
     axis over the steady samples, the TIRT error of the plant's box
     (x_t - x), the controller's own error (x_t - x^) and |s|."""
-    from dualarm_drake.controller.laws.reference import PiecewiseLinearPath
-    from dualarm_drake.monitoring.metrics import steady_mask
     path = PiecewiseLinearPath.from_config(scenario.reference)
     steady = steady_mask(logs["t"], path)
     out = {k: summary.get(k) for k in SUMMARY_FIELDS}
@@ -318,11 +322,6 @@ def _zoom_window(t, xd_ref, steady):
 
 def plot_compare(scenarios: dict, logs: dict, bound: dict, out_dir: Path):
     """compare_tracking_error.png, compare_u.png and compare_s.png."""
-    from dualarm_drake.report import plots  # noqa: F401  (the Agg backend)
-    import matplotlib.pyplot as plt
-
-    from dualarm_drake.controller.laws.reference import PiecewiseLinearPath
-    from dualarm_drake.monitoring.metrics import SETTLE_TIME, steady_mask
     colors = {"sat": "C0", "sign": "C3", "off": "C7"}
     name = scenarios["sat"].name
     path = PiecewiseLinearPath.from_config(scenarios["sat"].reference)
@@ -486,8 +485,6 @@ def markdown_moment_balance(result: dict) -> str:
 def plot_moment_balance(logs: dict, variants: dict, path: Path, name: str):
     """compare_theta.png: theta(t) of each variant with theta_r, and
     |theta_r - theta| on a log scale; a variant that stopped ends in an x."""
-    from dualarm_drake.report import plots  # noqa: F401  (the Agg backend)
-    import matplotlib.pyplot as plt
     # The first variant drawn wide and solid, the second thin and dashed:
     # both show where they coincide.
     style = dict(zip((n for n, _ in BALANCE_VARIANTS), (("C0", "-", 2.5), ("C3", "--", 1.2))))
@@ -576,8 +573,6 @@ def tradeoff(scenario: Scenario, out_dir: Path, *, omegas=None, etas=None,
 
 
 def plot_tradeoff(result: dict, path: Path):
-    from dualarm_drake.report import plots  # noqa: F401  (the Agg backend)
-    import matplotlib.pyplot as plt
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     etas = sorted({tuple(p["eta"]) for p in result["points"]})
     for k, eta in enumerate(etas):
@@ -600,7 +595,6 @@ def plot_tradeoff(result: dict, path: Path):
                    label="|φ|/B (bound)")
     axes[0].set_ylabel("steady error max [m]")
     axes[1].set_ylabel("chatter index [m/s³] (labels: ω_max rad/s)")
-    from matplotlib.ticker import NullFormatter
     for ax in axes:
         ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel("|φ| = |(ut_ub + η) / ω_max| [m/s]")

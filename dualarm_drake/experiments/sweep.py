@@ -65,11 +65,16 @@ import traceback
 import typing
 from pathlib import Path
 
-import numpy as np
+import matplotlib
 
-from dualarm_drake.report import files as outputs
-from dualarm_drake.scenario.config import (Scenario, ScenarioError, dump_scenario, load_scenario,
-                                    replace)
+matplotlib.use("Agg")  # as report.plots: no display needed
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from dualarm_drake.report import files as outputs  # noqa: E402
+from dualarm_drake.scenario.config import (Scenario, ScenarioError, dump_scenario,  # noqa: E402
+                                           load_scenario, replace, scenario_from_yaml)
+from dualarm_drake.simulation.simulate import simulate  # noqa: E402
 
 #: The margin on the path's speed used to bound the joint damping (module
 #: docstring).
@@ -162,8 +167,6 @@ def run_sample(scenario_yaml: str, index: int) -> dict:
     run that raises returns a record with "error" and "traceback" instead
     of a summary. Plain data in and out: a process pool or a dask worker
     can run it."""
-    from dualarm_drake.scenario.config import scenario_from_yaml
-    from dualarm_drake.simulation.simulate import simulate
     start = time.perf_counter()
     record = {"index": index}
     try:
@@ -371,8 +374,6 @@ def plot_histograms(scenario: Scenario, records, path: Path):
     """sweep_hist.png: the distributions of the steady tracking and TIRT
     errors, slip and chatter index, and the tracking error against the
     drawn box mass."""
-    from dualarm_drake.report import plots  # noqa: F401  (the Agg backend)
-    import matplotlib.pyplot as plt
     runs = [r for r in records if r is not None and "summary" in r]
 
     def values(key, scale=1.0):

@@ -104,84 +104,71 @@ class SlipGauge:
     """Where slip() reads the plant's state, and its values at t = 0.
 
     Args:
-        box_y_index: the box's y in the plant's state vector.
-        tip_y_indices: each fingertip's y (joint 1 of each arm, y_tip,i =
-            q_i1) in the plant's state vector.
+        kinematics: each arm's LinearKinematics on the station's plant
+            (the fingertip centres from the joints).
+        joint_indices: each arm's joint positions in the plant's state
+            vector.
+        box_indices: the box's x, y (and, free, theta) in the plant's state
+            vector.
         initial_offsets: s_i(0), each fingertip's face coordinate at t = 0
-            (face_coordinate; the box starts at theta = 0, so it is
-            y_tip,i - y_box at t = 0).
-        box_x_index, box_theta_index: the box's x and theta in the plant's
-            state vector; box_theta_index None is a locked box (the
-            paper's model: slip_i = y_tip,i - y_box - offset_i).
-        tip_x_indices: each fingertip's joint 2 (q_i2) in the plant's state
-            vector (x_tip,i = ARM_BASE_X[i] +- q_i2); free box only.
+            (face_coordinate; the box starts at theta = 0).
         radii: the fingertips' radii r_i (the rolling term); free box only.
         initial_theta: theta at t = 0.
 
     :meth:`for_plant` fills them from a plant.
     """
 
-    box_y_index: int
-    tip_y_indices: typing.Tuple[int, int]
+    kinematics: tuple
+    joint_indices: typing.Tuple[typing.Tuple[int, ...], ...]
+    box_indices: typing.Tuple[int, ...]
     initial_offsets: typing.Tuple[float, float]
-    box_x_index: typing.Optional[int] = None
-    box_theta_index: typing.Optional[int] = None
-    tip_x_indices: typing.Optional[typing.Tuple[int, int]] = None
     radii: typing.Tuple[float, float] = (0.0, 0.0)
     initial_theta: float = 0.0
 
-    def __post_init__(self):
-        if self.box_theta_index is not None and (self.box_x_index is None
-                                                 or self.tip_x_indices is None):
-            raise ValueError("SlipGauge of a free box needs box_x_index and tip_x_indices")
-
     @property
     def rotation_free(self) -> bool:
-        return self.box_theta_index is not None
+        return len(self.box_indices) == 3
 
     @classmethod
     def for_plant(cls, plant_handles, scenario, tips0, box0) -> "SlipGauge":
-        """The gauge of a plant (PlantHandles) whose fingertip centres start
-        at tips0 and the box's centre at box0, theta = 0 (set_initial_state)."""
-        from dualarm_drake.station.plant import ARMS
+        """The gauge of a plant (station.plant.PlantHandles) whose fingertip
+        centres start at tips0 and the box's centre at box0, theta = 0."""
         plant, ph = plant_handles.plant, plant_handles
-        q = ph.box_position_indices
-        joints = [[plant.GetJointByName(f"{a}_joint{j}", m).position_start() for j in (1, 2)]
-                  for a, m in zip(ARMS, ph.arms)]
+        every = np.arange(plant.num_positions(), dtype=float)
+        joints = tuple(tuple(int(k) for k in plant.GetPositionsFromArray(m, every))
+                       for m in ph.arms)
         offsets = tuple(float(face_coordinate(np.asarray(tips0[i], float),
                                               np.asarray(box0, float))) for i in range(2))
-        free = ph.rotation_free
-        return cls(box_y_index=q[1], tip_y_indices=(joints[0][0], joints[1][0]),
-                   initial_offsets=offsets, box_x_index=q[0],
-                   box_theta_index=q[2] if free else None,
-                   tip_x_indices=(joints[0][1], joints[1][1]),
-                   radii=tuple(float(getattr(scenario, a).fingertip_radius) for a in ARMS))
+        return cls(kinematics=tuple(ph.kinematics), joint_indices=joints,
+                   box_indices=tuple(ph.box_position_indices), initial_offsets=offsets,
+                   radii=(float(scenario.arm0.fingertip_radius),
+                          float(scenario.arm1.fingertip_radius)))
 
-    def _slip(self, tip_q, box_xy, theta):
-        """slip() of the arms' joint positions tip_q[i] = (q_i1, q_i2)."""
+    def _slip(self, arm_q, box_xy, theta):
+        """slip() of each arm's joint positions arm_q[i] (vectors, or
+        joints x samples)."""
+        tips = [k.fingertip(np.asarray(q, float)) for k, q in zip(self.kinematics, arm_q)]
         if theta is None:
-            return slip([(None, q[0]) for q in tip_q], box_xy, None, self.initial_offsets)
-        from dualarm_drake.station.plant import fingertip_positions_from_joints
-        tips = [fingertip_positions_from_joints(i, q) for i, q in enumerate(tip_q)]
+            return slip(tips, box_xy, None, self.initial_offsets)
         return slip(tips, box_xy, theta, self.initial_offsets, self.initial_theta, self.radii)
 
     def from_state(self, x):
         """[slip0, slip1] of the plant's full state vector x."""
-        if not self.rotation_free:
-            return self._slip([(x[i], None) for i in self.tip_y_indices],
-                              (None, x[self.box_y_index]), None)
-        return self._slip([(x[i], x[k]) for i, k in zip(self.tip_y_indices, self.tip_x_indices)],
-                          (x[self.box_x_index], x[self.box_y_index]), x[self.box_theta_index])
+        x = np.asarray(x)
+        box = [x[k] for k in self.box_indices]
+        return self._slip([x[list(j)] for j in self.joint_indices], (box[0], box[1]),
+                          box[2] if self.rotation_free else None)
 
     def from_instance_states(self, box_state, arm0_state, arm1_state):
         """[slip0, slip1] of the box's and the arms' own states ([q; v]
         along axis 0: vectors, or rows x samples as logged). box_state's
         rows are [x, y, xd, yd] for a locked box, [x, y, theta, xd, yd,
-        thetad] for a free one; each arm's [q_i1, q_i2, qd_i1, qd_i2]."""
+        thetad] for a free one; each arm's [q_i; qd_i]."""
         n = 6 if self.rotation_free else 4
         if len(box_state) != n:
             raise ValueError(f"box_state has {len(box_state)} rows: a "
                              f"{'free' if self.rotation_free else 'locked'} box has {n}")
-        arms = [(a[0], a[1]) for a in (arm0_state, arm1_state)]
+        arms = [np.asarray(a)[:len(j)] for a, j in zip((arm0_state, arm1_state),
+                                                         self.joint_indices)]
         theta = box_state[2] if self.rotation_free else None
         return self._slip(arms, (box_state[0], box_state[1]), theta)

@@ -6,11 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from dualarm_drake.controller.laws.sliding import boundary_layer
-from dualarm_drake.controller.laws.arm_actuation import fingertip_position
 from dualarm_drake.controller.laws.chi import chi_from_forces
 from dualarm_drake.controller.laws.grasp_matrix import contact_geometry, face_components, moment_row
 from dualarm_drake.controller.distribution.load_distributor import STATISTICS as STAT_FIELDS
-from dualarm_drake.station.plant import ARM_BASE_X, J
 
 #: Seconds after each corner of the reference (and the start) before the
 #: motion counts as steady.
@@ -35,6 +33,8 @@ def collect_logs(handles, root_context) -> dict:
     times = log.sample_times().copy()
     data = log.data()
     raw = {name: data[rows].T.copy() for name, rows in handles.log_layout.items()}
+    kin = handles.plant_handles.kinematics  # the station's arms (the plant's truth)
+    n0, n1 = (k.J.shape[1] for k in kin)
     slips = handles.slip.from_instance_states(
         raw["box_state"].T, raw["arm0_state"].T, raw["arm1_state"].T)
     ref, tirt, box = raw["reference"], raw["tirt"], raw["box_state"]
@@ -48,9 +48,9 @@ def collect_logs(handles, root_context) -> dict:
         "theta_obj": box[:, 2] if nq == 3 else np.zeros(len(times)),
         "x_obj_est": raw["x_measured"][:, 0:2], "xd_obj_est": raw["x_measured"][:, 3:5],
         "theta_est": raw["x_measured"][:, 2],
-        "q0": raw["arm0_state"][:, 0:2], "q1": raw["arm1_state"][:, 0:2],
-        "x_ee0": fingertip_position(raw["arm0_state"][:, 0:2].T, J=J[0], base=[ARM_BASE_X[0], 0.0]).T,
-        "x_ee1": fingertip_position(raw["arm1_state"][:, 0:2].T, J=J[1], base=[ARM_BASE_X[1], 0.0]).T,
+        "q0": raw["arm0_state"][:, 0:n0], "q1": raw["arm1_state"][:, 0:n1],
+        "x_ee0": kin[0].fingertip(raw["arm0_state"][:, 0:n0].T).T,
+        "x_ee1": kin[1].fingertip(raw["arm1_state"][:, 0:n1].T).T,
         "f_d": raw["f_d"], "m_d": raw["m_d"][:, 0], "f_d0": raw["f_d0"], "f_d1": raw["f_d1"],
         "tau_prime": np.hstack([raw["tau_prime0"], raw["tau_prime1"]]),
         "tau": np.hstack([raw["tau_act0"], raw["tau_act1"]]),
@@ -83,7 +83,7 @@ def collect_logs(handles, root_context) -> dict:
     # their moment about the box's centre (the world absorbs it for a
     # locked box; the moment balance drives it to m_d for a free one).
     theta, x_b = logs["theta_obj"], logs["x_obj"]
-    grasp = contact_geometry(logs["q0"].T, logs["q1"].T, x_b.T, theta, d.fingertip_radii)
+    grasp = contact_geometry(logs["q0"].T, logs["q1"].T, x_b.T, theta, d.fingertip_radii, kin)
     logs["p_contact0"], logs["p_contact1"] = x_b + grasp[0:2].T, x_b + grasp[2:4].T
     logs["m_contact"] = sum(a * f for a, f in zip(moment_row(grasp), np.hstack(
         [logs["f_contact0"], logs["f_contact1"]]).T))

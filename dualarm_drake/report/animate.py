@@ -2,7 +2,7 @@
 
 ``dualarm-sim animate RUN_DIR [--out FILE] [--fps N] [--speed X]`` draws,
 from RUN_DIR/log.npz alone (its time series and the meta_ geometry keys of
-outputs.log_metadata), no Meshcat. Two panels: the whole workspace (the arms
+files.log_metadata), no Meshcat. Two panels: the whole workspace (the arms
 on their rails, the box, the paths of the reference x_ref and the TIRT x_t)
 and a close-up that follows the box, with the measured contact forces
 f_contact_i (the force arm i puts on the box) as arrows at the contact
@@ -32,7 +32,9 @@ from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar  # noqa: E4
 
 from dualarm_drake.controller.laws.arm_actuation import rotate  # noqa: E402
 from dualarm_drake.controller.laws.grasp_matrix import face_frames  # noqa: E402
-from dualarm_drake.report.files import META, atomic_path  # noqa: E402
+# box_corners is re-exported: `from dualarm_drake.report.animate import
+# box_corners` keeps working.
+from dualarm_drake.report.common import META, atomic_path, box_corners  # noqa: E402
 from dualarm_drake.scenario.config import ScenarioError  # noqa: E402
 
 #: Time series the drawing reads.
@@ -92,12 +94,6 @@ def _nice(x: float) -> float:
     """The largest of 1, 2, 5 times a power of ten that is <= x."""
     e = 10.0 ** math.floor(math.log10(x))
     return max(m * e for m in (1, 2, 5) if m * e <= x * (1 + 1e-12))
-
-
-def box_corners(center, size, theta=0.0):
-    """(4, 2) corners of the box of `size` centred at `center`, rotated theta."""
-    half = 0.5 * np.asarray(size) * [[-1, -1], [1, -1], [1, 1], [-1, 1]]
-    return np.asarray(center) + rotate(theta, half.T)[0].T
 
 
 def face_frame(theta, i):

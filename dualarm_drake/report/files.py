@@ -8,13 +8,18 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-import os
 import tempfile
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 
+from dualarm_drake.report import plots
+# META, atomic_path and save_figure are re-exported: `from
+# dualarm_drake.report.files import save_figure` keeps working.
+from dualarm_drake.report.common import META, atomic_path, save_figure  # noqa: F401
 from dualarm_drake.scenario.config import ScenarioError, dump_scenario
+from dualarm_drake.robot.description import MODEL_FILE
 
 #: Files a run writes; an output folder holding any of them is not
 #: overwritten without overwrite=True.
@@ -24,10 +29,6 @@ RUN_FILES = ("log.npz", "log.csv", "summary.json", "scenario.yaml",
 #: signals whose components are named otherwise.
 AXES = {2: ("x", "y"), 3: ("x", "y", "theta")}
 COMPONENTS = {"f_face0": ("n", "t"), "f_face1": ("n", "t")}
-#: Prefix of log.npz's keys that are not time series (log_metadata, and the
-#: distributor's run statistics at the end, metrics.collect_logs); log.csv
-#: skips them.
-META = "meta_"
 
 
 def prepare_out_dir(out_dir: Path, *, overwrite: bool) -> Path:
@@ -58,35 +59,9 @@ def writable_dir(out_dir: Path) -> Path:
     return out_dir
 
 
-@contextlib.contextmanager
-def atomic_path(path: Path):
-    """Yields a temporary path beside ``path``; renames it onto ``path`` on
-    success, removes it on failure."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 is not what a results file wants
-    try:
-        yield Path(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def write_text(path: Path, text: str):
     with atomic_path(path) as tmp:
         tmp.write_text(text)
-
-
-def save_figure(fig, path: Path):
-    """A matplotlib figure written atomically as PNG (110 dpi), then closed."""
-    import matplotlib.pyplot as plt
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
 
 
 def write_json(path: Path, data):
@@ -137,19 +112,18 @@ def csv_columns(logs: dict):
     return names, np.hstack(cols) if cols else np.zeros((0, 0))
 
 
-def log_metadata(scenario) -> dict:
+def log_metadata(scenario, design) -> dict:
     """log.npz's geometry keys (prefixed META), so that a run can be drawn
     from log.npz alone (animate.py):
-        meta_arm_base_x (2,) [m]: x of each arm's joint-1 axis (plant.model.ARM_BASE_X)
+        meta_arm_base_x (2,) [m]: x of each arm's joint-1 axis (its fingertip at q = 0,
+            the design's LinearKinematics b)
         meta_link1_size (2,) [m]: the joint-1 carriage's visual box, x by y (models/dual_arm.sdf)
         meta_fingertip_radius (2,) [m]: arm0, arm1 fingertip radii
         meta_box_size (2,) [m]: the box's width (x) and height (y), object.size
         meta_mu () : the plant's Coulomb friction coefficient contact.mu (eqs 23-24)
     """
-    import xml.etree.ElementTree as ET
-    from dualarm_drake.station.plant import ARM_BASE_X, MODEL_FILE
     link1 = ET.parse(MODEL_FILE).getroot().find(".//link[@name='arm0_link1']/visual/geometry/box/size")
-    return {f"{META}arm_base_x": np.array(ARM_BASE_X, float),
+    return {f"{META}arm_base_x": np.array([k.b[0] for k in design.kinematics], float),
             f"{META}link1_size": np.array(link1.text.split()[:2], float),
             f"{META}fingertip_radius": np.array([scenario.arm0.fingertip_radius,
                                                  scenario.arm1.fingertip_radius], float),
@@ -167,7 +141,7 @@ def write_run(run, out_dir: Path, *, figures: bool = True):
             (out_dir / name).unlink()
     with atomic_path(out_dir / "log.npz") as tmp:
         with open(tmp, "wb") as f:
-            np.savez(f, **run.logs, **log_metadata(run.scenario))
+            np.savez(f, **run.logs, **log_metadata(run.scenario, run.handles.design))
     names, table = csv_columns(run.logs)
     buf = io.StringIO()
     np.savetxt(buf, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
@@ -176,7 +150,6 @@ def write_run(run, out_dir: Path, *, figures: bool = True):
     summary = dict(run.summary)
     if figures:
         try:
-            from dualarm_drake.report import plots
             plots.fig5_trajectories(run, out_dir / "fig5_trajectories.png")
             plots.time_histories(run, out_dir / "time_histories.png")
         except Exception as e:  # a figure must not cost the logs

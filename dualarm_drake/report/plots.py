@@ -2,25 +2,26 @@
 
 from __future__ import annotations
 
+import json
+import types
+from pathlib import Path
+
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib import patches  # noqa: E402
 
 from dualarm_drake.controller.laws.grasp_matrix import face_components  # noqa: E402
-from dualarm_drake.report.files import save_figure  # noqa: E402
+from dualarm_drake.report.common import META, box_corners, save_figure  # noqa: E402
+from dualarm_drake.scenario.config import scenario_from_yaml  # noqa: E402
 
 
 def load_run(run_dir):
     """A run folder (log.npz, summary.json, scenario.yaml) as an object with
     the .scenario, .logs and .summary the figures read, so that they can be
     drawn again without simulating (the meta_ keys are left out of .logs)."""
-    import json
-    import types
-    from pathlib import Path
-    from dualarm_drake.report.files import META
-    from dualarm_drake.scenario.config import scenario_from_yaml
     run_dir = Path(run_dir)
     with np.load(run_dir / "log.npz") as f:
         logs = {k: f[k] for k in f.files if not k.startswith(META)}
@@ -48,8 +49,6 @@ def pose_indices(t, count=POSE_COUNT):
 def _draw_pose(ax, L, k, size, radii, *, alpha=0.35, zorder=3, label=True):
     """The box (object.size at x_obj, turned by theta_obj) and both
     fingertips at sample k; returns the box's patch."""
-    from matplotlib import patches
-    from dualarm_drake.report.animate import box_corners
     box = ax.add_patch(patches.Polygon(box_corners(L["x_obj"][k], size, L["theta_obj"][k]),
                                        closed=True, fc=BOX_COLOR, ec="k", lw=0.8, alpha=alpha,
                                        zorder=zorder, label="box at the marked instants" if label else None))
@@ -67,8 +66,6 @@ def trajectories_figure(run):
     at POSE_COUNT instants, and an inset close-up of the last instant with
     the box's reference pose (x_r, theta_r) outlined. Returns the figure
     (the caller saves or closes it)."""
-    from matplotlib import patches
-    from dualarm_drake.report.animate import box_corners
     L, sc = run.logs, run.scenario
     size = np.asarray(sc.object.size, float)
     radii = (sc.arm0.fingertip_radius, sc.arm1.fingertip_radius)

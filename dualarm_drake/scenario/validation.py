@@ -9,10 +9,8 @@ field, its value and the allowed range, as one line
 from __future__ import annotations
 
 import math
-import typing
 
-if typing.TYPE_CHECKING:
-    from dualarm_drake.scenario.config import ArmConfig, Scenario
+from dualarm_drake.scenario.choices import KINDS, MODES, SOLVERS, SOURCES
 
 
 class ScenarioError(ValueError):
@@ -60,12 +58,9 @@ def _choice(path, value, allowed):
         _fail(path, value, "one of " + ", ".join(repr(a) for a in allowed))
 
 
-def validate_scenario(s: Scenario) -> None:
-    """Checks every field; raises ScenarioError naming the first bad one."""
-    from dualarm_drake.controller.distribution.energy_qp import SOLVERS
-    from dualarm_drake.controller.laws.estimator import SOURCES
-    from dualarm_drake.controller.laws.sliding import MODES
-    from dualarm_drake.station.disturbance import KINDS
+def validate_scenario(s: "Scenario") -> None:
+    """Checks every field of s (a config.Scenario); raises ScenarioError
+    naming the first bad one."""
     if not isinstance(s.name, str):
         _fail("name", s.name, "a string")
     _positive("duration", s.duration)
@@ -83,7 +78,7 @@ def validate_scenario(s: Scenario) -> None:
     free = o.rotation == "free"
 
     for name in ("arm0", "arm1"):
-        a: ArmConfig = getattr(s, name)
+        a = getattr(s, name)  # a config.ArmConfig
         _positive(f"{name}.link1_mass", a.link1_mass)
         _positive(f"{name}.link2_mass", a.link2_mass)
         _positive(f"{name}.fingertip_radius", a.fingertip_radius)
@@ -100,24 +95,10 @@ def validate_scenario(s: Scenario) -> None:
         _positive(f"{name}.model_mass_scale", a.model_mass_scale)
         _nonneg(f"{name}.joint_damping", a.joint_damping)
 
-    from dualarm_drake.station.plant import fingertip_positions_from_joints
-    for i, name in enumerate(("arm0", "arm1")):
+    for name in ("arm0", "arm1"):
         q = getattr(s, name).initial_joint_positions
-        if q is None:
-            continue
-        _vector(f"{name}.initial_joint_positions", q)
-        tip = fingertip_positions_from_joints(i, q)
-        r = getattr(s, name).fingertip_radius
-        face = o.initial_position[0] + (-0.5 if i == 0 else 0.5) * o.size[0]
-        gap = (face - tip[0]) * (1 if i == 0 else -1) - r  # > 0: apart
-        if not -0.25 * r <= gap <= 1e-9:
-            _fail(f"{name}.initial_joint_positions", q,
-                  f"a pose whose fingertip touches the box: it is {gap:+.4g} m from "
-                  f"the box face (allowed: 0 down to -{0.25 * r:g} m of penetration)")
-        if abs(tip[1] - o.initial_position[1]) > 0.5 * o.size[1]:
-            _fail(f"{name}.initial_joint_positions", q,
-                  f"a pose whose fingertip is on the box face: y = {tip[1]:g} is off "
-                  f"the face (|y - {o.initial_position[1]}| <= {0.5 * o.size[1]})")
+        if q is not None:  # on the box's face: the station checks (station/plant.py)
+            _vector(f"{name}.initial_joint_positions", q)
 
     c = s.contact
     _nonneg("contact.mu", c.mu)
@@ -274,23 +255,5 @@ def validate_scenario(s: Scenario) -> None:
             _fail("reference.orientations", r.orientations,
                   "null or all 0 while object.rotation = 'locked' (the box cannot "
                   "turn: set object.rotation = free)")
-
-    # The box's start (the TIRT absorbs an offset from waypoints[0], eq 83)
-    # and the reference must stay inside both arms' joint travel.
-    _reachable(s, "object.initial_position", o.initial_position)
-    for i, w in enumerate(r.waypoints):
-        _reachable(s, f"reference.waypoints[{i}]", w)
-
-
-def _reachable(s: Scenario, path: str, box_xy) -> None:
-    """Both arms can grasp the box centred at box_xy within their joint
-    limits (plant.model.joint_positions_for_object)."""
-    from dualarm_drake.station.plant import joint_positions_for_object
-    for arm, q in joint_positions_for_object(s, box_xy).items():
-        lim = getattr(s, arm)
-        for j, qj in enumerate(q):
-            if not lim.joint_lower <= qj <= lim.joint_upper:
-                _fail(path, box_xy,
-                      f"reachable: {arm} joint {j + 1} would need "
-                      f"q = {qj:.3f} m, outside [{lim.joint_lower}, "
-                      f"{lim.joint_upper}] ({arm}.joint_lower/upper)")
+    # The box's start and the path within the arms' reach: the design
+    # checks (robot/grasp_pose.check_reach), on the arms' kinematics.

@@ -16,8 +16,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from dualarm_drake.simulation.diagram import box_disturbance
-from dualarm_drake.station.plant import add_plant, set_initial_state
+from dualarm_drake.station.plant import add_plant, set_initial_state, static_penetrations
+from dualarm_drake.station.station import box_disturbance
 
 
 def replay_actuation(run, clock=time.process_time):
@@ -54,7 +54,7 @@ def replay_actuation(run, clock=time.process_time):
     root = simulator.get_mutable_context()
     design = run.handles.design
     set_initial_state(h, h.plant.GetMyMutableContextFromRoot(root), s,
-                      design.initial_normal_forces, penetrations=design.penetrations)
+                      static_penetrations(s, design.initial_normal_forces))
     simulator.Initialize()
     c0 = clock()
     simulator.AdvanceTo(t[-1])

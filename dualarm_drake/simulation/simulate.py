@@ -16,11 +16,11 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
 from dualarm_drake.controller.distribution.load_distributor import NonFiniteInput
-from dualarm_drake.controller.design import design_controller
-from dualarm_drake.simulation.diagram import DiagramHandles, build_diagram, set_initial_conditions
 from dualarm_drake.monitoring.metrics import collect_logs, summarize
-from dualarm_drake.simulation.run_loop import SpeculativeRun, chunk_ends
+from dualarm_drake.report import files as outputs
 from dualarm_drake.scenario.config import Scenario, validate_scenario
+from dualarm_drake.simulation.diagram import DiagramHandles, build_diagram, set_initial_conditions
+from dualarm_drake.simulation.run_loop import SpeculativeRun, chunk_ends
 
 #: What Drake's symbolic evaluation raises on a NaN.
 _SYMBOLIC_NAN = "NaN is detected during Symbolic computation"
@@ -204,11 +204,10 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
     with the distributor's warm start trusted and checked after each
     chunk (run_loop.SpeculativeRun; ``speculate`` false runs the diagram
     as built, its selector every step: the same run, bit for bit)."""
-    from dualarm_drake.report import files as outputs
-
     validate_scenario(scenario)
-    design = design_controller(scenario)  # before anything is written
-    handles = build_diagram(scenario, design)
+    # The station, the design from its measured state at t = 0, the
+    # controller, the wiring: every refusal before anything is written.
+    handles = build_diagram(scenario)
     if out_dir is not None:
         out_dir = outputs.prepare_out_dir(Path(out_dir), overwrite=overwrite)
     simulator = Simulator(handles.diagram)

@@ -13,7 +13,7 @@ from pydrake.systems.primitives import Demultiplexer, MatrixGain, SymbolicVector
 from dualarm_drake.blocks import add_affine, symbolic_values
 from dualarm_drake.station.noise import WhiteNoise
 
-KINDS = ("none", "constant", "step", "sinusoid", "impulse")
+from dualarm_drake.scenario.choices import KINDS
 
 
 def _on(t, t0):

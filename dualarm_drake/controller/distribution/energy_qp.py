@@ -3,16 +3,19 @@ grasp constraints of section 3, and its solvers.
 
 In the per-arm forces f = [f_d0; f_d1] (eqs 17-18):
 
-    minimise   E = 1/2 sum_i |tau_act,i|^2 = 1/2 sum_i |f_di + J_i tau'_i|^2   (eq 38)
-             = 1/2 f^T f + b^T f + const,   b = [J_0 tau'_0; J_1 tau'_1]
+    minimise   E = 1/2 sum_i |tau_act,i|^2 = 1/2 sum_i |tau'_i + J_i^T f_di|^2   (eqs 38, 41)
+             = 1/2 f^T Q f + b^T f + const,   Q = blockdiag(J_i J_i^T),
+                                              b = [J_0 tau'_0; J_1 tau'_1]
     subject to f_d0 + f_d1 = f_d                            (h1, h2; eqs 13-14)
                n_0 . f_d0 >= N_min + nu_0, n_1 . f_d1 >= N_min + nu_1  (h3, h4; eqs 19-22)
                mu n_0 . f_d0 +- t . f_d0 >= delta_0          (h5, h6; eqs 25-26)
                mu n_1 . f_d1 +- t . f_d1 >= delta_1          (h7, h8; eqs 27-28)
                |tau'_i + J_i^T f_di| <= effort limit        (optional)
 
-with tau_act,i = tau'_i + J_i^T f_di (eq 44) and J_i orthogonal, which turns
-eq. 38 into a projection, strictly convex in f for every f_d, so the
+with tau_act,i = tau'_i + J_i^T f_di (eq 44) and J_i the arms' Jacobians
+(EnergyQP's J, read off the controller plant). For the paper's arms J_i is
+orthogonal, Q = I, and eq. 38 is a projection, strictly convex in f for
+every f_d, so the
 paper's "special case" f_dx f_dy = 0 needs nothing special
 (docs/theory.md §8). The cost's tau' is the arms' tau'_i, or g_i with the paper's
 eq. 46 (``cost_tau_prime``).
@@ -47,9 +50,8 @@ from dualarm_drake.controller.generic import maximum
 from dualarm_drake.controller.laws.grasp_matrix import face_frames, moment_row
 from dualarm_drake.controller.distribution.kkt import (NO_CERTIFICATE, Certificate, detect_active,
                                        kkt_certificate, solve_on_active_set)
-from dualarm_drake.station.plant import J
 
-SOLVERS = ("clarabel", "osqp", "active_set")
+from dualarm_drake.scenario.choices import SOLVERS
 _INFEASIBLE = (SolutionResult.kInfeasibleConstraints, SolutionResult.kInfeasibleOrUnbounded)
 
 
@@ -135,10 +137,20 @@ def grasp_rows(limits: GraspLimits, theta: float = 0.0):
     return A, lb, np.full(len(lb), np.inf), names
 
 
-#: tau_act = tau' + JT f, JT = blockdiag(J0^T, J1^T) (eq 44).
-JT = np.block([[J[0].T, np.zeros((2, 2))], [np.zeros((2, 2)), J[1].T]])
-#: b = [J0 tau'_0; J1 tau'_1] = JT^T tau' (eq 38).
-J_BLOCK = JT.T
+def joint_map(J) -> np.ndarray:
+    """JT = blockdiag(J_0^T, J_1^T), tau_act = tau' + JT f (eq 44), of the
+    arms' Jacobians J = (J_0, J_1); its transpose J_block gives the cost's
+    b = [J_0 tau'_0; J_1 tau'_1] = JT^T tau' (eq 38), and J_block JT =
+    blockdiag(J_i J_i^T) is the energy's Hessian (Psi_i = f^T J_i J_i^T f,
+    eq 42)."""
+    rows = [np.asarray(Ji, float).T for Ji in J]
+    n = sum(r.shape[0] for r in rows)
+    JT = np.zeros((n, 2 * len(rows)))
+    start = 0
+    for i, r in enumerate(rows):
+        JT[start:start + r.shape[0], 2 * i:2 * i + 2] = r
+        start += r.shape[0]
+    return JT
 #: The force rows of the equality, h1, h2 (eqs 13-14): Aeq = [I2 I2].
 FORCE_ROWS = ((1.0, 0.0, 1.0, 0.0), (0.0, 1.0, 0.0, 1.0))
 #: The ``grasp`` of a box held level, contacts at its centre's height with
@@ -222,7 +234,7 @@ class EnergyQP:
     before each of its solves).
     """
 
-    def __init__(self, limits: GraspLimits, *, solver: str = "clarabel",
+    def __init__(self, limits: GraspLimits, J, *, solver: str = "clarabel",
                  kkt_tolerance: float = 1e-8, infeasible_weight: float = 1e6,
                  moment_balance: bool = False):
         if solver not in SOLVERS:
@@ -231,6 +243,19 @@ class EnergyQP:
         self.solver_name = solver
         self.moment_balance = bool(moment_balance)
         self.tol = float(kkt_tolerance)
+        #: The arms' Jacobians (J_0, J_1), their joint map JT (joint_map)
+        #: and J_block = JT^T.
+        self.J = tuple(np.asarray(Ji, float) for Ji in J)
+        JT = joint_map(self.J)
+        if JT.shape != (4, 4):
+            raise ValueError("EnergyQP: two arms of two joints each (J_i 2 x 2) are built here")
+        self.JT, self.J_block = JT, JT.T.copy()
+        #: The energy's Hessian blockdiag(J_i J_i^T) (eq 42); I for arms
+        #: whose J_i is orthogonal (the paper's), which the fast paths
+        #: (fast_qp, warm_start) and kkt_certificate's Q = None are
+        #: written for: they serve only then.
+        self.Q = self.J_block @ JT
+        self.identity_hessian = bool(np.array_equal(self.Q, np.eye(4)))
         A, lb, ub, names = grasp_rows(limits)
         self._effort_rows = ()
         if limits.effort_limits is not None:
@@ -242,11 +267,10 @@ class EnergyQP:
             self._effort_rows = tuple(tuple(row) for row in JT.tolist())
         self.A, self.row_names = A, names
         self.n_grasp = len(names) - (4 if limits.effort_limits is not None else 0)
-        self.Q = np.eye(4)
         self.Aeq = np.array(FORCE_ROWS + ((moment_row(LEVEL_GRASP),) if moment_balance else ()))
         self._A_rows = tuple(tuple(row) for row in A.tolist())
         #: J_0 and J_1's entries, row by row: b = [J_0 tau'_0; J_1 tau'_1].
-        self._J = tuple(J[0].ravel().tolist() + J[1].ravel().tolist())
+        self._J = tuple(self.J[0].ravel().tolist() + self.J[1].ravel().tolist())
         self._lb0, self._ub0 = lb.tolist(), ub.tolist()
 
         self.prog = MathematicalProgram()
@@ -276,9 +300,11 @@ class EnergyQP:
             for key, v in (("tol_gap_abs", 1e-12), ("tol_gap_rel", 1e-12),
                            ("tol_feas", 1e-12), ("tol_ktratio", 1e-10)):
                 self._options.SetOption(ClarabelSolver.id(), key, v)
-        self._fast = ActiveSetQP(A, tol=self.tol) if solver == "active_set" else None
-        self._line = (LineQP(len(names), tol=self.tol)
-                      if solver == "active_set" and moment_balance else None)
+        fast = solver == "active_set" and self.identity_hessian
+        self._fast = ActiveSetQP(A, tol=self.tol) if fast else None
+        self._line = LineQP(len(names), tol=self.tol) if fast and moment_balance else None
+        #: kkt_certificate's Q: None (I) where the Hessian is I.
+        self._Q_rows = None if self.identity_hessian else self.Q.tolist()
         self._relaxed = None
         self._weight = infeasible_weight
 
@@ -292,7 +318,7 @@ class EnergyQP:
                                       self.limits.friction_constraints) + self._effort_rows
 
     def linear_term(self, tau_prime):
-        """b = J_BLOCK tau' = [J_0 tau'_0; J_1 tau'_1] (eq 38), a list of 4
+        """b = J_block tau' = [J_0 tau'_0; J_1 tau'_1] (eq 38), a list of 4
         (floats, or symbolic expressions for the C++ warm start)."""
         t0, t1, t2, t3 = tau_prime
         p00, p01, p10, p11, q00, q01, q10, q11 = self._J
@@ -316,7 +342,7 @@ class EnergyQP:
         """This step's data (b, beq, lb, ub, A, Aeq) (STEP_DATA) in plain
         floats, the one source every solver reads:
 
-            b = J_BLOCK tau'_cost (eq 38), tau'_cost = cost_tau_prime if
+            b = J_block tau'_cost (eq 38), tau'_cost = cost_tau_prime if
                 given (the paper's eq. 46), else tau_prime;
             beq = f_d (h1, h2), or with the moment balance w_d = [f_d; m_d];
             lb, ub: row_bounds(tau_prime, min_normal);
@@ -437,7 +463,7 @@ class EnergyQP:
         Q, b, Aeq, beq, A, lb, ub = data
         cert = kkt_certificate(b.tolist(), beq.tolist(), A.tolist(), lb.tolist(), ub.tolist(),
                                f.tolist(), y_eq.tolist(), y.tolist(),
-                               Aeq=Aeq.tolist() if self.moment_balance else None)
+                               Aeq=Aeq.tolist() if self.moment_balance else None, Q=self._Q_rows)
         if side is None:
             side = detect_active(A, lb, ub, f, y, 1e-9 * (1 + np.max(np.abs(beq))))
         return Distribution(f=f, y_eq=y_eq, y=y, side=side, certificate=cert,

@@ -2,7 +2,7 @@
 
 The QP (energy_qp.EnergyQP), in the forces f = [f_d0; f_d1] (4):
 
-    minimise    1/2 f^T Q f + b^T f            Q = I (eq 38 with J_i orthogonal)
+    minimise    1/2 f^T Q f + b^T f            Q = blockdiag(J_i J_i^T) (eqs 38, 42; I for J_i orthogonal)
     subject to  Aeq f = beq,                   the paper's Aeq = [I2 I2], beq = f_d (h1, h2;
                                                eqs 13-14), or with the moment balance the
                                                grasp matrix Aeq = G (3 x 4), beq = [f_d; m_d]
@@ -57,11 +57,11 @@ class Certificate(typing.NamedTuple):
 NO_CERTIFICATE = Certificate(math.nan, math.nan, math.nan, math.nan)
 
 
-def kkt_certificate(b, beq, A, lb, ub, f, y_eq, y, Af=None, Aeq=None) -> Certificate:
+def kkt_certificate(b, beq, A, lb, ub, f, y_eq, y, Af=None, Aeq=None, Q=None) -> Certificate:
     """The four KKT residuals of (f, y_eq, y) for the QP of the module
-    docstring (Q = I):
+    docstring (Q None: Q = I, written out; else Q's 4 rows):
 
-        stationarity     max |f + b - Aeq^T y_eq - A^T y|
+        stationarity     max |Q f + b - Aeq^T y_eq - A^T y|
         primal           max(|Aeq f - beq|, lb - A f, A f - ub, 0)
         dual             a positive multiplier on a row without a finite
                          lower bound, a negative one without a finite
@@ -121,8 +121,10 @@ def kkt_certificate(b, beq, A, lb, ub, f, y_eq, y, Af=None, Aeq=None) -> Certifi
         g3 += a3 * ye
         ysum += ye
         emax = maximum(emax, abs(e))
-    stat = largest((abs(f0 + b0 - g0 - sy0), abs(f1 + b1 - g1 - sy1),
-                    abs(f2 + b2 - g2 - sy2), abs(f3 + b3 - g3 - sy3)))
+    Qf0, Qf1, Qf2, Qf3 = (f0, f1, f2, f3) if Q is None else (
+        q0 * f0 + q1 * f1 + q2 * f2 + q3 * f3 for q0, q1, q2, q3 in Q)
+    stat = largest((abs(Qf0 + b0 - g0 - sy0), abs(Qf1 + b1 - g1 - sy1),
+                    abs(Qf2 + b2 - g2 - sy2), abs(Qf3 + b3 - g3 - sy3)))
     if not is_symbolic(stat) and not math.isfinite(f0 + f1 + f2 + f3 + ysum + sy0 + sy1
                                                    + sy2 + sy3):
         return NO_CERTIFICATE

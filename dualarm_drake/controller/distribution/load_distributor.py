@@ -317,7 +317,8 @@ class LoadDistribution(Diagram):
         #: turn and the solver is the active-set one; None: every step is
         #: the Python leaf's.
         self.warm_start = None
-        if (compiled_warm_start and qp.solver_name == "active_set" and not qp.moment_balance
+        if (compiled_warm_start and qp.solver_name == "active_set" and qp.identity_hessian
+                and not qp.moment_balance
                 and not rows_turn):
             self.warm_start = WarmStart(qp, paper_g=leaf._paper_g, release=leaf._release,
                                         expected=initial_side)

@@ -10,13 +10,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, MatrixGain
 
 from dualarm_drake.blocks import add_formula
-
-
-def fingertip_position(q, *, J, base):
-    """x_i = J_i q_i + b_i, the fingertip centre of arm i (section 4); q
-    of 2, or 2 x N samples."""
-    base = np.asarray(base, float)
-    return np.asarray(J, float) @ q + (base[:, None] if np.ndim(q) == 2 else base)
+from dualarm_drake.robot.arm_model import fingertip_position
 
 
 def cos_sin(theta):

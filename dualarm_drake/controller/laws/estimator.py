@@ -6,9 +6,10 @@ from __future__ import annotations
 import numpy as np
 
 from dualarm_drake.blocks import formula_block
-from dualarm_drake.controller.laws.arm_actuation import fingertip_position, rolling_offset
+from dualarm_drake.controller.laws.arm_actuation import rolling_offset
+from dualarm_drake.robot.arm_model import fingertip_position
 
-SOURCES = ("leader", "pose_sensor")
+from dualarm_drake.scenario.choices import SOURCES
 
 
 def object_estimate(arm0_state, pose, *, J0, base0, grasp_offset0, source, turning, roll0=0.0):

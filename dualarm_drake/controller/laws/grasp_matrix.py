@@ -32,9 +32,8 @@ import numpy as np
 import pydrake.symbolic as sym
 
 from dualarm_drake.blocks import formula_block
-from dualarm_drake.controller.laws.arm_actuation import cos_sin, fingertip_position
 from dualarm_drake.controller.generic import minimum
-from dualarm_drake.station.plant import ARM_BASE_X, J
+from dualarm_drake.controller.laws.arm_actuation import cos_sin
 
 #: Layout of the ``grasp`` signal.
 GRASP = ("r0x", "r0y", "r1x", "r1y", "theta")
@@ -72,24 +71,24 @@ def face_components(f, theta, i):
     return n[0] * f[..., 0] + n[1] * f[..., 1], t[0] * f[..., 0] + t[1] * f[..., 1]
 
 
-def contact_points(q0, q1, theta, radii):
+def contact_points(q0, q1, theta, radii, kinematics):
     """(p_0, p_1), the contact points p_i = c_i + r_i n_i of the fingertip
-    centres c_i = J_i q_i + b_i (section 4) on the faces of the box turned
-    by theta; q_i = [q_i1, q_i2] the joint positions, radii = (r_0, r_1).
-    Each p_i is a numpy array of 2."""
+    centres c_i = J_i q_i + b_i (section 4; kinematics: each arm's
+    LinearKinematics) on the faces of the box turned by theta; q_i the
+    joint positions, radii = (r_0, r_1). Each p_i is a numpy array of 2."""
     n = face_frames(theta)[:2]
     out = []
     for i, q in enumerate((q0, q1)):
-        c = fingertip_position(q, J=J[i], base=[ARM_BASE_X[i], 0.0])
+        c = kinematics[i].fingertip(q)
         out.append(c + float(radii[i]) * np.array(n[i]))
     return tuple(out)
 
 
-def contact_geometry(q0, q1, box_position, theta, radii):
+def contact_geometry(q0, q1, box_position, theta, radii, kinematics):
     """The ``grasp`` signal [l_0x, l_0y, l_1x, l_1y, theta] (GRASP): the
     lever arms l_i = p_i - x_b of the contact points (contact_points) about
     the box centre x_b = box_position, and theta."""
-    p0, p1 = contact_points(q0, q1, theta, radii)
+    p0, p1 = contact_points(q0, q1, theta, radii, kinematics)
     x_b = box_position
     return np.array([p0[0] - x_b[0], p0[1] - x_b[1], p1[0] - x_b[0], p1[1] - x_b[1], theta])
 
@@ -110,8 +109,9 @@ def grasp_matrix(grasp) -> np.ndarray:
     return np.array([[1.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 1.0], list(row)], dtype=dtype)
 
 
-def ContactGeometry(radii, *, turning=True):
-    """contact_geometry as a C++ block: inputs ``arm0_state`` (4),
+def ContactGeometry(radii, kinematics, *, turning=True):
+    """contact_geometry as a C++ block (kinematics: each arm's
+    LinearKinematics): inputs ``arm0_state`` (4),
     ``arm1_state`` (4) (joint positions and rates; the rates are not used)
     and ``x_measured`` (6, control/estimator.py: [x, y, theta, xd, yd,
     thetad]); output ``grasp`` (5, GRASP). turning=False (a locked box,
@@ -121,6 +121,8 @@ def ContactGeometry(radii, *, turning=True):
 
     def fn(x0, x1, x):
         theta = x[2] if turning else 0.0
-        return contact_geometry(x0[:2], x1[:2], x[:2], theta, radii)
+        return contact_geometry(x0[:n0], x1[:n1], x[:2], theta, radii, kinematics)
+    n0, n1 = (k.J.shape[1] for k in kinematics)
     return formula_block("contact_geometry",
-                         [("arm0_state", 4), ("arm1_state", 4), ("x_measured", 6)], "grasp", fn)
+                         [("arm0_state", 2 * n0), ("arm1_state", 2 * n1), ("x_measured", 6)],
+                         "grasp", fn)

@@ -10,7 +10,7 @@ from pydrake.systems.primitives import Demultiplexer, SymbolicVectorSystem
 
 from dualarm_drake.blocks import add_affine
 
-MODES = ("sat", "sign", "off")
+from dualarm_drake.scenario.choices import MODES
 
 
 def _symbolic(x) -> bool:

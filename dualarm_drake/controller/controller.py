@@ -1,0 +1,166 @@
+"""The controller of the paper's Fig. 3 as one Diagram that reads only what a
+robot measures, through named ports, and writes the arms' joint forces.
+
+    arm0.state_measured --+--> LeaderObjectEstimator --x_measured--+-----------------+
+    box.pose_measured ----+                                        |                 |
+    ReferenceTrajectory --tirt--> BoundaryLayerSlidingController <-+                 |
+      | reference                    | u                                             |
+      v                              v                                               v
+    ObjectForceLaw <--x_measured-- (eqs 1-3) --f_d, m_d--> LoadDistribution <--grasp-- ContactGeometry
+                                                            ^ tau'_i    | f_d0, f_d1      ^
+    arm{i}.state_measured --> ArmActuation x2 --------------+           |  arm{i}.state_measured
+                                (eqs 30-35)  <-------- f_di ------------+
+                                   |
+                                   +--> arm{i}.actuation (tau_act,i)
+
+Every block runs its steps in C++, built from its formulas: the path is a
+TrajectorySource, the TIRT a LinearSystem, the sliding law a
+SymbolicVectorSystem, the affine laws are AffineSystems behind Multiplexers
+(blocks.py), and the load distributor's certified warm start is C++
+systems too (distribution/warm_start.py); Python runs only its selector
+every step, and the Python solver on the steps the warm start cannot
+certify (or every step where the rows turn: a free box).
+
+The controller's model of the arms is the controller plant (the arms
+alone, their model masses; robot/controller_plant.py), read through the
+design's ArmDesigns; it is built with no station in the process. Its
+internal signals are exported as outputs for a logger (SIGNALS).
+"""
+
+from __future__ import annotations
+
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from dualarm_drake.controller.design import ControllerDesign, make_energy_qp
+from dualarm_drake.controller.distribution.load_distributor import LoadDistribution
+from dualarm_drake.controller.laws.arm_actuation import ArmActuation
+from dualarm_drake.controller.laws.estimator import LeaderObjectEstimator
+from dualarm_drake.controller.laws.grasp_matrix import ContactGeometry
+from dualarm_drake.controller.laws.object_law import ObjectForceLaw
+from dualarm_drake.controller.laws.reference import ReferenceTrajectory
+from dualarm_drake.controller.laws.sliding import BoundaryLayerSlidingController
+from dualarm_drake.robot.description import ARMS
+
+#: The controller's input ports: what a robot measures (station.MEASURED_PORTS).
+INPUT_PORTS = tuple(f"{a}.state_measured" for a in ARMS) + ("box.pose_measured",)
+#: Its exported signals for the log, each (port name, system key, the
+#: system's output port), besides arm{i}.actuation (= tau_act{i}).
+SIGNALS = (
+    ("reference", "reference", "reference"),
+    ("tirt", "reference", "tirt"),
+    ("x_measured", "estimator", "x_measured"),
+    ("u", "sliding", "u"),
+    ("s", "sliding", "s"),
+    ("integral", "sliding", "integral"),
+    ("f_d", "object_law", "f_d"),
+    ("m_d", "object_law", "m_d"),
+    ("tau_prime0", "arm0_actuation", "tau_prime"),
+    ("tau_prime1", "arm1_actuation", "tau_prime"),
+    ("f_d0", "distributor", "f_d0"),
+    ("f_d1", "distributor", "f_d1"),
+    ("certificate", "distributor", "certificate"),
+)
+
+
+class Controller(Diagram):
+    """make_controller's Diagram (module docstring).
+
+    Attributes:
+        design: the ControllerDesign it was built from.
+        systems: its named subsystems ("estimator", "reference", "sliding",
+            "object_law", "distributor", "contact_geometry",
+            "arm{i}_actuation"); an ``edit`` may have replaced some (None).
+    """
+
+    def __init__(self, scenario, design: ControllerDesign, *, edit=None):
+        super().__init__()
+        s, k, d = scenario, scenario.controller, design
+        T, G = d.control_period, d.gains
+        kin = d.kinematics
+        builder = DiagramBuilder()
+        sys = {}
+        est = sys["estimator"] = builder.AddSystem(LeaderObjectEstimator(
+            kin[0].J, kin[0].b, d.grasp_offsets[0], source=s.sensors.object_position,
+            turning=d.rotation_free, roll0=d.rolls[0]))
+        ref = sys["reference"] = builder.AddSystem(
+            ReferenceTrajectory(d.path, G["kp"], G["kv"], T, s.plant.time_step))
+        sl = sys["sliding"] = builder.AddSystem(BoundaryLayerSlidingController(
+            kp=G["kp"], kv=G["kv"], B=G["B"], C=G["C"], eta=G["eta"], u_tilde_ub=d.u_tilde_ub,
+            omega_max=G["omega_max"], mode=k.mode, period=T))
+        law = sys["object_law"] = builder.AddSystem(ObjectForceLaw(
+            object_mass=d.model_object_mass, object_inertia=d.model_object_inertia,
+            kp=G["kp"], kv=G["kv"], gravity=d.gravity))
+        dist = sys["distributor"] = builder.AddNamedSystem("load_distributor", LoadDistribution(
+            make_energy_qp(s, d.limits, d.arms), internal_force=s.distributor.internal_force,
+            paper_g=d.paper_g, release_rate=s.distributor.squeeze_release_rate, period=T,
+            initial_forces=d.f_static, initial_side=d.static_side, rows_turn=d.rotation_free,
+            compiled_warm_start=s.distributor.compiled_warm_start))
+        geometry = sys["contact_geometry"] = builder.AddSystem(ContactGeometry(
+            d.fingertip_radii, kin, turning=d.rotation_free))
+        for i, name in enumerate(ARMS):
+            a = d.arms[i]
+            sys[f"{name}_actuation"] = builder.AddSystem(ArmActuation(
+                J=a.J, base=a.base, grasp_offset=d.grasp_offsets[i], H=a.H, g=a.g,
+                kp=k.kp, kv=k.kv, turning=d.path.turns, roll=d.rolls[i],
+                name=f"{name}_actuation"))
+
+        # The measured ports, each fanned out to its readers.
+        readers = {
+            "arm0.state_measured": [est.GetInputPort("arm0_state"),
+                                    geometry.GetInputPort("arm0_state")],
+            "arm1.state_measured": [geometry.GetInputPort("arm1_state")],
+            "box.pose_measured": [est.GetInputPort("pose")],
+        }
+        for i, name in enumerate(ARMS):
+            readers[f"{name}.state_measured"].append(
+                sys[f"{name}_actuation"].GetInputPort("arm_state"))
+        for port, (first, *rest) in readers.items():
+            builder.ExportInput(first, port)
+            for destination in rest:
+                builder.ConnectInput(port, destination)
+
+        c = builder.Connect
+        c(ref.GetOutputPort("tirt"), sl.GetInputPort("tirt"))
+        c(est.GetOutputPort("x_measured"), sl.GetInputPort("x_measured"))
+        c(ref.GetOutputPort("reference"), law.GetInputPort("reference"))
+        c(est.GetOutputPort("x_measured"), law.GetInputPort("x_measured"))
+        c(sl.GetOutputPort("u"), law.GetInputPort("u"))
+        c(law.GetOutputPort("f_d"), dist.GetInputPort("f_d"))
+        c(law.GetOutputPort("m_d"), dist.GetInputPort("m_d"))
+        c(est.GetOutputPort("x_measured"), geometry.GetInputPort("x_measured"))
+        c(geometry.GetOutputPort("grasp"), dist.GetInputPort("grasp"))
+        for i, name in enumerate(ARMS):
+            act = sys[f"{name}_actuation"]
+            c(ref.GetOutputPort("reference"), act.GetInputPort("reference"))
+            c(act.GetOutputPort("tau_prime"), dist.GetInputPort(f"tau_prime{i}"))
+            c(dist.GetOutputPort(f"f_d{i}"), act.GetInputPort("f_d"))
+
+        exports = {f"{name}.actuation": (f"{name}_actuation", "tau_act") for name in ARMS}
+        exports.update({port: (key, output) for port, key, output in SIGNALS})
+        if edit is not None:
+            edit(builder, sys, exports)
+        for port, (key, output) in exports.items():
+            source = sys[key] if isinstance(key, str) else key
+            builder.ExportOutput(source.GetOutputPort(output), port)
+        builder.BuildInto(self)
+        self.set_name("controller")
+        self.design, self.systems = d, sys
+
+    def set_initial_state(self, root_context, x_measured=None) -> None:
+        """The TIRT started at the measured object state (eq 83), as the
+        estimator reads it in ``root_context`` (its inputs connected or
+        fixed), or at ``x_measured`` when given."""
+        if x_measured is None:
+            est = self.systems["estimator"]
+            x_measured = est.GetOutputPort("x_measured").Eval(est.GetMyContextFromRoot(root_context))
+        if self.systems.get("reference") is not None:  # (None: replaced by a replay, bench.py)
+            self.systems["reference"].set_initial_state(root_context, x_measured)
+
+
+def make_controller(scenario, design: ControllerDesign, *, edit=None) -> Controller:
+    """The controller of ``scenario`` from its ``design`` (module
+    docstring). ``edit`` (builder, systems, exports), when given, changes
+    the wiring before the outputs are exported and the Diagram is built
+    (bench.py's ablations replace one system by a replay: ``exports`` maps
+    each exported port to (system key or system, output port name))."""
+    return Controller(scenario, design, edit=edit)

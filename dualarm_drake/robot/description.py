@@ -1,0 +1,139 @@
+"""The model description both halves build from: models/dual_arm.sdf with a
+scenario's parameters written in (render_model_sdf), and the names of its
+arms, links and frames.
+
+The station parses the whole model (arms and box, the true masses); the
+controller parses the arms alone with its own model errors (arms_only:
+link masses times arm_i.model_mass_scale), so the two plants come from
+the same file, as RussTedrake/manipulation's MakeMultibodyPlant builds a
+controller's plant from the station's directives.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+MODEL_FILE = Path(__file__).resolve().parent.parent / "models" / "dual_arm.sdf"
+DRAKE_NS = "http://drake.mit.edu"
+ET.register_namespace("drake", DRAKE_NS)
+
+#: The arms' model instances, in the order of the grasp (arm 0 on the
+#: box's left face, arm 1 on its right face).
+ARMS = ("arm0", "arm1")
+#: Where Parser puts each instance (the SDF's outer model is dual_arm).
+SCOPE = "dual_arm::"
+
+
+def fingertip_body_name(arm: str) -> str:
+    """The arm's last link, whose frame origin is the fingertip centre."""
+    return f"{arm}_link2"
+
+
+def _box_inertia(m, a, b, c):
+    return (m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12)
+
+
+def render_model_sdf(scenario, *, arms_only: bool = False) -> str:
+    """models/dual_arm.sdf with the scenario's parameters written in: the
+    station's model. ``arms_only``: the controller's model instead, the
+    arms alone (no box) with each link's mass and inertia scaled by
+    arm_i.model_mass_scale (the controller plant, controller_plant.py)."""
+    root = ET.parse(MODEL_FILE).getroot()
+    ns = {"drake": DRAKE_NS}
+
+    def link(name):
+        (el,) = root.findall(f".//link[@name='{name}']")
+        return el
+
+    def set_inertial(el, mass, ixx, iyy, izz):
+        inertial = el.find("inertial")
+        inertial.find("mass").text = repr(float(mass))
+        inertia = inertial.find("inertia")
+        for tag, v in (("ixx", ixx), ("iyy", iyy), ("izz", izz)):
+            inertia.find(tag).text = repr(float(v))
+
+    def set_contact(collision):
+        c = scenario.contact
+        props = collision.find("drake:proximity_properties", ns)
+        for child in list(props):
+            props.remove(child)
+
+        def put(tag, value=None):
+            e = ET.SubElement(props, f"{{{DRAKE_NS}}}{tag}")
+            if value is not None:
+                e.text = repr(float(value))
+
+        # Two equal geometries in series give the scenario's values:
+        # stiffnesses combine as k1 k2 / (k1 + k2), relaxation times add,
+        # equal mu and Hunt-Crossley dissipations are kept.
+        put("point_contact_stiffness", 2 * c.stiffness)
+        put("hunt_crossley_dissipation", c.dissipation)
+        put("relaxation_time", 0.5 * c.relaxation_time)
+        put("mu_dynamic", c.mu)
+        put("mu_static", c.mu)
+        if c.model == "hydroelastic":
+            put("compliant_hydroelastic")
+            put("hydroelastic_modulus", c.hydroelastic_modulus)
+            put("mesh_resolution_hint", 0.25 * min(
+                scenario.arm0.fingertip_radius, scenario.arm1.fingertip_radius))
+
+    o = scenario.object
+    size = f"{o.size[0]!r} {o.size[1]!r} {o.depth!r}"
+    box = link("box")
+    if arms_only:
+        (model,) = [m for m in root.iter("model") if m.get("name") == "box"]
+        root.find("model").remove(model)
+    ixx, iyy, _ = _box_inertia(o.mass, o.size[0], o.size[1], o.depth)
+    izz = scenario.object_inertia()
+    if not (abs(ixx - iyy) <= izz <= ixx + iyy):
+        # An object.inertia no uniform box of this size has would fail
+        # Drake's triangle inequality (and be replaced): ixx and iyy never
+        # act in planar motion, so they become equal and large enough.
+        ixx = iyy = max(ixx, iyy, 0.5 * izz)
+    set_inertial(box, o.mass, ixx, iyy, izz)
+    if scenario.object.rotation == "free" and not arms_only:
+        _add_box_theta(root)
+    for geom in box.iter("box"):
+        geom.find("size").text = size
+    set_contact(box.find("collision"))
+
+    for name in ARMS:
+        a = getattr(scenario, name)
+        scale = a.model_mass_scale if arms_only else 1.0
+        m1, m2 = scale * a.link1_mass, scale * a.link2_mass
+        l1, l2 = link(f"{name}_link1"), link(f"{name}_link2")
+        set_inertial(l1, m1, *(0.005 * m1,) * 3)
+        set_inertial(l2, m2, *(0.4 * m2 * a.fingertip_radius ** 2,) * 3)
+        for sphere in l2.iter("sphere"):
+            sphere.find("radius").text = repr(float(a.fingertip_radius))
+        set_contact(l2.find("collision"))
+        for j in (1, 2):
+            (joint,) = root.findall(f".//joint[@name='{name}_joint{j}']")
+            lim = joint.find("axis").find("limit")
+            lim.find("lower").text = repr(float(a.joint_lower))
+            lim.find("upper").text = repr(float(a.joint_upper))
+            if a.joint_damping > 0:
+                dynamics = ET.SubElement(joint.find("axis"), "dynamics")
+                ET.SubElement(dynamics, "damping").text = repr(float(a.joint_damping))
+    return ET.tostring(root, encoding="unicode")
+
+
+def _add_box_theta(root) -> None:
+    """Turns the box's rails into a planar joint: box_y's child becomes a
+    massless link box_pivot, and a revolute joint box_theta (axis z, through
+    the box frame's origin, the box's centre) joins it to the box."""
+    (model,) = [m for m in root.iter("model") if m.get("name") == "box"]
+    carriage = model.find("link[@name='box_carriage']")
+    pivot = ET.fromstring(ET.tostring(carriage))
+    pivot.set("name", "box_pivot")
+    model.insert(list(model).index(carriage) + 1, pivot)
+    (box_y,) = model.findall("joint[@name='box_y']")
+    box_y.find("child").text = "box_pivot"
+    theta = ET.SubElement(model, "joint", {"name": "box_theta", "type": "revolute"})
+    ET.SubElement(theta, "parent").text = "box_pivot"
+    ET.SubElement(theta, "child").text = "box"
+    axis = ET.SubElement(theta, "axis")
+    ET.SubElement(axis, "xyz").text = "0 0 1"
+    limit = ET.SubElement(axis, "limit")
+    ET.SubElement(limit, "effort").text = "0"
