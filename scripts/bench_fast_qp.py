@@ -27,6 +27,8 @@ import numpy as np
 
 from dualarm_drake.controller.distribution.fast_qp import ActiveSetQP
 from dualarm_drake.controller.distribution.energy_qp import EnergyQP, GraspLimits
+from dualarm_drake.robot.controller_plant import controller_arm_models
+from dualarm_drake.scenario.config import load_scenario
 
 CONFIGS = {
     "grasp (m=6)": GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0),
@@ -86,11 +88,13 @@ def main():
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
+    # The paper's arms, off the controller plant.
+    J = tuple(a.linear_kinematics().J for a in controller_arm_models(load_scenario("paper_ramp")))
     print(f"{'rows':22s} {'sequence':10s} {'fast lists':>11s} {'fast numpy':>11s} "
           f"{'clarabel':>9s} {'ratio':>6s} {'1 KKT':>6s} {'uncert.':>7s} {'cl.fail':>7s}")
     for name, limits in CONFIGS.items():
         for kind in ("trajectory", "random"):
-            ref = EnergyQP(limits, solver="clarabel")
+            ref = EnergyQP(limits, J, solver="clarabel")
             pairs = problems(kind, args.n, rng)
             arrays = []
             for f_d, tau in pairs:

@@ -97,7 +97,7 @@ def test_contacts_on_the_faces_and_arrows_to_scale(run_dir):
     m_per_n, legend = anim.force_scale(L)
     f_max = np.max(np.hypot(*np.vstack([L["f_contact0"], L["f_contact1"]]).T))
     assert 0.8 * w <= m_per_n * f_max <= 2.0 * w  # longest arrow: 1-2 box sizes
-    assert (m_per_n, legend) == (0.01, 10.0)  # 100 N/m; f_max = 39 N here
+    assert (m_per_n, legend) == (0.005, 20.0)  # 200 N/m: the squeeze with its tangential reserve
 
 
 @pytest.mark.parametrize("extra, names", [
@@ -172,7 +172,7 @@ def test_cones_and_contacts_turn_with_the_box(turning_dir):
             if f"p_contact{i}" in L:
                 np.testing.assert_array_equal(points[i], L[f"p_contact{i}"][k])
             depth = normals[i] @ (points[i] - L["x_obj"][k]) + w / 2  # > 0: inside the box
-            assert 0.0 <= depth < 4e-4
+            assert 0.0 <= depth < 6e-4  # f_n / k: measured 0.42 mm
             tri = anim.cone_polygon(points[i], normals[i], mu, w)
             axis = (tri[1] + tri[2]) / 2 - tri[0]
             np.testing.assert_allclose(axis / np.linalg.norm(axis), normals[i], atol=1e-12)

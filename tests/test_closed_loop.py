@@ -45,9 +45,11 @@ def test_ramp_tracks_and_holds(ramp_run):
 
 def test_measured_contact_forces_follow_the_distribution(ramp_run):
     """In steady motion the plant's contact forces follow f_d0, f_d1 to
-    0.1 mN (measured 0.044 mN, on forces of ~15 N) and stay inside the
-    friction cone, on the QP's cone of mu / 1.5: the friction margin is
-    1 - 1/1.5 = 1/3 (measured 1/3 - 6e-6)."""
+    0.1 mN (measured 0.044 mN, on forces of ~24 N) and stay inside the
+    friction cone, on the QP's cone of mu / 1.5 less the tangential
+    reserve delta_i: where the friction row is active, mu/1.5 f_n - |f_t| =
+    delta_i, so the friction margin 1 - |f_t| / (mu f_n) is 1/3 + delta_i /
+    (mu f_n)."""
     from dualarm_drake.monitoring.metrics import steady_mask
     L = ramp_run.logs
     steady = steady_mask(L["t"], ramp_run.handles.path)
@@ -62,8 +64,13 @@ def test_measured_contact_forces_follow_the_distribution(ramp_run):
     s = ramp_run.summary
     assert s["contact_force_error_ss_max"] < 1e-4           # measured 4.4e-5 N
     assert s["contact_force_error_ss_rel"] < 2e-5           # measured 8.9e-6
-    # The 1.5 safety factor: the QP's cone is active, the margin 1/3.
-    assert s["friction_margin_min"] == pytest.approx(1 / 3, abs=1.5e-5)  # measured 1/3 - 6.0e-6
+    # The 1.5 safety factor and the reserve: the margin 1/3 + delta / (mu f_n).
+    delta = ramp_run.handles.design.limits.tangential_margin[0]   # 3 N: M_y ut_ub,y
+    mu = ramp_run.scenario.contact.mu
+    normals = np.abs(np.concatenate([L["f_contact0"][steady, 0], L["f_contact1"][steady, 0]]))
+    assert delta == pytest.approx(3.0, rel=1e-12)
+    assert (1 / 3 + delta / (mu * normals.max()) - 2e-4 <= s["friction_margin_min"]
+            <= 1 / 3 + delta / (mu * normals.min()) + 2e-4)
 
 
 def test_distribution_minimises_energy_along_the_run(ramp_run):
@@ -141,7 +148,9 @@ def test_paper_ramp_full():
     # moment the rails take.
     assert s["contact_force_error_ss_max"] < 7e-3          # measured 3.54e-3 N
     assert s["contact_force_error_ss_rel"] < 1.5e-3        # measured 7.2e-4
-    assert s["friction_margin_min"] == pytest.approx(1 / 3, abs=1e-3)  # measured 1/3 - 4.9e-4
+    # the cone of mu / 1.5 with the 3 N tangential reserve: 1/3 + 3 / (0.5 x ~24 N)
+    assert s["friction_margin_min"] == pytest.approx(0.5842, abs=1e-3)  # measured 0.58423
+    assert s["friction_margin_min_all"] > 0.2  # the start and the corner included: 0.217
     assert s["contact_moment_ss_mean_abs"] < 5.2e-4        # measured 2.59e-4 N m
     # The run loop: the Python solver on 5 steps, 3 of 240 chunks run again.
     assert s["python_steps"] == 5 and s["rollbacks"] == 3
@@ -149,7 +158,8 @@ def test_paper_ramp_full():
 
 def test_controller_slower_than_the_plant():
     """control_period = 2 plant steps: the measurement is sampled and held
-    (one control period of delay), the TIRT starts at the measured state."""
+    (one control period of delay), the controller predicts it by that
+    period, and the TIRT starts at the measured state."""
     run = simulate(scenario=short_ramp(**{"controller.control_period": 0.002, "duration": 1.0}))
     L = run.logs
     np.testing.assert_array_equal(L["x_t"][0], L["x_obj_est"][0])
@@ -158,10 +168,12 @@ def test_controller_slower_than_the_plant():
     assert s["status"] == "completed" and s["grasp_held"]
     assert s["slip_max"] < 1.3e-5  # measured 6.3e-6 m
     assert s["distributor_steps"] == 500
-    # The held measurement lags the box by one control period: at 1 m/s
-    # per axis, about 2 mm, and no more (measured 2.05 to 2.24 mm).
+    # The held measurement is one control period late, 2 mm at 1 m/s per
+    # axis; predicted by that period, the estimate is the box's own state
+    # within microns (measured 1.6 to 4.8 um past 0.5 s).
+    assert run.handles.design.measurement_delay == 0.002
     lag = np.abs(L["x_obj_est"] - L["x_obj"])[L["t"] > 0.5]
-    assert 1.8e-3 < lag.min() and lag.max() < 2.5e-3
+    assert lag.max() < 1e-5
 
 
 def test_hydroelastic_contact():
@@ -185,6 +197,7 @@ def test_without_the_release_limit_a_fingertip_leaves_the_box():
     """At the ramp's end the friction need drops at once; released at once,
     the squeeze's elastic contact rings through zero."""
     run = simulate(scenario=short_ramp(**{"distributor.squeeze_release_rate": None,
+                                          "distributor.tangential_margin": [0.0, 0.0],
                                           "duration": 2.5}))
     assert run.summary["contact_lost_samples"] > 0 and not run.summary["grasp_held"]
 

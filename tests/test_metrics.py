@@ -203,10 +203,10 @@ def test_u_tilde_log_uses_the_controllers_commanded_acceleration(ramp_2s):
     np.testing.assert_allclose(L["u_tilde"][:-1, :2], a_cmd[:-1] - xdd, rtol=0, atol=1e-12)
     assert np.all(np.isnan(L["u_tilde"][-1]))
     S = ramp_2s.summary
-    # paper_ramp gives ut_ub = 1 (not computed); measured [0.39, 6.5e-5]
-    # once the contact has settled and [5.24, 1.47] with the start's first
-    # steps (the static friction building up).
-    assert S["u_tilde_ratio"][0] < 0.5 and S["u_tilde_ratio"][1] < 1.3e-4
+    # paper_ramp gives ut_ub = 1 (not computed); measured [0.39, 2.4e-4]
+    # once the contact has settled and [5.26, 2.4e-4] with the start's first
+    # steps (the squeeze building up along x).
+    assert S["u_tilde_ratio"][0] < 0.5 and S["u_tilde_ratio"][1] < 5e-4
     assert S["u_tilde_ratio_all"][0] > 3.0
 
 

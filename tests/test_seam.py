@@ -1,6 +1,11 @@
 """The station and the controller apart: each built and driven alone through
 its named ports, and joined by name in the closed loop."""
 
+import ast
+import subprocess
+import sys
+import textwrap
+
 import numpy as np
 import pytest
 from pydrake.common import RandomGenerator
@@ -69,6 +74,80 @@ def test_the_controller_alone_equals_the_closed_loop(name):
         got = alone.GetOutputPort(port).Eval(context)
         np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
         assert np.linalg.norm(expected) > 1.0  # the squeeze and the weight: tens of N
+
+
+@pytest.mark.parametrize("name", ["paper_ramp", "free_ramp"])
+def test_the_controller_alone_steps_as_the_closed_loop(name):
+    """One control step: the controller alone, its inputs fixed to the
+    station's measured ports at t = 0, advanced by one period, then fixed
+    to the closed loop's measured ports at t = T, gives the closed loop's
+    actuation at t = T, to 1e-12 (its TIRT, sliding integral and
+    distributor memory advanced as in the loop)."""
+    s = load_scenario(name)
+    T = s.control_period()
+    handles = build_diagram(s)
+    loop = Simulator(handles.diagram)
+    set_initial_conditions(handles, loop.get_mutable_context(), s)
+    root = loop.get_mutable_context()
+    station_context = handles.station.GetMyContextFromRoot(root)
+
+    def measured():
+        return {p: np.array(handles.station.GetOutputPort(p).Eval(station_context))
+                for p in MEASURED_PORTS}
+    at_0 = measured()
+    loop.AdvanceTo(T)
+    at_T = measured()
+    expected = [np.array(handles.controller.GetOutputPort(p).Eval(
+        handles.controller.GetMyContextFromRoot(root))) for p in ACTUATION_PORTS]
+
+    alone = make_controller(s, handles.design)
+    sim = Simulator(alone)
+    context = sim.get_mutable_context()
+    for port, value in at_0.items():
+        alone.GetInputPort(port).FixValue(context, value)
+    alone.set_initial_state(context)
+    sim.AdvanceTo(T)
+    for port, value in at_T.items():
+        alone.GetInputPort(port).FixValue(context, value)
+    for port, want in zip(ACTUATION_PORTS, expected):
+        np.testing.assert_allclose(alone.GetOutputPort(port).Eval(context), want,
+                                   rtol=1e-12, atol=1e-12)
+    assert not np.allclose(at_T["arm0.state_measured"], at_0["arm0.state_measured"], 0, 0)
+
+
+def test_the_controller_runs_in_a_process_without_the_station():
+    """Built from a measurement made by hand, in a fresh interpreter: no
+    module of the station, the simulation or the monitors is imported, and
+    the controller computes a finite actuation that holds the box up."""
+    code = textwrap.dedent("""
+        import sys
+        import numpy as np
+        from dualarm_drake.controller.controller import make_controller
+        from dualarm_drake.controller.design import InitialMeasurement, design_controller
+        from dualarm_drake.scenario.config import load_scenario
+        s = load_scenario("paper_ramp")
+        # fingertips on the faces of the box at (0, 0): x = -/+(0.1 + 0.02)
+        arms = (np.array([0.0, 0.88, 0.0, 0.0]), np.array([0.0, 0.88, 0.0, 0.0]))
+        m = InitialMeasurement(arm_states=arms, box_pose=np.zeros(6))
+        controller = make_controller(s, design_controller(s, m))
+        context = controller.CreateDefaultContext()
+        controller.GetInputPort("arm0.state_measured").FixValue(context, arms[0])
+        controller.GetInputPort("arm1.state_measured").FixValue(context, arms[1])
+        controller.GetInputPort("box.pose_measured").FixValue(context, np.zeros(6))
+        controller.set_initial_state(context)
+        tau = [controller.GetOutputPort(f"arm{i}.actuation").Eval(context) for i in (0, 1)]
+        loaded = sorted(k for k in sys.modules if k.startswith(
+            ("dualarm_drake.station", "dualarm_drake.simulation", "dualarm_drake.monitoring")))
+        print(repr((loaded, [[float(v) for v in t] for t in tau])))
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    loaded, tau = ast.literal_eval(proc.stdout.strip().splitlines()[-1])
+    assert loaded == []
+    assert np.all(np.isfinite(tau))
+    # each arm's joint 1 (vertical) lifts its link masses and half the box
+    assert tau[0][0] > 29.43 and tau[1][0] > 29.43
 
 
 def test_the_controller_builds_without_a_station_from_a_measurement():

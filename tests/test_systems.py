@@ -44,7 +44,7 @@ def test_path_waypoints():
 
 def test_reference_trajectory_tirt_starts_at_measurement_and_follows_eq_83():
     path = PiecewiseLinearPath([[0, 0], [10, 10]], [10.0])
-    system = ReferenceTrajectory(path, KP, KV, T, plant_step=T)
+    system = ReferenceTrajectory(path, KP, KV, T, held=False)
     context = system.CreateDefaultContext()
     x0 = np.array([0.01, -0.02, 0.05, 0.3, 0.0, -0.1])
     # The TIRT starts at the measured state, set in the context.
@@ -73,7 +73,7 @@ def test_reference_held_at_a_slower_control_period():
     control instants only: the update at t_k loads x_r(t_k+1), which the
     controllers' updates at t_k+1 read (as they read x_r(t_k) at t_k)."""
     path = PiecewiseLinearPath([[0, 0], [10, 10]], [10.0])
-    system = ReferenceTrajectory(path, KP, KV, 4 * T, plant_step=T)
+    system = ReferenceTrajectory(path, KP, KV, 4 * T, held=True)
     context = system.CreateDefaultContext()
     system.set_initial_state(context, np.zeros(6))
     simulator = Simulator(system, context)

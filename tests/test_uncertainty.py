@@ -35,7 +35,9 @@ def rigid_grasp_u_tilde(s, *, m0, scales, f_ext, friction, a_pd, u):
         box (eq 1):     m0 (xdd + g) = f_arm0 + f_arm1 + f_ext
         arm i (29-31):  M_i (xdd + g) = M^_i (a_pd + g) + f_di - f_arm,i - fric_i
 
-    (M_i = J_i H_i J_i^T the arm's true task-space mass, M^_i its model,
+    (M^_i = J_i H_i J_i^T of the scenario's arm, the controller's model; M_i
+    = M^_i / scale_i the true arm, |M^_i - M_i| <= eps_a M_i for scale_i in
+    [1 - eps_a, 1 + eps_a];
     the arm's commanded acceleration a_pd = a' + u, eq 3 without u), with
     f_d0 + f_d1 = f_d = m^0 (a' + g) (eq 2) split with an internal force
     (it cancels) and the fingertips moving with the box."""
@@ -52,11 +54,12 @@ def rigid_grasp_u_tilde(s, *, m0, scales, f_ext, friction, a_pd, u):
     b[0:2] = f_ext - m0 * g
     for i in range(2):
         H = arm_inertia(s, i)[0]
-        M = J[i] @ H @ J[i].T
+        M_model = J[i] @ H @ J[i].T  # the controller's model: the scenario's arm
+        M = M_model / scales[i]      # an admitted true arm, |M^ - M| <= eps_a M
         rows = slice(2 + 2 * i, 4 + 2 * i)
         A[rows, 0:2] = M
         A[rows, 2 + 2 * i:4 + 2 * i] = I2
-        b[rows] = scales[i] * M @ (a_pd + g) - M @ g + f_di[i] - friction[i]
+        b[rows] = M_model @ (a_pd + g) - M @ g + f_di[i] - friction[i]
     xdd = np.linalg.solve(A, b)[0:2]
     return a_cmd - xdd
 
@@ -72,7 +75,8 @@ def brute_force_max(s, ub, n_random=200, seed=0):
     masses = [m_model / (1 + eps0), m_model / (1 - eps0)]
     M_total = np.array([sum(a.link2_mass for a in (s.arm0, s.arm1)),
                         sum(a.link1_mass + a.link2_mass for a in (s.arm0, s.arm1))])
-    masses += [m for m in m_model - M_total if masses[0] < m < masses[1]]  # the breakpoints
+    masses += [m for c in {1 - eps_a, 1 + eps_a} for m in m_model - M_total / c
+               if masses[0] < m < masses[1]]  # the breakpoints d = -M of the true arms
     A = max_tirt_acceleration(s)[:2]
     U = ub + np.asarray(s.controller.eta)
     F, fr = np.asarray(unc.disturbance_force), unc.joint_friction
@@ -156,14 +160,35 @@ def test_bound_before_the_fix_is_broken():
 
 
 def test_tangential_margin_by_hand():
-    """delta_i = eps_a (m_i1 + m_i2)(g + A_y) + f_fric."""
+    """delta_i = eps_a M_i,y (g + A_y) + M_i,y ut_ub,y + f_fric for a box that
+    does not turn, M_i,y = m_i1 + m_i2 the heaviest admitted true arm's
+    (the model's / (1 - eps_a)): its model error, its inertia resisting the
+    perturbation |u~_y| <= ut_ub,y (the normal margin's counterpart), and
+    joint friction."""
     s = replace(load_scenario("robust_ramp"), **{
         "uncertainty.arm_mass_error": 0.05, "uncertainty.joint_friction": 0.2,
-        "arm1.link1_mass": 3.0, "arm1.link2_mass": 1.5})
-    A_y = 20.0
-    expected = [0.05 * 3.0 * (9.81 + A_y) + 0.2, 0.05 * 4.5 * (9.81 + A_y) + 0.2]
-    np.testing.assert_allclose(tangential_margin(s), expected, rtol=0, atol=1e-12)  # measured 0
-    np.testing.assert_array_equal(tangential_margin(load_scenario("robust_ramp")), [0.0, 0.0])
+        "arm1.link1_mass": 3.0, "arm1.link2_mass": 1.5, "controller.u_tilde_ub": [2.0, 4.0]})
+    A_y, g = 20.0, 9.81
+    M = np.array([3.0, 4.5]) / 0.95
+    expected = 0.05 * M * (g + A_y) + M * 4.0 + 0.2
+    np.testing.assert_allclose(tangential_margin(s, u_tilde_ub=[2.0, 4.0]), expected,
+                               rtol=0, atol=1e-12)
+    # robust_ramp: exact arms (eps_a = 0), no friction: its inertia alone,
+    # M_y ut_ub,y = 3 kg x 17.704 m/s^2
+    np.testing.assert_allclose(tangential_margin(load_scenario("robust_ramp")),
+                               [3.0 * 12.393 / 0.7] * 2, rtol=1e-12)
+
+
+def test_the_tangential_margin_turns_with_the_box():
+    """A box that turns to pi/6: the face's tangent t = (-sin, cos) reads
+    the arm's inertia and ut_ub along both axes, max over the orientations
+    visited of |t_x| M_x ut_ub,x + |t_y| M_y ut_ub,y (exact arms)."""
+    s = replace(load_scenario("turn_ramp"), **{"controller.u_tilde_ub": [1.0, 1.0]})
+    theta = np.linspace(0.0, np.pi / 6, 2001)
+    need = np.abs(np.sin(theta)) * 1.0 * 1.0 + np.abs(np.cos(theta)) * 3.0 * 1.0
+    np.testing.assert_allclose(tangential_margin(s, u_tilde_ub=[1.0, 1.0]),
+                               [need.max()] * 2, rtol=1e-12)
+    assert need.max() > 3.0  # more than a level box's M_y ut_ub,y (measured 3.16)
 
 
 def test_normal_margin_by_hand():
@@ -257,14 +282,15 @@ def rigid_grasp_u_tilde_theta(s, *, I0, m0, scale, tau_ext, theta, alpha_pd, u_t
     A[2, 3:5], A[2, 5:7] = -cross[0], -cross[1]
     b[2] = tau_ext
     for i in range(2):
-        M = J[i] @ arm_inertia(s, i)[0] @ J[i].T
+        M_model = J[i] @ arm_inertia(s, i)[0] @ J[i].T  # the controller's model
+        M = M_model / scale                              # an admitted true arm
         ez_r = np.array([-r[i][1], r[i][0]])
         rows = slice(3 + 2 * i, 5 + 2 * i)
         A[rows, 0:2] = M
         A[rows, 2] = M @ ez_r
         A[rows, 3 + 2 * i:5 + 2 * i] = np.eye(2)
         a_i = a_pd + alpha_pd * ez_r
-        b[rows] = scale * M @ (a_i + g) - M @ g + f_d[2 * i:2 * i + 2]
+        b[rows] = M_model @ (a_i + g) - M @ g + f_d[2 * i:2 * i + 2]
     x = np.linalg.solve(A, b)
     assert np.allclose(G @ f_d, np.r_[m_model * (a_cmd + g), I_model * a_th])
     return a_th - x[2]

@@ -160,7 +160,8 @@ def test_duration_argument_is_validated():
 
 def test_valid_overrides_apply():
     s = load_scenario("paper_ramp", ["object.mass=3", "controller.mode=off",
-                                     "contact.stiffness=2e5", "controller.u_tilde_ub=null"])
+                                     "contact.stiffness=2e5", "controller.u_tilde_ub=null",
+                                     "controller.C=[25, 25]", "controller.B=[10, 10]"])
     assert s.object.mass == 3.0 and s.controller.mode == "off"
     assert s.contact.stiffness == 2e5 and s.controller.u_tilde_ub is None
 
@@ -193,11 +194,17 @@ def test_computed_u_tilde_bound_runs_for_large_arm_mass_errors(tmp_path):
     from dualarm_drake.cli import EXIT_OK, main
     out = tmp_path / "o"
     code = main(["run", "paper_ramp", "--set", "controller.u_tilde_ub=null",
+                 "--set", "controller.C=[25, 25]", "--set", "controller.B=[10, 10]",
                  "--set", "uncertainty.arm_mass_error=0.2", "--duration", "0.3",
                  "--no-figures", "--out", str(out)])
     assert code == EXIT_OK
     summary = json.loads((out / "summary.json").read_text())
-    np.testing.assert_allclose(summary["u_tilde_ub"][:2], [5.0, 26.772], rtol=1e-12)  # measured exact
+    # exact box (d = 0): ut_ub,j = (eps_a M_j (A_j + g_j) + M_j eta_j) / m^0 at the
+    # heaviest true arms the model admits, M = [2, 6] / (1 - 0.2) = [2.5, 7.5] kg,
+    # A = Kv |v| = 10 m/s^2, eta = 0.5, m^0 = 1 kg
+    np.testing.assert_allclose(summary["u_tilde_ub"][:2],
+                               [0.2 * 2.5 * 10 + 2.5 * 0.5, 0.2 * 7.5 * 19.81 + 7.5 * 0.5],
+                               rtol=1e-12)
 
 
 def test_design_failure_is_bad_input_before_anything_is_written(tmp_path, capsys, monkeypatch):
@@ -212,7 +219,9 @@ def test_design_failure_is_bad_input_before_anything_is_written(tmp_path, capsys
 
     monkeypatch.setattr(design, "u_tilde_bound", refuse)
     out = tmp_path / "o"
-    code = main(["run", "paper_ramp", "--set", "controller.u_tilde_ub=null", "--out", str(out)])
+    code = main(["run", "paper_ramp", "--set", "controller.u_tilde_ub=null",
+                 "--set", "controller.C=[25, 25]", "--set", "controller.B=[10, 10]",
+                 "--out", str(out)])
     assert code == EXIT_BAD_INPUT == 2
     assert not out.exists()
     lines = capsys.readouterr().err.strip().splitlines()
@@ -236,7 +245,8 @@ def test_replace_rejects_unknown_paths_and_wrong_types():
 
 def test_scenario_yaml_round_trip_keeps_nulls():
     from dualarm_drake.scenario.config import dump_scenario, scenario_from_yaml
-    s = load_scenario("paper_ramp", ["controller.u_tilde_ub=null", "arm0.effort_limit=80",
+    s = load_scenario("paper_ramp", ["controller.u_tilde_ub=null", "controller.C=[25, 25]",
+                                     "controller.B=[10, 10]", "arm0.effort_limit=80",
                                      "distributor.squeeze_release_rate=null"])
     again = scenario_from_yaml(dump_scenario(s))
     assert again == s
@@ -350,3 +360,36 @@ def test_a_squeeze_that_would_crush_the_box_is_refused_before_the_run(override):
     from dualarm_drake.simulation.diagram import design_for
     with pytest.raises(ScenarioError, match=r"must let the box be held without crushing it"):
         design_for(load_scenario("paper_ramp", [override]))
+
+
+@pytest.mark.parametrize("overrides, field", [
+    (["controller.u_tilde_ub=null"], "controller.kp[0]"),
+    (["controller.u_tilde_ub=null", "controller.C=[25, 25]"], "controller.kv[0]"),
+    (["object.rotation=free", "controller.orientation.u_tilde_ub=null",
+      "controller.orientation.kp=50"], "controller.orientation.kp"),
+])
+def test_a_computed_bound_needs_the_gains_it_assumes(overrides, field):
+    """ut_ub computed from the bounds assumes |u| <= ut_ub + eta, eq 93 with
+    Kp = C and Kv = B: other gains are refused in one line naming them."""
+    with pytest.raises(ScenarioError) as err:
+        load_scenario("paper_ramp", overrides)
+    assert str(err.value).startswith(field) and "u_tilde_ub is null" in str(err.value)
+    # given, any gains go
+    load_scenario("paper_ramp", ["controller.kp=[30, 30]"])
+
+
+@pytest.mark.parametrize("command", ["run", "compare", "sweep"])
+def test_an_unreachable_path_is_refused_before_any_run(tmp_path, capsys, command):
+    """The grasp's geometry (the path within the arms' reach) is checked by
+    the station and the design: every command refuses it in one line, exit
+    2, before a run starts or a file is written."""
+    from dualarm_drake.cli import main
+    out = tmp_path / "o"
+    args = [command, "robust_ramp", "--set", "reference.waypoints=[[0, 0], [30, 30]]",
+            "--out", str(out)]
+    if command == "sweep":
+        args += ["--samples", "1"]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "reference.waypoints[1]" in err[0] and "reachable" in err[0], err
+    assert not out.exists()

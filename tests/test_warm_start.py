@@ -197,8 +197,8 @@ def test_paper_ramp_with_the_warm_start_is_the_python_solvers_run():
         assert s["status"] == "completed" and s["grasp_held"]
         assert s["infeasible_steps"] == s["uncertified_steps"] == 0
         assert s["kkt_residual_max"] <= 5e-15
-        assert s["final_position_error"] == pytest.approx(1.0327522e-4, abs=1e-10)
-        assert s["slip_max"] == pytest.approx(4.9050103e-5, abs=1e-10)
+        assert s["final_position_error"] == pytest.approx(1.0407311e-4, abs=1e-10)
+        assert s["slip_max"] == pytest.approx(4.7219307e-5, abs=1e-10)
     assert warm["final_position_error"] == pytest.approx(python["final_position_error"], abs=1e-12)
     assert warm["slip_max"] == pytest.approx(python["slip_max"], abs=1e-12)
     np.testing.assert_allclose(runs[0].logs["x_obj"], runs[1].logs["x_obj"], rtol=0, atol=2e-10)

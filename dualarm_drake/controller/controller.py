@@ -29,7 +29,10 @@ internal signals are exported as outputs for a logger (SIGNALS).
 
 from __future__ import annotations
 
+import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from dualarm_drake.blocks import add_affine
 
 from dualarm_drake.controller.design import ControllerDesign, make_energy_qp
 from dualarm_drake.controller.distribution.load_distributor import LoadDistribution
@@ -62,6 +65,22 @@ SIGNALS = (
 )
 
 
+def measurement_predictor(size: int, delay: float):
+    """(D, y0) of the one-period prediction x^(t_k) = x(t_k - d) + d xd(t_k - d)
+    of a measured state [x; xd] (size entries: positions, then their
+    rates) read d seconds late, rates kept. The station holds its
+    measurements at the control period T where T is longer than the
+    plant step (station/station.py), so at t_k the controller reads the
+    state of t_(k-1), d = T: without the prediction the loop combines
+    x_r(t_k) and x_t(t_k) with x(t_(k-1)), and in steady motion at v the
+    box runs v T ahead of the TIRT. Exact for a constant velocity, off by
+    d^2 a / 2 under an acceleration a (docs/theory.md §14)."""
+    n = size // 2
+    D = np.eye(size)
+    D[:n, n:] = delay * np.eye(n)
+    return D, np.zeros(size)
+
+
 class Controller(Diagram):
     """make_controller's Diagram (module docstring).
 
@@ -83,7 +102,7 @@ class Controller(Diagram):
             kin[0].J, kin[0].b, d.grasp_offsets[0], source=s.sensors.object_position,
             turning=d.rotation_free, roll0=d.rolls[0]))
         ref = sys["reference"] = builder.AddSystem(
-            ReferenceTrajectory(d.path, G["kp"], G["kv"], T, s.plant.time_step))
+            ReferenceTrajectory(d.path, G["kp"], G["kv"], T, held=d.held_between_instants))
         sl = sys["sliding"] = builder.AddSystem(BoundaryLayerSlidingController(
             kp=G["kp"], kv=G["kv"], B=G["B"], C=G["C"], eta=G["eta"], u_tilde_ub=d.u_tilde_ub,
             omega_max=G["omega_max"], mode=k.mode, period=T))
@@ -104,7 +123,9 @@ class Controller(Diagram):
                 kp=k.kp, kv=k.kv, turning=d.path.turns, roll=d.rolls[i],
                 name=f"{name}_actuation"))
 
-        # The measured ports, each fanned out to its readers.
+        # The measured ports, each fanned out to its readers (through the
+        # one-period predictor where the station holds them: measurement_
+        # predictor).
         readers = {
             "arm0.state_measured": [est.GetInputPort("arm0_state"),
                                     geometry.GetInputPort("arm0_state")],
@@ -114,7 +135,18 @@ class Controller(Diagram):
         for i, name in enumerate(ARMS):
             readers[f"{name}.state_measured"].append(
                 sys[f"{name}_actuation"].GetInputPort("arm_state"))
+        delay = d.measurement_delay
+        sizes = {"arm0.state_measured": 2 * kin[0].J.shape[1],
+                 "arm1.state_measured": 2 * kin[1].J.shape[1], "box.pose_measured": 6}
         for port, (first, *rest) in readers.items():
+            if delay > 0.0:
+                ahead = sys[f"{port}_predictor"] = add_affine(
+                    builder, f"{port}_predictor", [(port, sizes[port])], "predicted",
+                    *measurement_predictor(sizes[port], delay))
+                builder.ExportInput(ahead.GetInputPort(port), port)
+                for destination in (first, *rest):
+                    builder.Connect(ahead.get_output_port(), destination)
+                continue
             builder.ExportInput(first, port)
             for destination in rest:
                 builder.ConnectInput(port, destination)

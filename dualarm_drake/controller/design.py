@@ -123,6 +123,16 @@ class ControllerDesign:
             free box, (0, 0) locked (arm_actuation.rolling_offset).
         paper_g: the g_i the cost uses instead of tau'_i
             (distributor.paper_tau_prime), or None.
+        measurement_delay: how late the measured ports are [s]: the
+            control period where it is longer than the plant step (the
+            station holds its readings, at t_k those of t_(k-1)), else 0;
+            the controller predicts its measurements by it
+            (controller.measurement_predictor).
+        held_between_instants: the station reads the controller's outputs
+            between its instants (a plant step shorter than the control
+            period): the reference is then held over each period too
+            (ReferenceTrajectory), so that every output is constant
+            between instants.
     """
 
     control_period: float
@@ -145,6 +155,8 @@ class ControllerDesign:
     fingertip_radii: typing.Tuple[float, float]
     rolls: typing.Tuple[float, float]
     paper_g: typing.Optional[typing.List[np.ndarray]]
+    measurement_delay: float = 0.0
+    held_between_instants: bool = False
 
     @property
     def arm_models(self):
@@ -186,7 +198,7 @@ def grasp_limits(scenario: Scenario, u_ub, task_masses=None) -> GraspLimits:
         e1 = math.inf if scenario.arm1.effort_limit is None else scenario.arm1.effort_limit
         efforts = [e0, e0, e1, e1]
     margin = (d.tangential_margin if d.tangential_margin is not None
-              else tangential_margin(scenario, task_masses))
+              else tangential_margin(scenario, task_masses, u_ub[:2]))
     normal = (d.normal_margin if d.normal_margin is not None
               else normal_margin(scenario, u_ub[:2], task_masses))
     return GraspLimits(mu=scenario.controller_mu(),
@@ -255,6 +267,9 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement) -> Contro
         # 0, say) is a run's result, and runs.
         raise ScenarioError(f"{', '.join(limited)}: must let the arms hold the box at rest "
                             "(no split of its weight meets the grasp's rows within them)")
+    # A controller slower than the plant: the station holds its readings
+    # and samples the actuation between the controller's instants.
+    slower = abs(s.control_period() - s.plant.time_step) > 1e-12
     box0 = np.asarray(initial.box_pose[:2], float)
     tips0 = tuple(k.fingertip(np.asarray(x[:len(x) // 2], float))
                   for k, x in zip(kin, initial.arm_states))
@@ -270,4 +285,6 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement) -> Contro
         fingertip_radii=(s.arm0.fingertip_radius, s.arm1.fingertip_radius),
         rolls=((s.arm0.fingertip_radius, -s.arm1.fingertip_radius)
                if s.object.rotation == "free" else (0.0, 0.0)),
-        paper_g=[a.g for a in arms] if s.distributor.paper_tau_prime else None)
+        paper_g=[a.g for a in arms] if s.distributor.paper_tau_prime else None,
+        measurement_delay=s.control_period() if slower else 0.0,
+        held_between_instants=slower)

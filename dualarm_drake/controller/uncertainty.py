@@ -55,7 +55,10 @@ ut_ub,j is the least value that bounds this for every admitted box mass
                               + F_j + 2 f_fric] / (m0 + M_j - |d + M_j|),
 
 m0 in [m^0/(1+eps0), m^0/(1-eps0)] (the masses |m^0 - m0| <= eps0 m0
-admits). The denominator is m^0 where d >= -M_j and 2 (m0 + M_j) - m^0 > 0
+admits) and, with eps_a > 0, M_j over the true arms the model admits: the
+controller knows its own M^_j (the controller plant, arm_task_masses), and
+|M^_j - M_j| <= eps_a M_j puts M_j in [M^_j/(1+eps_a), M^_j/(1-eps_a)]
+(true_mass_band; at eps_a = 0, M_j = M^_j). The denominator is m^0 where d >= -M_j and 2 (m0 + M_j) - m^0 > 0
 below (eps0 < 1), so the bound is always finite; the ratio is monotone in
 m0 between the breakpoints d = 0 and d = -M_j, so the max is at an end of
 the interval or at m0 = m^0 - M_j. The bound is attained by the worst
@@ -85,8 +88,11 @@ def arm_task_masses(scenario) -> typing.Tuple[np.ndarray, ...]:
     apparent mass along [x, y], read off the controller plant (the model's
     masses, arm_i.model_mass_scale; robot/arm_model.py). For the paper's
     prismatic arms J_i H_i J_i^T = diag(m_i2, m_i1 + m_i2), the same at
-    every configuration. The bounds below hold for an admitted true arm
-    within uncertainty.arm_mass_error of this model."""
+    every configuration. These are the model's M^_i: the true M_i is
+    admitted within |M^_i - M_i| <= eps_a M_i (eps_a =
+    uncertainty.arm_mass_error), i.e. M_i in [M^_i / (1 + eps_a), M^_i /
+    (1 - eps_a)] (true_mass_band), and each bound below takes its worst
+    case over that band."""
     out = []
     for arm in controller_arm_models(scenario):
         kin = arm.linear_kinematics()
@@ -116,6 +122,13 @@ def _max_tirt_acceleration(waypoints, durations, start_time, orientations, T, kp
     return tuple(np.max(np.abs(tirt_accelerations(path, kp, kv, T, horizon, x0=x0)), axis=0))
 
 
+def true_mass_band(model_mass, eps_a):
+    """(lo, hi): the true masses M with |M^ - M| <= eps_a M of a model's M^
+    (scalars or arrays): [M^ / (1 + eps_a), M^ / (1 - eps_a)] (eps_a < 1,
+    validation)."""
+    return model_mass / (1.0 + eps_a), model_mass / (1.0 - eps_a)
+
+
 def u_tilde_bound(scenario, task_masses=None) -> np.ndarray:
     """ut_ub per axis from scenario.uncertainty (see the module docstring);
     task_masses: arm_task_masses(scenario), computed when not given."""
@@ -124,36 +137,82 @@ def u_tilde_bound(scenario, task_masses=None) -> np.ndarray:
     g = np.array([0.0, scenario.plant.gravity])
     eps0, eps_a = u.object_mass_error, u.arm_mass_error
     m_model = scenario.model_object_mass()
-    M = sum(np.diag(m) for m in masses)  # M_0 + M_1, [x, y]
+    M_model = sum(np.diag(m) for m in masses)  # M^_0 + M^_1, [x, y]
+    M_lo, M_hi = true_mass_band(M_model, eps_a)
     A = max_tirt_acceleration(scenario)
     eta = np.asarray(scenario.controller.eta, float)
     F = np.asarray(u.disturbance_force, float) + 2.0 * u.joint_friction
     lo, hi = m_model / (1.0 + eps0), m_model / (1.0 - eps0)
     bound = np.zeros(2)
     for j in range(2):
-        for m0 in (lo, hi, min(max(m_model - M[j], lo), hi)):
+        # The ratio is linear-fractional in (m0, M) on the pieces cut by
+        # d + M = 0: its max is at the corners of the box of admitted
+        # (m0, M) or where that line crosses the box's edges.
+        Ms = (M_model[j],) if eps_a == 0.0 else (M_lo[j], M_hi[j])
+        for Mj in Ms:
+            for m0 in (lo, hi, min(max(m_model - Mj, lo), hi)):
+                d = m0 - m_model
+                num = (abs(d) + eps_a * Mj) * (A[j] + g[j]) + abs(d + Mj) * eta[j] + F[j]
+                bound[j] = max(bound[j], num / (m0 + Mj - abs(d + Mj)))
+        for m0 in ((lo, hi) if eps_a > 0.0 else ()):
             d = m0 - m_model
-            num = (abs(d) + eps_a * M[j]) * (A[j] + g[j]) + abs(d + M[j]) * eta[j] + F[j]
-            bound[j] = max(bound[j], num / (m0 + M[j] - abs(d + M[j])))
+            Mj = min(max(-d, M_lo[j]), M_hi[j])
+            num = (abs(d) + eps_a * Mj) * (A[j] + g[j]) + abs(d + Mj) * eta[j] + F[j]
+            bound[j] = max(bound[j], num / (m0 + Mj - abs(d + Mj)))
     return bound
 
 
-def tangential_margin(scenario, task_masses=None) -> np.ndarray:
+def tangential_margin(scenario, task_masses=None, u_tilde_ub=None) -> np.ndarray:
     """[delta_0, delta_1]: the tangential force each fingertip may have to
-    carry beyond f_diy because of arm i's own errors, which f_d does not
-    see. From eqs (29)-(31) with the model H^_i, g^_i (|H^_i - H_i| <=
-    eps_a H_i): along y, the arm's actuator misjudges its own weight and
-    inertia by at most eps_a (m_i1 + m_i2)(g + A_y), and joint 1's
-    unmodelled friction adds at most its bound:
+    carry beyond f_di's own tangential part because of what f_d does not
+    see, the tangential counterpart of normal_margin. From eqs (29)-(32),
+    arm i puts f_arm,i = f_di + M_i (a_pd - xdd) + dM_i (a_pd + g) -
+    f_fric,i on the box (module docstring), so along the face's tangent t:
 
-        delta_i = eps_a (m_i1 + m_i2) (g + A_y) + f_fric.
-    """
+    - the arm's model error: its actuator misjudges the arm's weight and
+      inertia by at most eps_a t^T M_i t (g + A_y) (|dM_i| <= eps_a M_i);
+    - joint friction: at most f_fric;
+    - the arm's inertia: t^T M_i (a_pd - xdd), its PD loop resisting the
+      box's departure from the acceleration it commands, a_pd - xdd =
+      u + u~ (eqs 3, 82 with a rigid grasp): u~ itself where the sliding
+      law does not cancel it (mode "off", or before s reaches the layer),
+      |u~_j| <= ut_ub,j (eq 92), so at most |t_x| M_i,xx ut_ub,x + |t_y|
+      M_i,yy ut_ub,y for the diagonal M_i of the paper's arms;
+
+        delta_i = max over theta of [eps_a t^T M_i t (g + A_y)
+                                     + |t_x| M_i,xx ut_ub,x + |t_y| M_i,yy ut_ub,y] + f_fric,
+
+    t = (-sin theta, cos theta) over the orientations the reference visits
+    (theta = 0 for a box that does not turn: delta_i = eps_a M_i,yy (g +
+    A_y) + M_i,yy ut_ub,y + f_fric). u_tilde_ub: the ut_ub [x, y] the
+    controller uses (computed from the bounds when not given)."""
     masses = arm_task_masses(scenario) if task_masses is None else task_masses
+    ub = np.asarray(u_tilde_bound(scenario, masses) if u_tilde_ub is None else u_tilde_ub,
+                    float)[:2]
     u = scenario.uncertainty
     A_y = max_tirt_acceleration(scenario)[1]
     g = scenario.plant.gravity
-    return np.array([u.arm_mass_error * m[1, 1] * (g + A_y) + u.joint_friction
-                     for m in masses])
+    r = scenario.reference
+    th = [0.0] + [float(v) for v in (r.orientations or [])]
+    out = []
+    for m in masses:
+        if m[0, 1] != 0.0 or m[1, 0] != 0.0:
+            raise ValueError("tangential_margin: an arm whose task-space mass couples x and y "
+                             "is not covered by this bound")
+
+        true = true_mass_band(m, u.arm_mass_error)[1]  # the heaviest admitted arm
+
+        def need(theta):
+            s, c = abs(np.sin(theta)), abs(np.cos(theta))
+            mt = true[0, 0] * s * s + true[1, 1] * c * c
+            return (u.arm_mass_error * mt * (g + A_y)
+                    + s * true[0, 0] * ub[0] + c * true[1, 1] * ub[1])
+        lo, hi = min(th), max(th)
+        # the max over [lo, hi]: its ends, and where its derivative in
+        # theta vanishes on a quadrant (dense enough to find each)
+        grid = np.linspace(lo, hi, 2001) if hi > lo else np.array([lo])
+        out.append(float(max(need(v) for v in grid)) + u.joint_friction)
+    return np.array(out)
 
 
 def normal_margin(scenario, u_tilde_ub, task_masses=None) -> np.ndarray:
@@ -220,13 +279,16 @@ def _cos2_range(lo, hi):
 
 def arm_rotational_inertia_range(scenario, task_masses=None):
     """(J_lo, J_hi): arm_rotational_inertia over the orientations the
-    reference visits (between its waypoints' theta and the start's 0)."""
+    reference visits (between its waypoints' theta and the start's 0) and
+    the admitted true arms (true_mass_band of the model's)."""
     r = scenario.reference
     th = [0.0] + [float(v) for v in (r.orientations or [])]
     c2_lo, c2_hi = _cos2_range(min(th), max(th))
     masses = arm_task_masses(scenario) if task_masses is None else task_masses
-    return (_arm_rotational_inertia_cos2(scenario, c2_lo, masses),
-            _arm_rotational_inertia_cos2(scenario, c2_hi, masses))
+    eps_a = scenario.uncertainty.arm_mass_error
+    lo, hi = zip(*(true_mass_band(m, eps_a) for m in masses))  # the admitted true arms
+    return (_arm_rotational_inertia_cos2(scenario, c2_lo, lo),
+            _arm_rotational_inertia_cos2(scenario, c2_hi, hi))
 
 
 def u_tilde_bound_theta(scenario, task_masses=None) -> float:

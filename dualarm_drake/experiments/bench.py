@@ -200,7 +200,7 @@ def distributor_timings(scenario, run, samples=2000):
         result = solver.Solve(prog)
         fresh_forces.append(result.GetSolution(f))
         fresh.append(CLOCK() - t0)
-    clarabel = EnergyQP(system.qp.limits, solver="clarabel",
+    clarabel = EnergyQP(system.qp.limits, system.qp.J, solver="clarabel",
                         moment_balance=system.qp.moment_balance)
     certified_clarabel = np.array([clarabel.solve(f_d[k], tau_prime[k], grasp=grasp[k],
                                                   m_d=m_d[k]).f for k in range(len(idx))])

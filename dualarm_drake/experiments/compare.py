@@ -87,6 +87,7 @@ from dualarm_drake.monitoring.metrics import SETTLE_TIME, steady_mask  # noqa: E
 from dualarm_drake.report import files as outputs  # noqa: E402
 from dualarm_drake.scenario.config import (Scenario, ScenarioError, dump_scenario,  # noqa: E402
                                            load_scenario, replace, scenario_from_yaml)
+from dualarm_drake.simulation.diagram import design_for  # noqa: E402
 from dualarm_drake.simulation.simulate import simulate  # noqa: E402
 
 #: Figures of merit copied from each run's summary.json.
@@ -633,6 +634,7 @@ def main(args) -> int:
     if args.workers < 1:
         raise ScenarioError(f"--workers {args.workers}: must be >= 1")
     scenario = load_scenario(args.scenario, args.overrides, args.duration)
+    design_for(scenario)  # the grasp's geometry refused before any run starts
     if args.moment_balance:
         result = compare_moment_balance(scenario, args.out, overwrite=args.overwrite,
                                         workers=args.workers, figures=not args.no_figures)

@@ -74,6 +74,7 @@ import numpy as np  # noqa: E402
 from dualarm_drake.report import files as outputs  # noqa: E402
 from dualarm_drake.scenario.config import (Scenario, ScenarioError, dump_scenario,  # noqa: E402
                                            load_scenario, replace, scenario_from_yaml)
+from dualarm_drake.simulation.diagram import design_for  # noqa: E402
 from dualarm_drake.simulation.simulate import simulate  # noqa: E402
 
 #: The margin on the path's speed used to bound the joint damping (module
@@ -429,6 +430,7 @@ def main(args) -> int:
     stayed finite; 1 otherwise (sweep.json says which); 2 bad input or a
     missing dependency."""
     scenario = load_scenario(args.scenario, args.overrides, args.duration)
+    design_for(scenario)  # the grasp's geometry refused before any sample starts
     try:
         result = sweep(scenario, args.samples, args.out, workers=args.workers,
                        scheduler=args.scheduler, retry_failed=args.retry_failed, progress=True)

@@ -205,6 +205,7 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
     after_settle = t >= SETTLE_TIME
     stats = dict(zip(STAT_FIELDS, logs["meta_statistics"])) if len(t) else {}
     cross = handles.path.distance_to_path(logs["x_obj"]) if len(t) else np.zeros(0)
+    along = handles.path.along_track_error(t, logs["x_obj"]) if len(t) else np.zeros(0)
     slip = np.maximum(np.abs(logs["slip0"]), np.abs(logs["slip1"]))
     fn0, m0 = friction_margin(logs["f_face0"], s.contact.mu)
     fn1, m1 = friction_margin(logs["f_face1"], s.contact.mu)
@@ -292,6 +293,12 @@ def summarize(scenario, handles, logs, *, status, reason, wall_time):
         "tirt_error_ss_max": mx(logs["tirt_error"][steady]),
         "cross_track_error_max": mx(cross[after_settle]),
         "cross_track_error_max_all": mx(cross),
+        # The reference's lead over the box along the path [m]
+        # (PiecewiseLinearPath.along_track_error): the largest |lead| over
+        # the steady samples and over the whole run (the start and the
+        # corners, where the TIRT's transient is the designed reference).
+        "along_track_error_ss_max": mx(np.abs(along[steady])) if len(t) else None,
+        "along_track_error_max_all": mx(np.abs(along)) if len(t) else None,
         "estimate_error_max": mx(np.linalg.norm(logs["x_obj_est"] - logs["x_obj"], axis=1)),
         "slip_max": mx(slip),
         "contact_lost_samples": int(np.sum(~in_contact)),

@@ -217,7 +217,7 @@ class DistributorConfig:
     solver: str = "active_set"
     # With solver active_set and rows that do not turn (a locked box, no
     # moment balance): solve and certify each step on the previous step's
-    # active set in C++ systems (control/warm_start.py), the Python solver
+    # active set in C++ systems (controller/distribution/warm_start.py), the Python solver
     # only for the steps where that fails. false: the Python solver every
     # step.
     compiled_warm_start: bool = True

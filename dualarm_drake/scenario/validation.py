@@ -153,6 +153,28 @@ def validate_scenario(s: "Scenario") -> None:
               f"<= 0.5 / control_period = {0.5 / T:g} rad/s (the control "
               "rate cannot realise a faster boundary layer)")
 
+    # ut_ub computed from the bounds (controller/uncertainty.py) takes
+    # |u| <= ut_ub + eta on the sliding surface, which holds when eq 93's
+    # (Kp - C) e + (Kv - B) ed vanishes: Kp = C and Kv = B on that axis.
+    if k.u_tilde_ub is None:
+        for i in range(len(k.kp)):
+            for gain, surface in (("kp", "C"), ("kv", "B")):
+                a, b = getattr(k, gain)[i], getattr(k, surface)[i]
+                if a != b:
+                    _fail(f"controller.{gain}[{i}]", a,
+                          f"= controller.{surface}[{i}] ({b}) while controller.u_tilde_ub "
+                          "is null (the computed bound assumes |u| <= ut_ub + eta, eq 93 "
+                          "with Kp = C, Kv = B), or give controller.u_tilde_ub")
+    if ko.u_tilde_ub is None and o.rotation == "free":
+        for gain, surface in (("kp", "C"), ("kv", "B")):
+            a, b = getattr(ko, gain), getattr(ko, surface)
+            if a != b:
+                _fail(f"controller.orientation.{gain}", a,
+                      f"= controller.orientation.{surface} ({b}) while "
+                      "controller.orientation.u_tilde_ub is null (the computed bound "
+                      "assumes |u| <= ut_ub + eta, eq 93 with Kp = C, Kv = B), or give "
+                      "controller.orientation.u_tilde_ub")
+
     d = s.distributor
     _choice("distributor.solver", d.solver, SOLVERS)
     for key in ("friction_constraints", "paper_tau_prime", "compiled_warm_start"):

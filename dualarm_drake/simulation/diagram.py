@@ -133,11 +133,16 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
     station = make_station(s)
     d = design_for(s, station) if design is None else design
     controller = make_controller(s, d, edit=edit)
+    # The slip gauge's zero: the station's true pose at t = 0 (the design's
+    # tips0 and box0 are measured, noise and all), read before the station
+    # joins the closed loop.
+    box0, tips0 = station.initial_pose(d.initial_normal_forces)
     builder = DiagramBuilder()
     builder.AddNamedSystem("station", station)
     builder.AddNamedSystem("controller", controller)
     for port in MEASURED_PORTS:
-        builder.Connect(station.GetOutputPort(port), controller.GetInputPort(port))
+        if edit is None or controller.HasInputPort(port):  # (an edit may remove a reader)
+            builder.Connect(station.GetOutputPort(port), controller.GetInputPort(port))
     for port in ACTUATION_PORTS:
         builder.Connect(controller.GetOutputPort(port), station.GetInputPort(port))
 
@@ -192,7 +197,7 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
     diagram = builder.Build()
     diagram.set_name("dual_arm_cooperative_manipulator")
     systems = {**station.systems, **controller.systems, **monitors}
-    gauge = SlipGauge.for_plant(ph, s, d.tips0, d.box0)
+    gauge = SlipGauge.for_plant(ph, s, tips0, box0)
     return DiagramHandles(diagram=diagram, station=station, controller=controller, design=d,
                           systems=systems, logger=logger, log_layout=layout, slip=gauge)
 

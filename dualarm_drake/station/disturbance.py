@@ -100,7 +100,7 @@ class NoisyJointSensor(Diagram):
     """A joint reading [q, v] + white noise of standard deviations
     (position_noise, velocity_noise): noise.WhiteNoise draws N(0, 1) every
     sample period (its generator and hold are state of the Context), an
-    affine map (affine.add_affine) adds [q, v] + diag(sigma) w. The draws
+    affine map (blocks.add_affine) adds [q, v] + diag(sigma) w. The draws
     are seeded by set_random_state(), so the same scenario and seed give
     the same readings, bit for bit, from any context of the diagram.
 

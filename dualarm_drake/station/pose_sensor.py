@@ -51,7 +51,7 @@ class ObjectPoseSensor(Diagram):
     As NoisyJointSensor: noise.WhiteNoise draws N(0, 1) every ``period``
     (the control period), its generator and hold state in the Context,
     seeded by set_random_state(); an affine map
-    (affine.add_affine) adds it. It does not sample the true state itself:
+    (blocks.add_affine) adds it. It does not sample the true state itself:
     a controller slower than the plant puts a ZeroOrderHold before it, as
     for the joints. Without noise
     (all four sigmas 0) there is no RandomSource and pose is the state

@@ -20,6 +20,7 @@ are the simulator's, for monitors and logs only.
 
 from __future__ import annotations
 
+import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ZeroOrderHold
 
@@ -133,6 +134,19 @@ class Station(Diagram):
             if name.endswith("_hold"):
                 context = system.GetMyMutableContextFromRoot(root_context)
                 context.SetDiscreteState(system.get_input_port().Eval(context))
+
+    def initial_pose(self, normal_forces):
+        """(box centre, fingertip centres) of the robot at rest pressing
+        normal_forces (set_initial_state): the simulator's truth at t = 0,
+        for the monitors (the slip gauge's zero)."""
+        context = self.CreateDefaultContext()
+        self.set_initial_state(context, normal_forces)
+        box = np.array(self.GetOutputPort("box.state").Eval(context)[:2], float)
+        tips = []
+        for name, kin in zip(ARMS, self.plant_handles.kinematics):
+            x = self.GetOutputPort(f"{name}.state").Eval(context)
+            tips.append(kin.fingertip(np.asarray(x[:kin.J.shape[1]], float)))
+        return box, tuple(tips)
 
     def set_random_state(self, root_context, generator) -> None:
         """Seeds the sensors' noise from ``generator`` (a RandomGenerator),

@@ -435,7 +435,7 @@ class EnergyQP:
 
     def solve_problem(self, data, warm_side=None) -> Distribution:
         """Solves explicit numpy data (Q, b, Aeq, beq, A, lb, ub) as given
-        by problem() (e.g. with one bound moved); Q must be I, Aeq [I2 I2]
+        by problem() (e.g. with one bound moved); Q is self.Q, Aeq [I2 I2]
         or, with the moment balance, a grasp matrix G."""
         _, b, Aeq, beq, A, lb, ub = data
         rows = None if A is self.A else tuple(tuple(r) for r in np.asarray(A, float).tolist())

@@ -19,8 +19,10 @@ upper bound is active, and stationarity reads
 kkt_certificate is the one certificate of a solution, used by the fast
 paths (fast_qp.ActiveSetQP, fast_qp.LineQP) and the MathematicalProgram
 path (EnergyQP) alike, and by the C++ warm start (warm_start.py), built
-from it on symbolic inputs. It is written for Q = I over plain Python
-floats or pydrake symbolic expressions (control/generic.py); Aeq is
+from it on symbolic inputs. It is written out for Q = I (the paper's
+arms; the fast paths and the warm start serve only then) and takes any
+other Q's rows, over plain Python floats or pydrake symbolic expressions
+(controller/generic.py); Aeq is
 [I2 I2] unless given (2 or 3 rows of 4); numpy callers convert with
 tolist().
 """

@@ -139,6 +139,9 @@ class WarmStart(Diagram):
         super().__init__()
         if qp.moment_balance:
             raise ValueError("WarmStart: the moment balance's rows turn with the grasp")
+        if not qp.identity_hessian:
+            raise ValueError("WarmStart: its solutions and certificate are written for a "
+                             "Hessian of I (orthogonal J_i)")
         self.sides = sides = working_sets(qp)
         index = active_set_index(qp.row_names)
         m, n_eq = len(qp.row_names), len(qp.Aeq)

@@ -99,7 +99,7 @@ class ArmActuation(Diagram):
     Inputs ``reference`` = [x_r, xd_r, xdd_r] (9: [x, y, theta] each),
     ``arm_state`` = [q_i, qd_i], ``f_d`` = f_di. With ``turning`` the
     fingertip follows its contact point on the turning box
-    (fingertip_target), a symbolic formula; else affine (affine.add_formula). Outputs
+    (fingertip_target), a symbolic formula; else affine (blocks.add_formula). Outputs
     ``tau_prime`` (needs only the reference and the state, so the
     distributor can use it without an algebraic loop) and ``tau_act``.
     H_i and g_i are the controller's model of the arm. Built from Drake's

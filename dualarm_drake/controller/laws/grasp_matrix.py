@@ -21,7 +21,7 @@ changes neither the force nor the moment.
 
 Every formula here is written once and is generic over floats, numpy
 arrays and pydrake symbolic expressions; ContactGeometry is the C++ block
-(affine.formula_block) that feeds the load distributor its ``grasp``
+(blocks.formula_block) that feeds the load distributor its ``grasp``
 input [l_0x, l_0y, l_1x, l_1y, theta] (named r0x .. r1y in GRASP, as in
 docs/theory.md §6; r_i is always fingertip i's radius).
 """
@@ -113,7 +113,7 @@ def ContactGeometry(radii, kinematics, *, turning=True):
     """contact_geometry as a C++ block (kinematics: each arm's
     LinearKinematics): inputs ``arm0_state`` (4),
     ``arm1_state`` (4) (joint positions and rates; the rates are not used)
-    and ``x_measured`` (6, control/estimator.py: [x, y, theta, xd, yd,
+    and ``x_measured`` (6, controller/laws/estimator.py: [x, y, theta, xd, yd,
     thetad]); output ``grasp`` (5, GRASP). turning=False (a locked box,
     the paper's model) holds theta = 0: the face frames are the world's,
     and the block is affine."""

@@ -29,7 +29,7 @@ def object_wrench(reference, x_measured, u, *, object_mass, object_inertia, kp, 
 
 
 class ObjectForceLaw(Diagram):
-    """object_wrench (eqs 2-3) as C++ systems (affine.add_formula): inputs
+    """object_wrench (eqs 2-3) as C++ systems (blocks.add_formula): inputs
     ``reference`` (9), ``x_measured`` (6), ``u`` (3); outputs ``w_d``
     (3), and its parts ``f_d`` (2) and ``m_d`` (1)."""
 

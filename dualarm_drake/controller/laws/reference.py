@@ -71,6 +71,22 @@ class PiecewiseLinearPath:
         pp = self.polynomial
         return pp.value(t).ravel(), pp.EvalDerivative(t, 1).ravel(), np.zeros(3)
 
+    def along_track_error(self, t, points):
+        """Along-track error: the reference's lead over each point (N x 2)
+        at times t (N), (x_r(t) - p) . t_hat, t_hat the unit direction of
+        the segment the reference is on at t (the first before the start,
+        the last after the end): > 0 where the point lags behind the
+        reference, < 0 where it runs ahead. Beside distance_to_path, it
+        is the rest of the tracking error on a straight segment."""
+        t = np.asarray(t, float)
+        points = np.atleast_2d(points)
+        segments = np.diff(self.waypoints, axis=0)
+        lengths = np.linalg.norm(segments, axis=1)
+        unit = segments / np.where(lengths > 0.0, lengths, 1.0)[:, None]
+        k = np.clip(np.searchsorted(self.corner_times, t, side="right") - 1, 0, len(segments) - 1)
+        x_r = np.array([self.polynomial.value(float(v)).ravel()[:2] for v in t]).reshape(-1, 2)
+        return np.einsum("ij,ij->i", x_r - points, unit[k])
+
     def distance_to_path(self, points):
         """Cross-track error: distance of each point (N x 2) from the
         polyline, its first and last segments extended into lines, so that
@@ -135,12 +151,11 @@ class ReferenceTrajectory(Diagram):
     step of the path is absorbed smoothly (docs/theory.md §3).
     """
 
-    def __init__(self, path: PiecewiseLinearPath, kp, kv, period: float, plant_step: float):
+    def __init__(self, path: PiecewiseLinearPath, kp, kv, period: float, *, held: bool):
         super().__init__()
         self._path = path
         self._T = float(period)
         builder = DiagramBuilder()
-        held = abs(self._T - plant_step) > 1e-12
         pp = path.ahead(self._T) if held else path.polynomial
         source = builder.AddNamedSystem("path", TrajectorySource(pp, output_derivative_order=2))
         reference = source.get_output_port()

@@ -1,7 +1,7 @@
 # The robust controller's test case (section 6, eqs 82-104):
 # the paper's ramp (paper_ramp.yaml, Fig. 5) with a model error and a
 # disturbance the controller does not know, and ut_ub (eq 92) computed from
-# declared bounds by dualarm_drake.uncertainty instead of being given.
+# declared bounds by dualarm_drake.controller.uncertainty instead of being given.
 # `dualarm-sim compare robust_ramp` runs it with controller.mode sat, sign
 # and off; `dualarm-sim sweep robust_ramp` draws true plants within the
 # uncertainty bounds below (README, "Robustness").
@@ -51,13 +51,13 @@ controller:
   kv: [20.0, 20.0]
   # Sliding surface (eq 87) as paper_ramp: s^2 + 20 s + 100 = (s + 10)^2,
   # critically damped. The boundary layer |s| <= phi then bounds the TIRT
-  # error by phi / B = phi / 20 in peak frequency gain (dualarm_drake.compare).
+  # error by phi / B = phi / 20 in peak frequency gain (dualarm_drake.experiments.compare).
   B: [20.0, 20.0]
   C: [100.0, 100.0]
   # eta, the reaching margin of eq 90 [m/s^2], as paper_ramp.
   eta: [0.5, 0.5]
   # Null: ut_ub is computed from the uncertainty bounds below
-  # (dualarm_drake.uncertainty.u_tilde_bound), about [10.6, 17.7] m/s^2 here.
+  # (dualarm_drake.controller.uncertainty.u_tilde_bound), about [10.6, 17.7] m/s^2 here.
   u_tilde_ub: null
   # omega_max [rad/s] (eq 103): paper_ramp's 100, a fifth of the 500 rad/s
   # the 1 kHz control rate allows, so that the layer's low-pass filter
