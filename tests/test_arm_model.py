@@ -92,6 +92,15 @@ def test_an_arm_whose_jacobian_depends_on_q_is_refused_as_linear():
         arm.linear_kinematics()
 
 
+def _problems(n, seed):
+    """n random (f_d, tau'): the box's force, and each arm's tau' lifting
+    10-60 N on its vertical joint."""
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        yield rng.uniform(-30, 30, 2), np.r_[rng.uniform(10, 60), rng.uniform(-10, 10),
+                                             rng.uniform(10, 60), rng.uniform(-10, 10)]
+
+
 def _skewed_J():
     """Non-orthogonal Jacobians: Q = blockdiag(J_i J_i^T) is not I."""
     return (np.array([[0.2, 1.0], [1.1, 0.1]]), np.array([[0.0, -0.9], [1.2, 0.3]]))
@@ -120,12 +129,8 @@ def test_with_a_hessian_not_I_the_optimum_is_the_energys_and_certified():
     limits = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0)
     qp = EnergyQP(limits, J, solver="active_set")   # the fast path stands down: Clarabel
     JT = joint_map(J)
-    rng = np.random.default_rng(3)
     checked = 0
-    for _ in range(40):
-        f_d = rng.uniform(-30, 30, 2)
-        tau = np.r_[rng.uniform(10, 60), rng.uniform(-10, 10), rng.uniform(10, 60),
-                    rng.uniform(-10, 10)]
+    for f_d, tau in _problems(40, seed=3):
         d = qp.solve(f_d, tau)
         if not d.feasible:
             continue
@@ -147,12 +152,8 @@ def test_with_a_hessian_not_I_a_bound_perturbation_moves_the_cost_by_its_dual():
     J = _skewed_J()
     qp = EnergyQP(GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0), J)
     delta, LB, BEQ = 1e-4, 5, 3
-    rng = np.random.default_rng(8)
     checked = 0
-    for _ in range(40):
-        f_d = rng.uniform(-30, 30, 2)
-        tau = np.r_[rng.uniform(10, 60), rng.uniform(-10, 10), rng.uniform(10, 60),
-                    rng.uniform(-10, 10)]
+    for f_d, tau in _problems(40, seed=8):
         data = qp.problem(f_d, tau)
         base = qp.solve_problem(data)
         if not base.feasible:

@@ -138,8 +138,8 @@ def test_paper_ramp_full():
     """The paper's experiment as shipped: (0, 0) to (10, 10) in 10 s."""
     run = simulate(scenario=load_scenario("paper_ramp"), figures=False)
     s = run.summary
-    # measured (the README's figures): final 0.103 mm, cross-track 0.110 mm,
-    # slip 0.049 mm, KKT residual 1.15e-15
+    # measured (the README's figures): final 0.104 mm, cross-track 0.108 mm,
+    # slip 0.047 mm, KKT residual 1.44e-15
     assert_ramp_claims(s, final=2e-4, cross_track=2.2e-4, slip=1e-4, kkt=2.5e-15)
     assert s["tirt_error_max"] < 2.7e-4  # measured 0.134 mm, |x_t - x| all along
     # The measured contact forces against the distribution, over the whole

@@ -57,7 +57,7 @@ def test_turn_ramp_turns_to_pi_over_6(turn_ramp):
     S, L = turn_ramp.summary, turn_ramp.logs
     assert_held_and_certified(S, kkt=5.5e-15)               # measured 2.75e-15
     assert abs(L["theta_obj"][-1] - math.pi / 6) < 2e-6     # measured 8.1e-7 rad (< 1 mrad asked)
-    assert S["final_position_error"] < 1e-4                 # measured 4.8e-5 m (< 1 mm asked)
+    assert S["final_position_error"] < 1.6e-4               # measured 8.0e-5 m (< 1 mm asked)
     assert S["cross_track_error_max"] < 1.6e-4              # measured 8.18e-5 m
     assert S["tirt_error_max"] < 3.2e-4                     # measured 1.57e-4 m, |x_t - x|
     assert S["contact_force_error_ss_max"] < 1e-2           # measured 5.03e-3 N

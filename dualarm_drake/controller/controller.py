@@ -38,7 +38,7 @@ from dualarm_drake.controller.design import ControllerDesign, make_energy_qp
 from dualarm_drake.controller.distribution.load_distributor import LoadDistribution
 from dualarm_drake.controller.laws.arm_actuation import ArmActuation
 from dualarm_drake.controller.laws.estimator import LeaderObjectEstimator
-from dualarm_drake.controller.laws.grasp_matrix import ContactGeometry
+from dualarm_drake.controller.laws.grasp_matrix import add_contact_geometry
 from dualarm_drake.controller.laws.object_law import ObjectForceLaw
 from dualarm_drake.controller.laws.reference import ReferenceTrajectory
 from dualarm_drake.controller.laws.sliding import BoundaryLayerSlidingController
@@ -114,8 +114,10 @@ class Controller(Diagram):
             paper_g=d.paper_g, release_rate=s.distributor.squeeze_release_rate, period=T,
             initial_forces=d.f_static, initial_side=d.static_side, rows_turn=d.rotation_free,
             compiled_warm_start=s.distributor.compiled_warm_start))
-        geometry = sys["contact_geometry"] = builder.AddSystem(ContactGeometry(
-            d.fingertip_radii, kin, turning=d.rotation_free))
+        # (added without a Diagram level of its own: each level costs its
+        # trackers and event collections every step)
+        geometry = add_contact_geometry(builder, d.fingertip_radii, kin, turning=d.rotation_free)
+        sys["contact_geometry"] = geometry.system
         for i, name in enumerate(ARMS):
             a = d.arms[i]
             sys[f"{name}_actuation"] = builder.AddSystem(ArmActuation(

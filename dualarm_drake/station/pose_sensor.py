@@ -42,6 +42,47 @@ def pose_sensor_maps(rotation_free: bool, noise):
     return D_state, D_noise, noisy
 
 
+class PoseSensor:
+    """The systems of ObjectPoseSensor added to a builder, without a Diagram
+    of their own (as noise.WhiteNoise): ``system`` the affine reading,
+    input_port() and get_output_port() its ``box_state`` input and ``pose``
+    output, set_random_state() its noise's seed.
+
+    Args:
+        builder: the DiagramBuilder to add to.
+        rotation_free, noise, period, name: as ObjectPoseSensor's.
+    """
+
+    def __init__(self, builder, *, rotation_free: bool, noise, period: float,
+                 name: str = "object_pose_sensor"):
+        D_state, D_noise, noisy = pose_sensor_maps(rotation_free, noise)
+        n = D_state.shape[1]
+        self._noise = None
+        if noisy:
+            self._noise = WhiteNoise(builder, f"{name}_noise", len(noisy), period)
+            self._read = add_affine(
+                builder, f"{name}_reading", [("box_state", n), ("noise", len(noisy))], "pose",
+                D=np.hstack([D_state, D_noise]), y0=np.zeros(6))
+            builder.Connect(self._noise.get_output_port(), self._read.GetInputPort("noise"))
+        else:
+            self._read = add_affine(
+                builder, f"{name}_reading", [("box_state", n)], "pose", D=D_state, y0=np.zeros(6))
+        self.system = self._read.system
+        self.noisy_rows = tuple(noisy)
+
+    def input_port(self):
+        return self._read.GetInputPort("box_state")
+
+    def get_output_port(self):
+        return self._read.get_output_port()
+
+    def set_random_state(self, root_context, generator):
+        """Draws the first sample from ``generator`` (a RandomGenerator); a
+        sensor without noise draws nothing."""
+        if self._noise is not None:
+            self._noise.set_random_state(root_context, generator)
+
+
 class ObjectPoseSensor(Diagram):
     """The box's pose and rates, pose = [x, y, theta, xd, yd, thetad] (6),
     read from the plant's box state plus white noise of standard deviations
@@ -65,27 +106,16 @@ class ObjectPoseSensor(Diagram):
     def __init__(self, *, rotation_free: bool, noise, period: float,
                  name: str = "object_pose_sensor"):
         super().__init__()
-        D_state, D_noise, noisy = pose_sensor_maps(rotation_free, noise)
-        n = D_state.shape[1]
         builder = DiagramBuilder()
-        self._noise = None
-        if noisy:
-            self._noise = WhiteNoise(builder, "noise", len(noisy), period)
-            read = add_affine(
-                builder, f"{name}_reading", [("box_state", n), ("noise", len(noisy))], "pose",
-                D=np.hstack([D_state, D_noise]), y0=np.zeros(6))
-            builder.Connect(self._noise.get_output_port(), read.GetInputPort("noise"))
-        else:
-            read = add_affine(
-                builder, f"{name}_reading", [("box_state", n)], "pose", D=D_state, y0=np.zeros(6))
-        builder.ExportInput(read.GetInputPort("box_state"), "box_state")
-        builder.ExportOutput(read.get_output_port(), "pose")
+        self._sensor = PoseSensor(builder, rotation_free=rotation_free, noise=noise,
+                                  period=period, name=name)
+        builder.ExportInput(self._sensor.input_port(), "box_state")
+        builder.ExportOutput(self._sensor.get_output_port(), "pose")
         builder.BuildInto(self)
         self.set_name(name)
-        self.noisy_rows = tuple(noisy)
+        self.noisy_rows = self._sensor.noisy_rows
 
     def set_random_state(self, root_context, generator):
         """Draws the first sample from ``generator`` (a RandomGenerator); a
         sensor without noise draws nothing."""
-        if self._noise is not None:
-            self._noise.set_random_state(root_context, generator)
+        self._sensor.set_random_state(root_context, generator)

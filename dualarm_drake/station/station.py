@@ -29,7 +29,7 @@ from dualarm_drake.scenario.validation import ScenarioError
 from dualarm_drake.station.disturbance import BoxDisturbance, NoisyJointSensor
 from dualarm_drake.station.plant import (PlantHandles, add_plant, check_initial_joint_positions,
                                          set_initial_state, static_penetrations)
-from dualarm_drake.station.pose_sensor import ObjectPoseSensor
+from dualarm_drake.station.pose_sensor import PoseSensor
 
 #: The station's measured output ports, the only ones a controller reads.
 MEASURED_PORTS = tuple(f"{a}.state_measured" for a in ARMS) + ("box.pose_measured",)
@@ -49,7 +49,8 @@ class Station(Diagram):
     Attributes:
         plant_handles: the plant's handles (station/plant.py).
         systems: its named subsystems ("arm0_hold", "arm0_sensor",
-            "box_hold", "pose_sensor", "disturbance"), those it has.
+            "box_hold", "pose_sensor" (the pose sensor's reading),
+            "disturbance"), those it has.
     """
 
     def __init__(self, scenario):
@@ -91,10 +92,13 @@ class Station(Diagram):
             builder.ExportInput(plant.get_actuation_input_port(m), f"{name}.actuation")
 
         box_state = held(plant.get_state_output_port(ph.box), "box_hold")
-        pose = sys["pose_sensor"] = builder.AddSystem(ObjectPoseSensor(
-            rotation_free=ph.rotation_free, noise=s.sensors.object_pose_noise, period=T))
-        builder.Connect(box_state, pose.GetInputPort("box_state"))
-        builder.ExportOutput(pose.GetOutputPort("pose"), "box.pose_measured")
+        # (the pose sensor's systems without a Diagram level of their own:
+        # each level costs its trackers and event collections every step)
+        pose = self._pose_sensor = PoseSensor(
+            builder, rotation_free=ph.rotation_free, noise=s.sensors.object_pose_noise, period=T)
+        sys["pose_sensor"] = pose.system
+        builder.Connect(box_state, pose.input_port())
+        builder.ExportOutput(pose.get_output_port(), "box.pose_measured")
 
         if s.disturbance.kind != "none":
             push = sys["disturbance"] = builder.AddSystem(box_disturbance(ph, s.disturbance))
@@ -155,7 +159,7 @@ class Station(Diagram):
         for name in ARMS:
             if f"{name}_sensor" in self.systems:
                 self.systems[f"{name}_sensor"].set_random_state(root_context, generator)
-        self.systems["pose_sensor"].set_random_state(root_context, generator)
+        self._pose_sensor.set_random_state(root_context, generator)
 
 
 def make_station(scenario) -> Station:

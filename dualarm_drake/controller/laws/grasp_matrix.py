@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 import pydrake.symbolic as sym
 
-from dualarm_drake.blocks import formula_block
+from dualarm_drake.blocks import add_formula, formula_block
 from dualarm_drake.controller.generic import minimum
 from dualarm_drake.controller.laws.arm_actuation import cos_sin
 
@@ -109,6 +109,17 @@ def grasp_matrix(grasp) -> np.ndarray:
     return np.array([[1.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 1.0], list(row)], dtype=dtype)
 
 
+def _contact_geometry_block(radii, kinematics, turning):
+    """(inputs, fn) of the ContactGeometry formula."""
+    radii = (float(radii[0]), float(radii[1]))
+    n0, n1 = (k.J.shape[1] for k in kinematics)
+
+    def fn(x0, x1, x):
+        theta = x[2] if turning else 0.0
+        return contact_geometry(x0[:n0], x1[:n1], x[:2], theta, radii, kinematics)
+    return [("arm0_state", 2 * n0), ("arm1_state", 2 * n1), ("x_measured", 6)], fn
+
+
 def ContactGeometry(radii, kinematics, *, turning=True):
     """contact_geometry as a C++ block (kinematics: each arm's
     LinearKinematics): inputs ``arm0_state`` (4),
@@ -116,13 +127,14 @@ def ContactGeometry(radii, kinematics, *, turning=True):
     and ``x_measured`` (6, controller/laws/estimator.py: [x, y, theta, xd, yd,
     thetad]); output ``grasp`` (5, GRASP). turning=False (a locked box,
     the paper's model) holds theta = 0: the face frames are the world's,
-    and the block is affine."""
-    radii = (float(radii[0]), float(radii[1]))
+    and the block is affine. A named Diagram; add_contact_geometry adds
+    the same systems to another Diagram's builder."""
+    inputs, fn = _contact_geometry_block(radii, kinematics, turning)
+    return formula_block("contact_geometry", inputs, "grasp", fn)
 
-    def fn(x0, x1, x):
-        theta = x[2] if turning else 0.0
-        return contact_geometry(x0[:n0], x1[:n1], x[:2], theta, radii, kinematics)
-    n0, n1 = (k.J.shape[1] for k in kinematics)
-    return formula_block("contact_geometry",
-                         [("arm0_state", 2 * n0), ("arm1_state", 2 * n1), ("x_measured", 6)],
-                         "grasp", fn)
+
+def add_contact_geometry(builder, radii, kinematics, *, turning=True):
+    """ContactGeometry's systems in ``builder``, without a Diagram level of
+    their own (blocks.Block: the same named inputs and output)."""
+    inputs, fn = _contact_geometry_block(radii, kinematics, turning)
+    return add_formula(builder, "contact_geometry", inputs, "grasp", fn)
