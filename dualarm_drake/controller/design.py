@@ -82,9 +82,19 @@ def arm_designs(scenario: Scenario) -> typing.Tuple[ArmDesign, ...]:
         except ValueError as e:
             raise ScenarioError(f"{name}: must be an arm of prismatic joints ({e})") from None
         q = np.zeros(arm.num_joints)
-        H = arm.mass_matrix(q)
-        out.append(ArmDesign(model=arm, kinematics=kin, H=H, g=arm.gravity(q),
-                             task_mass=kin.task_mass(H)))
+        H, g = arm.mass_matrix(q), arm.gravity(q)
+        for other in (np.linspace(0.3, 0.7, arm.num_joints), -np.linspace(1.1, 0.2, arm.num_joints)):
+            if not (np.allclose(arm.mass_matrix(other), H, rtol=1e-12, atol=1e-12)
+                    and np.allclose(arm.gravity(other), g, rtol=1e-12, atol=1e-12)):
+                raise ScenarioError(f"{name}: must be an arm whose H and g do not depend on q "
+                                    "(the laws as built here hold them constant)")
+        if not np.array_equal(np.abs(kin.J) @ np.abs(kin.J).T, np.eye(2)) or \
+                not np.all(np.isin(kin.J, (-1.0, 0.0, 1.0))):
+            # the bounds of controller/uncertainty.py map each joint onto one
+            # task axis (joint friction, weight along y)
+            raise ScenarioError(f"{name}: must be an arm whose joints each move the fingertip "
+                                "along one world axis (J a signed permutation), as the paper's")
+        out.append(ArmDesign(model=arm, kinematics=kin, H=H, g=g, task_mass=kin.task_mass(H)))
     return tuple(out)
 
 
@@ -251,7 +261,7 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement) -> Contro
     s = scenario
     arms = arm_designs(s)
     kin = tuple(a.kinematics for a in arms)
-    check_reach(s, kin, "object.initial_position", s.object.initial_position)
+    check_reach(s, kin, "object.initial_position", list(initial.box_pose[:2]))
     for i, w in enumerate(s.reference.waypoints):
         check_reach(s, kin, f"reference.waypoints[{i}]", w)
     masses = tuple(a.task_mass for a in arms)

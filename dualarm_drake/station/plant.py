@@ -89,10 +89,14 @@ def add_plant(builder, scenario) -> PlantHandles:
     order = plant.GetPositionsFromArray(box, np.arange(plant.num_positions(), dtype=float))
     assert [int(k) for k in order] == list(q_box), (order, q_box)
     models = tuple(ArmModel(plant, a) for a in ARMS)
+    try:
+        kinematics = tuple(m.linear_kinematics() for m in models)
+    except ValueError as e:
+        raise ScenarioError(f"the station's arms: must be arms of prismatic joints ({e})") from None
     return PlantHandles(plant, scene_graph, box, arms, tips, box_geom,
                         rotation_free=free, box_position_indices=q_box,
                         box_velocity_indices=v_box, arm_models=models,
-                        kinematics=tuple(m.linear_kinematics() for m in models))
+                        kinematics=kinematics)
 
 
 
