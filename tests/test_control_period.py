@@ -29,7 +29,7 @@ def test_no_predictor_at_the_plant_step():
 def test_a_5ms_controller_tracks_its_tirt_in_steady_motion():
     """paper_ramp at control_period = 5 ms: without the prediction the box
     ran v T = 5.0 mm per axis ahead of the TIRT in steady motion; with it,
-    |x_t - x| stays below 0.5 mm per axis (measured 0.013 and 0.063 mm),
+    |x_t - x| stays below 0.5 mm per axis (measured 0.013 and 0.061 mm),
     and 1.4 mm over the whole run (the start and the corner)."""
     s = load_scenario("paper_ramp", ["controller.control_period=0.005"])
     run = simulate(scenario=s, figures=False)

@@ -42,10 +42,11 @@ def test_free_ramp_tracks_and_holds_the_orientation(free_ramp):
     assert S["orientation_error_max"] < 2.5e-4              # measured 1.1e-4 rad
     assert S["orientation_final_error"] < 1.2e-7            # measured 5.6e-8 rad
     # The measured contact forces against the distribution, and the
-    # friction margin of the QP's 1.5 safety factor with the 3 N tangential
-    # reserve (1/3 + 3 / (0.5 f_n)), in the turned frames.
-    assert S["contact_force_error_ss_max"] < 1e-2           # measured 4.51e-3 N
-    assert S["friction_margin_min"] == pytest.approx(0.5848, abs=1e-3)  # measured 0.58475
+    # friction margin of the QP's 1.5 safety factor with the 4.35 N tangential
+    # reserve (1/3 + 4.35 / (0.5 f_n)), in the turned frames.
+    assert S["contact_force_error_ss_max"] < 1e-2           # measured 4.53e-3 N
+    assert S["friction_margin_min"] == pytest.approx(0.6450, abs=1e-3)  # measured 0.64500
+    assert S["friction_margin_min_all"] > 0.3               # the start included: 0.340
     # The moment of the measured contact forces about the centre, steady.
     assert S["contact_moment_ss_mean_abs"] < 0.01           # asked
     assert S["contact_moment_ss_mean_abs"] < 7e-6           # measured 3.5e-6 N m
@@ -57,15 +58,15 @@ def test_turn_ramp_turns_to_pi_over_6(turn_ramp):
     S, L = turn_ramp.summary, turn_ramp.logs
     assert_held_and_certified(S, kkt=5.5e-15)               # measured 2.75e-15
     assert abs(L["theta_obj"][-1] - math.pi / 6) < 2e-6     # measured 8.1e-7 rad (< 1 mrad asked)
-    assert S["final_position_error"] < 1.6e-4               # measured 8.0e-5 m (< 1 mm asked)
-    assert S["cross_track_error_max"] < 1.6e-4              # measured 8.18e-5 m
-    assert S["tirt_error_max"] < 3.2e-4                     # measured 1.57e-4 m, |x_t - x|
-    assert S["contact_force_error_ss_max"] < 1e-2           # measured 5.03e-3 N
-    assert S["friction_margin_min"] == pytest.approx(0.5222, abs=1e-3)  # measured 0.52223
-    assert S["slip_max"] < 3.4e-4                           # measured 1.67e-4 m (< 1 mm asked)
-    assert S["orientation_error_ss_max"] < 1.1e-5            # measured 5.5e-6 rad
+    assert S["final_position_error"] < 2e-4                 # measured 1.0e-4 m (< 1 mm asked)
+    assert S["cross_track_error_max"] < 2e-4                # measured 1.01e-4 m
+    assert S["tirt_error_max"] < 3.5e-4                     # measured 1.76e-4 m, |x_t - x|
+    assert S["contact_force_error_ss_max"] < 1.8e-2         # measured 9.1e-3 N
+    assert S["friction_margin_min"] == pytest.approx(0.5612, abs=1e-3)  # measured 0.56118
+    assert S["slip_max"] < 3.7e-4                           # measured 1.84e-4 m (< 1 mm asked)
+    assert S["orientation_error_ss_max"] < 1.5e-5            # measured 7.2e-6 rad
     assert S["orientation_error_max"] < 5e-3                # measured 2.5e-3 rad
-    assert S["contact_moment_ss_mean_abs"] < 1.2e-3         # measured 5.9e-4 N m
+    assert S["contact_moment_ss_mean_abs"] < 1.6e-3         # measured 8.1e-4 N m
     assert S["u_tilde_ratio"][2] < 1.0                      # the theta bound holds
 
 
@@ -100,7 +101,7 @@ def test_a_torque_inside_the_bound_needs_the_moment_balance():
     """0.05 N m from t = 3 s on free_ramp, told to the controller
     (uncertainty.disturbance_torque): with the moment balance the box
     turns by a few mrad and comes back; the paper's distributor on the
-    free box (moment_balance: false) lets it turn 16 times as far and
+    free box (moment_balance: false) lets it turn 14 times as far and
     stay turned, the perturbation outside its bound (the tangential
     reserve keeps the grasp)."""
     runs = {mb: simulate(scenario=load_scenario("free_ramp", TORQUE_STEP + [
@@ -114,7 +115,7 @@ def test_a_torque_inside_the_bound_needs_the_moment_balance():
     assert with_mb["u_tilde_ratio"][2] < 0.9                 # inside the bound: measured 0.72
     assert without["status"] == "completed" and without["grasp_held"]
     # the README's figures
-    assert without["orientation_error_max"] == pytest.approx(0.0433, rel=0.1)  # measured 43.3 mrad
-    assert without["orientation_final_error"] == pytest.approx(0.0180, rel=0.1)  # measured 18.0
+    assert without["orientation_error_max"] == pytest.approx(0.0393, rel=0.1)  # measured 39.3 mrad
+    assert without["orientation_final_error"] == pytest.approx(0.0156, rel=0.1)  # measured 15.6
     assert without["orientation_error_max"] > 10 * with_mb["orientation_error_max"]
-    assert without["u_tilde_ratio"][2] > 1.2                  # outside the bound: measured 1.53
+    assert without["u_tilde_ratio"][2] > 1.2                  # outside the bound: measured 1.50

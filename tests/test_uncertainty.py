@@ -387,3 +387,23 @@ def test_theta_bound_by_hand():
     exact = replace(s, **{"uncertainty.object_mass_error": 0.0, "uncertainty.disturbance_torque": 0.0,
                           "controller.model_object_mass": 1.0})
     assert u_tilde_bound_theta(exact) == pytest.approx(0.06 * 0.5 / (0.08 / 12), rel=1e-12)
+
+
+def test_the_margins_by_hand_with_every_term():
+    """The normal margin of a level box, nu_i = M_i,x (ut_ub,x + eps_a A_x)
+    + f_fric, and a free box's tangential margin with the arms resisting
+    its turn, (w/2) M_i,y ut_ub,theta on top (M_i the heaviest admitted
+    true arm, the model's / (1 - eps_a))."""
+    s = replace(load_scenario("robust_ramp"), **{
+        "uncertainty.arm_mass_error": 0.05, "uncertainty.joint_friction": 0.2,
+        "arm1.link2_mass": 1.5})
+    A_x = 20.0
+    m2 = np.array([1.0, 1.5]) / 0.95
+    np.testing.assert_allclose(normal_margin(s, [2.0, 4.0]), m2 * (2.0 + 0.05 * A_x) + 0.2,
+                               rtol=0, atol=1e-12)
+    free = replace(load_scenario("free_ramp"))
+    np.testing.assert_allclose(tangential_margin(free, u_tilde_ub=[1.0, 1.0], u_tilde_ub_theta=4.5),
+                               [3.0 + 0.1 * 3.0 * 4.5] * 2, rtol=0, atol=1e-12)
+    # a locked box has no turn to resist
+    np.testing.assert_allclose(tangential_margin(load_scenario("paper_ramp"), u_tilde_ub=[1.0, 1.0],
+                                                 u_tilde_ub_theta=4.5), [3.0, 3.0], atol=1e-15)

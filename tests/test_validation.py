@@ -393,3 +393,23 @@ def test_an_unreachable_path_is_refused_before_any_run(tmp_path, capsys, command
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "reference.waypoints[1]" in err[0] and "reachable" in err[0], err
     assert not out.exists()
+
+
+def test_the_theta_bound_is_not_computed_where_it_would_not_hold():
+    """The computed theta bound leaves out the moments of the arms' weight
+    errors and joint friction about the box's centre: with either declared
+    on a free box it is refused in one line (the issue's counterexample:
+    free_ramp, arm scales 1.02 / 0.98, realised u~_theta 2.0 times that
+    bound and a 39 mrad tilt), and a given bound runs."""
+    base = ["uncertainty.arm_mass_error=0.02", "arm0.model_mass_scale=1.02",
+            "arm1.model_mass_scale=0.98"]
+    with pytest.raises(ScenarioError) as err:
+        load_scenario("free_ramp", base + ["controller.orientation.u_tilde_ub=null"])
+    assert str(err.value).startswith("controller.orientation.u_tilde_ub")
+    assert "weight errors" in str(err.value)
+    with pytest.raises(ScenarioError):
+        load_scenario("free_ramp", ["uncertainty.joint_friction=0.1",
+                                    "controller.orientation.u_tilde_ub=null"])
+    load_scenario("free_ramp", base + ["controller.orientation.u_tilde_ub=25"])
+    # mode off has no u to bound: any gains with a computed ut_ub
+    load_scenario("paper_ramp", ["controller.mode=off", "controller.u_tilde_ub=null"])

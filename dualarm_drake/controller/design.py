@@ -208,7 +208,7 @@ def grasp_limits(scenario: Scenario, u_ub, task_masses=None) -> GraspLimits:
         e1 = math.inf if scenario.arm1.effort_limit is None else scenario.arm1.effort_limit
         efforts = [e0, e0, e1, e1]
     margin = (d.tangential_margin if d.tangential_margin is not None
-              else tangential_margin(scenario, task_masses, u_ub[:2]))
+              else tangential_margin(scenario, task_masses, u_ub[:2], u_ub[2]))
     normal = (d.normal_margin if d.normal_margin is not None
               else normal_margin(scenario, u_ub[:2], task_masses))
     return GraspLimits(mu=scenario.controller_mu(),

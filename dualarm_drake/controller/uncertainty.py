@@ -162,76 +162,92 @@ def u_tilde_bound(scenario, task_masses=None) -> np.ndarray:
     return bound
 
 
-def tangential_margin(scenario, task_masses=None, u_tilde_ub=None) -> np.ndarray:
-    """[delta_0, delta_1]: the tangential force each fingertip may have to
-    carry beyond f_di's own tangential part because of what f_d does not
-    see, the tangential counterpart of normal_margin. From eqs (29)-(32),
-    arm i puts f_arm,i = f_di + M_i (a_pd - xdd) + dM_i (a_pd + g) -
-    f_fric,i on the box (module docstring), so along the face's tangent t:
-
-    - the arm's model error: its actuator misjudges the arm's weight and
-      inertia by at most eps_a t^T M_i t (g + A_y) (|dM_i| <= eps_a M_i);
-    - joint friction: at most f_fric;
-    - the arm's inertia: t^T M_i (a_pd - xdd), its PD loop resisting the
-      box's departure from the acceleration it commands, a_pd - xdd =
-      u + u~ (eqs 3, 82 with a rigid grasp): u~ itself where the sliding
-      law does not cancel it (mode "off", or before s reaches the layer),
-      |u~_j| <= ut_ub,j (eq 92), so at most |t_x| M_i,xx ut_ub,x + |t_y|
-      M_i,yy ut_ub,y for the diagonal M_i of the paper's arms;
-
-        delta_i = max over theta of [eps_a t^T M_i t (g + A_y)
-                                     + |t_x| M_i,xx ut_ub,x + |t_y| M_i,yy ut_ub,y] + f_fric,
-
-    t = (-sin theta, cos theta) over the orientations the reference visits
-    (theta = 0 for a box that does not turn: delta_i = eps_a M_i,yy (g +
-    A_y) + M_i,yy ut_ub,y + f_fric). u_tilde_ub: the ut_ub [x, y] the
-    controller uses (computed from the bounds when not given)."""
-    masses = arm_task_masses(scenario) if task_masses is None else task_masses
-    ub = np.asarray(u_tilde_bound(scenario, masses) if u_tilde_ub is None else u_tilde_ub,
-                    float)[:2]
-    u = scenario.uncertainty
-    A_y = max_tirt_acceleration(scenario)[1]
-    g = scenario.plant.gravity
+def _visited_orientations(scenario) -> np.ndarray:
+    """The box's orientations along the reference (0 at the start, then
+    its waypoints' theta), a grid over [min, max] fine enough for the
+    margins' max (each term is |sin| or |cos| of theta: its max over an
+    interval is at an end or a stationary point, which the 2001-point grid
+    finds to 1e-6 relative), or [0] for a box that does not turn."""
     r = scenario.reference
     th = [0.0] + [float(v) for v in (r.orientations or [])]
+    lo, hi = min(th), max(th)
+    return np.linspace(lo, hi, 2001) if hi > lo else np.array([lo])
+
+
+def face_margin(scenario, direction, task_masses, u_tilde_ub, u_tilde_ub_theta=0.0):
+    """[m_0, m_1]: the force along a face direction (``direction``(theta),
+    a unit pair: the normal n_0 = (cos, sin) or the tangent t = (-sin,
+    cos)) that fingertip i may have to carry beyond f_di, from what f_d
+    does not see. From eqs (29)-(32) arm i puts f_arm,i = f_di + M_i (a_pd -
+    xdd) + dM_i (a_pd + g) - f_fric,i on the box (module docstring), so
+    along v = direction(theta):
+
+    - the arm's inertia resisting the perturbation: v . M_i (a_pd - xdd),
+      a_pd - xdd = u + u~ (eqs 3, 82 with a rigid grasp), which is u~
+      itself where the sliding law does not act (mode "off"; inside the
+      boundary layer u cancels most of it; before the layer, with u
+      saturated, |u + u~| can reach 2 ut_ub + eta, which this does not
+      cover): at most |v_x| M_i,x ut_ub,x + |v_y| M_i,y ut_ub,y for the
+      paper's diagonal M_i, and on a box free to turn its share of the
+      angular perturbation along the tangent, (w/2) v . M_i t ut_ub,theta;
+    - the arm's model error: |v . dM_i (a_pd + g)| <= eps_a (|v_x| M_i,x
+      A_x + |v_y| M_i,y (A_y + g));
+    - joint friction: (|v_x| + |v_y|) f_fric (one joint per world axis);
+
+    each at the heaviest true arm the model admits (true_mass_band), the
+    max over the orientations the reference visits."""
+    masses = task_masses
+    ub = np.asarray(u_tilde_ub, float)[:2]
+    u = scenario.uncertainty
+    A = max_tirt_acceleration(scenario)
+    g = scenario.plant.gravity
+    half_w = 0.5 * scenario.object.size[0]
+    thetas = _visited_orientations(scenario)
     out = []
     for m in masses:
         if m[0, 1] != 0.0 or m[1, 0] != 0.0:
-            raise ValueError("tangential_margin: an arm whose task-space mass couples x and y "
-                             "is not covered by this bound")
-
-        true = true_mass_band(m, u.arm_mass_error)[1]  # the heaviest admitted arm
-
-        def need(theta):
-            s, c = abs(np.sin(theta)), abs(np.cos(theta))
-            mt = true[0, 0] * s * s + true[1, 1] * c * c
-            return (u.arm_mass_error * mt * (g + A_y)
-                    + s * true[0, 0] * ub[0] + c * true[1, 1] * ub[1])
-        lo, hi = min(th), max(th)
-        # the max over [lo, hi]: its ends, and where its derivative in
-        # theta vanishes on a quadrant (dense enough to find each)
-        grid = np.linspace(lo, hi, 2001) if hi > lo else np.array([lo])
-        out.append(float(max(need(v) for v in grid)) + u.joint_friction)
+            raise ValueError("face_margin: an arm whose task-space mass couples x and y is "
+                             "not covered by this bound")
+        M = true_mass_band(m, u.arm_mass_error)[1]  # the heaviest admitted arm
+        worst = 0.0
+        for theta in thetas:
+            vx, vy = (abs(c) for c in direction(theta))
+            tx, ty = -np.sin(theta), np.cos(theta)
+            inertia = vx * M[0, 0] * ub[0] + vy * M[1, 1] * ub[1]
+            if u_tilde_ub_theta:
+                v = direction(theta)
+                inertia += half_w * abs(v[0] * M[0, 0] * tx + v[1] * M[1, 1] * ty) * u_tilde_ub_theta
+            model = u.arm_mass_error * (vx * M[0, 0] * A[0] + vy * M[1, 1] * (A[1] + g))
+            worst = max(worst, inertia + model + (vx + vy) * u.joint_friction)
+        out.append(float(worst))
     return np.array(out)
 
 
-def normal_margin(scenario, u_tilde_ub, task_masses=None) -> np.ndarray:
-    """[nu_0, nu_1]: the normal force fingertip i can lose to a perturbation
-    of the object's acceleration. From eqs (29)-(32), arm i's contact
-    force is f_arm,i = f_di + J_i H_i J_i^T (a_i - xdd), the arm's
-    commanded acceleration a_i against the box's actual one; along x the
-    arm's task-space mass is m_i2 and |a_i - xdd| is the perturbation u~
-    the sliding controller is there to reject, |u~_x| <= ut_ub,x (eq 92).
-    Without that rejection (mode "off", or before s reaches the layer) the
-    fingertip pressing the least can lose
-
-        nu_i = m_i2 ut_ub,x,
-
-    which the contact rows keep in reserve above min_normal_force.
-    """
+def tangential_margin(scenario, task_masses=None, u_tilde_ub=None,
+                      u_tilde_ub_theta=None) -> np.ndarray:
+    """[delta_0, delta_1]: face_margin along the faces' tangent t =
+    (-sin theta, cos theta), the tangential force each fingertip keeps in
+    reserve in its friction rows (mu' f_n - |f_t| >= delta_i). For a level
+    box that does not turn: delta_i = M_i,y ut_ub,y + eps_a M_i,y (A_y +
+    g) + f_fric. u_tilde_ub [x, y]: the controller's (computed from the
+    bounds when not given); u_tilde_ub_theta: the theta axis's, for a box
+    free to turn (0 for a locked one)."""
     masses = arm_task_masses(scenario) if task_masses is None else task_masses
-    ub_x = float(np.asarray(u_tilde_ub, float)[0])
-    return np.array([m[0, 0] * ub_x for m in masses])
+    ub = u_tilde_bound(scenario, masses) if u_tilde_ub is None else u_tilde_ub
+    if u_tilde_ub_theta is None:
+        u_tilde_ub_theta = 0.0
+    return face_margin(scenario, lambda th: (-np.sin(th), np.cos(th)), masses, ub,
+                       u_tilde_ub_theta if scenario.object.rotation == "free" else 0.0)
+
+
+def normal_margin(scenario, u_tilde_ub, task_masses=None) -> np.ndarray:
+    """[nu_0, nu_1]: face_margin along the faces' normal n_0 = (cos theta,
+    sin theta), the normal force fingertip i may lose, kept in reserve
+    above min_normal_force on its contact row. For a level box: nu_i =
+    M_i,x ut_ub,x + eps_a M_i,x A_x + f_fric, M_i,x = m_i2 (the heaviest
+    admitted true arm's)."""
+    masses = arm_task_masses(scenario) if task_masses is None else task_masses
+    return face_margin(scenario, lambda th: (np.cos(th), np.sin(th)), masses, u_tilde_ub)
 
 
 # ------------------------------------------------------------ the theta axis

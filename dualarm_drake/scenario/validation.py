@@ -156,7 +156,7 @@ def validate_scenario(s: "Scenario") -> None:
     # ut_ub computed from the bounds (controller/uncertainty.py) takes
     # |u| <= ut_ub + eta on the sliding surface, which holds when eq 93's
     # (Kp - C) e + (Kv - B) ed vanishes: Kp = C and Kv = B on that axis.
-    if k.u_tilde_ub is None:
+    if k.u_tilde_ub is None and k.mode != "off":  # (mode off: u = 0, nothing to assume)
         for i in range(len(k.kp)):
             for gain, surface in (("kp", "C"), ("kv", "B")):
                 a, b = getattr(k, gain)[i], getattr(k, surface)[i]
@@ -166,6 +166,17 @@ def validate_scenario(s: "Scenario") -> None:
                           "is null (the computed bound assumes |u| <= ut_ub + eta, eq 93 "
                           "with Kp = C, Kv = B), or give controller.u_tilde_ub")
     if ko.u_tilde_ub is None and o.rotation == "free":
+        u = s.uncertainty
+        if u.arm_mass_error > 0 or u.joint_friction > 0:
+            # controller/uncertainty.u_tilde_bound_theta leaves out the
+            # moments of the arms' weight errors and joint friction about the
+            # box's centre (docs/theory.md §12): with either declared, the
+            # bound it computes is not one.
+            _fail("controller.orientation.u_tilde_ub", None,
+                  "given while uncertainty.arm_mass_error or uncertainty.joint_friction is "
+                  "> 0 on a box free to turn (the computed theta bound leaves out the moments "
+                  "of the arms' weight errors and joint friction, so it would not bound u~)")
+    if ko.u_tilde_ub is None and o.rotation == "free" and k.mode != "off":
         for gain, surface in (("kp", "C"), ("kv", "B")):
             a, b = getattr(ko, gain), getattr(ko, surface)
             if a != b:
