@@ -34,8 +34,9 @@ plant whatever N, the worker count or the executor:
   With object.inertia given, it scales with the drawn mass (a box of the
   same shape), so that the controller's model inertia stays the scenario's.
 
-A zero bound draws the nominal value. Everything else (the controller, its
-computed ut_ub, the sensors' noise levels) is the scenario's.
+A zero bound draws the nominal value. Everything else (the controller, the
+sensors' noise levels) is the scenario's; a computed ut_ub is each sample's
+own, from the arms' model it draws (sweep.json's u_tilde_ub_range).
 
 Execution. Each sample is one call of :func:`run_sample`, a top-level
 function of plain data (the scenario as YAML text and the sample index),
@@ -243,6 +244,12 @@ def _finished(record, retry_failed: bool) -> bool:
     return not retry_failed and record.get("error_kind") == "run"
 
 
+def _ub_rows(runs) -> np.ndarray:
+    """The runs' ut_ub per axis (rows), NaN where a summary has none."""
+    return np.array([[np.nan if v is None else float(v) for v in r["summary"]["u_tilde_ub"]]
+                     for r in runs], float)
+
+
 def sweep(scenario: Scenario, samples: int, out_dir: Path, *, workers: int = 1,
           scheduler: typing.Optional[str] = None, work: typing.Callable = run_sample,
           retry_failed: bool = False, progress: bool = False) -> dict:
@@ -362,7 +369,13 @@ def aggregate(scenario: Scenario, records: typing.Sequence[dict]) -> dict:
                    "disturbance_force": list(u.disturbance_force),
                    "joint_friction": u.joint_friction,
                    "disturbance_torque": u.disturbance_torque},
+        # ut_ub per axis over the samples (min, max): computed from each
+        # sample's own model (its arms' model_mass_scale), it differs
+        # between samples where the arms' model is drawn.
         "u_tilde_ub": runs[0]["summary"]["u_tilde_ub"] if runs else None,
+        "u_tilde_ub_range": ([[float(v) if v is not None else None for v in row] for row in (
+            np.nanmin(_ub_rows(runs), axis=0), np.nanmax(_ub_rows(runs), axis=0))]
+                             if runs else None),
         # The worst sample's realised |u~_j| / ut_ub,j per axis (eq 92 held
         # in every sample where <= 1; metrics.summarize's u_tilde_ratio).
         "u_tilde_ratio_max": _axis_max(runs, "u_tilde_ratio"),
