@@ -11,13 +11,14 @@ import pytest
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import Simulator
 
-from dualarm_drake.controller.controller import INPUT_PORTS, make_controller
+from dualarm_drake.controller.controller import make_controller
 from dualarm_drake.controller.design import design_controller
 from dualarm_drake.scenario.config import load_scenario, replace, shipped_scenarios
 from dualarm_drake.simulation.diagram import (build_diagram, design_for, measure_initial_state,
                                               set_initial_conditions)
 from dualarm_drake.simulation.simulate import simulate
-from dualarm_drake.station.station import ACTUATION_PORTS, MEASURED_PORTS, make_station
+from dualarm_drake.robot.description import ACTUATION_PORTS, MEASURED_PORTS
+from dualarm_drake.station.station import make_station
 
 
 def _port_names(system, kind):
@@ -30,7 +31,7 @@ def test_the_closed_loop_is_the_two_halves_joined_by_name():
     diagram, station, controller = handles.diagram, handles.station, handles.controller
     assert diagram.GetSubsystemByName("station") is station
     assert diagram.GetSubsystemByName("controller") is controller
-    assert _port_names(controller, "input") == list(INPUT_PORTS) == [
+    assert _port_names(controller, "input") == list(MEASURED_PORTS) == [
         "arm0.state_measured", "arm1.state_measured", "box.pose_measured"]
     assert set(ACTUATION_PORTS) <= set(_port_names(controller, "output"))
     assert set(MEASURED_PORTS) <= set(_port_names(station, "output"))

@@ -42,10 +42,7 @@ from dualarm_drake.controller.laws.grasp_matrix import add_contact_geometry
 from dualarm_drake.controller.laws.object_law import ObjectForceLaw
 from dualarm_drake.controller.laws.reference import ReferenceTrajectory
 from dualarm_drake.controller.laws.sliding import BoundaryLayerSlidingController
-from dualarm_drake.robot.description import ARMS
-
-#: The controller's input ports: what a robot measures (station.MEASURED_PORTS).
-INPUT_PORTS = tuple(f"{a}.state_measured" for a in ARMS) + ("box.pose_measured",)
+from dualarm_drake.robot.description import ACTUATION_PORTS, ARMS, MEASURED_PORTS
 #: Its exported signals for the log, each (port name, system key, the
 #: system's output port), besides arm{i}.actuation (= tau_act{i}).
 SIGNALS = (
@@ -66,15 +63,16 @@ SIGNALS = (
 
 
 def measurement_predictor(size: int, delay: float):
-    """(D, y0) of the one-period prediction x^(t_k) = x(t_k - d) + d xd(t_k - d)
-    of a measured state [x; xd] (size entries: positions, then their
-    rates) read d seconds late, rates kept. The station holds its
-    measurements at the control period T where T is longer than the
-    plant step (station/station.py), so at t_k the controller reads the
-    state of t_(k-1), d = T: without the prediction the loop combines
-    x_r(t_k) and x_t(t_k) with x(t_(k-1)), and in steady motion at v the
-    box runs v T ahead of the TIRT. Exact for a constant velocity, off by
-    d^2 a / 2 under an acceleration a (docs/theory.md §14)."""
+    """(D, y0) of the prediction x^ = x + d xd of a measured state [x; xd]
+    (size entries: positions, then their rates) d seconds ahead, rates
+    kept. The station holds its measurements at the control period T
+    where T is longer than the plant step (station/station.py): over
+    (t_k, t_(k+1)] the controller reads the state of t_k, while its path
+    and TIRT are those of t_(k+1), so d = T. Without the prediction the
+    sliding integral drives the held state onto the TIRT, and in steady
+    motion at v the box runs v T ahead of it. Exact for a constant
+    velocity, off by d^2 a / 2 under an acceleration a (docs/theory.md
+    §14)."""
     n = size // 2
     D = np.eye(size)
     D[:n, n:] = delay * np.eye(n)
@@ -128,18 +126,15 @@ class Controller(Diagram):
         # The measured ports, each fanned out to its readers (through the
         # one-period predictor where the station holds them: measurement_
         # predictor).
-        readers = {
-            "arm0.state_measured": [est.GetInputPort("arm0_state"),
-                                    geometry.GetInputPort("arm0_state")],
-            "arm1.state_measured": [geometry.GetInputPort("arm1_state")],
-            "box.pose_measured": [est.GetInputPort("pose")],
-        }
-        for i, name in enumerate(ARMS):
-            readers[f"{name}.state_measured"].append(
-                sys[f"{name}_actuation"].GetInputPort("arm_state"))
+        arm_ports, pose_port = MEASURED_PORTS[:-1], MEASURED_PORTS[-1]
+        readers = {port: [geometry.GetInputPort(f"arm{i}_state"),
+                          sys[f"{name}_actuation"].GetInputPort("arm_state")]
+                   for i, (name, port) in enumerate(zip(ARMS, arm_ports))}
+        readers[arm_ports[0]].insert(0, est.GetInputPort("arm0_state"))
+        readers[pose_port] = [est.GetInputPort("pose")]
+        sizes = {port: 2 * k.J.shape[1] for port, k in zip(arm_ports, kin)}
+        sizes[pose_port] = 6
         delay = d.measurement_delay
-        sizes = {"arm0.state_measured": 2 * kin[0].J.shape[1],
-                 "arm1.state_measured": 2 * kin[1].J.shape[1], "box.pose_measured": 6}
         for port, (first, *rest) in readers.items():
             if delay > 0.0:
                 ahead = sys[f"{port}_predictor"] = add_affine(
@@ -169,7 +164,8 @@ class Controller(Diagram):
             c(act.GetOutputPort("tau_prime"), dist.GetInputPort(f"tau_prime{i}"))
             c(dist.GetOutputPort(f"f_d{i}"), act.GetInputPort("f_d"))
 
-        exports = {f"{name}.actuation": (f"{name}_actuation", "tau_act") for name in ARMS}
+        exports = {port: (f"{name}_actuation", "tau_act")
+                   for name, port in zip(ARMS, ACTUATION_PORTS)}
         exports.update({port: (key, output) for port, key, output in SIGNALS})
         if edit is not None:
             edit(builder, sys, exports)

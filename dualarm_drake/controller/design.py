@@ -21,8 +21,7 @@ from dualarm_drake.controller.laws.reference import PiecewiseLinearPath
 from dualarm_drake.controller.uncertainty import (model_object_inertia, normal_margin,
                                                   tangential_margin, u_tilde_bound,
                                                   u_tilde_bound_theta)
-from dualarm_drake.robot.arm_model import ArmModel, LinearKinematics
-from dualarm_drake.robot.controller_plant import controller_arm_models
+from dualarm_drake.controller.arm_design import ArmDesign, arm_designs
 from dualarm_drake.robot.description import ARMS
 from dualarm_drake.robot.grasp_pose import check_reach
 from dualarm_drake.scenario.config import Scenario
@@ -41,61 +40,6 @@ class InitialMeasurement:
 
     arm_states: typing.Tuple[np.ndarray, ...]
     box_pose: np.ndarray
-
-
-@dataclasses.dataclass(frozen=True)
-class ArmDesign:
-    """One arm as the controller models it (section 4), from the controller
-    plant: the paper's prismatic arm, whose kinematics are linear.
-
-    Args:
-        model: the ArmModel on the controller plant.
-        kinematics: p(q) = J q + b (LinearKinematics).
-        H: the mass matrix H_i (eq 29), constant for this arm.
-        g: the gravity forces g_i (eq 29), constant for this arm.
-        task_mass: M_i = (J H^-1 J^T)^-1, the fingertip's apparent mass.
-    """
-
-    model: ArmModel
-    kinematics: LinearKinematics
-    H: np.ndarray
-    g: np.ndarray
-    task_mass: np.ndarray
-
-    @property
-    def J(self) -> np.ndarray:
-        return self.kinematics.J
-
-    @property
-    def base(self) -> np.ndarray:
-        return self.kinematics.b
-
-
-def arm_designs(scenario: Scenario) -> typing.Tuple[ArmDesign, ...]:
-    """Each arm's ArmDesign on a controller plant of the scenario. The laws
-    as built here need an arm whose fingertip moves linearly in its joints
-    (the paper's arms); another is refused in one line."""
-    out = []
-    for name, arm in zip(ARMS, controller_arm_models(scenario)):
-        try:
-            kin = arm.linear_kinematics()
-        except ValueError as e:
-            raise ScenarioError(f"{name}: must be an arm of prismatic joints ({e})") from None
-        q = np.zeros(arm.num_joints)
-        H, g = arm.mass_matrix(q), arm.gravity(q)
-        for other in (np.linspace(0.3, 0.7, arm.num_joints), -np.linspace(1.1, 0.2, arm.num_joints)):
-            if not (np.allclose(arm.mass_matrix(other), H, rtol=1e-12, atol=1e-12)
-                    and np.allclose(arm.gravity(other), g, rtol=1e-12, atol=1e-12)):
-                raise ScenarioError(f"{name}: must be an arm whose H and g do not depend on q "
-                                    "(the laws as built here hold them constant)")
-        if not np.array_equal(np.abs(kin.J) @ np.abs(kin.J).T, np.eye(2)) or \
-                not np.all(np.isin(kin.J, (-1.0, 0.0, 1.0))):
-            # the bounds of controller/uncertainty.py map each joint onto one
-            # task axis (joint friction, weight along y)
-            raise ScenarioError(f"{name}: must be an arm whose joints each move the fingertip "
-                                "along one world axis (J a signed permutation), as the paper's")
-        out.append(ArmDesign(model=arm, kinematics=kin, H=H, g=g, task_mass=kin.task_mass(H)))
-    return tuple(out)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,26 +67,21 @@ class ControllerDesign:
         static_side: the active set of that distribution.
         initial_normal_forces: the fingertips' normal forces at t = 0 [N],
             the squeeze the station starts pressing.
-        box0: the box centre at t = 0, as measured.
-        tips0: the fingertip centres at t = 0, from the measured joints
-            (the arms' kinematics).
-        grasp_offsets: d_i = box centre - fingertip centre at t = 0.
+        grasp_offsets: d_i = box centre - fingertip centre at t = 0, the
+            measured box pose's and the arms' kinematics at the measured
+            joints.
         fingertip_radii: (r_0, r_1) [m].
         rolls: how far each fingertip centre moves along its face per
             radian the box turns, rolling without slip: (+r_0, -r_1) for a
             free box, (0, 0) locked (arm_actuation.rolling_offset).
         paper_g: the g_i the cost uses instead of tau'_i
             (distributor.paper_tau_prime), or None.
-        measurement_delay: how late the measured ports are [s]: the
-            control period where it is longer than the plant step (the
-            station holds its readings, at t_k those of t_(k-1)), else 0;
-            the controller predicts its measurements by it
+        measurement_delay: how far the measured ports lag the path and
+            the TIRT the controller compares them with [s]: the control
+            period where it is longer than the plant step (the station
+            holds its readings: over (t_k, t_(k+1)] the state of t_k), else
+            0; the controller predicts its measurements by it
             (controller.measurement_predictor).
-        held_between_instants: the station reads the controller's outputs
-            between its instants (a plant step shorter than the control
-            period): the reference is then held over each period too
-            (ReferenceTrajectory), so that every output is constant
-            between instants.
     """
 
     control_period: float
@@ -159,19 +98,20 @@ class ControllerDesign:
     f_static: np.ndarray
     static_side: np.ndarray
     initial_normal_forces: typing.Tuple[float, float]
-    box0: np.ndarray
-    tips0: typing.Tuple[np.ndarray, np.ndarray]
     grasp_offsets: typing.Tuple[np.ndarray, np.ndarray]
     fingertip_radii: typing.Tuple[float, float]
     rolls: typing.Tuple[float, float]
     paper_g: typing.Optional[typing.List[np.ndarray]]
     measurement_delay: float = 0.0
-    held_between_instants: bool = False
 
     @property
-    def arm_models(self):
-        """((H_i, g_i), ...) of each arm (eq 29)."""
-        return tuple((a.H, a.g) for a in self.arms)
+    def held_between_instants(self) -> bool:
+        """The station reads the controller's outputs between its instants
+        (a plant step shorter than the control period, the case of a
+        measurement_delay): the reference is then held over each period
+        too (ReferenceTrajectory), so that every output is constant
+        between instants."""
+        return self.measurement_delay > 0.0
 
     @property
     def kinematics(self):
@@ -251,15 +191,17 @@ def normal_forces(distribution: Distribution) -> typing.Tuple[float, float]:
     return (max(f[0], 0.0), max(-f[2], 0.0))
 
 
-def design_controller(scenario: Scenario, initial: InitialMeasurement) -> ControllerDesign:
+def design_controller(scenario: Scenario, initial: InitialMeasurement,
+                      arms: typing.Optional[typing.Sequence[ArmDesign]] = None) -> ControllerDesign:
     """Everything make_controller needs, from the scenario, the controller
-    plant and the measured state at t = 0 (``initial``): the grasp offsets
-    d_i from the measured fingertips (the arms' kinematics at the measured
-    joints) and the measured box pose. Refuses, in one line
-    (ScenarioError), a path outside the arms' reach and effort limits too
-    low to hold the box at rest."""
+    plant (``arms``: the arms' designs off it, made when not given) and the
+    measured state at t = 0 (``initial``): the grasp offsets d_i from the
+    measured fingertips (the arms' kinematics at the measured joints) and
+    the measured box pose. Refuses, in one line (ScenarioError), a path
+    outside the arms' reach and effort limits too low to hold the box at
+    rest."""
     s = scenario
-    arms = arm_designs(s)
+    arms = tuple(arm_designs(s) if arms is None else arms)
     kin = tuple(a.kinematics for a in arms)
     check_reach(s, kin, "object.initial_position", list(initial.box_pose[:2]))
     for i, w in enumerate(s.reference.waypoints):
@@ -278,7 +220,7 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement) -> Contro
         raise ScenarioError(f"{', '.join(limited)}: must let the arms hold the box at rest "
                             "(no split of its weight meets the grasp's rows within them)")
     # A controller slower than the plant: the station holds its readings
-    # and samples the actuation between the controller's instants.
+    # and reads the actuation between the controller's instants.
     slower = abs(s.control_period() - s.plant.time_step) > 1e-12
     box0 = np.asarray(initial.box_pose[:2], float)
     tips0 = tuple(k.fingertip(np.asarray(x[:len(x) // 2], float))
@@ -290,11 +232,10 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement) -> Contro
         moment_balance=s.moment_balance(), gains=axis_gains(s),
         path=PiecewiseLinearPath.from_config(s.reference), u_tilde_ub=u_ub, limits=limits,
         arms=arms, f_static=np.asarray(static.f, float), static_side=np.asarray(static.side),
-        initial_normal_forces=normal_forces(static), box0=box0, tips0=tips0,
+        initial_normal_forces=normal_forces(static),
         grasp_offsets=tuple(box0 - tip for tip in tips0),
         fingertip_radii=(s.arm0.fingertip_radius, s.arm1.fingertip_radius),
         rolls=((s.arm0.fingertip_radius, -s.arm1.fingertip_radius)
                if s.object.rotation == "free" else (0.0, 0.0)),
         paper_g=[a.g for a in arms] if s.distributor.paper_tau_prime else None,
-        measurement_delay=s.control_period() if slower else 0.0,
-        held_between_instants=slower)
+        measurement_delay=s.control_period() if slower else 0.0)

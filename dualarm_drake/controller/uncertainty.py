@@ -79,8 +79,9 @@ import typing
 
 import numpy as np
 
+from dualarm_drake.controller.arm_design import arm_designs
+from dualarm_drake.controller.laws.grasp_matrix import face_frames
 from dualarm_drake.controller.laws.reference import PiecewiseLinearPath, tirt_accelerations
-from dualarm_drake.robot.controller_plant import controller_arm_models
 
 
 def arm_task_masses(scenario) -> typing.Tuple[np.ndarray, ...]:
@@ -93,11 +94,7 @@ def arm_task_masses(scenario) -> typing.Tuple[np.ndarray, ...]:
     uncertainty.arm_mass_error), i.e. M_i in [M^_i / (1 + eps_a), M^_i /
     (1 - eps_a)] (true_mass_band), and each bound below takes its worst
     case over that band."""
-    out = []
-    for arm in controller_arm_models(scenario):
-        kin = arm.linear_kinematics()
-        out.append(kin.task_mass(arm.mass_matrix(np.zeros(arm.num_joints))))
-    return tuple(out)
+    return tuple(a.task_mass for a in arm_designs(scenario))
 
 
 def max_tirt_acceleration(scenario) -> np.ndarray:
@@ -162,23 +159,27 @@ def u_tilde_bound(scenario, task_masses=None) -> np.ndarray:
     return bound
 
 
+def _orientation_range(scenario):
+    """(lo, hi): the orientations the reference visits, between the
+    start's 0 and its waypoints' theta."""
+    th = [0.0] + [float(v) for v in (scenario.reference.orientations or [])]
+    return min(th), max(th)
+
+
 def _visited_orientations(scenario) -> np.ndarray:
-    """The box's orientations along the reference (0 at the start, then
-    its waypoints' theta), a grid over [min, max] fine enough for the
-    margins' max (each term is |sin| or |cos| of theta: its max over an
-    interval is at an end or a stationary point, which the 2001-point grid
-    finds to 1e-6 relative), or [0] for a box that does not turn."""
-    r = scenario.reference
-    th = [0.0] + [float(v) for v in (r.orientations or [])]
-    lo, hi = min(th), max(th)
+    """_orientation_range as a grid fine enough for the margins' max (each
+    term is |sin| or |cos| of theta: its max over an interval is at an end
+    or a stationary point, which the 2001-point grid finds to 1e-6
+    relative), or [0] for a box that does not turn."""
+    lo, hi = _orientation_range(scenario)
     return np.linspace(lo, hi, 2001) if hi > lo else np.array([lo])
 
 
-def face_margin(scenario, direction, task_masses, u_tilde_ub, u_tilde_ub_theta=0.0):
-    """[m_0, m_1]: the force along a face direction (``direction``(theta),
-    a unit pair: the normal n_0 = (cos, sin) or the tangent t = (-sin,
-    cos)) that fingertip i may have to carry beyond f_di, from what f_d
-    does not see. From eqs (29)-(32) arm i puts f_arm,i = f_di + M_i (a_pd -
+def face_margin(scenario, frame, task_masses, u_tilde_ub, u_tilde_ub_theta=0.0):
+    """[m_0, m_1]: the force along a face direction (``frame``: 0 the
+    normal n_0 = (cos, sin), 2 the tangent t = (-sin, cos), the entries
+    of grasp_matrix.face_frames) that fingertip i may have to carry beyond
+    f_di, from what f_d does not see. From eqs (29)-(32) arm i puts f_arm,i = f_di + M_i (a_pd -
     xdd) + dM_i (a_pd + g) - f_fric,i on the box (module docstring), so
     along v = direction(theta):
 
@@ -211,11 +212,11 @@ def face_margin(scenario, direction, task_masses, u_tilde_ub, u_tilde_ub_theta=0
         M = true_mass_band(m, u.arm_mass_error)[1]  # the heaviest admitted arm
         worst = 0.0
         for theta in thetas:
-            vx, vy = (abs(c) for c in direction(theta))
-            tx, ty = -np.sin(theta), np.cos(theta)
+            frames = face_frames(float(theta))
+            v, (tx, ty) = frames[frame], frames[2]
+            vx, vy = abs(v[0]), abs(v[1])
             inertia = vx * M[0, 0] * ub[0] + vy * M[1, 1] * ub[1]
             if u_tilde_ub_theta:
-                v = direction(theta)
                 inertia += half_w * abs(v[0] * M[0, 0] * tx + v[1] * M[1, 1] * ty) * u_tilde_ub_theta
             model = u.arm_mass_error * (vx * M[0, 0] * A[0] + vy * M[1, 1] * (A[1] + g))
             worst = max(worst, inertia + model + (vx + vy) * u.joint_friction)
@@ -236,7 +237,7 @@ def tangential_margin(scenario, task_masses=None, u_tilde_ub=None,
     ub = u_tilde_bound(scenario, masses) if u_tilde_ub is None else u_tilde_ub
     if u_tilde_ub_theta is None:
         u_tilde_ub_theta = 0.0
-    return face_margin(scenario, lambda th: (-np.sin(th), np.cos(th)), masses, ub,
+    return face_margin(scenario, 2, masses, ub,
                        u_tilde_ub_theta if scenario.object.rotation == "free" else 0.0)
 
 
@@ -247,7 +248,7 @@ def normal_margin(scenario, u_tilde_ub, task_masses=None) -> np.ndarray:
     M_i,x ut_ub,x + eps_a M_i,x A_x + f_fric, M_i,x = m_i2 (the heaviest
     admitted true arm's)."""
     masses = arm_task_masses(scenario) if task_masses is None else task_masses
-    return face_margin(scenario, lambda th: (np.cos(th), np.sin(th)), masses, u_tilde_ub)
+    return face_margin(scenario, 0, masses, u_tilde_ub)
 
 
 # ------------------------------------------------------------ the theta axis
@@ -297,9 +298,7 @@ def arm_rotational_inertia_range(scenario, task_masses=None):
     """(J_lo, J_hi): arm_rotational_inertia over the orientations the
     reference visits (between its waypoints' theta and the start's 0) and
     the admitted true arms (true_mass_band of the model's)."""
-    r = scenario.reference
-    th = [0.0] + [float(v) for v in (r.orientations or [])]
-    c2_lo, c2_hi = _cos2_range(min(th), max(th))
+    c2_lo, c2_hi = _cos2_range(*_orientation_range(scenario))
     masses = arm_task_masses(scenario) if task_masses is None else task_masses
     eps_a = scenario.uncertainty.arm_mass_error
     lo, hi = zip(*(true_mass_band(m, eps_a) for m in masses))  # the admitted true arms

@@ -97,18 +97,24 @@ class ArmModel:
         self._set(q)
         return -self.plant.CalcGravityGeneralizedForces(self._context)[self._v]
 
+    def probe_configurations(self):
+        """The configurations at which a quantity is checked for being
+        constant in q: q = 0 first, then two others."""
+        n = self.num_joints
+        return (np.zeros(n), np.linspace(0.3, 0.7, n), -np.linspace(1.1, 0.2, n))
+
     def linear_kinematics(self) -> "LinearKinematics":
         """(J_i, b_i) of an arm whose fingertip moves linearly in its joints
         (the paper's prismatic arms): p_i(q) = J_i q + b_i, J_i constant,
         b_i = p_i(0). Raises ValueError for an arm whose J_i depends on q
-        (checked at q = 0 and at two other configurations)."""
-        n = self.num_joints
-        J0 = self.jacobian(np.zeros(n))
-        for q in (np.linspace(0.3, 0.7, n), -np.linspace(1.1, 0.2, n)):
+        (checked at probe_configurations)."""
+        zero, *others = self.probe_configurations()
+        J0 = self.jacobian(zero)
+        for q in others:
             if not np.allclose(self.jacobian(q), J0, rtol=0.0, atol=1e-12):
                 raise ValueError(f"{self.name}: its fingertip does not move linearly in its "
                                  "joints (J depends on q)")
-        return LinearKinematics(J=J0, b=self.fingertip(np.zeros(n)))
+        return LinearKinematics(J=J0, b=self.fingertip(zero))
 
 
 def fingertip_position(q, *, J, base):

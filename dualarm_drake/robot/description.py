@@ -23,6 +23,12 @@ ET.register_namespace("drake", DRAKE_NS)
 ARMS = ("arm0", "arm1")
 #: Where Parser puts each instance (the SDF's outer model is dual_arm).
 SCOPE = "dual_arm::"
+#: The robot's interface, by port name: what it measures (each arm's
+#: joint state, the box's pose), read by a controller, and the joint
+#: forces it takes. The station exports these ports and the controller
+#: reads and writes them (station/station.py, controller/controller.py).
+MEASURED_PORTS = tuple(f"{a}.state_measured" for a in ARMS) + ("box.pose_measured",)
+ACTUATION_PORTS = tuple(f"{a}.actuation" for a in ARMS)
 
 
 def fingertip_body_name(arm: str) -> str:

@@ -40,15 +40,16 @@ from pydrake.common import RandomGenerator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
+from dualarm_drake.controller.arm_design import arm_designs
 from dualarm_drake.controller.controller import Controller, make_controller
 from dualarm_drake.controller.design import (ControllerDesign, InitialMeasurement,
                                              design_controller, normal_forces, static_hold)
 from dualarm_drake.controller.distribution.certificate import certificate_slices
 from dualarm_drake.monitoring.grasp import SlipGauge, fingertip_contact_forces
-from dualarm_drake.robot.description import ARMS
+from dualarm_drake.robot.description import ACTUATION_PORTS, ARMS, MEASURED_PORTS
 from dualarm_drake.scenario.config import Scenario
 from dualarm_drake.station.plant import PlantHandles, static_penetrations
-from dualarm_drake.station.station import ACTUATION_PORTS, MEASURED_PORTS, Station, make_station
+from dualarm_drake.station.station import Station, make_station
 
 
 @dataclasses.dataclass
@@ -89,24 +90,27 @@ class DiagramHandles:
         return self.design.path
 
 
-def initial_squeeze(scenario: Scenario):
+def initial_squeeze(scenario: Scenario, arms=None):
     """The normal forces the station starts pressing: the controller's
-    static hold (controller/design.static_hold), refused in one line where
-    it would crush the box (station/plant.static_penetrations; for point
-    contact before any plant is built)."""
-    squeeze = normal_forces(static_hold(scenario))
+    static hold (controller/design.static_hold; arms: the arms' designs,
+    made when not given), refused in one line where it would crush the box
+    (station/plant.static_penetrations; for point contact before any plant
+    is built)."""
+    squeeze = normal_forces(static_hold(scenario, arms=arms))
     if scenario.contact.model == "point":
         static_penetrations(scenario, squeeze)
     return squeeze
 
 
-def measure_initial_state(scenario: Scenario, station: Station) -> InitialMeasurement:
+def measure_initial_state(scenario: Scenario, station: Station,
+                          squeeze=None) -> InitialMeasurement:
     """What the robot measures at t = 0 (the station's measured ports), with
-    the station at rest pressing the initial squeeze and its sensors
-    seeded from scenario.seed: the design's inputs, read from a context of
-    the station alone."""
+    the station at rest pressing the initial squeeze (``squeeze``,
+    initial_squeeze when not given) and its sensors seeded from
+    scenario.seed: the design's inputs, read from a context of the station
+    alone."""
     context = station.CreateDefaultContext()
-    station.set_initial_state(context, initial_squeeze(scenario))
+    station.set_initial_state(context, initial_squeeze(scenario) if squeeze is None else squeeze)
     station.set_random_state(context, RandomGenerator(scenario.seed))
     read = [np.array(station.GetOutputPort(p).Eval(context), float) for p in MEASURED_PORTS]
     return InitialMeasurement(arm_states=tuple(read[:-1]), box_pose=read[-1])
@@ -115,8 +119,19 @@ def measure_initial_state(scenario: Scenario, station: Station) -> InitialMeasur
 def design_for(scenario: Scenario, station: typing.Optional[Station] = None) -> ControllerDesign:
     """The controller's design of ``scenario`` from the measured state at
     t = 0 of its station (made here when not given)."""
+    return _designed(scenario, station)[0]
+
+
+def _designed(scenario: Scenario, station: typing.Optional[Station] = None):
+    """(design, station): the arms' designs and the static hold's squeeze
+    first, once (a squeeze that would crush the box refused before any
+    plant is built), then the station (made here when not given), its
+    measured state at t = 0 and the design from it."""
+    arms = arm_designs(scenario)
+    squeeze = initial_squeeze(scenario, arms)
     station = make_station(scenario) if station is None else station
-    return design_controller(scenario, measure_initial_state(scenario, station))
+    initial = measure_initial_state(scenario, station, squeeze)
+    return design_controller(scenario, initial, arms=arms), station
 
 
 def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] = None, *,
@@ -129,9 +144,9 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
     and no exports (None)."""
     s = scenario
     if design is None:
-        initial_squeeze(s)  # a squeeze that would crush the box: named before the build
-    station = make_station(s)
-    d = design_for(s, station) if design is None else design
+        d, station = _designed(s)
+    else:
+        d, station = design, make_station(s)
     controller = make_controller(s, d, edit=edit)
     # The slip gauge's zero: the station's true pose at t = 0 (the design's
     # tips0 and box0 are measured, noise and all), read before the station

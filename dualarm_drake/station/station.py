@@ -24,17 +24,12 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ZeroOrderHold
 
-from dualarm_drake.robot.description import ARMS
+from dualarm_drake.robot.description import ACTUATION_PORTS, ARMS, MEASURED_PORTS
 from dualarm_drake.scenario.validation import ScenarioError
 from dualarm_drake.station.disturbance import BoxDisturbance, NoisyJointSensor
 from dualarm_drake.station.plant import (PlantHandles, add_plant, check_initial_joint_positions,
                                          set_initial_state, static_penetrations)
 from dualarm_drake.station.pose_sensor import PoseSensor
-
-#: The station's measured output ports, the only ones a controller reads.
-MEASURED_PORTS = tuple(f"{a}.state_measured" for a in ARMS) + ("box.pose_measured",)
-#: Its input ports, the arms' joint forces.
-ACTUATION_PORTS = tuple(f"{a}.actuation" for a in ARMS)
 
 
 def box_disturbance(plant_handles: PlantHandles, config) -> BoxDisturbance:
@@ -88,8 +83,8 @@ class Station(Diagram):
                     velocity_noise=s.sensors.velocity_noise, name=f"{name}_joint_sensor"))
                 builder.Connect(port, sensor.GetInputPort("true_state"))
                 port = sensor.GetOutputPort("measured_state")
-            builder.ExportOutput(port, f"{name}.state_measured")
-            builder.ExportInput(plant.get_actuation_input_port(m), f"{name}.actuation")
+            builder.ExportOutput(port, MEASURED_PORTS[i])
+            builder.ExportInput(plant.get_actuation_input_port(m), ACTUATION_PORTS[i])
 
         box_state = held(plant.get_state_output_port(ph.box), "box_hold")
         # (the pose sensor's systems without a Diagram level of their own:
@@ -98,7 +93,7 @@ class Station(Diagram):
             builder, rotation_free=ph.rotation_free, noise=s.sensors.object_pose_noise, period=T)
         sys["pose_sensor"] = pose.system
         builder.Connect(box_state, pose.input_port())
-        builder.ExportOutput(pose.get_output_port(), "box.pose_measured")
+        builder.ExportOutput(pose.get_output_port(), MEASURED_PORTS[-1])
 
         if s.disturbance.kind != "none":
             push = sys["disturbance"] = builder.AddSystem(box_disturbance(ph, s.disturbance))

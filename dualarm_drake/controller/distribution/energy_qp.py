@@ -188,7 +188,7 @@ class Distribution:
     certified: bool        # KKT residual <= tolerance
     refined: bool          # the certificate needed the active-set refinement
     method: str            # which solver produced f
-    cost: float            # 1/2 |f + b|^2 - 1/2 |b|^2 = 1/2 f^T f + b^T f
+    cost: float            # 1/2 f^T Q f + b^T f
     row_names: typing.List[str]
     f_d: np.ndarray        # the distributed force f_d, or wrench w_d = [f_d; m_d]
                            # with the moment balance
