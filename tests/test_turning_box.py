@@ -56,18 +56,21 @@ def test_free_ramp_tracks_and_holds_the_orientation(free_ramp):
 
 def test_turn_ramp_turns_to_pi_over_6(turn_ramp):
     S, L = turn_ramp.summary, turn_ramp.logs
-    assert_held_and_certified(S, kkt=5.5e-15)               # measured 2.75e-15
-    assert abs(L["theta_obj"][-1] - math.pi / 6) < 2e-6     # measured 8.1e-7 rad (< 1 mrad asked)
-    assert S["final_position_error"] < 2e-4                 # measured 1.0e-4 m (< 1 mm asked)
-    assert S["cross_track_error_max"] < 2e-4                # measured 1.01e-4 m
-    assert S["tirt_error_max"] < 3.5e-4                     # measured 1.76e-4 m, |x_t - x|
-    assert S["contact_force_error_ss_max"] < 1.8e-2         # measured 9.1e-3 N
-    assert S["friction_margin_min"] == pytest.approx(0.5612, abs=1e-3)  # measured 0.56118
-    assert S["slip_max"] < 3.7e-4                           # measured 1.84e-4 m (< 1 mm asked)
-    assert S["orientation_error_ss_max"] < 1.5e-5            # measured 7.2e-6 rad
+    assert_held_and_certified(S, kkt=6e-15)                 # measured 3.0e-15
+    assert abs(L["theta_obj"][-1] - math.pi / 6) < 2.6e-6   # measured 1.3e-6 rad (< 1 mrad asked)
+    assert S["final_position_error"] < 2.5e-4               # measured 1.23e-4 m (< 1 mm asked)
+    assert S["cross_track_error_max"] < 2.5e-4              # measured 1.22e-4 m
+    assert S["tirt_error_max"] < 4e-4                       # measured 2.0e-4 m, |x_t - x|
+    assert S["contact_force_error_ss_max"] < 2.1e-2         # measured 1.04e-2 N
+    assert S["friction_margin_min"] == pytest.approx(0.5922, abs=1e-3)  # measured 0.59224
+    assert S["slip_max"] < 4e-4                             # measured 2.01e-4 m (< 1 mm asked)
+    assert S["orientation_error_ss_max"] < 1.9e-5            # measured 9.2e-6 rad
     assert S["orientation_error_max"] < 5e-3                # measured 2.5e-3 rad
-    assert S["contact_moment_ss_mean_abs"] < 1.6e-3         # measured 8.1e-4 N m
-    assert S["u_tilde_ratio"][2] < 1.0                      # the theta bound holds
+    assert S["contact_moment_ss_mean_abs"] < 2.2e-3         # measured 1.08e-3 N m
+    assert S["u_tilde_ratio"][2] < 1.0                      # the theta bound holds: 0.33
+    # on every sample too (0.53): the bound holds the arms' own turning
+    # gains against the TIRT's lag at the turn's start (1.07 without)
+    assert S["u_tilde_ratio_all"][2] < 1.0
 
 
 def test_measured_forces_stay_inside_the_turned_cones(turn_ramp):

@@ -17,9 +17,10 @@ def arm_inertia(s, i):
     return np.diag([a.link1_mass + a.link2_mass, a.link2_mass]), None
 from dualarm_drake.scenario.config import load_scenario, replace
 from dualarm_drake.simulation.simulate import simulate
-from dualarm_drake.controller.uncertainty import (arm_rotational_inertia_range, max_tirt_acceleration,
-                                       model_object_inertia, normal_margin, tangential_margin,
-                                       u_tilde_bound, u_tilde_bound_theta)
+from dualarm_drake.controller.uncertainty import (arm_rotational_inertia_range, arm_turn_terms,
+                                       max_tirt_acceleration, model_object_inertia, normal_margin,
+                                       tangential_margin, u_tilde_bound, u_tilde_bound_theta,
+                                       u_tilde_bounds)
 
 #: robust_ramp on a 2 m ramp (corner at t = 2 s, where the TIRT's
 #: acceleration peaks at Kv |v| = 20 m/s^2), 3 s in all.
@@ -338,13 +339,14 @@ def brute_force_max_theta(s, ub, n_random=300, seed=0):
 FREE = {"object.rotation": "free", "uncertainty.disturbance_torque": 0.05}
 THETA_CASES = {
     "free_robust_ramp": {},
-    "turn_every_error": {"reference.orientations": [0.0, 0.5235987755982988],
-                         "uncertainty.arm_mass_error": 0.1, "controller.orientation.eta": 0.3},
+    # (Arm mass errors: the arms then differ, and the coupled bounds'
+    # brute force below covers them.)
+    "turn_eta": {"reference.orientations": [0.0, 0.5235987755982988],
+                 "controller.orientation.eta": 0.3},
     # A turn through pi/2: the arms' inertia along the face varies from
     # (w/2)^2 sum m_i2 to (w/2)^2 sum (m_i1 + m_i2).
     "turn_past_a_quarter": {"reference.orientations": [0.0, 2.0],
-                            "reference.segment_durations": [4.0], "reference.waypoints": [[0, 0], [1, 1]],
-                            "uncertainty.arm_mass_error": 0.05},
+                            "reference.segment_durations": [4.0], "reference.waypoints": [[0, 0], [1, 1]]},
     # I^0 - J inside the admitted inertias: the breakpoint d + J = 0.
     "heavy_inertia": {"object.inertia": 0.5, "uncertainty.object_mass_error": 0.5,
                       "reference.orientations": [0.0, 0.3]},
@@ -354,8 +356,9 @@ THETA_CASES = {
 @pytest.mark.parametrize("case", list(THETA_CASES))
 def test_theta_bound_is_the_brute_force_worst_case(case):
     """ut_ub,theta bounds u~_theta for every admitted plant of the rigid
-    grasp model and is attained: equal to the worst corner to 1e-12
-    (measured 6.7e-16)."""
+    grasp model of two equal arms whose gains are the orientation's
+    (robust_ramp's: Delta = 0) and is attained: equal to the worst corner
+    to 1e-12 (measured 6.7e-16)."""
     s = replace(load_scenario("robust_ramp"), **{**FREE, **THETA_CASES[case]})
     ub = u_tilde_bound_theta(s)
     if case == "heavy_inertia":
@@ -407,3 +410,145 @@ def test_the_margins_by_hand_with_every_term():
     # a locked box has no turn to resist
     np.testing.assert_allclose(tangential_margin(load_scenario("paper_ramp"), u_tilde_ub=[1.0, 1.0],
                                                  u_tilde_ub_theta=4.5), [3.0, 3.0], atol=1e-15)
+
+
+# ------------------------------------------------- the coupled bounds, both arm laws
+
+
+def rigid_grasp_u_tilde_3(s, *, m0, I0, scales, f_ext, tau_ext, friction, theta, offsets,
+                          a_pd, alpha_pd, u, alpha_arm=None, squeeze=10.0):
+    """u~ = [a' - xdd, a'_theta - thetadd] (eq 82) of the free box and the
+    two arms as rigid bodies, from the force and moment balances
+    themselves, not from uncertainty.py. Unknowns xdd (2), thetadd,
+    f_arm0, f_arm1 (7):
+
+        box:            m0 (xdd + g) = f_arm0 + f_arm1 + f_ext
+                        I0 thetadd = l_0 . f_arm0 + l_1 . f_arm1 + tau_ext
+        arm i (29-31):  M_i (xdd + l_i thetadd + g) = M^_i (a_i + g) + f_di - f_arm,i - fric_i
+
+    with the contact points r_i = -+ (w/2) n + s_i t (offsets s_i along the
+    faces), l_i = e_z x r_i, M^_i = scale_i M_i (independent arms), and the
+    distribution G f_d = [m^0 (a' + g); I^0 a'_theta] plus a squeeze along
+    the line through the contacts. Each arm's command a_i: the paper's
+    law a_pd + l_i alpha_arm (alpha_arm its own PD's turn, alpha_pd -
+    Delta), or with controller.augmented_object the box's a' + l_i
+    a'_theta; a' = a_pd - u (3 axes)."""
+    g = np.array([0.0, s.plant.gravity])
+    I_model, m_model = model_object_inertia(s), s.model_object_mass()
+    a_cmd, a_th = a_pd - u[:2], alpha_pd - u[2]
+    hw = 0.5 * s.object.size[0]
+    c, sn = np.cos(theta), np.sin(theta)
+    n, t = np.array([c, sn]), np.array([-sn, c])
+    r = [-hw * n + offsets[0] * t, hw * n + offsets[1] * t]
+    lev = [np.array([-ri[1], ri[0]]) for ri in r]            # e_z x r: r x f = lev . f
+    G = np.array([[1, 0, 1, 0], [0, 1, 0, 1], [*lev[0], *lev[1]]], float)
+    f_d = np.linalg.pinv(G) @ np.r_[m_model * (a_cmd + g), I_model * a_th]
+    line = (r[1] - r[0]) / np.linalg.norm(r[1] - r[0])
+    f_d += squeeze * np.r_[line, -line]
+    A = np.zeros((7, 7))
+    b = np.zeros(7)
+    A[0:2, 0:2] = m0 * np.eye(2)
+    A[0:2, 3:5] = A[0:2, 5:7] = -np.eye(2)
+    b[0:2] = f_ext - m0 * g
+    A[2, 2] = I0
+    A[2, 3:5], A[2, 5:7] = -lev[0], -lev[1]
+    b[2] = tau_ext
+    for i in range(2):
+        M_model = J[i] @ arm_inertia(s, i)[0] @ J[i].T * getattr(s, f"arm{i}").model_mass_scale
+        M = M_model / scales[i]
+        rows = slice(3 + 2 * i, 5 + 2 * i)
+        A[rows, 0:2] = M
+        A[rows, 2] = M @ lev[i]
+        A[rows, 3 + 2 * i:5 + 2 * i] = np.eye(2)
+        if s.controller.augmented_object:
+            a_i = a_cmd + a_th * lev[i]
+        else:
+            a_i = a_pd + (alpha_pd if alpha_arm is None else alpha_arm) * lev[i]
+        b[rows] = M_model @ (a_i + g) - M @ g + f_d[2 * i:2 * i + 2] - friction[i]
+    x = np.linalg.solve(A, b)
+    assert np.allclose(G @ f_d, np.r_[m_model * (a_cmd + g), I_model * a_th])
+    return np.r_[a_cmd - x[0:2], a_th - x[2]]
+
+
+def brute_force_coupled(s, ub, n=4000, seed=1):
+    """max |u~| per axis over random admitted plants and commands on the
+    sliding surface (every corner-biased: each draw at a bound with
+    probability 1/2), each checked against the bounds ub [x, y, theta]:
+    the paper's law at |a_pd| <= A, |alpha_pd| <= A_theta, |u| <= ut_ub +
+    eta, its arms' turn alpha_arm within A_arm and alpha_pd - alpha_arm
+    within Delta; the augmented object at |a'| <= A + eta + ut_ub."""
+    unc, k = s.uncertainty, s.controller
+    eps0, eps_a = unc.object_mass_error, unc.arm_mass_error
+    m_model, I_model = s.model_object_mass(), model_object_inertia(s)
+    A = max_tirt_acceleration(s)
+    A_arm, delta = arm_turn_terms(s)
+    eta = np.r_[k.eta, k.orientation.eta]
+    th = [0.0] + list(s.reference.orientations or [])
+    rng = np.random.default_rng(seed)
+
+    def draw(lo, hi, size=None):
+        x = rng.uniform(lo, hi, size)
+        edge = rng.random(np.shape(x)) < 0.5
+        return np.where(edge, np.where(rng.random(np.shape(x)) < 0.5, lo, hi), x)
+
+    worst = np.zeros(3)
+    for _ in range(n):
+        frac = draw(-1.0, 1.0)
+        if k.augmented_object:
+            a_cmd = draw(-1.0, 1.0, 3) * (np.r_[A[:2], A[2]] + eta + ub)
+            a_pd, alpha_pd, u, alpha_arm = a_cmd[:2], a_cmd[2], np.zeros(3), None
+        else:
+            a_pd, alpha_pd = draw(-1.0, 1.0, 2) * A[:2], frac * A[2]
+            u = draw(-1.0, 1.0, 3) * (ub + eta)
+            alpha_arm = float(np.clip(alpha_pd - draw(-1.0, 1.0) * delta, -A_arm, A_arm))
+        ut = rigid_grasp_u_tilde_3(
+            s, m0=draw(m_model / (1 + eps0), m_model / (1 - eps0)),
+            I0=draw(I_model / (1 + eps0), I_model / (1 - eps0)),
+            scales=draw(1 - eps_a, 1 + eps_a, 2), f_ext=draw(-1, 1, 2) * unc.disturbance_force,
+            tau_ext=draw(-1, 1) * unc.disturbance_torque,
+            friction=draw(-1, 1, (2, 2)) * unc.joint_friction, theta=draw(min(th), max(th)),
+            offsets=draw(-1, 1, 2) * unc.contact_offset, a_pd=a_pd, alpha_pd=alpha_pd, u=u,
+            alpha_arm=alpha_arm, squeeze=draw(1.0, 30.0))
+        assert np.all(np.abs(ut) <= ub * (1 + 1e-9)), (ut, ub)
+        worst = np.maximum(worst, np.abs(ut))
+    return worst
+
+
+#: free_ramp with ut_ub computed on every axis (the paper's law needs Kp =
+#: C, Kv = B for that) and every declared error.
+COUPLED = {
+    "paper_law": {"controller.kp": [100.0, 100.0], "controller.kv": [20.0, 20.0],
+                  "controller.u_tilde_ub": None, "uncertainty.arm_mass_error": 0.02,
+                  "arm0.model_mass_scale": 1.02, "arm1.model_mass_scale": 0.98,
+                  "uncertainty.joint_friction": 0.1, "uncertainty.disturbance_torque": 0.05,
+                  "uncertainty.object_mass_error": 0.1, "uncertainty.contact_offset": 0.005},
+    "paper_law_turning": {"controller.kp": [100.0, 100.0], "controller.kv": [20.0, 20.0],
+                          "controller.orientation.kp": 400.0, "controller.orientation.C": 400.0,
+                          "controller.u_tilde_ub": None, "uncertainty.arm_mass_error": 0.01,
+                          "reference.orientations": [0.0, 0.5235987755982988],
+                          "uncertainty.contact_offset": 0.005},
+    "augmented": {"controller.augmented_object": True, "controller.u_tilde_ub": None,
+                  "uncertainty.arm_mass_error": 0.1, "uncertainty.object_mass_error": 0.3,
+                  "uncertainty.disturbance_torque": 0.05, "uncertainty.joint_friction": 0.1,
+                  "uncertainty.contact_offset": 0.005, "arm1.model_mass_scale": 0.95},
+    "augmented_turning": {"controller.augmented_object": True, "controller.u_tilde_ub": None,
+                          "uncertainty.arm_mass_error": 0.1,
+                          "reference.orientations": [0.0, 2.0],
+                          "reference.segment_durations": [4.0],
+                          "reference.waypoints": [[0, 0], [1, 1]],
+                          "uncertainty.contact_offset": 0.005},
+}
+
+
+@pytest.mark.parametrize("case", list(COUPLED))
+def test_coupled_bounds_hold_for_every_admitted_plant(case):
+    """The three axes' bounds (uncertainty.u_tilde_bounds) are never
+    exceeded by the rigid-grasp model with independent arms, off-centre
+    contacts and every declared error, and they are not loose beyond what
+    taking each term's worst case separately costs (the brute force
+    reaches at least a quarter of each; measured 0.77-0.94, 0.28-0.53
+    turning through 2 rad, where the terms peak at different angles)."""
+    s = replace(load_scenario("free_ramp"), **COUPLED[case])
+    ub = u_tilde_bounds(s)
+    worst = brute_force_coupled(s, ub)
+    assert np.all(worst >= ub / 4.0), worst / ub

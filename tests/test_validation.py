@@ -9,7 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from dualarm_drake.scenario.config import ScenarioError, load_scenario
+from dualarm_drake.controller.uncertainty import u_tilde_bounds
+from dualarm_drake.scenario.config import ScenarioError, load_scenario, replace
 from dualarm_drake.simulation.diagram import design_for
 
 #: (--set overrides, the field the message must name, a word of the range)
@@ -207,25 +208,21 @@ def test_computed_u_tilde_bound_runs_for_large_arm_mass_errors(tmp_path):
                                rtol=1e-12)
 
 
-def test_design_failure_is_bad_input_before_anything_is_written(tmp_path, capsys, monkeypatch):
+def test_design_failure_is_bad_input_before_anything_is_written(tmp_path, capsys):
     """A scenario the controller design cannot serve (a ScenarioError while
-    the design is derived) is a one-line error, exit 2, no output folder:
-    the design is computed before the folder is made."""
-    from dualarm_drake.controller import design
+    the design is derived: here no ut_ub bounds the declared errors of a
+    box free to turn) is a one-line error, exit 2, no output folder: the
+    design is computed before the folder is made."""
     from dualarm_drake.cli import EXIT_BAD_INPUT, main
 
-    def refuse(scenario, *masses):
-        raise ScenarioError("uncertainty.arm_mass_error = 0.2: out of range")
-
-    monkeypatch.setattr(design, "u_tilde_bound", refuse)
     out = tmp_path / "o"
-    code = main(["run", "paper_ramp", "--set", "controller.u_tilde_ub=null",
-                 "--set", "controller.C=[25, 25]", "--set", "controller.B=[10, 10]",
-                 "--out", str(out)])
+    code = main(["run", "free_ramp", "--set", "controller.u_tilde_ub=null",
+                 "--set", "controller.kp=[100, 100]", "--set", "controller.kv=[20, 20]",
+                 "--set", "uncertainty.arm_mass_error=0.1", "--out", str(out)])
     assert code == EXIT_BAD_INPUT == 2
     assert not out.exists()
     lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1 and "uncertainty.arm_mass_error" in lines[0], lines
+    assert len(lines) == 1 and "uncertainty: no ut_ub" in lines[0], lines
 
 
 def test_replace_rejects_unknown_paths_and_wrong_types():
@@ -395,21 +392,27 @@ def test_an_unreachable_path_is_refused_before_any_run(tmp_path, capsys, command
     assert not out.exists()
 
 
-def test_the_theta_bound_is_not_computed_where_it_would_not_hold():
-    """The computed theta bound leaves out the moments of the arms' weight
-    errors and joint friction about the box's centre: with either declared
-    on a free box it is refused in one line (the issue's counterexample:
-    free_ramp, arm scales 1.02 / 0.98, realised u~_theta 2.0 times that
-    bound and a 39 mrad tilt), and a given bound runs."""
-    base = ["uncertainty.arm_mass_error=0.02", "arm0.model_mass_scale=1.02",
-            "arm1.model_mass_scale=0.98"]
+def test_a_coupling_without_a_fixed_point_is_refused_in_one_line():
+    """On a box free to turn the arms' unequal masses couple theta with x,
+    y; with the paper's arm law and 10 % arm errors the coupled bounds'
+    loop gain is 1.48 (measured): no ut_ub bounds u~, refused in one line
+    that names the errors and the remedies. 5 % has a fixed point, and
+    the augmented object one at 10 %."""
+    paper = {"controller.kp": [100.0, 100.0], "controller.kv": [20.0, 20.0],
+             "controller.u_tilde_ub": None}
+    s = replace(load_scenario("free_ramp"), **paper, **{"uncertainty.arm_mass_error": 0.1})
     with pytest.raises(ScenarioError) as err:
-        load_scenario("free_ramp", base + ["controller.orientation.u_tilde_ub=null"])
-    assert str(err.value).startswith("controller.orientation.u_tilde_ub")
-    assert "weight errors" in str(err.value)
-    with pytest.raises(ScenarioError):
-        load_scenario("free_ramp", ["uncertainty.joint_friction=0.1",
-                                    "controller.orientation.u_tilde_ub=null"])
-    load_scenario("free_ramp", base + ["controller.orientation.u_tilde_ub=25"])
+        u_tilde_bounds(s)
+    message = str(err.value)
+    assert "\n" not in message and message.startswith("uncertainty: no ut_ub")
+    assert "loop gain is 1.48" in message and "augmented_object" in message
+    assert np.all(np.isfinite(u_tilde_bounds(replace(s, **{"uncertainty.arm_mass_error": 0.05}))))
+    assert np.all(np.isfinite(u_tilde_bounds(replace(s, **{"controller.augmented_object": True}))))
+    # the augmented object's bound does not contain u: no Kp = C needed
+    load_scenario("free_ramp", ["controller.augmented_object=true", "controller.u_tilde_ub=null"])
+    with pytest.raises(ScenarioError, match="augmented_object"):
+        load_scenario("free_ramp", ["controller.u_tilde_ub=null"])
+    with pytest.raises(ScenarioError, match="uncertainty.contact_offset"):
+        load_scenario("free_ramp", ["uncertainty.contact_offset=0.1"])
     # mode off has no u to bound: any gains with a computed ut_ub
     load_scenario("paper_ramp", ["controller.mode=off", "controller.u_tilde_ub=null"])

@@ -121,7 +121,7 @@ class Controller(Diagram):
             sys[f"{name}_actuation"] = builder.AddSystem(ArmActuation(
                 J=a.J, base=a.base, grasp_offset=d.grasp_offsets[i], H=a.H, g=a.g,
                 kp=k.kp, kv=k.kv, turning=d.path.turns, roll=d.rolls[i],
-                name=f"{name}_actuation"))
+                augmented=d.augmented, name=f"{name}_actuation"))
 
         # The measured ports, each fanned out to its readers (through the
         # one-period predictor where the station holds them: measurement_
@@ -163,6 +163,10 @@ class Controller(Diagram):
             c(ref.GetOutputPort("reference"), act.GetInputPort("reference"))
             c(act.GetOutputPort("tau_prime"), dist.GetInputPort(f"tau_prime{i}"))
             c(dist.GetOutputPort(f"f_d{i}"), act.GetInputPort("f_d"))
+            if d.augmented is not None:
+                c(sl.GetOutputPort("u"), act.GetInputPort("u"))
+            if d.augmented not in (None, "locked"):
+                c(est.GetOutputPort("x_measured"), act.GetInputPort("x_measured"))
 
         exports = {port: (f"{name}_actuation", "tau_act")
                    for name, port in zip(ARMS, ACTUATION_PORTS)}

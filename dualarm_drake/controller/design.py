@@ -19,8 +19,7 @@ import numpy as np
 from dualarm_drake.controller.distribution.energy_qp import Distribution, EnergyQP, GraspLimits
 from dualarm_drake.controller.laws.reference import PiecewiseLinearPath
 from dualarm_drake.controller.uncertainty import (model_object_inertia, normal_margin,
-                                                  tangential_margin, u_tilde_bound,
-                                                  u_tilde_bound_theta)
+                                                  tangential_margin, u_tilde_bounds)
 from dualarm_drake.controller.arm_design import ArmDesign, arm_designs
 from dualarm_drake.robot.description import ARMS
 from dualarm_drake.robot.grasp_pose import check_reach
@@ -82,6 +81,10 @@ class ControllerDesign:
             holds its readings: over (t_k, t_(k+1)] the state of t_k), else
             0; the controller predicts its measurements by it
             (controller.measurement_predictor).
+        augmented: how the arms are commanded (augmented_arms): None for
+            the paper's arm law (eq 31), else the augmented object's
+            ("locked", or the orientation law's (kp_o, kv_o) for a box free
+            to turn).
     """
 
     control_period: float
@@ -103,6 +106,7 @@ class ControllerDesign:
     rolls: typing.Tuple[float, float]
     paper_g: typing.Optional[typing.List[np.ndarray]]
     measurement_delay: float = 0.0
+    augmented: typing.Any = None
 
     @property
     def held_between_instants(self) -> bool:
@@ -121,13 +125,9 @@ class ControllerDesign:
 
 def u_tilde_ub(scenario: Scenario, task_masses=None) -> np.ndarray:
     """ut_ub [x, y, theta] as given, or computed from the uncertainty bounds
-    (task_masses: the arms', uncertainty.arm_task_masses when not given)."""
-    given = scenario.controller.u_tilde_ub
-    xy = np.asarray(given if given is not None else u_tilde_bound(scenario, task_masses), float)
-    theta = scenario.controller.orientation.u_tilde_ub
-    if theta is None:
-        theta = u_tilde_bound_theta(scenario, task_masses)
-    return np.r_[xy, float(theta)]
+    where the scenario leaves it null (task_masses: the arms',
+    uncertainty.arm_task_masses when not given; uncertainty.u_tilde_bounds)."""
+    return u_tilde_bounds(scenario, task_masses)
 
 
 def axis_gains(scenario: Scenario) -> typing.Dict[str, np.ndarray]:
@@ -150,7 +150,7 @@ def grasp_limits(scenario: Scenario, u_ub, task_masses=None) -> GraspLimits:
     margin = (d.tangential_margin if d.tangential_margin is not None
               else tangential_margin(scenario, task_masses, u_ub[:2], u_ub[2]))
     normal = (d.normal_margin if d.normal_margin is not None
-              else normal_margin(scenario, u_ub[:2], task_masses))
+              else normal_margin(scenario, u_ub[:2], task_masses, u_ub[2]))
     return GraspLimits(mu=scenario.controller_mu(),
                        tangential_margin=tuple(float(m) for m in margin),
                        normal_margin=tuple(float(m) for m in normal),
@@ -238,4 +238,17 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement,
         rolls=((s.arm0.fingertip_radius, -s.arm1.fingertip_radius)
                if s.object.rotation == "free" else (0.0, 0.0)),
         paper_g=[a.g for a in arms] if s.distributor.paper_tau_prime else None,
-        measurement_delay=s.control_period() if slower else 0.0)
+        measurement_delay=s.control_period() if slower else 0.0,
+        augmented=augmented_arms(s))
+
+
+def augmented_arms(scenario: Scenario):
+    """How the arms are commanded (ArmActuation's ``augmented``): None for
+    the paper's arm law, "locked" for the augmented object on a box that
+    cannot turn, the orientation law's (kp_o, kv_o) on one free to turn."""
+    if not scenario.controller.augmented_object:
+        return None
+    if scenario.object.rotation != "free":
+        return "locked"
+    o = scenario.controller.orientation
+    return (float(o.kp), float(o.kv))

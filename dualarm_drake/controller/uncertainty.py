@@ -1,6 +1,10 @@
 """A conservative bound ut_ub on the perturbation u~ (eq 92), computed from
 bounds on the model errors and the disturbance (the paper's first open
-difficulty).
+difficulty), per task axis [x, y, theta] and for each arm law: the paper's
+(each arm its own PD, below) and the augmented object (each arm commanded
+the box's a': _xy_candidates), on a box free to turn coupled through the
+arms' levers (u_tilde_bounds, _CouplingTerms, _theta_bound;
+docs/theory.md §12).
 
 Derivation. Write m0 for the true box mass, m^0 for the controller's model
 (|m^0 - m0| <= eps0 m0), f_ext for the external force on the box
@@ -81,7 +85,8 @@ import numpy as np
 
 from dualarm_drake.controller.arm_design import arm_designs
 from dualarm_drake.controller.laws.grasp_matrix import face_frames
-from dualarm_drake.controller.laws.reference import PiecewiseLinearPath, tirt_accelerations
+from dualarm_drake.controller.laws.reference import PiecewiseLinearPath, tirt_run
+from dualarm_drake.scenario.validation import ScenarioError
 
 
 def arm_task_masses(scenario) -> typing.Tuple[np.ndarray, ...]:
@@ -102,21 +107,48 @@ def max_tirt_acceleration(scenario) -> np.ndarray:
     reference path from rest at object.initial_position (orientation 0),
     where the TIRT starts (reference.tirt_step, the formula
     ReferenceTrajectory is built from)."""
+    return np.array(_tirt_profile(*_tirt_key(scenario))[0])
+
+
+def arm_turn_terms(scenario) -> typing.Tuple[float, float]:
+    """(A_arm, Delta): the paper's arm law on a box that turns. Its arms
+    track their contact targets with the x, y gains (Kp_a, Kv_a), so with
+    a rigid grasp their loops command the angular acceleration
+
+        alpha_arm = thetadd_r + Kv_a (thetad_r - thetad) + Kp_a (theta_r - theta),
+
+    where the object law's theta row, with the orientation gains (Kp_o,
+    Kv_o), asks alpha_pd = a'_theta + u_theta. On the sliding surface
+    (theta ~ theta_t) their difference Delta = alpha_pd - alpha_arm =
+    (Kv_o - Kv_a)(thetad_r - thetad_t) + (Kp_o - Kp_a)(theta_r - theta_t)
+    is the TIRT's lag behind the path times the gains' difference. Both
+    maxima over the path (eq. 83 run as for max_tirt_acceleration), over
+    the x and y gains where they differ."""
+    return _tirt_profile(*_tirt_key(scenario))[1:]
+
+
+def _tirt_key(scenario):
     r, k, o = scenario.reference, scenario.controller, scenario.controller.orientation
-    key = (tuple(map(tuple, r.waypoints)), tuple(r.segment_durations), r.start_time,
-           None if r.orientations is None else tuple(r.orientations),
-           scenario.control_period(), (*k.kp, o.kp), (*k.kv, o.kv),
-           (*scenario.object.initial_position, 0.0))
-    return np.array(_max_tirt_acceleration(*key))
+    return (tuple(map(tuple, r.waypoints)), tuple(r.segment_durations), r.start_time,
+            None if r.orientations is None else tuple(r.orientations),
+            scenario.control_period(), (*k.kp, o.kp), (*k.kv, o.kv),
+            (*scenario.object.initial_position, 0.0))
 
 
 @functools.lru_cache(maxsize=16)
-def _max_tirt_acceleration(waypoints, durations, start_time, orientations, T, kp, kv, x0):
-    """(Cached: ut_ub and the tangential reserve both need it.) Run until
-    the TIRT has settled after the path's end."""
+def _tirt_profile(waypoints, durations, start_time, orientations, T, kp, kv, x0):
+    """(Cached: ut_ub and the margins all need it.) Run until the TIRT has
+    settled after the path's end. Returns (A per axis, A_arm, Delta)."""
     path = PiecewiseLinearPath(waypoints, durations, start_time, orientations)
     horizon = path.end_time + 5.0 * float(np.max(np.asarray(kv) / np.asarray(kp))) + T
-    return tuple(np.max(np.abs(tirt_accelerations(path, kp, kv, T, horizon, x0=x0)), axis=0))
+    x_t, xd_t, xdd_t, x_r, xd_r = tirt_run(path, kp, kv, T, horizon, x0=x0)
+    A = tuple(np.max(np.abs(xdd_t), axis=0))
+    lag, rate = x_r[:, 2] - x_t[:, 2], xd_r[:, 2] - xd_t[:, 2]
+    a_arm = delta = 0.0
+    for kp_a, kv_a in zip(kp[:2], kv[:2]):
+        a_arm = max(a_arm, float(np.max(np.abs(kv_a * rate + kp_a * lag))))
+        delta = max(delta, float(np.max(np.abs((kv[2] - kv_a) * rate + (kp[2] - kp_a) * lag))))
+    return A, a_arm, delta
 
 
 def true_mass_band(model_mass, eps_a):
@@ -127,36 +159,156 @@ def true_mass_band(model_mass, eps_a):
 
 
 def u_tilde_bound(scenario, task_masses=None) -> np.ndarray:
-    """ut_ub per axis from scenario.uncertainty (see the module docstring);
-    task_masses: arm_task_masses(scenario), computed when not given."""
+    """ut_ub [x, y] computed from scenario.uncertainty (see the module
+    docstring), coupled to the theta axis's (given, or computed) on a box
+    free to turn (u_tilde_bounds); task_masses: arm_task_masses(scenario),
+    computed when not given."""
+    return u_tilde_bounds(scenario, task_masses, compute=(True, True, None))[:2]
+
+
+def u_tilde_bounds(scenario, task_masses=None, compute=None) -> np.ndarray:
+    """ut_ub [x, y, theta]: each axis the scenario leaves null computed from
+    scenario.uncertainty, the others as given (``compute``: which axes to
+    compute, (x, y, theta); None for theta: when the scenario leaves it
+    null). On a box free to turn the axes couple (the arms' unequal masses
+    and their levers carry a turn's perturbation into x, y and a
+    translation's into theta): the bounds are the least fixed point of
+    the three axes' bounds (each axis's, docstrings of _xy_bounds and
+    _theta_bound), found by iterating from 0. Refuses (ScenarioError, one
+    line) a declared uncertainty whose coupling admits no fixed point:
+    no ut_ub bounds it."""
     masses = arm_task_masses(scenario) if task_masses is None else task_masses
-    u = scenario.uncertainty
-    g = np.array([0.0, scenario.plant.gravity])
-    eps0, eps_a = u.object_mass_error, u.arm_mass_error
-    m_model = scenario.model_object_mass()
-    M_model = sum(np.diag(m) for m in masses)  # M^_0 + M^_1, [x, y]
-    M_lo, M_hi = true_mass_band(M_model, eps_a)
-    A = max_tirt_acceleration(scenario)
-    eta = np.asarray(scenario.controller.eta, float)
-    F = np.asarray(u.disturbance_force, float) + 2.0 * u.joint_friction
-    lo, hi = m_model / (1.0 + eps0), m_model / (1.0 - eps0)
-    bound = np.zeros(2)
-    for j in range(2):
-        # The ratio is linear-fractional in (m0, M) on the pieces cut by
-        # d + M = 0: its max is at the corners of the box of admitted
-        # (m0, M) or where that line crosses the box's edges.
-        Ms = (M_model[j],) if eps_a == 0.0 else (M_lo[j], M_hi[j])
-        for Mj in Ms:
-            for m0 in (lo, hi, min(max(m_model - Mj, lo), hi)):
-                d = m0 - m_model
-                num = (abs(d) + eps_a * Mj) * (A[j] + g[j]) + abs(d + Mj) * eta[j] + F[j]
-                bound[j] = max(bound[j], num / (m0 + Mj - abs(d + Mj)))
-        for m0 in ((lo, hi) if eps_a > 0.0 else ()):
-            d = m0 - m_model
-            Mj = min(max(-d, M_lo[j]), M_hi[j])
-            num = (abs(d) + eps_a * Mj) * (A[j] + g[j]) + abs(d + Mj) * eta[j] + F[j]
-            bound[j] = max(bound[j], num / (m0 + Mj - abs(d + Mj)))
-    return bound
+    k = scenario.controller
+    if compute is None:
+        compute = (k.u_tilde_ub is None,) * 2 + (k.orientation.u_tilde_ub is None,)
+    elif compute[2] is None:
+        compute = (*compute[:2], k.orientation.u_tilde_ub is None)
+    given = np.r_[k.u_tilde_ub if k.u_tilde_ub is not None else (np.nan, np.nan),
+                  np.nan if k.orientation.u_tilde_ub is None else k.orientation.u_tilde_ub]
+    terms = _CouplingTerms(scenario, masses)
+    b = np.where(compute, 0.0, given)
+    if terms.free and any(compute):
+        gain = terms.loop_gain(compute)
+        if gain >= 1.0:
+            u = scenario.uncertainty
+            raise ScenarioError(
+                "uncertainty: no ut_ub bounds u~ for the declared errors on a box free to turn "
+                f"(arm_mass_error {u.arm_mass_error:g}, contact_offset {u.contact_offset:g}: "
+                f"the theta-x, y coupling's loop gain is {gain:.3g}, must be < 1); declare "
+                "smaller bounds, give controller.u_tilde_ub and controller.orientation."
+                "u_tilde_ub, or set controller.augmented_object: true")
+    for _ in range(100000):
+        new = b.copy()
+        if compute[0] or compute[1]:
+            xy = _xy_bounds(scenario, masses, terms, b)
+            new[:2] = np.where(compute[:2], xy, b[:2])
+        if compute[2]:
+            new[2] = _theta_bound(scenario, masses, terms, b)
+        if not terms.free or np.all(np.abs(new - b) <= 1e-14 * np.maximum(1.0, np.abs(new))):
+            return new
+        b = new
+    raise ScenarioError("uncertainty: the coupled ut_ub did not converge (loop gain "
+                        f"{terms.loop_gain(compute):.3g}); declare smaller bounds")
+
+
+class _CouplingTerms:
+    """What the three axes' bounds share on a box free to turn, over the
+    orientations the reference visits: with the contact points r_i =
+    -+ (w/2) n + s_i t (n = R(theta) e_x, t = R(theta) e_y, |s_i| <= s =
+    uncertainty.contact_offset), arm i's lever l_i = e_z x r_i = -+ (w/2) t
+    - s_i n, the direction along which a turn moves its fingertip (rolling
+    keeps the contact point fixed on the face, so the fingertip's centre
+    moves with l_i too) and whose dot product with a force is its moment
+    (r x f = l . f). Per axis j and orientation (the arms' true task-space
+    masses M_i in their bands, lo and hi the lightest and heaviest):
+
+        |l_i,j| <= lev_j = (w/2) |t_j| + s |n_j|
+        |L_j| = |sum_i M_i,j l_i,j| <= (w/2) |t_j| D_j + s |n_j| (hi_0,j + hi_1,j)
+        D_j = max(hi_1,j - lo_0,j, hi_0,j - lo_1,j)
+
+    L_j is what couples the axes: the arms' inertial forces M_i (a_i -
+    xdd_i) along j through their levers. It vanishes for two equal arms
+    with contacts on the centre line, and for a box locked (free False:
+    every coupling 0)."""
+
+    def __init__(self, scenario, masses):
+        u, k = scenario.uncertainty, scenario.controller
+        self.free = scenario.object.rotation == "free"
+        self.augmented = bool(k.augmented_object)
+        self.eps_a, self.friction = u.arm_mass_error, u.joint_friction
+        self.A = max_tirt_acceleration(scenario)
+        self.A_arm, self.delta = arm_turn_terms(scenario)
+        self.eta = np.r_[np.asarray(k.eta, float), k.orientation.eta]
+        self.g = np.array([0.0, scenario.plant.gravity])
+        if not self.free:
+            return
+        hw, S = 0.5 * scenario.object.size[0], u.contact_offset
+        th = _visited_orientations(scenario)
+        st, ct = np.abs(np.sin(th)), np.abs(np.cos(th))
+        lo, hi = zip(*(true_mass_band(np.diag(m), self.eps_a) for m in masses))
+        lo, hi = np.array(lo), np.array(hi)                 # [arm, axis]
+        D = np.maximum(hi[1] - lo[0], hi[0] - lo[1])
+        self.lev = np.array([hw * st + S * ct, hw * ct + S * st])               # [axis, theta]
+        self.L = np.array([hw * st * D[0] + S * ct * hi[:, 0].sum(),
+                           hw * ct * D[1] + S * st * hi[:, 1].sum()])
+        self.hi = hi
+        self.denominators = _denominators(scenario, masses, self)
+
+    def weighted_levers(self):
+        """sum_i hi_i,j lev_j [axis, theta]: the heaviest arms' masses on
+        their levers (the part eps_a of it is the largest |dM_i l_i|)."""
+        return self.hi.sum(axis=0)[:, None] * self.lev
+
+    def xy_extra(self, j, b):
+        """Axis j's terms from the turn (0 for a locked box), at the
+        bounds b: paper's law |L_j| (2 ut_theta + eta_theta + Delta) +
+        eps_a sum_i hi_i,j lev_j A_arm; augmented |L_j| ut_theta + eps_a
+        sum_i hi_i,j lev_j (A_theta + eta_theta + ut_theta)."""
+        if not self.free:
+            return 0.0
+        W = self.weighted_levers()[j]
+        if self.augmented:
+            turn = self.A[2] + self.eta[2] + b[2]
+            return float(np.max(self.L[j] * b[2] + self.eps_a * W * turn))
+        return float(np.max(self.L[j] * (2.0 * b[2] + self.eta[2] + self.delta)
+                            + self.eps_a * W * self.A_arm))
+
+    def theta_extra(self, b):
+        """The theta axis's terms from the translation, the arms' weight
+        and inertia errors and joint friction through the levers (0 for a
+        locked box): eps_a sum_i,j hi_i,j lev_j (a_j + g_j) + sum_j |L_j|
+        c_j + 2 (lev_x + lev_y) f_fric, with a_j = A_j and c_j = 2 ut_j +
+        eta_j (u + u~) for the paper's law, a_j = A_j + eta_j + ut_j (a')
+        and c_j = ut_j (u~) for the augmented object."""
+        if not self.free:
+            return 0.0
+        W = self.weighted_levers()
+        if self.augmented:
+            acc, push = self.A[:2] + self.eta[:2] + b[:2] + self.g, b[:2]
+        else:
+            acc, push = self.A[:2] + self.g, 2.0 * b[:2] + self.eta[:2]
+        total = (self.eps_a * (W * acc[:, None]).sum(axis=0) + (self.L * push[:, None]).sum(axis=0)
+                 + 2.0 * self.lev.sum(axis=0) * self.friction)
+        return float(np.max(total))
+
+    def loop_gain(self, compute):
+        """The coupled iteration's loop gain, sqrt(sum_j K_j,theta
+        K_theta,j) over the computed axes: K_j,theta the growth of axis
+        j's bound per unit of ut_theta, K_theta,j of theta's per unit of
+        ut_j, each at its largest over the admitted plants (the smallest
+        denominators, _Denominators). < 1: the fixed point exists and the
+        iteration converges to it."""
+        if not self.free or not compute[2]:
+            return 0.0
+        W = self.weighted_levers()
+        den = self.denominators
+        if self.augmented:
+            k_xy = np.max(self.L + self.eps_a * W, axis=1) / den[:2]
+            k_th = np.max(self.L + self.eps_a * W, axis=1) / den[2]
+        else:
+            k_xy = 2.0 * np.max(self.L, axis=1) / den[:2]
+            k_th = 2.0 * np.max(self.L, axis=1) / den[2]
+        return float(np.sqrt(sum(k_xy[j] * k_th[j] for j in range(2) if compute[j])))
 
 
 def _orientation_range(scenario):
@@ -179,20 +331,24 @@ def face_margin(scenario, frame, task_masses, u_tilde_ub, u_tilde_ub_theta=0.0):
     """[m_0, m_1]: the force along a face direction (``frame``: 0 the
     normal n_0 = (cos, sin), 2 the tangent t = (-sin, cos), the entries
     of grasp_matrix.face_frames) that fingertip i may have to carry beyond
-    f_di, from what f_d does not see. From eqs (29)-(32) arm i puts f_arm,i = f_di + M_i (a_pd -
-    xdd) + dM_i (a_pd + g) - f_fric,i on the box (module docstring), so
-    along v = direction(theta):
+    f_di, from what f_d does not see. From eqs (29)-(32) arm i puts f_arm,i
+    = f_di + M_i (a_i - xdd_i) + dM_i (a_i + g) - f_fric,i on the box
+    (module docstring, _theta_bound), so along v = direction(theta):
 
-    - the arm's inertia resisting the perturbation: v . M_i (a_pd - xdd),
-      a_pd - xdd = u + u~ (eqs 3, 82 with a rigid grasp), which is u~
-      itself where the sliding law does not act (mode "off"; inside the
-      boundary layer u cancels most of it; before the layer, with u
-      saturated, |u + u~| can reach 2 ut_ub + eta, which this does not
-      cover): at most |v_x| M_i,x ut_ub,x + |v_y| M_i,y ut_ub,y for the
-      paper's diagonal M_i, and on a box free to turn its share of the
-      angular perturbation along the tangent, (w/2) v . M_i t ut_ub,theta;
-    - the arm's model error: |v . dM_i (a_pd + g)| <= eps_a (|v_x| M_i,x
-      A_x + |v_y| M_i,y (A_y + g));
+    - the arm's inertia resisting the perturbation, v . M_i (a_i - xdd_i):
+      for the augmented object a_i - xdd_i = u~ + l_i u~_theta, covered
+      by |v_x| M_i,x ut_ub,x + |v_y| M_i,y ut_ub,y and, on a box free to
+      turn, |v . M_i l_i| ut_ub,theta <= ((w/2) |v . M_i t| + s |v . M_i
+      n|) ut_ub,theta (s = uncertainty.contact_offset). For the paper's
+      arm law a_i - xdd_i = u + u~, which is u~ itself where the sliding
+      law does not act (mode "off"; inside the boundary layer u cancels
+      most of it; before the layer, with u saturated, |u + u~| can reach
+      2 ut_ub + eta, which this does not cover), the same terms;
+    - the arm's model error |v . dM_i (a_i + g)|: eps_a (|v_x| M_i,x a_x +
+      |v_y| M_i,y (a_y + g)) + eps_a (|v_x| M_i,x lev_x + |v_y| M_i,y
+      lev_y) alpha on a free box, with the paper's law's (a, alpha) =
+      (A, A_arm) and the augmented object's (A + eta + ut_ub, A_theta +
+      eta_theta + ut_ub,theta) (lev: _CouplingTerms);
     - joint friction: (|v_x| + |v_y|) f_fric (one joint per world axis);
 
     each at the heaviest true arm the model admits (true_mass_band), the
@@ -203,7 +359,15 @@ def face_margin(scenario, frame, task_masses, u_tilde_ub, u_tilde_ub_theta=0.0):
     A = max_tirt_acceleration(scenario)
     g = scenario.plant.gravity
     half_w = 0.5 * scenario.object.size[0]
+    S = u.contact_offset
     thetas = _visited_orientations(scenario)
+    free = scenario.object.rotation == "free"
+    if scenario.controller.augmented_object:
+        eta = np.r_[np.asarray(scenario.controller.eta, float), scenario.controller.orientation.eta]
+        a = A[:2] + eta[:2] + ub
+        alpha = A[2] + eta[2] + u_tilde_ub_theta
+    else:
+        a, alpha = A[:2], arm_turn_terms(scenario)[0]
     out = []
     for m in masses:
         if m[0, 1] != 0.0 or m[1, 0] != 0.0:
@@ -213,12 +377,17 @@ def face_margin(scenario, frame, task_masses, u_tilde_ub, u_tilde_ub_theta=0.0):
         worst = 0.0
         for theta in thetas:
             frames = face_frames(float(theta))
-            v, (tx, ty) = frames[frame], frames[2]
+            v, (tx, ty), (nx, ny) = frames[frame], frames[2], frames[0]
             vx, vy = abs(v[0]), abs(v[1])
             inertia = vx * M[0, 0] * ub[0] + vy * M[1, 1] * ub[1]
             if u_tilde_ub_theta:
-                inertia += half_w * abs(v[0] * M[0, 0] * tx + v[1] * M[1, 1] * ty) * u_tilde_ub_theta
-            model = u.arm_mass_error * (vx * M[0, 0] * A[0] + vy * M[1, 1] * (A[1] + g))
+                inertia += (half_w * abs(v[0] * M[0, 0] * tx + v[1] * M[1, 1] * ty)
+                            + S * abs(v[0] * M[0, 0] * nx + v[1] * M[1, 1] * ny)) * u_tilde_ub_theta
+            model = u.arm_mass_error * (vx * M[0, 0] * a[0] + vy * M[1, 1] * (a[1] + g))
+            if free and u.arm_mass_error:
+                st, ct = abs(float(np.sin(theta))), abs(float(np.cos(theta)))
+                lev = (half_w * st + S * ct, half_w * ct + S * st)
+                model += u.arm_mass_error * (vx * M[0, 0] * lev[0] + vy * M[1, 1] * lev[1]) * alpha
             worst = max(worst, inertia + model + (vx + vy) * u.joint_friction)
         out.append(float(worst))
     return np.array(out)
@@ -241,14 +410,17 @@ def tangential_margin(scenario, task_masses=None, u_tilde_ub=None,
                        u_tilde_ub_theta if scenario.object.rotation == "free" else 0.0)
 
 
-def normal_margin(scenario, u_tilde_ub, task_masses=None) -> np.ndarray:
+def normal_margin(scenario, u_tilde_ub, task_masses=None, u_tilde_ub_theta=None) -> np.ndarray:
     """[nu_0, nu_1]: face_margin along the faces' normal n_0 = (cos theta,
     sin theta), the normal force fingertip i may lose, kept in reserve
     above min_normal_force on its contact row. For a level box: nu_i =
     M_i,x ut_ub,x + eps_a M_i,x A_x + f_fric, M_i,x = m_i2 (the heaviest
-    admitted true arm's)."""
+    admitted true arm's; the paper's arm law). u_tilde_ub_theta: the theta
+    axis's, for a box free to turn (its share along a turned face's
+    normal)."""
     masses = arm_task_masses(scenario) if task_masses is None else task_masses
-    return face_margin(scenario, 0, masses, u_tilde_ub)
+    theta = (u_tilde_ub_theta or 0.0) if scenario.object.rotation == "free" else 0.0
+    return face_margin(scenario, 0, masses, u_tilde_ub, theta)
 
 
 # ------------------------------------------------------------ the theta axis
@@ -295,92 +467,192 @@ def _cos2_range(lo, hi):
 
 
 def arm_rotational_inertia_range(scenario, task_masses=None):
-    """(J_lo, J_hi): arm_rotational_inertia over the orientations the
-    reference visits (between its waypoints' theta and the start's 0) and
-    the admitted true arms (true_mass_band of the model's)."""
-    c2_lo, c2_hi = _cos2_range(*_orientation_range(scenario))
+    """(J_lo, J_hi): the arms' rotational inertia J = sum_i l_i^T M_i l_i
+    over the orientations the reference visits (between its waypoints'
+    theta and the start's 0), the admitted true arms (true_mass_band of
+    the model's) and, with uncertainty.contact_offset s > 0, the contact
+    points' offsets along the faces (l_i = -+ (w/2) t - s_i n, |s_i| <= s:
+    l_i^T M l_i = (w/2)^2 t^T M t +- w s_i t^T M n + s_i^2 n^T M n, a
+    convex quadratic in s_i, least at its vertex or an end, largest at an
+    end)."""
     masses = arm_task_masses(scenario) if task_masses is None else task_masses
     eps_a = scenario.uncertainty.arm_mass_error
     lo, hi = zip(*(true_mass_band(m, eps_a) for m in masses))  # the admitted true arms
-    return (_arm_rotational_inertia_cos2(scenario, c2_lo, lo),
-            _arm_rotational_inertia_cos2(scenario, c2_hi, hi))
+    S = scenario.uncertainty.contact_offset
+    if S == 0.0:
+        c2_lo, c2_hi = _cos2_range(*_orientation_range(scenario))
+        return (_arm_rotational_inertia_cos2(scenario, c2_lo, lo),
+                _arm_rotational_inertia_cos2(scenario, c2_hi, hi))
+    _arm_rotational_inertia_cos2(scenario, 1.0, masses)  # (refuses a coupled M)
+    hw = 0.5 * scenario.object.size[0]
+    th = _visited_orientations(scenario)
+    sn, cs = np.sin(th), np.cos(th)
+    J_lo, J_hi = np.zeros_like(th), np.zeros_like(th)
+    for m_lo, m_hi in zip(lo, hi):
+        for m, out, least in ((m_lo, J_lo, True), (m_hi, J_hi, False)):
+            Mx, My = m[0, 0], m[1, 1]
+            a = hw ** 2 * (Mx * sn ** 2 + My * cs ** 2)
+            b = hw * sn * cs * (My - Mx)
+            c = Mx * cs ** 2 + My * sn ** 2
+            if least:
+                out += np.where(np.abs(b) <= c * S, a - b ** 2 / c, a - 2 * np.abs(b) * S + c * S ** 2)
+            else:
+                out += a + 2 * np.abs(b) * S + c * S ** 2
+    return float(J_lo.min()), float(J_hi.max())
 
 
 def u_tilde_bound_theta(scenario, task_masses=None) -> float:
-    """ut_ub of the theta axis [rad/s^2] (eq 92's bound for the third task
-    axis), the module's derivation carried over to the box's rotation.
+    """ut_ub of the theta axis [rad/s^2] computed from scenario.uncertainty
+    (_theta_bound), coupled to the x, y bounds (given, or computed where
+    the scenario leaves them null; u_tilde_bounds)."""
+    null_xy = scenario.controller.u_tilde_ub is None
+    return float(u_tilde_bounds(scenario, task_masses, compute=(null_xy, null_xy, True))[2])
 
-    The object law's third row asks m_d = I^0 a'_theta (a'_theta eq 3's
-    theta row, with u_theta), I^0 = model_object_inertia(scenario) =
-    Scenario.object_inertia() m^0 / m0; the distributor's moment row makes
-    sum_i r_i x f_di = m_d. The true inertia I_0 is admitted within the
-    object mass error, |I^0 - I_0| <= eps0 I_0 (eps0 applied to the
-    inertia). With a rigid grasp each fingertip moves with the box's
-    material point at its contact, so the part of arm i's force (module
-    docstring, f_arm,i = f_di + M_i (a_i - xdd_i) + dM_i (a_i + g) - ...)
-    that an angular acceleration excites has the moment J_i (alpha_pd -
-    thetadd) + dJ_i alpha_pd about the centre (arm_rotational_inertia: J_i
-    = (e_z x r_i)^T M_i (e_z x r_i), |dJ_i| <= eps_a J_i), alpha_pd =
-    a'_theta + u_theta the rotational part of the arms' commanded
-    accelerations (their loops do not contain u). With tau_ext the
-    torque on the box (|tau_ext| <= uncertainty.disturbance_torque = T):
 
-        (I_0 + J) thetadd = I^0 a'_theta + (J + dJ) alpha_pd + tau_ext,
+def _xy_candidates(scenario, masses, terms):
+    """Axis j's (num_j, den_j) at the admitted plants where the max of
+    num_j / den_j can lie (the vertices of the pieces on which it is
+    linear-fractional in (m0, M_j)), num_j without the coupling's terms.
+    Module docstring for the paper's law; for the augmented object (each
+    arm commanded a', docs/theory.md §12) u does not enter:
 
-    and with thetadd = a'_theta - u~_theta (eq 82), d = I_0 - I^0,
+        (m0 + M) u~ = (d - dM)(a' + g) + f_fric - f_ext,    |a'_j| <= A_j + eta_j + ut_j,
+        ut_ub,j = max [(|d| + eps_a M_j)(A_j + eta_j + g_j) + F_j + 2 f_fric]
+                      / (m0 + M_j - |d| - eps_a M_j)."""
+    u = scenario.uncertainty
+    eps0, eps_a = u.object_mass_error, u.arm_mass_error
+    m_model = scenario.model_object_mass()
+    M_model = sum(np.diag(m) for m in masses)  # M^_0 + M^_1, [x, y]
+    M_lo, M_hi = true_mass_band(M_model, eps_a)
+    A, eta, g = terms.A, terms.eta, terms.g
+    F = np.asarray(u.disturbance_force, float) + 2.0 * u.joint_friction
+    lo, hi = m_model / (1.0 + eps0), m_model / (1.0 - eps0)
+    out = ([], [])
+    for j in range(2):
+        Ms = (M_model[j],) if eps_a == 0.0 else (M_lo[j], M_hi[j])
+        if terms.augmented:
+            for Mj in Ms:
+                for m0 in (lo, hi, m_model):
+                    d = m0 - m_model
+                    num = (abs(d) + eps_a * Mj) * (A[j] + eta[j] + g[j]) + F[j]
+                    out[j].append((num, m0 + Mj - abs(d) - eps_a * Mj))
+            continue
+        # The ratio is linear-fractional in (m0, M) on the pieces cut by
+        # d + M = 0: its max is at the corners of the box of admitted
+        # (m0, M) or where that line crosses the box's edges.
+        for Mj in Ms:
+            for m0 in (lo, hi, min(max(m_model - Mj, lo), hi)):
+                d = m0 - m_model
+                num = (abs(d) + eps_a * Mj) * (A[j] + g[j]) + abs(d + Mj) * eta[j] + F[j]
+                out[j].append((num, m0 + Mj - abs(d + Mj)))
+        for m0 in ((lo, hi) if eps_a > 0.0 else ()):
+            d = m0 - m_model
+            Mj = min(max(-d, M_lo[j]), M_hi[j])
+            num = (abs(d) + eps_a * Mj) * (A[j] + g[j]) + abs(d + Mj) * eta[j] + F[j]
+            out[j].append((num, m0 + Mj - abs(d + Mj)))
+    return out
 
-        u~_theta = [(d - dJ) alpha_pd - (d + J) u_theta - tau_ext] / (I_0 + J),
 
-    the x, y law without gravity. On the sliding surface |alpha_pd| <= A,
-    the largest |thetadd_t| (max_tirt_acceleration's theta axis: eq. 83
-    with controller.orientation's kp, kv run on the orientation path from
-    rest at theta = 0, where the box starts), and |u_theta| <=
-    ut_ub + eta (controller.orientation.eta), so the fixed point is
+def _xy_bounds(scenario, masses, terms, b) -> np.ndarray:
+    """[ut_x, ut_y] at the other axes' bounds b: the max over the admitted
+    plants (_xy_candidates) of (num_j + the turn's terms) / den_j."""
+    bound = np.zeros(2)
+    for j, candidates in enumerate(_xy_candidates(scenario, masses, terms)):
+        extra = terms.xy_extra(j, b)
+        for num, den in candidates:
+            bound[j] = max(bound[j], (num + extra) / den)
+    return bound
 
-        ut_ub = max over I_0, J of [(|d| + eps_a J) A + |d + J| eta + T]
-                                    / (I_0 + J - |d + J|),
 
-    I_0 in [I^0/(1+eps0), I^0/(1-eps0)], J in arm_rotational_inertia_range
-    (the orientations the reference visits). The ratio is linear-fractional
-    in (I_0, J) on each piece cut by d = 0 and d + J = 0, so the max is at
-    a vertex of those pieces: the corners of the box and the lines' ends,
-    which are all evaluated. The denominator is I^0 where d + J >= 0 and
-    2 (I_0 + J) - I^0 > 0 below (eps0 < 1): always finite.
-
-    Covered: the box's inertia error (via eps0), the arms' inertia through
-    the lever arms and its model error eps_a, the torque bound, the theta
-    TIRT's acceleration, eta. Neglected (they are not in the bound):
-    - the moments of the arms' translational force errors through the
-      lever arms: the arms' weight and inertia model errors along the face
-      (dM_i (a_pd + g)), their joint friction f_fric,i and, for arms of
-      different masses, their PD loops' M_i (a_pd - xdd) resisting the
-      box's translation; for two equal arms with equal relative errors
-      these cancel (r_1 = -r_0), otherwise each adds up to (w/2)
-      |eps_a M_i,t (A_y + g) + f_fric| to the moment;
-    - contact points off the centre's height (normal forces' lever arms),
-      the lever arm's change with penetration and with rolling (r theta);
-    - centripetal terms (thetad^2 r_i) and a grasp that is not rigid
-      (contact compliance: the first milliseconds after a step);
-    - it assumes the arms' loops track their contact targets on the
-      rotated face with the theta axis's acceleration alpha_pd (a'_theta +
-      u_theta on the sliding surface, as a_pd for x, y).
-    """
+def _theta_candidates(scenario, masses, terms):
+    """The theta axis's (num, den) at the admitted (I_0, J) where the max
+    of num / den can lie (the vertices of the pieces cut by d = 0 and d +
+    J = 0), num without the translation's terms (_theta_bound)."""
     u = scenario.uncertainty
     eps0, eps_a = u.object_mass_error, u.arm_mass_error
     I_model = model_object_inertia(scenario)
-    J_lo, J_hi = arm_rotational_inertia_range(scenario, task_masses)
-    A = float(max_tirt_acceleration(scenario)[2])
-    eta = scenario.controller.orientation.eta
-    T = u.disturbance_torque
+    J_lo, J_hi = arm_rotational_inertia_range(scenario, masses)
+    A, eta, T = float(terms.A[2]), float(terms.eta[2]), u.disturbance_torque
     lo, hi = I_model / (1.0 + eps0), I_model / (1.0 - eps0)
+    out = []
+    if terms.augmented:
+        for I0 in (lo, hi, I_model):
+            for J in (J_lo, J_hi):
+                d = I0 - I_model
+                out.append(((abs(d) + eps_a * J) * (A + eta) + T, I0 + J - abs(d) - eps_a * J))
+        return out
 
     def clip(v, a, b):
         return min(max(v, a), b)
 
-    bound = 0.0
     for I0 in (lo, hi, I_model, clip(I_model - J_lo, lo, hi), clip(I_model - J_hi, lo, hi)):
         for J in (J_lo, J_hi, clip(I_model - I0, J_lo, J_hi)):
             d = I0 - I_model
-            num = (abs(d) + eps_a * J) * A + abs(d + J) * eta + T
-            bound = max(bound, num / (I0 + J - abs(d + J)))
-    return bound
+            num = (abs(d) * A + eps_a * J * terms.A_arm + abs(d + J) * eta + T
+                   + J * terms.delta)
+            out.append((num, I0 + J - abs(d + J)))
+    return out
+
+
+def _theta_bound(scenario, masses, terms, b) -> float:
+    """ut_ub of the theta axis [rad/s^2] at the x, y bounds b (eq 92's
+    bound for the third task axis), the module's derivation carried over
+    to the box's rotation (docs/theory.md §12).
+
+    The object law's third row asks m_d = I^0 a'_theta (I^0 =
+    model_object_inertia), the distributor's moment row makes sum_i l_i .
+    f_di = m_d (l_i = e_z x r_i, _CouplingTerms), and the true inertia is
+    admitted within |I^0 - I_0| <= eps0 I_0. With a rigid grasp each
+    fingertip moves with the box's material point at its contact, xdd_i =
+    xdd + l_i thetadd, and arm i puts f_arm,i = f_di + M_i (a_i - xdd_i) +
+    dM_i (a_i + g) - f_fric,i on the box, a_i its commanded acceleration.
+    The moment balance I_0 thetadd = sum_i l_i . f_arm,i + tau_ext, with
+    thetadd = a'_theta - u~_theta (eq 82), J = sum_i l_i^T M_i l_i and L =
+    sum_i M_i l_i:
+
+    - the paper's arm law: a_i = a_pd + l_i alpha_arm (each arm its own PD
+      on its contact target with the x, y gains: arm_turn_terms), so a_i -
+      xdd_i = (u + u~)_xy + l_i (u_theta + u~_theta - Delta) and
+
+          (I_0 + J) u~_theta = d alpha_pd - (d + J) u_theta + J Delta
+                               - L . (u + u~)_xy - sum_i l_i . dM_i (a_i + g)
+                               + sum_i l_i . f_fric,i - tau_ext;
+
+    - the augmented object: a_i = a'_xy + l_i a'_theta (the arms commanded
+      the box's a', the orientation's gains and u included), so a_i -
+      xdd_i = u~_xy + l_i u~_theta and
+
+          (I_0 + J) u~_theta = d a'_theta - L . u~_xy - sum_i l_i . dM_i (a_i + g)
+                               + sum_i l_i . f_fric,i - tau_ext,
+
+    d = I_0 - I^0, |dM_i| <= eps_a M_i, |l_i . dM_i l_i| <= eps_a l_i^T M_i
+    l_i. On the sliding surface |alpha_pd| <= A (the theta TIRT's largest
+    acceleration), |u_theta| <= ut + eta, |a'_theta| <= A + eta + ut, and
+    the fixed point is the max over I_0 and J (J over the visited
+    orientations, the contact offsets and the admitted arms:
+    arm_rotational_inertia_range) of
+
+        paper:      [|d| A + eps_a J A_arm + |d + J| eta + T + J Delta + X] / (I_0 + J - |d + J|)
+        augmented:  [(|d| + eps_a J)(A + eta) + T + X] / (I_0 + J - |d| - eps_a J)
+
+    with X the translation's, the weight errors' and friction's moments
+    (_CouplingTerms.theta_extra). Each ratio is linear-fractional in (I_0,
+    J) on the pieces cut by d = 0 and d + J = 0: its max is at a vertex
+    (_theta_candidates). The denominator is I^0 (paper, where d + J >= 0)
+    or about I_0 + J (augmented): the augmented object divides its
+    perturbation by the box's and the arms' whole inertia.
+
+    Left out: centripetal terms (thetad^2 l_i; turn_ramp's |thetad| <=
+    0.053 rad/s gives 3e-4 m/s^2 at the fingertips), the lever's change
+    with penetration, a grasp that is not rigid (the first milliseconds
+    after a step of f_d), and the follower's fingertip error beyond the
+    leader's estimate (its PD on its own joints)."""
+    extra = terms.theta_extra(b)
+    return max(0.0, *((num + extra) / den for num, den in _theta_candidates(scenario, masses, terms)))
+
+
+def _denominators(scenario, masses, terms) -> np.ndarray:
+    """The smallest effective denominator of each axis's bound [x, y,
+    theta] over the admitted plants (_CouplingTerms.loop_gain)."""
+    xy = [min(den for _, den in c) for c in _xy_candidates(scenario, masses, terms)]
+    return np.r_[xy, min(den for _, den in _theta_candidates(scenario, masses, terms))]

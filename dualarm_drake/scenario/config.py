@@ -203,6 +203,12 @@ class ControllerConfig:
     # Mass of the box the controller believes in [kg]; null means the true
     # object.mass.
     model_object_mass: typing.Optional[float] = None
+    # false: the paper's arm law (eq 31), each arm's acceleration its own
+    # PD on the path, which resists u with the arm's whole mass. true: the
+    # augmented object, each arm commanded the box's a' (u and, for a box
+    # free to turn, the orientation law's a'_theta included), so the box
+    # and the arms move as one body under u (docs/theory.md §7, §12).
+    augmented_object: bool = False
     # The orientation axis (used when the box is free to turn).
     orientation: OrientationControllerConfig = field(default_factory=OrientationControllerConfig)
 
@@ -280,6 +286,11 @@ class UncertaintyConfig:
     # Bound on |tau_ext| of the external torque on the box [N m] (theta
     # axis's ut_ub).
     disturbance_torque: float = 0.0
+    # Bound on how far a contact point may sit along its face from the
+    # face's centre line through the box's centre [m] (placement and
+    # slip; the station starts each fingertip on it): the lever arm of
+    # the arms' forces along the normal, in the theta axis's ut_ub.
+    contact_offset: float = 0.0
 
 
 @dataclass

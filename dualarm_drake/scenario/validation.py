@@ -120,6 +120,8 @@ def validate_scenario(s: "Scenario") -> None:
 
     k = s.controller
     _choice("controller.mode", k.mode, MODES)
+    if not isinstance(k.augmented_object, bool):
+        _fail("controller.augmented_object", k.augmented_object, "true or false")
     for key in ("kp", "kv", "B", "C", "eta", "omega_max"):
         _vector(f"controller.{key}", getattr(k, key), check=_positive)
     if k.u_tilde_ub is not None:
@@ -153,10 +155,13 @@ def validate_scenario(s: "Scenario") -> None:
               f"<= 0.5 / control_period = {0.5 / T:g} rad/s (the control "
               "rate cannot realise a faster boundary layer)")
 
-    # ut_ub computed from the bounds (controller/uncertainty.py) takes
-    # |u| <= ut_ub + eta on the sliding surface, which holds when eq 93's
-    # (Kp - C) e + (Kv - B) ed vanishes: Kp = C and Kv = B on that axis.
-    if k.u_tilde_ub is None and k.mode != "off":  # (mode off: u = 0, nothing to assume)
+    # ut_ub computed from the bounds for the paper's arm law
+    # (controller/uncertainty.py) takes |u| <= ut_ub + eta on the sliding
+    # surface, which holds when eq 93's (Kp - C) e + (Kv - B) ed vanishes:
+    # Kp = C and Kv = B on that axis. The augmented object's bound does not
+    # contain u (mode off: u = 0; neither assumes anything of it).
+    assumes_u = k.mode != "off" and not k.augmented_object
+    if k.u_tilde_ub is None and assumes_u:
         for i in range(len(k.kp)):
             for gain, surface in (("kp", "C"), ("kv", "B")):
                 a, b = getattr(k, gain)[i], getattr(k, surface)[i]
@@ -164,19 +169,9 @@ def validate_scenario(s: "Scenario") -> None:
                     _fail(f"controller.{gain}[{i}]", a,
                           f"= controller.{surface}[{i}] ({b}) while controller.u_tilde_ub "
                           "is null (the computed bound assumes |u| <= ut_ub + eta, eq 93 "
-                          "with Kp = C, Kv = B), or give controller.u_tilde_ub")
-    if ko.u_tilde_ub is None and o.rotation == "free":
-        u = s.uncertainty
-        if u.arm_mass_error > 0 or u.joint_friction > 0:
-            # controller/uncertainty.u_tilde_bound_theta leaves out the
-            # moments of the arms' weight errors and joint friction about the
-            # box's centre (docs/theory.md §12): with either declared, the
-            # bound it computes is not one.
-            _fail("controller.orientation.u_tilde_ub", None,
-                  "given while uncertainty.arm_mass_error or uncertainty.joint_friction is "
-                  "> 0 on a box free to turn (the computed theta bound leaves out the moments "
-                  "of the arms' weight errors and joint friction, so it would not bound u~)")
-    if ko.u_tilde_ub is None and o.rotation == "free" and k.mode != "off":
+                          "with Kp = C, Kv = B), or give controller.u_tilde_ub, or set "
+                          "controller.augmented_object: true")
+    if ko.u_tilde_ub is None and o.rotation == "free" and assumes_u:
         for gain, surface in (("kp", "C"), ("kv", "B")):
             a, b = getattr(ko, gain), getattr(ko, surface)
             if a != b:
@@ -184,7 +179,8 @@ def validate_scenario(s: "Scenario") -> None:
                       f"= controller.orientation.{surface} ({b}) while "
                       "controller.orientation.u_tilde_ub is null (the computed bound "
                       "assumes |u| <= ut_ub + eta, eq 93 with Kp = C, Kv = B), or give "
-                      "controller.orientation.u_tilde_ub")
+                      "controller.orientation.u_tilde_ub, or set "
+                      "controller.augmented_object: true")
 
     d = s.distributor
     _choice("distributor.solver", d.solver, SOLVERS)
@@ -218,6 +214,10 @@ def validate_scenario(s: "Scenario") -> None:
     _vector("uncertainty.disturbance_force", u.disturbance_force, check=_nonneg)
     _nonneg("uncertainty.joint_friction", u.joint_friction)
     _nonneg("uncertainty.disturbance_torque", u.disturbance_torque)
+    _nonneg("uncertainty.contact_offset", u.contact_offset)
+    if u.contact_offset >= 0.5 * min(o.size):
+        _fail("uncertainty.contact_offset", u.contact_offset,
+              f"< half the box's smaller side ({0.5 * min(o.size):g} m)")
 
     dist = s.disturbance
     _choice("disturbance.kind", dist.kind, KINDS)

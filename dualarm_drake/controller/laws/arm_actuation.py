@@ -66,19 +66,59 @@ def fingertip_target(reference, grasp_offset, roll=0.0, turning=True):
 
 
 def arm_feedforward(reference, arm_state, *, J, base, grasp_offset, H, g, kp, kv, turning,
-                    roll=0.0):
-    """tau'_i = H_i J_i^-1 [xdd_r,i + Kv (xd_r,i - xd_i) + Kp (x_r,i - x_i)] + g_i
-    (eqs 31, 35 with the PD terms inside H_i J_i^-1; docs/theory.md §7),
+                    roll=0.0, u=None, x_measured=None, orientation_gains=None):
+    """tau'_i = H_i J_i^-1 a_i + g_i (eqs 31, 35 with the PD terms inside
+    H_i J_i^-1; docs/theory.md §7), a_i the arm's commanded fingertip
+    acceleration:
+
+        a_i = xdd_r,i + Kv (xd_r,i - xd_i) + Kp (x_r,i - x_i)          (the paper's)
+
     x_i = J_i q_i + b_i, xd_i = J_i qd_i, and (x_r,i, xd_r,i, xdd_r,i) the
     fingertip target (fingertip_target; turning=False: the box reference
     never turns). reference (9), arm_state = [q_i, qd_i]; kp, kv of the x,
-    y axes; floats, arrays or symbolic."""
+    y axes; floats, arrays or symbolic.
+
+    With u (3, the sliding law's [u_x, u_y, u_theta]) the arm is commanded
+    the box's a' instead (the augmented object, augmented_acceleration):
+    u is subtracted, and on a box free to turn (x_measured, 6, and
+    orientation_gains = (kp_o, kv_o) given) the turn is commanded with the
+    orientation law's gains."""
     J = np.asarray(J, float)
     q, qd = arm_state[:2], arm_state[2:]
     kp, kv = np.asarray(kp, float), np.asarray(kv, float)
     x_r, xd_r, xdd_r = fingertip_target(reference, grasp_offset, roll, turning)
     a = xdd_r + kv * (xd_r - J @ qd) + kp * (x_r - fingertip_position(q, J=J, base=base))
+    if u is not None:
+        a = a + augmented_acceleration(reference, u, x_measured, grasp_offset=grasp_offset,
+                                       roll=roll, kp=kp, kv=kv,
+                                       orientation_gains=orientation_gains)
     return np.asarray(H, float) @ np.linalg.inv(J) @ a + np.asarray(g, float)
+
+
+def augmented_acceleration(reference, u, x_measured=None, *, grasp_offset, roll, kp, kv,
+                           orientation_gains=None):
+    """What the augmented object adds to arm i's paper command a_i
+    (arm_feedforward), so that with a rigid grasp the arm is commanded the
+    box's own acceleration a' (eq 3) carried to its fingertip, a'_xy + l_i
+    a'_theta (docs/theory.md §7):
+
+        -u_xy + l_i [(Kv_o - Kv) (thetad_r - thetad) + (Kp_o - Kp) (theta_r - theta) - u_theta]
+
+    l_i = p_i'(theta) (rolling_offset at the measured theta: the direction
+    a turn moves the fingertip), Kp, Kv the arm's x, y gains (per axis,
+    element-wise), Kp_o, Kv_o the orientation law's. The paper's a_i
+    already holds the turn's PD with the arm's gains, Kp l_i (theta_r -
+    theta) to first order: the bracket turns it into the orientation
+    law's, and subtracts u_theta. Without x_measured (a locked box): -u_xy
+    alone."""
+    add = -np.asarray(u[:2])
+    if x_measured is None:
+        return add
+    kp_o, kv_o = orientation_gains
+    _, lever, _ = rolling_offset(x_measured[2], -np.asarray(grasp_offset, float), roll)
+    turn = ((kv_o - np.asarray(kv, float)) * (reference[5] - x_measured[5])
+            + (kp_o - np.asarray(kp, float)) * (reference[2] - x_measured[2]) - u[2])
+    return add + lever * turn
 
 
 class ArmActuation(Diagram):
@@ -97,7 +137,10 @@ class ArmActuation(Diagram):
     xdd_r,i - xdd_i + Kv (.) + Kp (.) = J_i H_i^-1 J_i^T (f_arm,i - f_di).
 
     Inputs ``reference`` = [x_r, xd_r, xdd_r] (9: [x, y, theta] each),
-    ``arm_state`` = [q_i, qd_i], ``f_d`` = f_di. With ``turning`` the
+    ``arm_state`` = [q_i, qd_i], ``f_d`` = f_di; with ``augmented`` (the
+    augmented object: "locked" for a box that cannot turn, else the
+    orientation law's (kp_o, kv_o)) also ``u`` (3) and, on a box free to
+    turn, ``x_measured`` (6) (arm_feedforward). With ``turning`` the
     fingertip follows its contact point on the turning box
     (fingertip_target), a symbolic formula; else affine (blocks.add_formula). Outputs
     ``tau_prime`` (needs only the reference and the state, so the
@@ -108,15 +151,28 @@ class ArmActuation(Diagram):
     """
 
     def __init__(self, *, J, base, grasp_offset, H, g, kp, kv, turning=False, roll=0.0,
-                 name="arm_actuation"):
+                 augmented=None, name="arm_actuation"):
         super().__init__()
         J = np.asarray(J, float)
         builder = DiagramBuilder()
-        tau_prime = add_formula(
-            builder, f"{name}_tau_prime", [("reference", 9), ("arm_state", 4)], "tau_prime",
-            lambda r, x: arm_feedforward(r, x, J=J, base=base, grasp_offset=grasp_offset,
-                                         H=H, g=g, kp=kp, kv=kv, turning=turning,
-                                         roll=roll))
+        inputs = [("reference", 9), ("arm_state", 4)]
+        common = dict(J=J, base=base, grasp_offset=grasp_offset, H=H, g=g, kp=kp, kv=kv,
+                      turning=turning, roll=roll)
+        if augmented is None:
+            def formula(r, x):
+                return arm_feedforward(r, x, **common)
+        elif augmented == "locked":
+            inputs.append(("u", 3))
+
+            def formula(r, x, u):
+                return arm_feedforward(r, x, u=u, **common)
+        else:
+            inputs += [("u", 3), ("x_measured", 6)]
+
+            def formula(r, x, u, x_m):
+                return arm_feedforward(r, x, u=u, x_measured=x_m, orientation_gains=augmented,
+                                       **common)
+        tau_prime = add_formula(builder, f"{name}_tau_prime", inputs, "tau_prime", formula)
         share = builder.AddNamedSystem(f"{name}_JT", MatrixGain(J.T))
         total = builder.AddNamedSystem(f"{name}_sum", Adder(2, 2))
         builder.Connect(tau_prime.get_output_port(), total.get_input_port(0))
@@ -124,6 +180,8 @@ class ArmActuation(Diagram):
         builder.ExportInput(tau_prime.GetInputPort("reference"), "reference")
         builder.ExportInput(tau_prime.GetInputPort("arm_state"), "arm_state")
         builder.ExportInput(share.get_input_port(), "f_d")
+        for port, _ in inputs[2:]:
+            builder.ExportInput(tau_prime.GetInputPort(port), port)
         builder.ExportOutput(tau_prime.get_output_port(), "tau_prime")
         builder.ExportOutput(total.get_output_port(), "tau_act")
         builder.BuildInto(self)

@@ -97,7 +97,8 @@ class PiecewiseLinearPath:
         n = len(self.waypoints) - 1
         for k, (a, b) in enumerate(zip(self.waypoints[:-1], self.waypoints[1:])):
             ab = b - a
-            s = ((points - a) @ ab) / (ab @ ab)
+            # (a segment of no length, a hold, is its point)
+            s = ((points - a) @ ab) / (ab @ ab) if ab @ ab > 0.0 else np.zeros(len(points))
             s = np.clip(s, -np.inf if k == 0 else 0.0, np.inf if k == n - 1 else 1.0)
             best = np.minimum(best, np.linalg.norm(points - (a + s[:, None] * ab), axis=1))
         return best
@@ -116,22 +117,25 @@ def tirt_step(x_t, xd_t, x_r, xd_r, xdd_r, kp, kv, T):
     return x_t + T * xd_next, xd_next, xdd_t
 
 
-def tirt_accelerations(path: PiecewiseLinearPath, kp, kv, T, duration, x0=None, xd0=None):
-    """xdd_t ([x, y, theta] per row) at every control instant k T <
-    duration of eq. (83) run on ``path`` from the pose x0 and rate xd0
-    (default: at rest at the path's start), by tirt_step, the recursion
-    ReferenceTrajectory runs in C++. kp, kv: per axis (3)."""
+def tirt_run(path: PiecewiseLinearPath, kp, kv, T, duration, x0=None, xd0=None):
+    """Eq. (83) run on ``path`` by tirt_step (the recursion
+    ReferenceTrajectory runs in C++) from the pose x0 and rate xd0 (default:
+    at rest at the path's start), at every control instant k T <
+    duration. Returns (x_t, xd_t, xdd_t, x_r, xd_r), each N x 3 ([x, y,
+    theta] per row): the TIRT's state and acceleration at t_k, and the
+    path there (xdd_r = 0). kp, kv: per axis (3)."""
     kp, kv = np.asarray(kp, float), np.asarray(kv, float)
     x = path(0.0)[0] if x0 is None else np.asarray(x0, float)
     xd = np.zeros(3) if xd0 is None else np.asarray(xd0, float)
     n = int(np.ceil(duration / T - 1e-9))
-    out = np.empty((n, 3))
+    out = np.empty((5, n, 3))
     pp = path.polynomial
     for k in range(n):
         t = k * T
-        x, xd, out[k] = tirt_step(x, xd, pp.value(t).ravel(), pp.EvalDerivative(t, 1).ravel(),
-                                  0.0, kp, kv, T)
-    return out
+        x_r, xd_r = pp.value(t).ravel(), pp.EvalDerivative(t, 1).ravel()
+        out[0, k], out[1, k], out[3, k], out[4, k] = x, xd, x_r, xd_r
+        x, xd, out[2, k] = tirt_step(x, xd, x_r, xd_r, 0.0, kp, kv, T)
+    return tuple(out)
 
 
 class ReferenceTrajectory(Diagram):

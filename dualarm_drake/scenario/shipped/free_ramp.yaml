@@ -33,7 +33,7 @@ controller:
   u_tilde_ub: [1.0, 1.0]
   omega_max: [100.0, 100.0]
   # The theta axis: its TIRT (eq 83), m_d = I0 a'_theta and sliding law;
-  # its ut_ub computed from the bounds (uncertainty.u_tilde_bound_theta:
+  # its ut_ub computed from the bounds (uncertainty.u_tilde_bounds:
   # 4.5 rad/s^2 here, mostly the arms' inertia seen through the lever arms).
   orientation: {kp: 100.0, kv: 20.0, B: 20.0, C: 100.0, eta: 0.5,
                 u_tilde_ub: null, omega_max: 100.0}
