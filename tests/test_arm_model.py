@@ -72,6 +72,7 @@ REVOLUTE = """<?xml version="1.0"?>
     <axis><xyz>0 0 1</xyz></axis></joint>
   <joint name="elbow" type="revolute"><parent>arm0_link1</parent><child>arm0_link2</child>
     <pose relative_to="arm0_link2">0 0 0 0 0 0</pose><axis><xyz>0 0 1</xyz></axis></joint>
+  <frame name="arm0_fingertip" attached_to="arm0_link2"/>
 </model></model></sdf>"""
 
 
@@ -127,14 +128,20 @@ def test_with_a_hessian_not_I_the_optimum_is_the_energys_and_certified():
     in the null space of the force balance lowers the energy."""
     J = _skewed_J()
     limits = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0)
-    qp = EnergyQP(limits, J, solver="active_set")   # the fast path stands down: Clarabel
+    qp = EnergyQP(limits, J, solver="active_set")   # the dense active set, then Clarabel
+    clarabel = EnergyQP(limits, J, solver="clarabel")
     JT = joint_map(J)
-    checked = 0
+    checked, dense = 0, 0
     for f_d, tau in _problems(40, seed=3):
         d = qp.solve(f_d, tau)
         if not d.feasible:
             continue
-        assert d.certified and d.certificate.residual <= 1e-9 and d.method == "clarabel"
+        assert d.certified and d.certificate.residual <= 1e-9
+        assert d.method in ("dense_active_set", "clarabel")
+        dense += d.method == "dense_active_set"
+        # the fast path's forces are Clarabel's, to 1e-9 relative
+        c = clarabel.solve(f_d, tau)
+        np.testing.assert_allclose(d.f, c.f, rtol=0, atol=1e-9 * (1 + np.abs(c.f).max()))
         energy = 0.5 * np.sum((tau + JT @ d.f) ** 2)
         *_, A, lb, ub = qp.problem(f_d, tau)
         for angle in np.linspace(0, 2 * np.pi, 12, endpoint=False):
@@ -144,6 +151,7 @@ def test_with_a_hessian_not_I_the_optimum_is_the_energys_and_certified():
                 assert 0.5 * np.sum((tau + JT @ f2) ** 2) >= energy - 1e-9
         checked += 1
     assert checked >= 30
+    assert dense >= 0.5 * checked  # cold starts (no warm set): measured 27 of 40
 
 
 def test_with_a_hessian_not_I_a_bound_perturbation_moves_the_cost_by_its_dual():

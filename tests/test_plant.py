@@ -115,30 +115,39 @@ def _forces_from_contact_results(plant, results, box_body, tip_bodies, box_geome
     return f
 
 
-@pytest.mark.parametrize("contact_model", ["point", "hydroelastic"])
-def test_fingertip_contact_forces_match_the_contact_results(contact_model):
-    """The diagram's measured fingertip forces (generalized contact forces
-    through -J_i^-T, C++ primitives) equal the per-pair sum of the plant's
-    ContactResults, at rest and while the box is carried."""
+def measured_and_contact_results(s, times):
+    """For each time: (handles, the diagram's measured fingertip forces,
+    the per-pair sum of the plant's ContactResults, the ContactResults),
+    on the closed loop of scenario s advanced to that time."""
     from dualarm_drake.simulation.diagram import build_diagram, set_initial_conditions
-    s = replace(load_scenario("paper_ramp"), **{"contact.model": contact_model,
-                                               "reference.waypoints": [[0.0, 0.0], [0.2, 0.1]],
-                                               "reference.segment_durations": [0.3]})
+    from dualarm_drake.robot.description import fingertip_body_name
     h = build_diagram(s)
     sim = Simulator(h.diagram)
     set_initial_conditions(h, sim.get_mutable_context(), s)
     sim.Initialize()
     plant, ph = h.plant, h.plant_handles
     box = plant.GetBodyByName("box", ph.box).index()
-    tips = [plant.GetBodyByName(f"{a}_link2", m).index() for a, m in zip(("arm0", "arm1"), ph.arms)]
+    tips = [plant.GetBodyByName(fingertip_body_name(a, s), m).index()
+            for a, m in zip(("arm0", "arm1"), ph.arms)]
     port = h.systems["contact"].GetOutputPort("f_contact")
-    for t in (0.0, 0.05, 0.2):
+    for t in times:
         sim.AdvanceTo(t)
         root = sim.get_context()
         measured = port.Eval(h.systems["contact"].GetMyContextFromRoot(root))
         results = plant.get_contact_results_output_port().Eval(plant.GetMyContextFromRoot(root))
-        expected = _forces_from_contact_results(plant, results, box, tips, ph.box_geometry,
-                                                ph.fingertip_geometries)
+        yield (h, root), measured, _forces_from_contact_results(
+            plant, results, box, tips, ph.box_geometry, ph.fingertip_geometries), results
+
+
+@pytest.mark.parametrize("contact_model", ["point", "hydroelastic"])
+def test_fingertip_contact_forces_match_the_contact_results(contact_model):
+    """The diagram's measured fingertip forces (generalized contact forces
+    through -J_i^-T, C++ primitives) equal the per-pair sum of the plant's
+    ContactResults, at rest and while the box is carried."""
+    s = replace(load_scenario("paper_ramp"), **{"contact.model": contact_model,
+                                               "reference.waypoints": [[0.0, 0.0], [0.2, 0.1]],
+                                               "reference.segment_durations": [0.3]})
+    for _, measured, expected, _ in measured_and_contact_results(s, (0.0, 0.05, 0.2)):
         assert expected[0] > 1.0 and expected[2] < -1.0       # both fingertips press
         # measured: equal (point), 3.6e-15 N apart on ~20 N (hydroelastic)
         np.testing.assert_allclose(measured, expected, rtol=0, atol=1e-13)

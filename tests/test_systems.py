@@ -7,6 +7,7 @@ from pydrake.systems.analysis import Simulator
 
 from dualarm_drake.controller.laws.arm_actuation import ArmActuation
 from dualarm_drake.controller.laws.estimator import LeaderObjectEstimator
+from dualarm_drake.robot.arm_model import LinearKinematics
 from dualarm_drake.controller.laws.object_law import ObjectForceLaw
 from dualarm_drake.controller.laws.reference import PiecewiseLinearPath, ReferenceTrajectory, tirt_step
 from dualarm_drake.controller.laws.sliding import BoundaryLayerSlidingController
@@ -142,7 +143,7 @@ def test_object_force_law_eqs_2_3():
 
 def test_leader_estimator():
     d0 = np.array([0.12, 0.0])
-    system = LeaderObjectEstimator(J[0], [-1.0, 0.0], d0)
+    system = LeaderObjectEstimator(LinearKinematics(J[0], np.array([-1.0, 0.0])), d0)
     context = system.CreateDefaultContext()
     system.GetInputPort("arm0_state").FixValue(context, [0.3, 0.9, -0.1, 0.2])
     system.GetInputPort("pose").FixValue(context, [7, 7, 0.0, 7, 7, 0.0])
@@ -154,7 +155,7 @@ def test_leader_estimator_on_a_turning_box():
     """x0 = c0 + R(theta) d0, xd0 = J0 qd0 + thetad S R(theta) d0, theta
     and its rate from the pose sensor; "pose_sensor" reads x, y there too."""
     d0 = np.array([0.12, 0.01])
-    system = LeaderObjectEstimator(J[0], [-1.0, 0.0], d0, turning=True)
+    system = LeaderObjectEstimator(LinearKinematics(J[0], np.array([-1.0, 0.0])), d0, turning=True)
     context = system.CreateDefaultContext()
     pose = np.array([5.0, 6.0, 0.3, 0.7, 0.8, -0.2])
     system.GetInputPort("arm0_state").FixValue(context, [0.3, 0.9, -0.1, 0.2])
@@ -163,7 +164,7 @@ def test_leader_estimator_on_a_turning_box():
     Rd = np.array([c * d0[0] - s * d0[1], s * d0[0] + c * d0[1]])
     expect = np.r_[np.array([-0.1, 0.3]) + Rd, 0.3, np.array([0.2, -0.1]) - 0.2 * np.array([-Rd[1], Rd[0]]), -0.2]
     np.testing.assert_allclose(system.GetOutputPort("x_measured").Eval(context), expect, rtol=1e-14)
-    sensor = LeaderObjectEstimator(J[0], [-1.0, 0.0], d0, source="pose_sensor", turning=True)
+    sensor = LeaderObjectEstimator(LinearKinematics(J[0], np.array([-1.0, 0.0])), d0, source="pose_sensor", turning=True)
     ctx = sensor.CreateDefaultContext()
     sensor.GetInputPort("arm0_state").FixValue(ctx, np.zeros(4))
     sensor.GetInputPort("pose").FixValue(ctx, pose)

@@ -31,12 +31,13 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Multiplexer
 
 from dualarm_drake.blocks import add_affine
 
 from dualarm_drake.controller.design import ControllerDesign, make_energy_qp
 from dualarm_drake.controller.distribution.load_distributor import LoadDistribution
-from dualarm_drake.controller.laws.arm_actuation import ArmActuation
+from dualarm_drake.controller.laws.arm_actuation import ArmActuation, GeneralArmActuation
 from dualarm_drake.controller.laws.estimator import LeaderObjectEstimator
 from dualarm_drake.controller.laws.grasp_matrix import add_contact_geometry
 from dualarm_drake.controller.laws.object_law import ObjectForceLaw
@@ -97,8 +98,9 @@ class Controller(Diagram):
         builder = DiagramBuilder()
         sys = {}
         est = sys["estimator"] = builder.AddSystem(LeaderObjectEstimator(
-            kin[0].J, kin[0].b, d.grasp_offsets[0], source=s.sensors.object_position,
-            turning=d.rotation_free, roll0=d.rolls[0]))
+            kin[0], d.grasp_offsets[0], source=s.sensors.object_position,
+            turning=d.rotation_free, roll0=d.rolls[0], tip_roll0=d.tip_rolls[0],
+            tip_angle0=d.tip_angles0[0]))
         ref = sys["reference"] = builder.AddSystem(
             ReferenceTrajectory(d.path, G["kp"], G["kv"], T, held=d.held_between_instants))
         sl = sys["sliding"] = builder.AddSystem(BoundaryLayerSlidingController(
@@ -118,10 +120,25 @@ class Controller(Diagram):
         sys["contact_geometry"] = geometry.system
         for i, name in enumerate(ARMS):
             a = d.arms[i]
-            sys[f"{name}_actuation"] = builder.AddSystem(ArmActuation(
-                J=a.J, base=a.base, grasp_offset=d.grasp_offsets[i], H=a.H, g=a.g,
-                kp=k.kp, kv=k.kv, turning=d.path.turns, roll=d.rolls[i],
-                augmented=d.augmented, name=f"{name}_actuation"))
+            if a.linear:
+                sys[f"{name}_actuation"] = builder.AddSystem(ArmActuation(
+                    J=a.J, base=a.base, grasp_offset=d.grasp_offsets[i], H=a.H, g=a.g,
+                    kp=k.kp, kv=k.kv, turning=d.path.turns, roll=d.rolls[i],
+                    augmented=d.augmented, name=f"{name}_actuation"))
+            else:
+                sys[f"{name}_actuation"] = builder.AddSystem(GeneralArmActuation(
+                    kinematics=a.kinematics, model=a.model, grasp_offset=d.grasp_offsets[i],
+                    kp=k.kp, kv=k.kv, turning=d.path.turns, roll=d.rolls[i],
+                    augmented=d.augmented, tip_roll=d.tip_rolls[i],
+                    tip_angle0=d.tip_angles0[i], name=f"{name}_actuation"))
+        if dist.leaf.qp.varying_jacobians:
+            # the energy's Hessian blockdiag(J_i(q) J_i(q)^T), each step's
+            jac = builder.AddNamedSystem("jacobians", Multiplexer(
+                [2 * a.kinematics.num_joints for a in d.arms]))
+            for i, name in enumerate(ARMS):
+                builder.Connect(sys[f"{name}_actuation"].GetOutputPort("jacobian"),
+                                jac.get_input_port(i))
+            builder.Connect(jac.get_output_port(), dist.GetInputPort("jacobians"))
 
         # The measured ports, each fanned out to its readers (through the
         # one-period predictor where the station holds them: measurement_
@@ -132,7 +149,7 @@ class Controller(Diagram):
                    for i, (name, port) in enumerate(zip(ARMS, arm_ports))}
         readers[arm_ports[0]].insert(0, est.GetInputPort("arm0_state"))
         readers[pose_port] = [est.GetInputPort("pose")]
-        sizes = {port: 2 * k.J.shape[1] for port, k in zip(arm_ports, kin)}
+        sizes = {port: 2 * k.num_joints for port, k in zip(arm_ports, kin)}
         sizes[pose_port] = 6
         delay = d.measurement_delay
         for port, (first, *rest) in readers.items():

@@ -22,7 +22,7 @@ from dualarm_drake.controller.uncertainty import (model_object_inertia, normal_m
                                                   tangential_margin, u_tilde_bounds)
 from dualarm_drake.controller.arm_design import ArmDesign, arm_designs
 from dualarm_drake.robot.description import ARMS
-from dualarm_drake.robot.grasp_pose import check_reach
+from dualarm_drake.robot.grasp_pose import check_path, check_reach
 from dualarm_drake.scenario.config import Scenario
 from dualarm_drake.scenario.validation import ScenarioError
 
@@ -81,6 +81,12 @@ class ControllerDesign:
             holds its readings: over (t_k, t_(k+1)] the state of t_k), else
             0; the controller predicts its measurements by it
             (controller.measurement_predictor).
+        tip_rolls: for arms whose fingertip turns with its link (revolute
+            arms), how far its centre moves along the face per radian it
+            turns, rolling without slip: -(+r_0), -(-r_1) as rolls, (0, 0)
+            for the paper's (their fingertips never turn).
+        tip_angles0: those fingertips' directions at t = 0 (the measured
+            joints).
         augmented: how the arms are commanded (augmented_arms): None for
             the paper's arm law (eq 31), else the augmented object's
             ("locked", or the orientation law's (kp_o, kv_o) for a box free
@@ -107,6 +113,8 @@ class ControllerDesign:
     paper_g: typing.Optional[typing.List[np.ndarray]]
     measurement_delay: float = 0.0
     augmented: typing.Any = None
+    tip_rolls: typing.Tuple[float, float] = (0.0, 0.0)
+    tip_angles0: typing.Tuple[float, float] = (0.0, 0.0)
 
     @property
     def held_between_instants(self) -> bool:
@@ -137,8 +145,10 @@ def axis_gains(scenario: Scenario) -> typing.Dict[str, np.ndarray]:
             for key in ("kp", "kv", "B", "C", "eta", "omega_max")}
 
 
-def grasp_limits(scenario: Scenario, u_ub, task_masses=None) -> GraspLimits:
-    """The distributor's grasp margins, given ut_ub."""
+def grasp_limits(scenario: Scenario, u_ub, task_masses=None, path_masses=None) -> GraspLimits:
+    """The distributor's grasp margins, given ut_ub (path_masses: each
+    arm's apparent masses along the path, ArmDesign.path_task_masses, over
+    which the margins are taken for arms whose J depends on q)."""
     d = scenario.distributor
     efforts = None
     if scenario.arm0.effort_limit is not None or scenario.arm1.effort_limit is not None:
@@ -148,9 +158,9 @@ def grasp_limits(scenario: Scenario, u_ub, task_masses=None) -> GraspLimits:
         e1 = math.inf if scenario.arm1.effort_limit is None else scenario.arm1.effort_limit
         efforts = [e0, e0, e1, e1]
     margin = (d.tangential_margin if d.tangential_margin is not None
-              else tangential_margin(scenario, task_masses, u_ub[:2], u_ub[2]))
+              else tangential_margin(scenario, path_masses or task_masses, u_ub[:2], u_ub[2]))
     normal = (d.normal_margin if d.normal_margin is not None
-              else normal_margin(scenario, u_ub[:2], task_masses, u_ub[2]))
+              else normal_margin(scenario, u_ub[:2], path_masses or task_masses, u_ub[2]))
     return GraspLimits(mu=scenario.controller_mu(),
                        tangential_margin=tuple(float(m) for m in margin),
                        normal_margin=tuple(float(m) for m in normal),
@@ -168,10 +178,12 @@ def make_energy_qp(scenario: Scenario, limits: typing.Optional[GraspLimits] = No
     arms = arm_designs(scenario) if arms is None else arms
     if limits is None:
         masses = tuple(a.task_mass for a in arms)
-        limits = grasp_limits(scenario, u_tilde_ub(scenario, masses), masses)
+        limits = grasp_limits(scenario, u_tilde_ub(scenario, masses), masses,
+                              tuple(a.path_task_masses for a in arms))
     return EnergyQP(limits, tuple(a.J for a in arms), solver=scenario.distributor.solver,
                     kkt_tolerance=scenario.distributor.kkt_tolerance,
-                    moment_balance=scenario.moment_balance())
+                    moment_balance=scenario.moment_balance(),
+                    varying_jacobians=not all(a.linear for a in arms))
 
 
 def static_hold(scenario: Scenario, qp: typing.Optional[EnergyQP] = None,
@@ -201,14 +213,14 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement,
     outside the arms' reach and effort limits too low to hold the box at
     rest."""
     s = scenario
-    arms = tuple(arm_designs(s) if arms is None else arms)
+    arms = tuple(arm_designs(s, q0=[x[:len(x) // 2] for x in initial.arm_states])
+                 if arms is None else arms)
     kin = tuple(a.kinematics for a in arms)
     check_reach(s, kin, "object.initial_position", list(initial.box_pose[:2]))
-    for i, w in enumerate(s.reference.waypoints):
-        check_reach(s, kin, f"reference.waypoints[{i}]", w)
+    check_path(s, kin)
     masses = tuple(a.task_mass for a in arms)
     u_ub = u_tilde_ub(s, masses)
-    limits = grasp_limits(s, u_ub, masses)
+    limits = grasp_limits(s, u_ub, masses, tuple(a.path_task_masses for a in arms))
     static = static_hold(s, make_energy_qp(s, limits, arms), arms)
     limited = [f"{name}.effort_limit = {getattr(s, name).effort_limit:g}" for name in ARMS
                if getattr(s, name).effort_limit is not None]
@@ -239,7 +251,11 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement,
                if s.object.rotation == "free" else (0.0, 0.0)),
         paper_g=[a.g for a in arms] if s.distributor.paper_tau_prime else None,
         measurement_delay=s.control_period() if slower else 0.0,
-        augmented=augmented_arms(s))
+        augmented=augmented_arms(s),
+        tip_rolls=tuple(0.0 if k.linear else roll for k, roll in zip(
+            kin, (s.arm0.fingertip_radius, -s.arm1.fingertip_radius))),
+        tip_angles0=tuple(0.0 if k.linear else float(k.tip_angle(x[:k.num_joints]))
+                          for k, x in zip(kin, initial.arm_states)))
 
 
 def augmented_arms(scenario: Scenario):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pydrake.symbolic as sym
 
 
@@ -67,3 +68,16 @@ def finite_constant(x) -> bool:
     if type(x) is _FLOAT:
         return -math.inf < x < math.inf
     return True if is_symbolic(x) else math.isfinite(x)
+
+
+def cos_sin(theta):
+    """(cos theta, sin theta) for a float (math), a symbolic expression
+    (pydrake.symbolic) or a numpy array: the one source of R(theta) =
+    [[cos, -sin], [sin, cos]] (arm_actuation.rotate, grasp_matrix.
+    face_frames) and of a planar chain's link directions (robot/
+    planar_chain.py)."""
+    if isinstance(theta, _SYMBOLIC):
+        return sym.cos(theta), sym.sin(theta)
+    if isinstance(theta, float):
+        return math.cos(theta), math.sin(theta)
+    return np.cos(theta), np.sin(theta)

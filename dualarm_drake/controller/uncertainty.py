@@ -368,27 +368,33 @@ def face_margin(scenario, frame, task_masses, u_tilde_ub, u_tilde_ub_theta=0.0):
         alpha = A[2] + eta[2] + u_tilde_ub_theta
     else:
         a, alpha = A[:2], arm_turn_terms(scenario)[0]
+    def vMw(v, M, w):
+        """v . M w, written term by term (M's zeros add exact zeros)."""
+        return (v[0] * M[0, 0] * w[0] + v[0] * M[0, 1] * w[1] + v[1] * M[1, 0] * w[0]
+                + v[1] * M[1, 1] * w[1])
+
     out = []
-    for m in masses:
-        if m[0, 1] != 0.0 or m[1, 0] != 0.0:
-            raise ValueError("face_margin: an arm whose task-space mass couples x and y is "
-                             "not covered by this bound")
-        M = true_mass_band(m, u.arm_mass_error)[1]  # the heaviest admitted arm
+    for arm_masses in masses:
+        # one M per arm, or (an arm whose J depends on q) M at each
+        # configuration along the path: the largest margin of them
         worst = 0.0
-        for theta in thetas:
-            frames = face_frames(float(theta))
-            v, (tx, ty), (nx, ny) = frames[frame], frames[2], frames[0]
-            vx, vy = abs(v[0]), abs(v[1])
-            inertia = vx * M[0, 0] * ub[0] + vy * M[1, 1] * ub[1]
-            if u_tilde_ub_theta:
-                inertia += (half_w * abs(v[0] * M[0, 0] * tx + v[1] * M[1, 1] * ty)
-                            + S * abs(v[0] * M[0, 0] * nx + v[1] * M[1, 1] * ny)) * u_tilde_ub_theta
-            model = u.arm_mass_error * (vx * M[0, 0] * a[0] + vy * M[1, 1] * (a[1] + g))
-            if free and u.arm_mass_error:
-                st, ct = abs(float(np.sin(theta))), abs(float(np.cos(theta)))
-                lev = (half_w * st + S * ct, half_w * ct + S * st)
-                model += u.arm_mass_error * (vx * M[0, 0] * lev[0] + vy * M[1, 1] * lev[1]) * alpha
-            worst = max(worst, inertia + model + (vx + vy) * u.joint_friction)
+        for m in ((arm_masses,) if np.ndim(arm_masses) == 2 else arm_masses):
+            M = true_mass_band(m, u.arm_mass_error)[1]  # the heaviest admitted arm
+            for theta in thetas:
+                frames = face_frames(float(theta))
+                v, t, n = frames[frame], frames[2], frames[0]
+                vx, vy = abs(v[0]), abs(v[1])
+                # |(M v)_j|: |v_x| M_xx, |v_y| M_yy for the paper's diagonal M
+                Mv0, Mv1 = abs(M[0, 0] * v[0] + M[0, 1] * v[1]), abs(M[1, 0] * v[0] + M[1, 1] * v[1])
+                inertia = Mv0 * ub[0] + Mv1 * ub[1]
+                if u_tilde_ub_theta:
+                    inertia += (half_w * abs(vMw(v, M, t)) + S * abs(vMw(v, M, n))) * u_tilde_ub_theta
+                model = u.arm_mass_error * (Mv0 * a[0] + Mv1 * (a[1] + g))
+                if free and u.arm_mass_error:
+                    st, ct = abs(float(np.sin(theta))), abs(float(np.cos(theta)))
+                    lev = (half_w * st + S * ct, half_w * ct + S * st)
+                    model += u.arm_mass_error * (Mv0 * lev[0] + Mv1 * lev[1]) * alpha
+                worst = max(worst, inertia + model + (vx + vy) * u.joint_friction)
         out.append(float(worst))
     return np.array(out)
 

@@ -7,11 +7,40 @@ import typing
 
 import numpy as np
 
-from dualarm_drake.blocks import AffineBlock
+from dualarm_drake.blocks import AffineBlock, formula_block
 from dualarm_drake.controller.laws.grasp_matrix import face_frames
 
 
-def fingertip_contact_forces(J) -> AffineBlock:
+def fingertip_contact_force(tau_c, q, kinematics):
+    """f_arm,i = -J_c,i(q)^-T tau_c,i (2 joints, written out: -adj(J_c^T)
+    tau_c / det J_c), the force fingertip i applies to the box from the
+    arm's generalized contact force at q, J_c the Jacobian of the
+    fingertip's contact point (PlanarChain.contact_jacobian: the force
+    acts there, r_i from the centre of a sphere that turns with its link).
+    Floats or symbolic."""
+    (a, b), (c, d) = kinematics.contact_jacobian(q)  # J_c = [[a, b], [c, d]]
+    det = a * d - b * c
+    return -np.array([d * tau_c[0] - c * tau_c[1], -b * tau_c[0] + a * tau_c[1]]) / det
+
+
+def fingertip_contact_forces(kinematics):
+    """fingertip_contact_forces_linear for the paper's arms (J constant);
+    for arms whose J depends on q a C++ formula block of
+    fingertip_contact_force with the arms' true states as inputs too
+    (``arm0_state``, ``arm1_state``), the station's truth."""
+    if all(k.linear for k in kinematics):
+        return fingertip_contact_forces_linear([k.J for k in kinematics])
+    n0, n1 = (k.num_joints for k in kinematics)
+    return formula_block(
+        "fingertip_contact_forces",
+        [("arm0_contact_forces", n0), ("arm1_contact_forces", n1), ("arm0_state", 2 * n0),
+         ("arm1_state", 2 * n1)], "f_contact",
+        lambda t0, t1, x0, x1: np.concatenate([
+            fingertip_contact_force(t0, x0[:n0], kinematics[0]),
+            fingertip_contact_force(t1, x1[:n1], kinematics[1])]))
+
+
+def fingertip_contact_forces_linear(J) -> AffineBlock:
     """The force each fingertip applies to the box, from the plant's
     generalized contact forces on each arm, in Drake's C++ primitives.
 
@@ -114,6 +143,10 @@ class SlipGauge:
             (face_coordinate; the box starts at theta = 0).
         radii: the fingertips' radii r_i (the rolling term); free box only.
         initial_theta: theta at t = 0.
+        initial_tip_angles: the directions at t = 0 of fingertips that turn
+            with their link (revolute arms: PlanarChain.tip_angle); such a
+            fingertip rolls along the face by -+ r_i (phi_i - phi_i(0)),
+            which is no slip either.
 
     :meth:`for_plant` fills them from a plant.
     """
@@ -124,33 +157,45 @@ class SlipGauge:
     initial_offsets: typing.Tuple[float, float]
     radii: typing.Tuple[float, float] = (0.0, 0.0)
     initial_theta: float = 0.0
+    initial_tip_angles: typing.Tuple[float, float] = (0.0, 0.0)
 
     @property
     def rotation_free(self) -> bool:
         return len(self.box_indices) == 3
 
     @classmethod
-    def for_plant(cls, plant_handles, scenario, tips0, box0) -> "SlipGauge":
+    def for_plant(cls, plant_handles, scenario, tips0, box0, initial_q=None) -> "SlipGauge":
         """The gauge of a plant (station.plant.PlantHandles) whose fingertip
-        centres start at tips0 and the box's centre at box0, theta = 0."""
+        centres start at tips0 and the box's centre at box0, theta = 0
+        (initial_q: each arm's joints at t = 0, where a fingertip turns
+        with its link)."""
         plant, ph = plant_handles.plant, plant_handles
         every = np.arange(plant.num_positions(), dtype=float)
         joints = tuple(tuple(int(k) for k in plant.GetPositionsFromArray(m, every))
                        for m in ph.arms)
         offsets = tuple(float(face_coordinate(np.asarray(tips0[i], float),
                                               np.asarray(box0, float))) for i in range(2))
+        angles = tuple(0.0 if k.linear else float(k.tip_angle(np.asarray(q0, float)))
+                       for k, q0 in zip(ph.kinematics, initial_q)) if initial_q else (0.0, 0.0)
         return cls(kinematics=tuple(ph.kinematics), joint_indices=joints,
                    box_indices=tuple(ph.box_position_indices), initial_offsets=offsets,
                    radii=(float(scenario.arm0.fingertip_radius),
-                          float(scenario.arm1.fingertip_radius)))
+                          float(scenario.arm1.fingertip_radius)),
+                   initial_tip_angles=angles)
 
     def _slip(self, arm_q, box_xy, theta):
         """slip() of each arm's joint positions arm_q[i] (vectors, or
         joints x samples)."""
         tips = [k.fingertip(np.asarray(q, float)) for k, q in zip(self.kinematics, arm_q)]
         if theta is None:
-            return slip(tips, box_xy, None, self.initial_offsets)
-        return slip(tips, box_xy, theta, self.initial_offsets, self.initial_theta, self.radii)
+            out = slip(tips, box_xy, None, self.initial_offsets)
+        else:
+            out = slip(tips, box_xy, theta, self.initial_offsets, self.initial_theta, self.radii)
+        for i, (k, q) in enumerate(zip(self.kinematics, arm_q)):
+            if not k.linear:   # the fingertip's own rolling (its turn with the link)
+                turn = k.tip_angle(np.asarray(q, float)) - self.initial_tip_angles[i]
+                out[i] = out[i] - ROLLING_SIGN[i] * self.radii[i] * turn
+        return out
 
     def from_state(self, x):
         """[slip0, slip1] of the plant's full state vector x."""

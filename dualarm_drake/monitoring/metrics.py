@@ -34,7 +34,7 @@ def collect_logs(handles, root_context) -> dict:
     data = log.data()
     raw = {name: data[rows].T.copy() for name, rows in handles.log_layout.items()}
     kin = handles.plant_handles.kinematics  # the station's arms (the plant's truth)
-    n0, n1 = (k.J.shape[1] for k in kin)
+    n0, n1 = (k.num_joints for k in kin)
     slips = handles.slip.from_instance_states(
         raw["box_state"].T, raw["arm0_state"].T, raw["arm1_state"].T)
     ref, tirt, box = raw["reference"], raw["tirt"], raw["box_state"]

@@ -42,7 +42,8 @@ LOG_KEYS = ("t", "x_ref", "x_t", "x_obj", "q0", "q1", "x_ee0", "x_ee1", "f_conta
 #: Time series it reads when present (else the box is drawn at theta = 0
 #: and the arrows start at tip centre + r_i n_i): theta_obj rotates the box
 #: and its cones, p_contact_i places the arrows.
-OPTIONAL_KEYS = ("theta_obj", "p_contact0", "p_contact1")
+OPTIONAL_KEYS = ("theta_obj", "p_contact0", "p_contact1",
+                 META + "arm_base", META + "base_angle", META + "link_lengths")
 META_KEYS = tuple(META + k for k in ("arm_base_x", "link1_size", "fingertip_radius", "box_size", "mu"))
 #: Most frames one animation may have: PillowWriter holds every frame in
 #: memory (~1 MB each at 800 x 400), so this also guards against a tiny --speed.
@@ -125,9 +126,21 @@ def cone_polygon(point, normal, mu, length):
                      point + length * rotate(-a, normal)[0]])
 
 
+def revolute_joints(L, i, k) -> np.ndarray:
+    """(n + 1) x 2: revolute arm i's base, joints and fingertip at sample
+    k, from its logged q and the log's geometry (planar_chain's formula)."""
+    base, phi = L[META + "arm_base"][i], float(L[META + "base_angle"][i])
+    points = [np.asarray(base, float)]
+    for L_k, q in zip(L[META + "link_lengths"][i], L[f"q{i}"][k]):
+        phi += q
+        points.append(points[-1] + L_k * np.array([math.cos(phi), math.sin(phi)]))
+    return np.array(points)
+
+
 def _extent(L, pad=0.3):
-    pts = np.vstack([L["x_ee0"], L["x_ee1"], L["x_obj"], L["x_ref"],
-                     np.column_stack([L[META + "arm_base_x"], [0.0, 0.0]])])
+    bases = (L[META + "arm_base"] if META + "link_lengths" in L
+             else np.column_stack([L[META + "arm_base_x"], [0.0, 0.0]]))
+    pts = np.vstack([L["x_ee0"], L["x_ee1"], L["x_obj"], L["x_ref"], bases])
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     return pts.min(axis=0) - pad, pts.max(axis=0) + pad
 
@@ -181,8 +194,18 @@ class Scene:
     def _arm(self, ax, i):
         """Rail along y at the base, base block, carriage (joint 1, at
         (base x, q_i1)), rod (link 2, carriage to fingertip; arm 0's drawn
-        wider, as the rods may overlap) and fingertip of arm i."""
+        wider, as the rods may overlap) and fingertip of arm i; a revolute
+        arm (META link_lengths in the log): its base, its links as one
+        line through its joints, and its fingertip."""
         L, c = self.L, ARM_COLORS[i]
+        if META + "link_lengths" in L:
+            base = L[META + "arm_base"][i]
+            if ax is self.ax0:
+                ax.add_patch(patches.Rectangle(base - 0.03, 0.06, 0.06, fc="0.3", zorder=1))
+            return (None, ax.plot([], [], "o-", color=c, lw=4, ms=5, mfc="k", zorder=2)[0],
+                    ax.add_patch(patches.Circle((0, 0), L[META + "fingertip_radius"][i], fc=c,
+                                                ec="k", lw=0.5, zorder=4,
+                                                label=f"arm {i}" if ax is self.ax1 else None)))
         bx, (w, h) = L[META + "arm_base_x"][i], L[META + "link1_size"]
         ax.axvline(bx, color="0.6", lw=2, zorder=0)
         if ax is self.ax0:
@@ -198,6 +221,10 @@ class Scene:
         w, h = L[META + "link1_size"]
         for n, (carriage, rod, tip) in enumerate(self.arms):
             i = n % 2
+            if carriage is None:   # a revolute arm: its joints
+                rod.set_data(*revolute_joints(L, i, k).T)
+                tip.center = L[f"x_ee{i}"][k]
+                continue
             base = np.array([L[META + "arm_base_x"][i], L[f"q{i}"][k, 0]])
             carriage.set_xy(base - [0.5 * w, 0.5 * h])
             rod.set_data(*np.column_stack([base, L[f"x_ee{i}"][k]]))

@@ -123,7 +123,17 @@ def log_metadata(scenario, design) -> dict:
         meta_mu () : the plant's Coulomb friction coefficient contact.mu (eqs 23-24)
     """
     link1 = ET.parse(MODEL_FILE).getroot().find(".//link[@name='arm0_link1']/visual/geometry/box/size")
-    return {f"{META}arm_base_x": np.array([k.b[0] for k in design.kinematics], float),
+    extra = {}
+    if not all(k.linear for k in design.kinematics):
+        # revolute arms (robot/planar_chain.PlanarChain): where their links are
+        #   meta_arm_base (2, 2) [m]: each arm's first joint axis
+        #   meta_base_angle (2,) [rad]: each chain's direction at q = 0
+        #   meta_link_lengths (2, n) [m]
+        extra = {f"{META}arm_base": np.array([k.base for k in design.kinematics], float),
+                 f"{META}base_angle": np.array([k.angle for k in design.kinematics], float),
+                 f"{META}link_lengths": np.array([k.lengths for k in design.kinematics], float)}
+    bases = [k.base[0] if not k.linear else k.b[0] for k in design.kinematics]
+    return {**extra, f"{META}arm_base_x": np.array(bases, float),
             f"{META}link1_size": np.array(link1.text.split()[:2], float),
             f"{META}fingertip_radius": np.array([scenario.arm0.fingertip_radius,
                                                  scenario.arm1.fingertip_radius], float),

@@ -20,7 +20,7 @@ import dataclasses
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from dualarm_drake.robot.description import SCOPE, fingertip_body_name
+from dualarm_drake.robot.description import SCOPE, fingertip_frame_name
 
 
 class ArmModel:
@@ -38,8 +38,7 @@ class ArmModel:
     def __init__(self, plant, name: str):
         self.plant, self.name = plant, name
         self.instance = plant.GetModelInstanceByName(SCOPE + name)
-        self.fingertip_frame = plant.GetBodyByName(fingertip_body_name(name),
-                                                   self.instance).body_frame()
+        self.fingertip_frame = plant.GetFrameByName(fingertip_frame_name(name), self.instance)
         self.num_joints = plant.num_positions(self.instance)
         if plant.num_velocities(self.instance) != self.num_joints:
             raise ValueError(f"{name}: an arm's joints must have one velocity per position")
@@ -137,9 +136,32 @@ class LinearKinematics:
     J: np.ndarray
     b: np.ndarray
 
+    linear = True
+
+    @property
+    def num_joints(self) -> int:
+        return self.J.shape[1]
+
     def fingertip(self, q):
         """fingertip_position(q, J=J, base=b)."""
         return fingertip_position(q, J=self.J, base=self.b)
+
+    def jacobian(self, q) -> np.ndarray:
+        """J, the same at every q."""
+        return self.J
+
+    def contact_jacobian(self, q) -> np.ndarray:
+        """J: a fingertip that never turns moves its contact point with
+        its centre."""
+        return self.J
+
+    def velocity(self, q, qd):
+        """xd = J qd."""
+        return self.J @ qd
+
+    def manipulability(self, q) -> float:
+        """sqrt(det(J J^T)), the same at every q."""
+        return float(np.sqrt(max(np.linalg.det(self.J @ self.J.T), 0.0)))
 
     def joint_positions(self, tip) -> np.ndarray:
         """q with J q + b = tip (J square and invertible)."""

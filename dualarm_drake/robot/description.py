@@ -11,6 +11,7 @@ controller's plant from the station's directives.
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -31,9 +32,18 @@ MEASURED_PORTS = tuple(f"{a}.state_measured" for a in ARMS) + ("box.pose_measure
 ACTUATION_PORTS = tuple(f"{a}.actuation" for a in ARMS)
 
 
-def fingertip_body_name(arm: str) -> str:
-    """The arm's last link, whose frame origin is the fingertip centre."""
-    return f"{arm}_link2"
+def fingertip_body_name(arm: str, scenario=None) -> str:
+    """The arm's last link, which carries the fingertip (link 2 of the
+    paper's arm, whose frame origin is the fingertip centre; a revolute
+    arm's last link, the fingertip at its end)."""
+    if scenario is None or getattr(scenario, arm).kind == "prismatic":
+        return f"{arm}_link2"
+    return f"{arm}_link{len(getattr(scenario, arm).link_lengths)}"
+
+
+def fingertip_frame_name(arm: str) -> str:
+    """The frame at the fingertip centre (on fingertip_body_name's link)."""
+    return f"{arm}_fingertip"
 
 
 def _box_inertia(m, a, b, c):
@@ -107,6 +117,14 @@ def render_model_sdf(scenario, *, arms_only: bool = False) -> str:
     for name in ARMS:
         a = getattr(scenario, name)
         scale = a.model_mass_scale if arms_only else 1.0
+        if a.kind == "revolute":
+            (model,) = [m for m in root.iter("model") if m.get("name") == name]
+            outer = root.find("model")
+            index = list(outer).index(model)
+            outer.remove(model)
+            outer.insert(index, _revolute_arm_model(name, a, scale, model))
+            set_contact(link(fingertip_body_name(name, scenario)).find("collision"))
+            continue
         m1, m2 = scale * a.link1_mass, scale * a.link2_mass
         l1, l2 = link(f"{name}_link1"), link(f"{name}_link2")
         set_inertial(l1, m1, *(0.005 * m1,) * 3)
@@ -123,6 +141,73 @@ def render_model_sdf(scenario, *, arms_only: bool = False) -> str:
                 dynamics = ET.SubElement(joint.find("axis"), "dynamics")
                 ET.SubElement(dynamics, "damping").text = repr(float(a.joint_damping))
     return ET.tostring(root, encoding="unicode")
+
+
+def _revolute_arm_model(name, a, scale, template):
+    """The <model> of a revolute arm (config.ArmConfig kind "revolute"): a
+    planar chain in the x-y plane, link k a body of mass m_k at its
+    midpoint with inertia I_k about z (a thin rod's m L^2 / 12 by
+    default), joint k about z at link k's start (the first at the base),
+    and the fingertip sphere at the last link's end, where the frame
+    fingertip_frame_name sits. At q = 0 the chain points along
+    base_angle. Masses and inertias times ``scale`` (the controller's
+    model); the colours are the template arm's."""
+    colour = template.find(".//visual/material/diffuse").text
+    tip_collision = template.find(".//collision[@name='fingertip']")
+    model = ET.Element("model", {"name": name})
+    c, s = math.cos(a.base_angle), math.sin(a.base_angle)
+    x, y = a.base_position
+    inertias = a.link_inertias or [m * L * L / 12.0 for m, L in zip(a.link_masses, a.link_lengths)]
+    n = len(a.link_lengths)
+    parent = "world"
+    for k, (L, m, inertia) in enumerate(zip(a.link_lengths, a.link_masses, inertias), start=1):
+        link = ET.SubElement(model, "link", {"name": f"{name}_link{k}"})
+        ET.SubElement(link, "pose").text = f"{x!r} {y!r} 0 0 0 {a.base_angle!r}"
+        inertial = ET.SubElement(link, "inertial")
+        ET.SubElement(inertial, "pose").text = f"{0.5 * L!r} 0 0 0 0 0"
+        ET.SubElement(inertial, "mass").text = repr(float(scale * m))
+        izz = float(scale * inertia)
+        box = ET.SubElement(inertial, "inertia")
+        for tag, v in (("ixx", 0.5 * izz), ("iyy", 0.5 * izz), ("izz", izz),
+                       ("ixy", 0.0), ("ixz", 0.0), ("iyz", 0.0)):
+            ET.SubElement(box, tag).text = repr(v)
+        visual = ET.SubElement(link, "visual", {"name": "visual"})
+        ET.SubElement(visual, "pose").text = f"{0.5 * L!r} 0 0 0 0 0"
+        geometry = ET.SubElement(ET.SubElement(visual, "geometry"), "box")
+        ET.SubElement(geometry, "size").text = f"{L!r} 0.03 0.03"
+        ET.SubElement(ET.SubElement(visual, "material"), "diffuse").text = colour
+        joint = ET.SubElement(model, "joint", {"name": f"{name}_joint{k}", "type": "revolute"})
+        ET.SubElement(joint, "parent").text = parent
+        ET.SubElement(joint, "child").text = f"{name}_link{k}"
+        axis = ET.SubElement(joint, "axis")
+        ET.SubElement(axis, "xyz").text = "0 0 1"
+        limit = ET.SubElement(axis, "limit")
+        ET.SubElement(limit, "lower").text = repr(float(a.joint_lower))
+        ET.SubElement(limit, "upper").text = repr(float(a.joint_upper))
+        ET.SubElement(limit, "effort").text = "1e9"
+        if a.joint_damping > 0:
+            ET.SubElement(ET.SubElement(axis, "dynamics"), "damping").text = repr(
+                float(a.joint_damping))
+        parent = f"{name}_link{k}"
+        x, y = x + L * c, y + L * s
+        if k == n:
+            r = a.fingertip_radius
+            for tag, el in (("visual", None), ("collision", tip_collision)):
+                node = ET.SubElement(link, tag, {"name": "fingertip" if tag == "collision"
+                                                 else "fingertip_visual"})
+                ET.SubElement(node, "pose").text = f"{L!r} 0 0 0 0 0"
+                sphere = ET.SubElement(ET.SubElement(node, "geometry"), "sphere")
+                ET.SubElement(sphere, "radius").text = repr(float(r))
+                if el is None:
+                    ET.SubElement(ET.SubElement(node, "material"), "diffuse").text = colour
+                else:
+                    node.append(ET.fromstring(ET.tostring(el.find(
+                        f"{{{DRAKE_NS}}}proximity_properties"))))
+            frame = ET.SubElement(model, "frame", {"name": fingertip_frame_name(name),
+                                                   "attached_to": f"{name}_link{k}"})
+            ET.SubElement(frame, "pose", {"relative_to": f"{name}_link{k}"}).text = \
+                f"{L!r} 0 0 0 0 0"
+    return model
 
 
 def _add_box_theta(root) -> None:

@@ -28,15 +28,86 @@ def joint_positions_for_object(kinematics, scenario, box_xy, penetration=(0.0, 0
     return tuple(k.joint_positions(tip) for k, tip in zip(kinematics, tips))
 
 
-def check_reach(scenario, kinematics, path: str, box_xy) -> None:
-    """Both arms can grasp the box centred at box_xy within their joint
-    limits; ScenarioError naming ``path`` (the scenario field that puts the
-    box there) otherwise."""
-    for name, q in zip(ARMS, joint_positions_for_object(kinematics, scenario, box_xy)):
+#: The spacing of the path's samples for the reach and singularity checks
+#: and the design's apparent masses [m of box travel].
+PATH_SPACING = 0.005
+
+
+def path_points(scenario):
+    """(t, box_xy) samples of the box's reference positions: the start
+    (object.initial_position, t = 0) and each segment of the path at most
+    PATH_SPACING apart, its corners included; t the time along the path
+    the sample is reached."""
+    r = scenario.reference
+    w = np.asarray(r.waypoints, float)
+    out = [(0.0, np.asarray(scenario.object.initial_position, float))]
+    t = float(r.start_time)
+    for k, duration in enumerate(r.segment_durations):
+        n = max(1, int(np.ceil(np.linalg.norm(w[k + 1] - w[k]) / PATH_SPACING)))
+        for s in np.linspace(0.0, 1.0, n + 1):
+            out.append((t + s * duration, w[k] + s * (w[k + 1] - w[k])))
+        t += duration
+    return out
+
+
+def path_samples(scenario, kinematics, i):
+    """Arm i's configurations grasping the level box along path_points
+    (those it can reach; check_path refuses the others)."""
+    out = []
+    for _, box in path_points(scenario):
+        try:
+            out.append(np.asarray(kinematics.joint_positions(
+                fingertip_positions(scenario, box)[i]), float))
+        except ValueError:
+            continue
+    return tuple(out)
+
+
+def check_reach(scenario, kinematics, path: str, box_xy, t=None) -> None:
+    """Both arms can grasp the box centred at box_xy within their reach,
+    their joint limits and, for an arm whose J depends on q, at a
+    manipulability sqrt(det(J J^T)) >= safety.min_manipulability;
+    ScenarioError naming ``path`` (the scenario field that puts the box
+    there), the arm, the time t along the path if given, and the figure
+    otherwise."""
+    where = "" if t is None else f" (at t = {t:.3f} s along the path)"
+    tips = fingertip_positions(scenario, box_xy)
+    for i, (name, kin) in enumerate(zip(ARMS, kinematics)):
         lim = getattr(scenario, name)
+        unit = "m" if kin.linear else "rad"
+        try:
+            q = kin.joint_positions(tips[i])
+        except ValueError as e:
+            raise ScenarioError(f"{path} = {_xy(box_xy)}: must be reachable{where}: {name} "
+                                f"cannot reach it ({e})") from None
         for j, qj in enumerate(q):
             if not lim.joint_lower <= qj <= lim.joint_upper:
                 raise ScenarioError(
-                    f"{path} = {list(box_xy)!r}: must be reachable: {name} joint {j + 1} would "
-                    f"need q = {qj:.3f} m, outside [{lim.joint_lower}, {lim.joint_upper}] "
-                    f"({name}.joint_lower/upper)")
+                    f"{path} = {_xy(box_xy)}: must be reachable{where}: {name} joint {j + 1} "
+                    f"would need q = {qj:.3f} {unit}, outside [{lim.joint_lower}, "
+                    f"{lim.joint_upper}] ({name}.joint_lower/upper)")
+        if not kin.linear:
+            w = kin.manipulability(q)
+            if w < scenario.safety.min_manipulability:
+                raise ScenarioError(
+                    f"{path} = {_xy(box_xy)}: must keep the arms away from a singularity{where}: "
+                    f"{name}'s manipulability sqrt(det(J J^T)) would be {w:.4g} m^2, below "
+                    f"safety.min_manipulability = {scenario.safety.min_manipulability:g}")
+
+
+def check_path(scenario, kinematics) -> None:
+    """check_reach at the start, at every waypoint and, for arms whose J
+    depends on q, along the path (path_points), so that a crossing of a
+    singularity or of the reach between waypoints is caught."""
+    check_reach(scenario, kinematics, "object.initial_position",
+                list(scenario.object.initial_position))
+    if all(k.linear for k in kinematics):
+        for k, w in enumerate(scenario.reference.waypoints):
+            check_reach(scenario, kinematics, f"reference.waypoints[{k}]", w)
+        return
+    for t, box in path_points(scenario)[1:]:   # the waypoints among them
+        check_reach(scenario, kinematics, "reference.waypoints", box, t)
+
+
+def _xy(p) -> str:
+    return repr([float(v) for v in p])

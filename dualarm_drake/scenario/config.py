@@ -66,26 +66,50 @@ class ObjectConfig:
 
 @dataclass
 class ArmConfig:
-    """One arm of two prismatic joints (paper section 4, eqs 29 and 33).
+    """One arm (paper section 4, eqs 29 and 33): the paper's two prismatic
+    joints (kind "prismatic"), or a planar chain of revolute joints
+    (kind "revolute").
 
-    Joint 1 slides along y and carries links 1 and 2; joint 2 slides along x
-    (arm 0: +x, arm 1: -x) and carries link 2, whose fingertip touches the box.
+    Prismatic: joint 1 slides along y and carries links 1 and 2; joint 2
+    slides along x (arm 0: +x, arm 1: -x) and carries link 2, whose
+    fingertip touches the box. Revolute: joints about z at the base and at
+    each link's end, the fingertip at the last link's end.
     """
 
+    # "prismatic" (the paper's arm: link1_mass, link2_mass) or "revolute"
+    # (link_lengths, link_masses, link_inertias, base_position, base_angle,
+    # elbow).
+    kind: str = "prismatic"
+    # revolute: each link's length [m]; their count is the arm's joints (2).
+    link_lengths: typing.Optional[list[float]] = None
+    # revolute: each link's mass [kg], at its midpoint.
+    link_masses: typing.Optional[list[float]] = None
+    # revolute: each link's inertia about z through its midpoint [kg m^2];
+    # null means a thin rod's, m L^2 / 12.
+    link_inertias: typing.Optional[list[float]] = None
+    # revolute: the first joint's axis in the world [x, y] [m].
+    base_position: typing.Optional[list[float]] = None
+    # revolute: the chain's direction at q = 0 [rad] (0: along +x).
+    base_angle: float = 0.0
+    # revolute: the elbow branch of the inverse kinematics that places the
+    # fingertip at the start, "up" (the elbow above the base-fingertip
+    # line) or "down".
+    elbow: str = "up"
     # m_i1, mass of link 1 [kg].
     link1_mass: float = 2.0
     # m_i2, mass of link 2 (the fingertip link) [kg].
     link2_mass: float = 1.0
     # Radius of the spherical fingertip [m].
     fingertip_radius: float = 0.02
-    # Lower and upper limits of both joints' travel [m] (joint coordinates).
+    # Lower and upper limits of every joint's travel [m for prismatic,
+    # rad for revolute] (joint coordinates).
     joint_lower: float = -15.0
     joint_upper: float = 15.0
     # The controller's model of this arm's masses (H_i, g_i of eqs 29-35)
     # is this factor times the true masses.
     model_mass_scale: float = 1.0
     # Viscous friction of each joint in the plant, unknown to the
-    # controller [N s/m].
+    # controller [N s/m, N m s/rad].
     joint_damping: float = 0.0
     # Joint positions [q_i1, q_i2] at the start [m]; null means computed so
     # that the fingertip touches the box pressing the distributor's initial
@@ -342,6 +366,10 @@ class SafetyConfig:
     # lost and the run stops [m]; null disables the stop (slip is still
     # logged).
     max_slip: typing.Optional[float] = 0.01
+    # The least manipulability sqrt(det(J J^T)) [m^2] an arm whose J
+    # depends on q (a revolute arm) may reach: a path that takes one below
+    # it is refused before the run, and a run that does stops.
+    min_manipulability: float = 0.02
     # How often the run is checked for these stops, a non-finite state and
     # a SIGINT [s of simulated time]; null: after every plant step. Between
     # checks the simulator runs in C++; a check costs 150-260 us of CPU

@@ -58,6 +58,25 @@ def _choice(path, value, allowed):
         _fail(path, value, "one of " + ", ".join(repr(a) for a in allowed))
 
 
+def _revolute_arm(name, a) -> None:
+    """A revolute arm's own fields (config.ArmConfig)."""
+    if not isinstance(a.link_lengths, list) or len(a.link_lengths) != 2:
+        _fail(f"{name}.link_lengths", a.link_lengths,
+              "a list of 2 link lengths for a revolute arm (2 joints)")
+    _vector(f"{name}.link_lengths", a.link_lengths, n=2, check=_positive)
+    _vector(f"{name}.link_masses", a.link_masses, n=2, check=_positive)
+    if a.link_inertias is not None:
+        _vector(f"{name}.link_inertias", a.link_inertias, n=2, check=_positive)
+    _vector(f"{name}.base_position", a.base_position, n=2)
+    _finite(f"{name}.base_angle", a.base_angle)
+    _choice(f"{name}.elbow", a.elbow, ("up", "down"))
+    for key in ("joint_lower", "joint_upper"):
+        v = getattr(a, key)
+        _finite(f"{name}.{key}", v)
+        if abs(v) > math.pi:
+            _fail(f"{name}.{key}", v, "in [-pi, pi] rad for a revolute arm")
+
+
 def validate_scenario(s: "Scenario") -> None:
     """Checks every field of s (a config.Scenario); raises ScenarioError
     naming the first bad one."""
@@ -79,8 +98,16 @@ def validate_scenario(s: "Scenario") -> None:
 
     for name in ("arm0", "arm1"):
         a = getattr(s, name)  # a config.ArmConfig
-        _positive(f"{name}.link1_mass", a.link1_mass)
-        _positive(f"{name}.link2_mass", a.link2_mass)
+        _choice(f"{name}.kind", a.kind, ("prismatic", "revolute"))
+        if a.kind == "prismatic":
+            _positive(f"{name}.link1_mass", a.link1_mass)
+            _positive(f"{name}.link2_mass", a.link2_mass)
+            for key in ("link_lengths", "link_masses", "link_inertias", "base_position"):
+                if getattr(a, key) is not None:
+                    _fail(f"{name}.{key}", getattr(a, key), f"null for {name}.kind = prismatic "
+                          "(a revolute arm's field)")
+        else:
+            _revolute_arm(name, a)
         _positive(f"{name}.fingertip_radius", a.fingertip_radius)
         if a.fingertip_radius > 0.5 * min(o.size):
             _fail(f"{name}.fingertip_radius", a.fingertip_radius,
@@ -160,6 +187,18 @@ def validate_scenario(s: "Scenario") -> None:
     # surface, which holds when eq 93's (Kp - C) e + (Kv - B) ed vanishes:
     # Kp = C and Kv = B on that axis. The augmented object's bound does not
     # contain u (mode off: u = 0; neither assumes anything of it).
+    revolute = [n for n in ("arm0", "arm1") if getattr(s, n).kind == "revolute"]
+    if revolute and k.u_tilde_ub is None:
+        _fail("controller.u_tilde_ub", None, f"given for revolute arms ({', '.join(revolute)}: "
+              "the computed bound is derived for arms whose task-space mass is diagonal and "
+              "constant)")
+    if revolute and s.uncertainty.joint_friction > 0:
+        _fail("uncertainty.joint_friction", s.uncertainty.joint_friction,
+              "0 with revolute arms (the grasp margins' friction term is derived for "
+              "prismatic joints)")
+    if revolute and o.rotation == "free":
+        _fail("object.rotation", o.rotation, "locked with revolute arms (a free box on "
+              "revolute arms is not built yet)")
     assumes_u = k.mode != "off" and not k.augmented_object
     if k.u_tilde_ub is None and assumes_u:
         for i in range(len(k.kp)):
@@ -246,6 +285,7 @@ def validate_scenario(s: "Scenario") -> None:
 
     if s.safety.max_slip is not None:
         _positive("safety.max_slip", s.safety.max_slip)
+    _nonneg("safety.min_manipulability", s.safety.min_manipulability)
     if s.safety.check_period is not None:
         _positive("safety.check_period", s.safety.check_period)
         if s.safety.check_period < s.plant.time_step * (1 - 1e-9):

@@ -151,7 +151,7 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
     # The slip gauge's zero: the station's true pose at t = 0 (the design's
     # tips0 and box0 are measured, noise and all), read before the station
     # joins the closed loop.
-    box0, tips0 = station.initial_pose(d.initial_normal_forces)
+    box0, tips0, q0 = station.initial_pose(d.initial_normal_forces)
     builder = DiagramBuilder()
     builder.AddNamedSystem("station", station)
     builder.AddNamedSystem("controller", controller)
@@ -162,11 +162,13 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
         builder.Connect(controller.GetOutputPort(port), station.GetInputPort(port))
 
     ph = station.plant_handles
-    monitors = {"contact": builder.AddSystem(
-        fingertip_contact_forces([k.J for k in ph.kinematics]))}
+    monitors = {"contact": builder.AddSystem(fingertip_contact_forces(ph.kinematics))}
     for i, name in enumerate(ARMS):
         builder.Connect(station.GetOutputPort(f"{name}.generalized_contact_forces"),
                         monitors["contact"].GetInputPort(f"arm{i}_contact_forces"))
+        if not all(k.linear for k in ph.kinematics):
+            builder.Connect(station.GetOutputPort(f"{name}.state"),
+                            monitors["contact"].GetInputPort(f"arm{i}_state"))
 
     def ctrl(port):
         return controller.GetOutputPort(port)
@@ -212,7 +214,7 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
     diagram = builder.Build()
     diagram.set_name("dual_arm_cooperative_manipulator")
     systems = {**station.systems, **controller.systems, **monitors}
-    gauge = SlipGauge.for_plant(ph, s, tips0, box0)
+    gauge = SlipGauge.for_plant(ph, s, tips0, box0, q0)
     return DiagramHandles(diagram=diagram, station=station, controller=controller, design=d,
                           systems=systems, logger=logger, log_layout=layout, slip=gauge)
 

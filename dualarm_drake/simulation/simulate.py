@@ -145,8 +145,10 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interr
                  consolidate=None):
     """The run's check, called every check_period(scenario): ends the run,
     with a reason, on a SIGINT, a non-finite plant state (naming the system
-    it came from), a lost grasp (slip beyond safety.max_slip) or an
-    infeasible grasp (distributor.on_infeasible = stop). It reads state
+    it came from), a lost grasp (slip beyond safety.max_slip), an arm near
+    a singularity (a revolute arm's manipulability below
+    safety.min_manipulability) or an infeasible grasp
+    (distributor.on_infeasible = stop). It reads state
     only (no port evaluation): a non-finite command reaches the plant's
     state one step later, and the distributor refuses non-finite inputs
     itself. The times in its reasons are those of the first bad sample
@@ -159,6 +161,11 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interr
     max_slip = scenario.safety.max_slip
     stop_infeasible = scenario.distributor.on_infeasible == "stop"
     diagram = handles.diagram
+    # arms whose J depends on q, and their joints in the plant's state: a
+    # run stops where one nears a singularity (the plant's truth)
+    min_manipulability = scenario.safety.min_manipulability
+    revolute = [(k, j) for k, j in zip(handles.plant_handles.kinematics, slip.joint_indices)
+                if not k.linear]
     isfinite = math.isfinite
 
     def monitor(root_context):
@@ -182,6 +189,13 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interr
                     return EventStatus.ReachedTermination(
                         diagram, f"grasp lost at t = {t:.3f} s: arm {i} slipped "
                                  f"{value:+.4f} m (safety.max_slip = {max_slip} m)")
+        for i, (kin, joints) in enumerate(revolute):
+            w = kin.manipulability([x[j] for j in joints])
+            if w < min_manipulability:
+                return EventStatus.ReachedTermination(
+                    diagram, f"near a singularity at t = {t:.3f} s: arm {i}'s manipulability "
+                             f"{w:.4g} m^2 fell below safety.min_manipulability = "
+                             f"{min_manipulability:g}")
         if stop_infeasible and dist.infeasible_steps(root_context):
             first = dist.first_infeasible_time(root_context)
             return EventStatus.ReachedTermination(

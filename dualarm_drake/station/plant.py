@@ -32,6 +32,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from dualarm_drake.robot.arm_model import ArmModel
 from dualarm_drake.robot.description import ARMS, SCOPE, fingertip_body_name, render_model_sdf
+from dualarm_drake.robot.planar_chain import arm_kinematics
 from dualarm_drake.robot.grasp_pose import fingertip_positions, joint_positions_for_object
 from dualarm_drake.scenario.validation import ScenarioError
 
@@ -61,7 +62,7 @@ class PlantHandles:
     box_position_indices: tuple = ()
     box_velocity_indices: tuple = ()
     arm_models: tuple = ()  # ArmModel of each arm on this plant
-    kinematics: tuple = ()  # their LinearKinematics (the paper's arms)
+    kinematics: tuple = ()  # their kinematics (LinearKinematics, PlanarChain)
 
 
 def add_plant(builder, scenario) -> PlantHandles:
@@ -79,7 +80,7 @@ def add_plant(builder, scenario) -> PlantHandles:
     box = plant.GetModelInstanceByName(SCOPE + "box")
     arms = tuple(plant.GetModelInstanceByName(SCOPE + a) for a in ARMS)
     tips = tuple(plant.GetCollisionGeometriesForBody(
-        plant.GetBodyByName(fingertip_body_name(a), m))[0] for a, m in zip(ARMS, arms))
+        plant.GetBodyByName(fingertip_body_name(a, scenario), m))[0] for a, m in zip(ARMS, arms))
     box_geom = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("box", box))[0]
     free = scenario.object.rotation == "free"
     joints = [plant.GetJointByName(n, box) for n in BOX_JOINTS[scenario.object.rotation]]
@@ -89,10 +90,7 @@ def add_plant(builder, scenario) -> PlantHandles:
     order = plant.GetPositionsFromArray(box, np.arange(plant.num_positions(), dtype=float))
     assert [int(k) for k in order] == list(q_box), (order, q_box)
     models = tuple(ArmModel(plant, a) for a in ARMS)
-    try:
-        kinematics = tuple(m.linear_kinematics() for m in models)
-    except ValueError as e:
-        raise ScenarioError(f"the station's arms: must be arms of prismatic joints ({e})") from None
+    kinematics = tuple(arm_kinematics(scenario, a, m) for a, m in zip(ARMS, models))
     return PlantHandles(plant, scene_graph, box, arms, tips, box_geom,
                         rotation_free=free, box_position_indices=q_box,
                         box_velocity_indices=v_box, arm_models=models,

@@ -135,17 +135,18 @@ class Station(Diagram):
                 context.SetDiscreteState(system.get_input_port().Eval(context))
 
     def initial_pose(self, normal_forces):
-        """(box centre, fingertip centres) of the robot at rest pressing
-        normal_forces (set_initial_state): the simulator's truth at t = 0,
-        for the monitors (the slip gauge's zero)."""
+        """(box centre, fingertip centres, joint positions) of the robot at
+        rest pressing normal_forces (set_initial_state): the simulator's
+        truth at t = 0, for the monitors (the slip gauge's zero)."""
         context = self.CreateDefaultContext()
         self.set_initial_state(context, normal_forces)
         box = np.array(self.GetOutputPort("box.state").Eval(context)[:2], float)
-        tips = []
+        tips, joints = [], []
         for name, kin in zip(ARMS, self.plant_handles.kinematics):
             x = self.GetOutputPort(f"{name}.state").Eval(context)
-            tips.append(kin.fingertip(np.asarray(x[:kin.J.shape[1]], float)))
-        return box, tuple(tips)
+            joints.append(np.asarray(x[:kin.num_joints], float))
+            tips.append(kin.fingertip(joints[-1]))
+        return box, tuple(tips), tuple(joints)
 
     def set_random_state(self, root_context, generator) -> None:
         """Seeds the sensors' noise from ``generator`` (a RandomGenerator),

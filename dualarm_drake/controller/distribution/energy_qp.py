@@ -45,7 +45,7 @@ from pydrake.solvers import (ClarabelSolver, MathematicalProgram, OsqpSolver,
 
 from dualarm_drake.controller.distribution.certificate import (EFFORT_ROWS, GRASP_ROWS, active_set_index,
                                                active_set_vector)
-from dualarm_drake.controller.distribution.fast_qp import ActiveSetQP, LineQP
+from dualarm_drake.controller.distribution.fast_qp import ActiveSetQP, DenseActiveSetQP, LineQP
 from dualarm_drake.controller.generic import maximum
 from dualarm_drake.controller.laws.grasp_matrix import face_frames, moment_row
 from dualarm_drake.controller.distribution.kkt import (NO_CERTIFICATE, Certificate, detect_active,
@@ -236,7 +236,7 @@ class EnergyQP:
 
     def __init__(self, limits: GraspLimits, J, *, solver: str = "clarabel",
                  kkt_tolerance: float = 1e-8, infeasible_weight: float = 1e6,
-                 moment_balance: bool = False):
+                 moment_balance: bool = False, varying_jacobians: bool = False):
         if solver not in SOLVERS:
             raise ValueError(f"solver = {solver!r}: must be one of {SOLVERS}")
         self.limits = limits
@@ -255,7 +255,14 @@ class EnergyQP:
         #: (fast_qp, warm_start) and kkt_certificate's Q = None are
         #: written for: they serve only then.
         self.Q = self.J_block @ JT
-        self.identity_hessian = bool(np.array_equal(self.Q, np.eye(4)))
+        #: The arms' joint counts, and whether their Jacobians depend on q
+        #: (revolute arms): then each step brings its own J_i (step_data's
+        #: jacobians), hence its own Hessian, linear term and effort rows,
+        #: and J above is only the static hold's.
+        self.joints = tuple(Ji.shape[1] for Ji in self.J)
+        self.varying_jacobians = bool(varying_jacobians)
+        self.identity_hessian = (bool(np.array_equal(self.Q, np.eye(4)))
+                                 and not self.varying_jacobians)
         A, lb, ub, names = grasp_rows(limits)
         self._effort_rows = ()
         if limits.effort_limits is not None:
@@ -303,6 +310,9 @@ class EnergyQP:
         fast = solver == "active_set" and self.identity_hessian
         self._fast = ActiveSetQP(A, tol=self.tol) if fast else None
         self._line = LineQP(len(names), tol=self.tol) if fast and moment_balance else None
+        #: Any other Hessian's certified fast path (revolute arms).
+        self._dense = (DenseActiveSetQP(tol=self.tol)
+                       if solver == "active_set" and not self.identity_hessian else None)
         #: kkt_certificate's Q: None (I) where the Hessian is I.
         self._Q_rows = None if self.identity_hessian else self.Q.tolist()
         self._relaxed = None
@@ -338,7 +348,7 @@ class EnergyQP:
         return lb, ub
 
     def step_data(self, f_d, tau_prime, cost_tau_prime=None, min_normal=None, grasp=None,
-                  m_d=0.0) -> tuple:
+                  m_d=0.0, jacobians=None) -> tuple:
         """This step's data (b, beq, lb, ub, A, Aeq) (STEP_DATA) in plain
         floats, the one source every solver reads:
 
@@ -356,7 +366,15 @@ class EnergyQP:
         (grasp_matrix.py), LEVEL_GRASP when not given; m_d [N m] is read
         only with the moment balance. Raises NonFiniteInput for a NaN or
         infinite f_d, tau_prime, grasp or (with the moment balance) m_d.
+
+        jacobians (J_0 and J_1 row by row) where they depend on q
+        (varying_jacobians): the step then has its own Hessian, appended
+        as a seventh entry Q (rows of 4), and its own linear term and
+        effort rows, and A is always given (varying_step_data).
         """
+        if jacobians is not None:
+            return self.varying_step_data(f_d, tau_prime, cost_tau_prime, min_normal, grasp,
+                                          m_d, jacobians)
         fd = f_d if type(f_d) is list else [float(v) for v in f_d]
         tp = tau_prime if type(tau_prime) is list else [float(v) for v in tau_prime]
         # A sum of finite floats is finite unless it overflows; only then
@@ -384,25 +402,65 @@ class EnergyQP:
         return (b, fd + [m_d], lb, ub, rows,
                 FORCE_ROWS + (tuple(float(v) for v in moment_row(grasp)),))
 
+    def varying_step_data(self, f_d, tau_prime, cost_tau_prime, min_normal, grasp, m_d,
+                          jacobians) -> tuple:
+        """step_data of arms whose Jacobians J_i(q) are this step's
+        (jacobians: J_0, J_1 row by row): b = [J_0 tau'_0; J_1 tau'_1], Q =
+        blockdiag(J_i J_i^T), the effort rows blockdiag(J_i^T) (the energy of
+        eq 41 and the rows |tau'_i + J_i^T f_di| <= limit at this q). Returns
+        (b, beq, lb, ub, A, Aeq, Q), A and Q as rows of 4."""
+        J = [float(v) for v in jacobians]
+        if not all(map(math.isfinite, J)):
+            raise NonFiniteInput(f"LoadDistributor: non-finite input J = {J}")
+        n0 = self.joints[0]
+        J0 = np.array(J[:2 * n0]).reshape(2, n0)
+        J1 = np.array(J[2 * n0:]).reshape(2, self.joints[1])
+        JT = joint_map((J0, J1))
+        tp = [float(v) for v in tau_prime]
+        cost = np.array(tp if cost_tau_prime is None else cost_tau_prime, float)
+        b = (JT.T @ cost).tolist()
+        fd = [float(v) for v in f_d]
+        if not all(map(math.isfinite, fd + tp)):
+            raise NonFiniteInput(f"LoadDistributor: non-finite input f_d = {fd}, tau' = {tp}")
+        lb, ub = self.row_bounds(tp, min_normal)
+        theta = 0.0 if grasp is None else float(grasp[4])
+        if not math.isfinite(theta):
+            raise NonFiniteInput(f"LoadDistributor: non-finite input theta = {theta}")
+        effort = tuple(tuple(r) for r in JT.tolist()) if self._effort_rows else ()
+        rows = grasp_row_coefficients(self.limits.mu_eff, theta,
+                                      self.limits.friction_constraints) + effort
+        Q = tuple(tuple(r) for r in (JT.T @ JT).tolist())
+        if not self.moment_balance:
+            return (b, fd, lb, ub, rows, None, Q)
+        if grasp is None:
+            grasp = LEVEL_GRASP
+        return (b, fd + [float(m_d)], lb, ub, rows,
+                FORCE_ROWS + (tuple(float(v) for v in moment_row(grasp)),), Q)
+
     def bounds(self, tau_prime, min_normal=None):
         """Row bounds (lb, ub) as numpy arrays (see row_bounds)."""
         lb, ub = self.row_bounds([float(v) for v in tau_prime], min_normal)
         return np.array(lb), np.array(ub)
 
-    def problem(self, f_d, tau_prime, min_normal=None, cost_tau_prime=None, grasp=None, m_d=0.0):
+    def problem(self, f_d, tau_prime, min_normal=None, cost_tau_prime=None, grasp=None, m_d=0.0,
+                jacobians=None):
         """(Q, b, Aeq, beq, A, lb, ub) of this step, numpy (step_data); A
         is self.A itself (the same object) when the rows are not turned."""
-        return self._numpy(self.step_data(f_d, tau_prime, cost_tau_prime, min_normal, grasp, m_d))
+        return self._numpy(self.step_data(f_d, tau_prime, cost_tau_prime, min_normal, grasp, m_d,
+                                          jacobians))
 
     def _numpy(self, step):
         b, beq, lb, ub = (np.array(v, float) for v in step[:4])
         A = self.A if step[4] is None else np.array(step[4], float)
         Aeq = self.Aeq if step[5] is None else np.array(step[5], float)
-        return self.Q, b, Aeq, beq, A, lb, ub
+        Q = self.Q if len(step) < 7 else np.array(step[6], float)
+        return Q, b, Aeq, beq, A, lb, ub
 
     # ------------------------------------------------------------ solving
     def _fast_solve(self, step, warm_side):
         """The fast path's certified Solution of a step, or None."""
+        if self._dense is not None:
+            return self._dense.solve(*self._numpy(step), warm_side)
         b, beq, lb, ub, A, Aeq = step
         if Aeq is None:
             return self._fast.solve(b, beq, lb, ub, warm_side, A)
@@ -414,7 +472,7 @@ class EnergyQP:
         (f (4), side (m), certificate, feasible, certified, refined).
         warm_side is the previous step's active set (the fast path's warm
         start)."""
-        if self._fast is not None:
+        if self._fast is not None or self._dense is not None:
             found = self._fast_solve(step, warm_side)
             if found is not None:
                 return found.f, found.side, found.certificate, True, True, False
@@ -422,7 +480,7 @@ class EnergyQP:
         return d.f.tolist(), d.side.tolist(), d.certificate, d.feasible, d.certified, d.refined
 
     def solve(self, f_d, tau_prime, cost_tau_prime=None, min_normal=None,
-              warm_side=None, grasp=None, m_d=0.0) -> Distribution:
+              warm_side=None, grasp=None, m_d=0.0, jacobians=None) -> Distribution:
         """Distributes f_d (a Distribution, in full). tau_prime (4) sets the
         effort rows; the cost's tau' is cost_tau_prime if given (the paper's
         eq. 46), else tau_prime; min_normal (2) raises each fingertip's
@@ -430,32 +488,40 @@ class EnergyQP:
         load_distributor.LoadDistributor); grasp (5, grasp_matrix.GRASP)
         turns the rows and, with the moment balance, sets G, whose moment
         row balances m_d (step_data)."""
-        return self._solve(self.step_data(f_d, tau_prime, cost_tau_prime, min_normal, grasp, m_d),
-                           warm_side)
+        return self._solve(self.step_data(f_d, tau_prime, cost_tau_prime, min_normal, grasp, m_d,
+                                          jacobians), warm_side)
 
     def solve_problem(self, data, warm_side=None) -> Distribution:
         """Solves explicit numpy data (Q, b, Aeq, beq, A, lb, ub) as given
-        by problem() (e.g. with one bound moved); Q is self.Q, Aeq [I2 I2]
-        or, with the moment balance, a grasp matrix G."""
-        _, b, Aeq, beq, A, lb, ub = data
+        by problem() (e.g. with one bound moved); Q is self.Q (or, with
+        varying_jacobians, the step's own), Aeq [I2 I2] or, with the moment
+        balance, a grasp matrix G."""
+        Q, b, Aeq, beq, A, lb, ub = data
         rows = None if A is self.A else tuple(tuple(r) for r in np.asarray(A, float).tolist())
         eq = None if not self.moment_balance else tuple(tuple(r) for r in Aeq.tolist())
-        return self._solve((b.tolist(), beq.tolist(), lb.tolist(), ub.tolist(), rows, eq),
-                           warm_side)
+        step = (b.tolist(), beq.tolist(), lb.tolist(), ub.tolist(), rows, eq)
+        if Q is not self.Q:
+            step += (tuple(tuple(r) for r in np.asarray(Q, float).tolist()),)
+        return self._solve(step, warm_side)
 
     def _solve(self, step, warm_side) -> Distribution:
-        if self._fast is not None:
+        if self._fast is not None or self._dense is not None:
             found = self._fast_solve(step, warm_side)
             if found is not None:
                 f = found.f
                 b = step[0]
+                if self._dense is not None:
+                    Q = self._numpy(step)[0]
+                    fv = np.array(f)
+                    cost, method = float(0.5 * fv @ Q @ fv + np.dot(b, fv)), "dense_active_set"
+                else:
+                    cost = (0.5 * (f[0] * f[0] + f[1] * f[1] + f[2] * f[2] + f[3] * f[3])
+                            + b[0] * f[0] + b[1] * f[1] + b[2] * f[2] + b[3] * f[3])
+                    method = "active_set" if step[5] is None else "line"
                 return Distribution(
                     f=np.array(f), y_eq=np.array(found.y_eq), y=np.array(found.y),
                     side=np.array(found.side), certificate=found.certificate, feasible=True,
-                    certified=True, refined=False,
-                    method="active_set" if step[5] is None else "line",
-                    cost=(0.5 * (f[0] * f[0] + f[1] * f[1] + f[2] * f[2] + f[3] * f[3])
-                          + b[0] * f[0] + b[1] * f[1] + b[2] * f[2] + b[3] * f[3]),
+                    certified=True, refined=False, method=method, cost=cost,
                     row_names=self.row_names, f_d=np.array(step[1]))
         return self._solve_program(step)
 
@@ -463,7 +529,8 @@ class EnergyQP:
         Q, b, Aeq, beq, A, lb, ub = data
         cert = kkt_certificate(b.tolist(), beq.tolist(), A.tolist(), lb.tolist(), ub.tolist(),
                                f.tolist(), y_eq.tolist(), y.tolist(),
-                               Aeq=Aeq.tolist() if self.moment_balance else None, Q=self._Q_rows)
+                               Aeq=Aeq.tolist() if self.moment_balance else None,
+                               Q=self._Q_rows if Q is self.Q else Q.tolist())
         if side is None:
             side = detect_active(A, lb, ub, f, y, 1e-9 * (1 + np.max(np.abs(beq))))
         return Distribution(f=f, y_eq=y_eq, y=y, side=side, certificate=cert,

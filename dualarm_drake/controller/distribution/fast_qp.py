@@ -83,7 +83,10 @@ from __future__ import annotations
 import math
 import typing
 
-from dualarm_drake.controller.distribution.kkt import Certificate, kkt_certificate
+import numpy as np
+
+from dualarm_drake.controller.distribution.kkt import (Certificate, kkt_certificate,
+                                                        solve_on_active_set)
 
 _INF = math.inf
 #: A pair of rows is dependent when |det D_W| <= _PARALLEL |d_i| |d_k|.
@@ -509,3 +512,73 @@ class LineQP:
         if not certificate.residual <= self.tol:
             return None
         return Solution(f, y_eq, y, side, certificate, 1)
+
+
+class DenseActiveSetQP:
+    """The distributor's QP with any Hessian Q (blockdiag(J_i J_i^T) of arms
+    whose Jacobians depend on q, revolute arms) and any equality (the force
+    rows, or the moment balance's G): a primal active-set method on numpy's
+    dense KKT solves, warm started from the previous step's active set.
+
+        minimise    1/2 f^T Q f + b^T f
+        subject to  Aeq f = beq,   lb <= A f <= ub
+
+    Loop: hold the working set's rows at their bounds and solve the KKT
+    equations (kkt.solve_on_active_set: [[Q, -G^T], [G, 0]], G = [Aeq;
+    A_W]); drop the row whose multiplier has the most wrong sign (s_j y_j
+    < 0) if any, else add the most violated row, until neither remains.
+    In steady motion the previous step's set is the answer, and one KKT
+    solve (a 6 x 6 system) and the certificate are the whole step. The
+    returned solution carries kkt.kkt_certificate with this Q and is
+    returned only when its residual is at most tol; a singular working
+    set, a cycle or the iteration limit return None, and the caller falls
+    back to Clarabel: correctness never rests on the loop.
+    """
+
+    def __init__(self, tol=1e-8, max_iterations=30):
+        self.tol = float(tol)
+        self.max_iterations = int(max_iterations)
+
+    def solve(self, Q, b, Aeq, beq, A, lb, ub, warm_side=None) -> typing.Optional[Solution]:
+        """The certified Solution of the numpy data, or None."""
+        m = len(lb)
+        side = np.zeros(m, dtype=int)
+        if warm_side is not None:
+            for j, s in enumerate(warm_side):
+                s = int(round(s))
+                if (s > 0 and np.isfinite(lb[j])) or (s < 0 and np.isfinite(ub[j])):
+                    side[j] = s
+        scale = 1.0 + max(float(np.max(np.abs(b))), float(np.max(np.abs(beq))))
+        eps = _LOOP_EPS * scale
+        seen = set()
+        for iteration in range(1, self.max_iterations + 1):
+            key = tuple(side.tolist())
+            if key in seen:
+                return None
+            seen.add(key)
+            sol = solve_on_active_set(Q, b, Aeq, beq, A, lb, ub, side)
+            if sol is None:
+                return None
+            f, y_eq, y = sol
+            wrong = side * y
+            j = int(np.argmin(wrong)) if m else 0
+            if m and wrong[j] < -eps:
+                side[j] = 0
+                continue
+            Af = A @ f
+            low, up = lb - Af, Af - ub
+            low[side != 0], up[side != 0] = -np.inf, -np.inf
+            p_low, p_up = int(np.argmax(low)), int(np.argmax(up))
+            if max(low[p_low], up[p_up]) > eps:
+                if low[p_low] >= up[p_up]:
+                    side[p_low] = 1
+                else:
+                    side[p_up] = -1
+                continue
+            cert = kkt_certificate(b.tolist(), beq.tolist(), A.tolist(), lb.tolist(), ub.tolist(),
+                                   f.tolist(), y_eq.tolist(), y.tolist(), Aeq=Aeq.tolist(),
+                                   Q=Q.tolist())
+            if not cert.residual <= self.tol:
+                return None
+            return Solution(f.tolist(), y_eq.tolist(), y.tolist(), side.tolist(), cert, iteration)
+        return None

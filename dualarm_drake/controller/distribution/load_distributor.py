@@ -72,9 +72,29 @@ _PREVIOUS_SIZE = sum(n for _, n in PREVIOUS)
 #: previous step.
 PACKED_INPUT = (("f_d", 2), ("m_d", 1), ("tau_prime0", 2), ("tau_prime1", 2), ("grasp", 5),
                 ("previous", _PREVIOUS_SIZE))
+#: The part a distributor of arms whose Jacobians depend on q adds before
+#: ``previous``: J_0 (2 x n_0) and J_1 (2 x n_1), row by row
+#: (EnergyQP.varying_jacobians).
+JACOBIANS = "jacobians"
+
+
+def packed_input(qp: EnergyQP):
+    """The packed input's layout of a distributor of ``qp``: PACKED_INPUT,
+    with the arms' Jacobians (JACOBIANS) before ``previous`` where they
+    depend on q."""
+    if not qp.varying_jacobians:
+        return PACKED_INPUT
+    return PACKED_INPUT[:-1] + ((JACOBIANS, 2 * sum(qp.joints)),) + PACKED_INPUT[-1:]
+
+
+def _starts(layout):
+    """Where each part of a packed layout starts."""
+    return dict(zip((name for name, _ in layout),
+                    itertools.accumulate((n for _, n in layout), initial=0)))
+
+
 #: Where each part of the packed input starts.
-_IN = dict(zip((name for name, _ in PACKED_INPUT),
-               itertools.accumulate((n for _, n in PACKED_INPUT), initial=0)))
+_IN = _starts(PACKED_INPUT)
 #: Layout of the ``statistics`` output (run-long counters kept in the
 #: Context, so none is lost to a coarse log period).
 STATISTICS = ("steps", "infeasible_steps", "uncertified_steps", "refined_steps",
@@ -137,17 +157,21 @@ class LoadDistributor(LeafSystem):
         self._paper_g = None if paper_g is None else [float(v) for v in np.concatenate(paper_g)]
         self._release = None if release_rate is None else float(release_rate) * float(period)
         self._index = active_set_index(qp.row_names)
+        self.layout = packed_input(qp)
+        _IN = _starts(self.layout)
         previous = _IN["previous"]
         #: Where the previous step's forces [f_d0; f_d1] start (f_d0x, f_d1x
         #: give the squeeze), and its active set's entries of the QP's rows,
         #: in the packed input.
         self._f0x = previous
         self._warm = operator.itemgetter(*(previous + 4 + i for i in self._index))
-        self._tau_prime = slice(_IN["tau_prime0"], _IN["tau_prime0"] + 4)
+        self._tau_prime = slice(_IN["tau_prime0"], _IN["tau_prime0"] + sum(qp.joints))
         self._grasp = slice(_IN["grasp"], _IN["grasp"] + 5)
         self._theta = _IN["grasp"] + 4
         self._m_d = _IN["m_d"]
-        self._input = self.DeclareVectorInputPort("packed", sum(n for _, n in PACKED_INPUT))
+        self._jacobians = (slice(_IN[JACOBIANS], _IN[JACOBIANS] + 2 * sum(qp.joints))
+                           if qp.varying_jacobians else None)
+        self._input = self.DeclareVectorInputPort("packed", sum(n for _, n in self.layout))
         self.DeclareVectorOutputPort("packed", sum(n for _, n in PACKED_OUTPUT), self._calc)
 
     def distribute(self, v) -> typing.List[float]:
@@ -158,7 +182,8 @@ class LoadDistributor(LeafSystem):
             floor = squeeze(v[self._f0x:self._f0x + 4], v[self._theta]) - self._release
             min_normal = (floor, floor)
         step = self.qp.step_data(v[0:2], v[self._tau_prime], self._paper_g, min_normal,
-                                 v[self._grasp], v[self._m_d])
+                                 v[self._grasp], v[self._m_d],
+                                 None if self._jacobians is None else v[self._jacobians])
         f, side, c, feasible, certified, refined = self.qp.solve_step(step, self._warm(v))
         active = active_set_vector(self._index, side)
         defined_x, defined_y = chi_defined(v[0], v[1])
@@ -318,7 +343,7 @@ class LoadDistribution(Diagram):
         #: the Python leaf's.
         self.warm_start = None
         if (compiled_warm_start and qp.solver_name == "active_set" and qp.identity_hessian
-                and not qp.moment_balance
+                and not qp.varying_jacobians and not qp.moment_balance
                 and not rows_turn):
             self.warm_start = WarmStart(qp, paper_g=leaf._paper_g, release=leaf._release,
                                         expected=initial_side)
@@ -330,7 +355,8 @@ class LoadDistribution(Diagram):
 
         b = DiagramBuilder()
         b.AddNamedSystem("energy_qp", leaf)
-        mux = b.AddNamedSystem("pack_inputs", Multiplexer([n for _, n in PACKED_INPUT]))
+        layout = leaf.layout
+        mux = b.AddNamedSystem("pack_inputs", Multiplexer([n for _, n in layout]))
         nan = b.AddNamedSystem("not_yet", ConstantVectorSource([math.nan]))
         status = _CERT["status"].start
         outputs, start = {}, 0
@@ -348,9 +374,9 @@ class LoadDistribution(Diagram):
         stats = b.AddNamedSystem("run_statistics", _run_statistics(period))
         self._stats = stats
 
-        for i, (name, _) in enumerate(PACKED_INPUT[:-1]):
+        for i, (name, _) in enumerate(layout[:-1]):
             b.ExportInput(mux.get_input_port(i), name)
-        b.Connect(hold.get_output_port(), mux.get_input_port(len(PACKED_INPUT) - 1))
+        b.Connect(hold.get_output_port(), mux.get_input_port(len(layout) - 1))
         b.Connect(mux.get_output_port(), leaf.get_input_port())
         applied = leaf.get_output_port()
         if self.warm_start is not None:

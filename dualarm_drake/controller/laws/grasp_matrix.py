@@ -112,7 +112,7 @@ def grasp_matrix(grasp) -> np.ndarray:
 def _contact_geometry_block(radii, kinematics, turning):
     """(inputs, fn) of the ContactGeometry formula."""
     radii = (float(radii[0]), float(radii[1]))
-    n0, n1 = (k.J.shape[1] for k in kinematics)
+    n0, n1 = (k.num_joints for k in kinematics)
 
     def fn(x0, x1, x):
         theta = x[2] if turning else 0.0

@@ -1,0 +1,192 @@
+"""The kinematics of a planar chain of revolute joints about z (a revolute
+arm, config.ArmConfig kind "revolute"), in closed form:
+
+    phi_k = phi_0 + q_1 + ... + q_k           (link k's direction)
+    p(q)  = b + sum_k L_k (cos phi_k, sin phi_k)
+    J(q)  = dp/dq:  column j = sum_(k >= j) L_k (-sin phi_k, cos phi_k)
+    Jd qd = -sum_k L_k (cos phi_k, sin phi_k) (qd_1 + ... + qd_k)^2
+
+with b the first joint's axis (base_position) and phi_0 the chain's direction
+at q = 0 (base_angle). Written once, generic over floats, numpy arrays of
+samples and pydrake symbolic expressions (arm_actuation.cos_sin), so the
+controller's C++ blocks (the estimator, the contact geometry, tau_act =
+tau' + J^T f_d) and the monitors read the same formula; robot/arm_model.py's
+ArmModel reads the same quantities off a MultibodyPlant, and the two agree
+to rounding (tests/test_arm_model.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from dualarm_drake.controller.generic import cos_sin
+from dualarm_drake.scenario.validation import ScenarioError
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanarChain:
+    """A planar chain's kinematics (module docstring).
+
+    Args:
+        base: the first joint's axis b in the world [x, y] [m].
+        angle: phi_0, the chain's direction at q = 0 [rad].
+        lengths: the links' lengths L_k [m].
+        elbow: the inverse kinematics' branch of a 2-link chain, +1 "up"
+            (the elbow above the line from the base to the fingertip, in
+            the world) or -1 "down".
+        radius: the fingertip sphere's radius r [m].
+        side: +1 for a fingertip pressing along +x (arm 0, the box's left
+            face), -1 along -x (arm 1): the face normal n = side e_x of a
+            level box (contact_jacobian).
+    """
+
+    base: tuple
+    angle: float
+    lengths: tuple
+    elbow: float = 1.0
+    radius: float = 0.0
+    side: float = 1.0
+
+    linear = False
+
+    @property
+    def num_joints(self) -> int:
+        return len(self.lengths)
+
+    def _directions(self, q):
+        """(cos phi_k, sin phi_k) of each link."""
+        phi = self.angle
+        out = []
+        for k in range(self.num_joints):
+            phi = phi + q[k]
+            out.append(cos_sin(phi))
+        return out
+
+    def fingertip(self, q):
+        """p(q) [x, y]; q of n, or n x N samples (a 2 x N result)."""
+        x, y = self.base[0], self.base[1]
+        for L, (c, s) in zip(self.lengths, self._directions(q)):
+            x, y = x + L * c, y + L * s
+        return np.array([x, y])
+
+    def jacobian(self, q) -> np.ndarray:
+        """J(q) (2 x n)."""
+        cols, sx, sy = [], 0.0, 0.0
+        for L, (c, s) in reversed(list(zip(self.lengths, self._directions(q)))):
+            sx, sy = sx - L * s, sy + L * c
+            cols.append((sx, sy))
+        cols.reverse()
+        return np.array([[c[0] for c in cols], [c[1] for c in cols]])
+
+    def contact_jacobian(self, q) -> np.ndarray:
+        """J_c(q) (2 x n): the Jacobian of the fingertip's point at its
+        contact with a level box's face, c + r n (n = side e_x): the
+        sphere turns with its link (phi = phi_0 + sum q), so that point
+        moves at J qd + (e_z x r n) phi_d, J_c = J + side r e_y [1 ... 1].
+        A force f at the contact loads the joints with J_c^T f, not J^T
+        f: the two differ by the moment r n x f of the tangential force
+        about the sphere's centre (docs/theory.md §7)."""
+        J = self.jacobian(q)
+        return np.array([list(J[0]), [v + self.side * self.radius for v in J[1]]])
+
+    def velocity(self, q, qd):
+        """xd = J(q) qd."""
+        return self.jacobian(q) @ np.asarray(qd)
+
+    def jdot_qdot(self, q, qd):
+        """Jd(q, qd) qd, the fingertip's acceleration at qdd = 0."""
+        ax, ay, w = 0.0, 0.0, 0.0
+        for k, (L, (c, s)) in enumerate(zip(self.lengths, self._directions(q))):
+            w = w + qd[k]
+            ax, ay = ax - L * c * w * w, ay - L * s * w * w
+        return np.array([ax, ay])
+
+    def tip_angle(self, q):
+        """phi_n = phi_0 + q_1 + ... + q_n, the last link's (and its
+        fingertip sphere's) direction: a sphere that turns with its link
+        rolls along a face it touches (docs/theory.md §7)."""
+        phi = self.angle
+        for k in range(self.num_joints):
+            phi = phi + q[k]
+        return phi
+
+    def tip_rate(self, qd):
+        """d phi_n / dt = qd_1 + ... + qd_n."""
+        w = 0.0
+        for k in range(self.num_joints):
+            w = w + qd[k]
+        return w
+
+    def manipulability(self, q) -> float:
+        """sqrt(det(J J^T)) (|det J| for 2 joints)."""
+        J = np.asarray(self.jacobian(np.asarray(q, float)), float)
+        return float(math.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+
+    def reach(self):
+        """(r_min, r_max): the distances from the base the fingertip can
+        take (2 links: |L1 - L2|, L1 + L2)."""
+        L1, L2 = self.lengths
+        return abs(L1 - L2), L1 + L2
+
+    def joint_positions(self, tip) -> np.ndarray:
+        """q with p(q) = tip on the chain's elbow branch (2 links, closed
+        form). Raises ValueError for a tip out of reach."""
+        if self.num_joints != 2:
+            raise ValueError("PlanarChain.joint_positions: a chain of 2 links")
+        L1, L2 = self.lengths
+        dx, dy = float(tip[0]) - self.base[0], float(tip[1]) - self.base[1]
+        d2 = dx * dx + dy * dy
+        c2 = (d2 - L1 * L1 - L2 * L2) / (2.0 * L1 * L2)
+        if not -1.0 <= c2 <= 1.0:
+            lo, hi = self.reach()
+            raise ValueError(f"the fingertip at {math.sqrt(d2):.4f} m from the base is out of "
+                             f"reach [{lo:.4f}, {hi:.4f}] m")
+        best = None
+        for q2 in (math.acos(c2), -math.acos(c2)):
+            q1 = math.atan2(dy, dx) - math.atan2(L2 * math.sin(q2), L1 + L2 * math.cos(q2))
+            # the elbow's side of the base-fingertip line, > 0 above it
+            ex, ey = L1 * math.cos(q1), L1 * math.sin(q1)
+            side = (dx * ey - dy * ex) * (1.0 if dx >= 0.0 else -1.0)
+            if best is None or self.elbow * side > self.elbow * best[0]:
+                best = (side, q1, q2)
+        _, q1, q2 = best
+        return np.array([_wrap(q1 - self.angle), q2])
+
+    def task_mass(self, H, q) -> np.ndarray:
+        """M(q) = (J H^-1 J^T)^-1, the fingertip's apparent mass at q."""
+        J = np.asarray(self.jacobian(np.asarray(q, float)), float)
+        return np.linalg.inv(J @ np.linalg.solve(np.asarray(H, float), J.T))
+
+
+def _wrap(a: float) -> float:
+    """a in (-pi, pi]."""
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def arm_kinematics(scenario, name, model):
+    """Arm ``name``'s kinematics: LinearKinematics off its ArmModel
+    ``model`` for the paper's prismatic arm, PlanarChain of its config for
+    a revolute one, checked against the model at its probe configurations
+    (a chain whose fingertip does not move as declared in the x-y plane is
+    refused: ScenarioError, one line)."""
+    a = getattr(scenario, name)
+    if a.kind == "prismatic":
+        try:
+            return model.linear_kinematics()
+        except ValueError as e:
+            raise ScenarioError(f"{name}: must be an arm of prismatic joints ({e})") from None
+    chain = PlanarChain(base=tuple(float(v) for v in a.base_position),
+                        angle=float(a.base_angle),
+                        lengths=tuple(float(v) for v in a.link_lengths),
+                        elbow=1.0 if a.elbow == "up" else -1.0,
+                        radius=float(a.fingertip_radius), side=1.0 if name == "arm0" else -1.0)
+    for q in model.probe_configurations():
+        if model.num_joints != chain.num_joints or not (
+                np.allclose(model.fingertip(q), chain.fingertip(q), rtol=0, atol=1e-12)
+                and np.allclose(model.jacobian(q), chain.jacobian(q), rtol=0, atol=1e-12)):
+            raise ScenarioError(f"{name}: its joints must move the fingertip in the x-y plane "
+                                "as a planar chain about z (the model's fingertip differs)")
+    return chain

@@ -1,0 +1,214 @@
+"""Revolute arms (arm*.kind: revolute): the paper's method with J_i(q),
+H_i(q), C_i(q, qd) qd and g_i(q) read off the controller plant, against
+hand-derived two-link formulas, the plant's own contact results, Clarabel on
+the run's logged problems, and the figures of merit of revolute_ramp."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from dualarm_drake.cli import EXIT_BAD_INPUT, main
+from dualarm_drake.controller.arm_design import arm_designs
+from dualarm_drake.controller.design import make_energy_qp
+from dualarm_drake.robot.controller_plant import controller_arm_models
+from dualarm_drake.robot.planar_chain import arm_kinematics
+from dualarm_drake.scenario.config import ScenarioError, load_scenario, replace
+from dualarm_drake.simulation.diagram import build_diagram
+from dualarm_drake.simulation.simulate import simulate
+
+from test_plant import measured_and_contact_results
+
+G = 9.81
+
+
+def two_link(q, qd, *, L, m, I, base, angle):
+    """(p, J, Jd qd, H, C qd, g) of a two-link planar arm by hand: links of
+    lengths L, masses m at their midpoints, inertias I about them, the
+    first joint at base, the chain along angle at q = 0, gravity -y."""
+    (L1, L2), (m1, m2), (I1, I2) = L, m, I
+    l1, l2 = 0.5 * L1, 0.5 * L2
+    p1, p12 = angle + q[0], angle + q[0] + q[1]
+    c1, s1, c12, s12 = math.cos(p1), math.sin(p1), math.cos(p12), math.sin(p12)
+    p = np.array([base[0] + L1 * c1 + L2 * c12, base[1] + L1 * s1 + L2 * s12])
+    J = np.array([[-L1 * s1 - L2 * s12, -L2 * s12], [L1 * c1 + L2 * c12, L2 * c12]])
+    w1, w12 = qd[0], qd[0] + qd[1]
+    Jdqd = np.array([-L1 * c1 * w1 ** 2 - L2 * c12 * w12 ** 2, -L1 * s1 * w1 ** 2 - L2 * s12 * w12 ** 2])
+    c2, s2 = math.cos(q[1]), math.sin(q[1])
+    H = np.array([[I1 + m1 * l1 ** 2 + I2 + m2 * (L1 ** 2 + l2 ** 2 + 2 * L1 * l2 * c2),
+                   I2 + m2 * (l2 ** 2 + L1 * l2 * c2)],
+                  [I2 + m2 * (l2 ** 2 + L1 * l2 * c2), I2 + m2 * l2 ** 2]])
+    h = m2 * L1 * l2 * s2
+    Cqd = np.array([-h * (2 * qd[0] * qd[1] + qd[1] ** 2), h * qd[0] ** 2])
+    g = np.array([(m1 * l1 + m2 * L1) * G * c1 + m2 * l2 * G * c12, m2 * l2 * G * c12])
+    return p, J, Jdqd, H, Cqd, g
+
+
+def test_the_arm_model_is_the_two_link_formulas():
+    """Forward kinematics, J(q), Jd qd (planar_chain and the plant), H(q),
+    C(q, qd) qd and g(q) (the controller plant, arm0's masses scaled 1.1,
+    arm1 pointing along -x) equal the hand formulas at random q, qd, to
+    1e-12."""
+    s = load_scenario("revolute_ramp", ["arm0.model_mass_scale=1.1"])
+    rng = np.random.default_rng(4)
+    for i, (name, model) in enumerate(zip(("arm0", "arm1"), controller_arm_models(s))):
+        a = getattr(s, name)
+        chain = arm_kinematics(s, name, model)
+        scale = a.model_mass_scale
+        masses = [scale * v for v in a.link_masses]
+        inertias = [v * L * L / 12.0 for v, L in zip(masses, a.link_lengths)]
+        for _ in range(20):
+            q, qd = rng.uniform(-3, 3, 2), rng.uniform(-2, 2, 2)
+            p, J, Jdqd, H, Cqd, g = two_link(q, qd, L=a.link_lengths, m=masses, I=inertias,
+                                             base=a.base_position, angle=a.base_angle)
+            for got, want in ((chain.fingertip(q), p), (model.fingertip(q), p),
+                              (chain.jacobian(q), J), (model.jacobian(q), J),
+                              (chain.jdot_qdot(q, qd), Jdqd), (model.jdot_qdot(q, qd), Jdqd),
+                              (model.mass_matrix(q), H), (model.bias(q, qd), Cqd),
+                              (model.gravity(q), g)):
+                np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+            assert chain.manipulability(q) == pytest.approx(abs(np.linalg.det(J)), abs=1e-12)
+            np.testing.assert_allclose(chain.fingertip(chain.joint_positions(p)), p, atol=1e-12)
+
+
+def test_the_contact_jacobian_is_the_contact_points_own():
+    """J_c(q) = J + side r e_y [1 1] is the plant's Jacobian of the
+    fingertip sphere's point at its contact with the level box's face
+    (centre + r n, n = +-e_x), to 1e-12: the force f_di acts there."""
+    s = load_scenario("revolute_ramp")
+    h = build_diagram(s)
+    plant, ph = h.plant, h.plant_handles
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(5)
+    for i, (name, model) in enumerate(zip(("arm0", "arm1"), ph.arm_models)):
+        chain = ph.kinematics[i]
+        frame = model.fingertip_frame
+        for _ in range(10):
+            q = rng.uniform(-3, 3, 2)
+            plant.SetPositions(context, ph.arms[i], q)
+            R = frame.CalcPoseInWorld(context).rotation().matrix()
+            n = np.array([chain.side, 0.0, 0.0])
+            Jv = plant.CalcJacobianTranslationalVelocity(
+                context, JacobianWrtVariable.kV, frame, R.T @ (chain.radius * n),
+                plant.world_frame(), plant.world_frame())
+            cols = model._v
+            np.testing.assert_allclose(chain.contact_jacobian(q), Jv[:2, cols], rtol=0, atol=1e-12)
+
+
+def test_measured_contact_forces_are_the_contact_results():
+    """-J_c^-T tau_c (the diagram's monitor, C++) against the plant's
+    ContactResults pair by pair on revolute arms, at rest and moving. The
+    monitor takes the force's point at the sphere's surface, c + r n; Drake's
+    point contact applies it inside the penetration delta, at c + (r -
+    delta / 2) n, and a sphere that turns with its link feels the
+    difference as the tangential force's moment f_t delta / 2: 1e-4 of the
+    force (measured 3.3e-3 N on 31 N). With the lever r - delta / 2 (delta
+    from the contact results) the two agree to 1e-5 N (measured 4.6e-6 N)."""
+    import dataclasses
+    from dualarm_drake.monitoring.grasp import fingertip_contact_force
+    s = replace(load_scenario("revolute_ramp"), **{"duration": 0.3})
+    for (h, root), measured, expected, results in measured_and_contact_results(
+            s, (0.0, 0.05, 0.25)):
+        plant, ph = h.plant, h.plant_handles
+        assert expected[0] > 1.0 and expected[2] < -1.0
+        np.testing.assert_allclose(measured, expected, rtol=0, atol=2e-4 * np.abs(expected).max())
+        pc = plant.GetMyContextFromRoot(root)
+        depth = {}
+        for k in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(k)
+            depth[0 if info.contact_point()[0] < 0 else 1] = info.point_pair().depth
+        for i in (0, 1):
+            tau = plant.get_generalized_contact_forces_output_port(ph.arms[i]).Eval(pc)
+            q = plant.GetPositions(pc, ph.arms[i])
+            kin = dataclasses.replace(ph.kinematics[i], radius=ph.kinematics[i].radius
+                                      - 0.5 * depth[i])
+            np.testing.assert_allclose(fingertip_contact_force(tau, q, kin),
+                                       expected[2 * i:2 * i + 2], rtol=0, atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def revolute_ramp():
+    return simulate(scenario=load_scenario("revolute_ramp"), figures=False)
+
+
+def test_revolute_ramp_carries_the_box(revolute_ramp):
+    """The issue's figures: final error, cross-track error after the first
+    second and slip below 1 mm, the grasp held with 0 infeasible steps,
+    every step certified to 1e-8, the steady contact force within 1 % of
+    the desired."""
+    S = revolute_ramp.summary
+    assert S["status"] == "completed" and S["grasp_held"]
+    assert S["infeasible_steps"] == 0 and S["uncertified_steps"] == 0
+    assert S["kkt_residual_max"] <= 1e-12                  # measured 1.7e-16 (<= 1e-8 asked)
+    assert S["final_position_error"] < 6.5e-4              # measured 0.32 mm (< 1 mm asked)
+    assert S["cross_track_error_max"] < 5e-4               # measured 0.26 mm (< 1 mm asked)
+    assert S["slip_max"] < 6.6e-4                          # measured 0.33 mm (< 1 mm asked)
+    assert S["contact_force_error_ss_rel"] < 0.01          # measured 0.76 % (< 1 % asked)
+    assert S["friction_margin_min_all"] > 0.28             # measured 0.57
+    assert max(S["u_tilde_ratio"][:2]) < 0.5               # measured 0.12, 0.23
+
+
+def test_on_the_logged_problems_the_forces_are_clarabels(revolute_ramp):
+    """Each logged step's QP rebuilt from the log (f_d, tau', J_c(q) of the
+    logged joints, the squeeze floor of the previous step's forces):
+    Clarabel's certified forces equal the applied ones to 1e-9 relative."""
+    from dualarm_drake.controller.distribution.energy_qp import EnergyQP
+    from dualarm_drake.controller.laws.grasp_matrix import squeeze
+    run, s = revolute_ramp, revolute_ramp.scenario
+    L, d = run.logs, run.handles.design
+    qp = make_energy_qp(s, d.limits, d.arms)
+    clarabel = EnergyQP(qp.limits, qp.J, solver="clarabel", kkt_tolerance=qp.tol,
+                        varying_jacobians=True)
+    release = s.distributor.squeeze_release_rate * d.control_period
+    kin = d.kinematics
+    worst, n = 0.0, 0
+    for k in range(1, len(L["t"]), 25):
+        J = np.concatenate([np.asarray(kin[0].contact_jacobian(L["q0"][k]), float).ravel(),
+                            np.asarray(kin[1].contact_jacobian(L["q1"][k]), float).ravel()])
+        previous = np.r_[L["f_d0"][k - 1], L["f_d1"][k - 1]]
+        floor = squeeze(previous.tolist(), 0.0) - release
+        c = clarabel.solve(L["f_d"][k], L["tau_prime"][k], min_normal=(floor, floor),
+                           jacobians=J)
+        assert c.certified
+        applied = np.r_[L["f_d0"][k], L["f_d1"][k]]
+        worst = max(worst, np.max(np.abs(c.f - applied)) / (1 + np.max(np.abs(applied))))
+        n += 1
+    assert n >= 190 and worst < 1e-9, worst
+
+
+@pytest.mark.parametrize("setting, arm, figure", [
+    # straight up, beyond arm 1's reach (no manipulability floor: near
+    # full stretch it would refuse first)
+    (["reference.waypoints=[[0.0, 0.0], [0.0, 1.1]]", "safety.min_manipulability=0"],
+     "arm1", "reach"),
+    # towards arm 1's base: its elbow folds (|sin q2| -> 0) before the
+    # fingertip reaches the base
+    (["reference.waypoints=[[0.0, 0.0], [0.42, 0.15]]"], "arm1", "manipulability"),
+])
+def test_a_path_through_a_singularity_or_out_of_reach_is_refused(tmp_path, capsys, setting,
+                                                                arm, figure):
+    """Refused before the run in one line that names the arm, the time
+    along the path and the figure; exit 2, nothing written."""
+    out = tmp_path / "o"
+    code = main(["run", "revolute_ramp", "--out", str(out)] + [a for v in setting
+                                                             for a in ("--set", v)])
+    assert code == EXIT_BAD_INPUT == 2
+    assert not out.exists()
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert arm in lines[0] and figure in lines[0] and "along the path" in lines[0], lines[0]
+
+
+def test_revolute_fields_are_validated():
+    with pytest.raises(ScenarioError, match="arm0.link_lengths"):
+        load_scenario("revolute_ramp", ["arm0.link_lengths=[0.5]"])
+    with pytest.raises(ScenarioError, match="arm0.elbow"):
+        load_scenario("revolute_ramp", ["arm0.elbow=sideways"])
+    with pytest.raises(ScenarioError, match="controller.u_tilde_ub"):
+        load_scenario("revolute_ramp", ["controller.u_tilde_ub=null"])
+    with pytest.raises(ScenarioError, match="arm0.link_lengths"):
+        load_scenario("paper_ramp", ["arm0.link_lengths=[0.5, 0.4]"])
+    # the designs hold H(q), g(q) at the start and M(q) along the path
+    arms = arm_designs(load_scenario("revolute_ramp"))
+    assert not arms[0].linear and len(arms[0].path_task_masses) > 50
