@@ -140,13 +140,34 @@ def test_revolute_ramp_carries_the_box(revolute_ramp):
     S = revolute_ramp.summary
     assert S["status"] == "completed" and S["grasp_held"]
     assert S["infeasible_steps"] == 0 and S["uncertified_steps"] == 0
-    assert S["kkt_residual_max"] <= 1e-12                  # measured 1.7e-16 (<= 1e-8 asked)
-    assert S["final_position_error"] < 6.5e-4              # measured 0.32 mm (< 1 mm asked)
-    assert S["cross_track_error_max"] < 5e-4               # measured 0.26 mm (< 1 mm asked)
-    assert S["slip_max"] < 6.6e-4                          # measured 0.33 mm (< 1 mm asked)
-    assert S["contact_force_error_ss_rel"] < 0.01          # measured 0.76 % (< 1 % asked)
-    assert S["friction_margin_min_all"] > 0.28             # measured 0.57
+    assert S["kkt_residual_max"] <= 1e-12                  # measured 1.8e-16 (<= 1e-8 asked)
+    assert S["final_position_error"] < 2.5e-4              # measured 0.12 mm (< 1 mm asked)
+    assert S["cross_track_error_max"] < 2.5e-4             # measured 0.11 mm (< 1 mm asked)
+    assert S["slip_max"] < 2.6e-4                          # measured 0.13 mm (< 1 mm asked)
+    assert S["contact_force_error_ss_rel"] < 0.01          # measured 0.56 % (< 1 % asked)
+    assert S["friction_margin_min_all"] > 0.27             # measured 0.55
     assert max(S["u_tilde_ratio"][:2]) < 0.5               # measured 0.12, 0.23
+
+
+def test_augmented_object_with_a_20_percent_arm_model_error_is_robust():
+    """revolute_ramp with the arms' models 20 % heavy and light, ut_ub
+    computed from the bounds over the path's configurations (the
+    augmented object): the sliding law keeps the steady TIRT error below
+    phi / B and at least 5 times below mode off's (measured 0.11 mm
+    against 18.0 mm on 5 s runs), and the settled u~ within ut_ub
+    (measured 0.05 of it: the bound's worst case, [15.0, 11.7] m/s^2, is
+    far from this plant)."""
+    base = ["controller.augmented_object=true", "controller.u_tilde_ub=null",
+            "uncertainty.arm_mass_error=0.2", "arm0.model_mass_scale=1.2",
+            "arm1.model_mass_scale=0.8", "duration=3.5"]
+    runs = {mode: simulate(scenario=load_scenario("revolute_ramp", base + [f"controller.mode={mode}"]),
+                           figures=False).summary for mode in ("sat", "off")}
+    sat, off = runs["sat"], runs["off"]
+    assert sat["grasp_held"] and off["grasp_held"]
+    np.testing.assert_allclose(sat["u_tilde_ub"][:2], [15.017, 11.690], rtol=1e-4)
+    assert max(sat["u_tilde_ratio"][:2]) <= 1.0            # measured 0.050, 0.045
+    assert off["tirt_error_ss_max"] >= 5 * sat["tirt_error_ss_max"]
+    assert sat["tirt_error_ss_max"] < 2.2e-4               # measured 0.11 mm
 
 
 def test_on_the_logged_problems_the_forces_are_clarabels(revolute_ramp):

@@ -44,6 +44,8 @@ class ArmDesign:
             arm's law reads every step; None for the paper's arm.
         path_task_masses: M_i at the configurations the path takes the arm
             through (grasp_pose.path_samples); (task_mass,) for the paper's.
+        path_configurations: those configurations (q0 alone for the
+            paper's arm, whose quantities do not depend on q).
     """
 
     kinematics: typing.Any
@@ -53,6 +55,7 @@ class ArmDesign:
     q0: np.ndarray
     model: typing.Optional[ArmModel] = None
     path_task_masses: typing.Tuple[np.ndarray, ...] = ()
+    path_configurations: typing.Tuple[np.ndarray, ...] = ()
 
     @property
     def linear(self) -> bool:
@@ -88,7 +91,8 @@ def _prismatic(name, arm, kin) -> ArmDesign:
         raise ScenarioError(f"{name}: must be an arm whose joints each move the fingertip "
                             "along one world axis (J a signed permutation), as the paper's")
     M = kin.task_mass(H)
-    return ArmDesign(kinematics=kin, H=H, g=g, task_mass=M, q0=zero, path_task_masses=(M,))
+    return ArmDesign(kinematics=kin, H=H, g=g, task_mass=M, q0=zero, path_task_masses=(M,),
+                     path_configurations=(zero,))
 
 
 def arm_designs(scenario: Scenario, q0=None) -> typing.Tuple[ArmDesign, ...]:
@@ -105,8 +109,9 @@ def arm_designs(scenario: Scenario, q0=None) -> typing.Tuple[ArmDesign, ...]:
             continue
         q = np.asarray(kin.joint_positions(tips[i]) if q0 is None else q0[i], float)
         H = arm.mass_matrix(q)
-        masses = tuple(kin.task_mass(arm.mass_matrix(qk), qk)
-                       for qk in path_samples(scenario, kin, i))
+        configurations = path_samples(scenario, kin, i)
+        masses = tuple(kin.task_mass(arm.mass_matrix(qk), qk) for qk in configurations)
         out.append(ArmDesign(kinematics=kin, H=H, g=arm.gravity(q), task_mass=kin.task_mass(H, q),
-                             q0=q, model=arm, path_task_masses=masses))
+                             q0=q, model=arm, path_task_masses=masses,
+                             path_configurations=configurations))
     return tuple(out)

@@ -21,6 +21,7 @@ from dualarm_drake.controller.laws.reference import PiecewiseLinearPath
 from dualarm_drake.controller.uncertainty import (model_object_inertia, normal_margin,
                                                   tangential_margin, u_tilde_bounds)
 from dualarm_drake.controller.arm_design import ArmDesign, arm_designs
+from dualarm_drake.controller.general_bounds import general_face_margin, general_u_tilde_bound
 from dualarm_drake.robot.description import ARMS
 from dualarm_drake.robot.grasp_pose import check_path, check_reach
 from dualarm_drake.scenario.config import Scenario
@@ -131,11 +132,20 @@ class ControllerDesign:
         return tuple(a.kinematics for a in self.arms)
 
 
-def u_tilde_ub(scenario: Scenario, task_masses=None) -> np.ndarray:
+def u_tilde_ub(scenario: Scenario, arms=None) -> np.ndarray:
     """ut_ub [x, y, theta] as given, or computed from the uncertainty bounds
-    where the scenario leaves it null (task_masses: the arms',
-    uncertainty.arm_task_masses when not given; uncertainty.u_tilde_bounds)."""
-    return u_tilde_bounds(scenario, task_masses)
+    where the scenario leaves it null (arms: the arms' ArmDesigns,
+    arm_designs when not given): uncertainty.u_tilde_bounds for the
+    paper's arms, general_bounds.general_u_tilde_bound (x, y) for arms
+    whose J depends on q."""
+    arms = arm_designs(scenario) if arms is None else arms
+    if all(a.linear for a in arms):
+        return u_tilde_bounds(scenario, tuple(a.task_mass for a in arms))
+    k = scenario.controller
+    xy = (general_u_tilde_bound(scenario, arms) if k.u_tilde_ub is None
+          else np.asarray(k.u_tilde_ub, float))
+    # (a box that cannot turn: its theta bound is not read)
+    return np.r_[xy, 0.0 if k.orientation.u_tilde_ub is None else k.orientation.u_tilde_ub]
 
 
 def axis_gains(scenario: Scenario) -> typing.Dict[str, np.ndarray]:
@@ -145,10 +155,13 @@ def axis_gains(scenario: Scenario) -> typing.Dict[str, np.ndarray]:
             for key in ("kp", "kv", "B", "C", "eta", "omega_max")}
 
 
-def grasp_limits(scenario: Scenario, u_ub, task_masses=None, path_masses=None) -> GraspLimits:
-    """The distributor's grasp margins, given ut_ub (path_masses: each
-    arm's apparent masses along the path, ArmDesign.path_task_masses, over
-    which the margins are taken for arms whose J depends on q)."""
+def grasp_limits(scenario: Scenario, u_ub, arms=None) -> GraspLimits:
+    """The distributor's grasp margins, given ut_ub (arms: the arms'
+    ArmDesigns; arm_designs when not given): uncertainty.tangential_margin
+    and normal_margin for the paper's arms, general_bounds.
+    general_face_margin over the path's configurations for arms whose J
+    depends on q."""
+    arms = arm_designs(scenario) if arms is None else arms
     d = scenario.distributor
     efforts = None
     if scenario.arm0.effort_limit is not None or scenario.arm1.effort_limit is not None:
@@ -157,10 +170,14 @@ def grasp_limits(scenario: Scenario, u_ub, task_masses=None, path_masses=None) -
         e0 = math.inf if scenario.arm0.effort_limit is None else scenario.arm0.effort_limit
         e1 = math.inf if scenario.arm1.effort_limit is None else scenario.arm1.effort_limit
         efforts = [e0, e0, e1, e1]
+    masses = tuple(a.task_mass for a in arms)
+    linear = all(a.linear for a in arms)
     margin = (d.tangential_margin if d.tangential_margin is not None
-              else tangential_margin(scenario, path_masses or task_masses, u_ub[:2], u_ub[2]))
+              else tangential_margin(scenario, masses, u_ub[:2], u_ub[2]) if linear
+              else general_face_margin(scenario, arms, 2, u_ub))
     normal = (d.normal_margin if d.normal_margin is not None
-              else normal_margin(scenario, u_ub[:2], path_masses or task_masses, u_ub[2]))
+              else normal_margin(scenario, u_ub[:2], masses, u_ub[2]) if linear
+              else general_face_margin(scenario, arms, 0, u_ub))
     return GraspLimits(mu=scenario.controller_mu(),
                        tangential_margin=tuple(float(m) for m in margin),
                        normal_margin=tuple(float(m) for m in normal),
@@ -177,9 +194,7 @@ def make_energy_qp(scenario: Scenario, limits: typing.Optional[GraspLimits] = No
     Hessian blockdiag(J_i J_i^T) and the effort rows)."""
     arms = arm_designs(scenario) if arms is None else arms
     if limits is None:
-        masses = tuple(a.task_mass for a in arms)
-        limits = grasp_limits(scenario, u_tilde_ub(scenario, masses), masses,
-                              tuple(a.path_task_masses for a in arms))
+        limits = grasp_limits(scenario, u_tilde_ub(scenario, arms), arms)
     return EnergyQP(limits, tuple(a.J for a in arms), solver=scenario.distributor.solver,
                     kkt_tolerance=scenario.distributor.kkt_tolerance,
                     moment_balance=scenario.moment_balance(),
@@ -218,9 +233,8 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement,
     kin = tuple(a.kinematics for a in arms)
     check_reach(s, kin, "object.initial_position", list(initial.box_pose[:2]))
     check_path(s, kin)
-    masses = tuple(a.task_mass for a in arms)
-    u_ub = u_tilde_ub(s, masses)
-    limits = grasp_limits(s, u_ub, masses, tuple(a.path_task_masses for a in arms))
+    u_ub = u_tilde_ub(s, arms)
+    limits = grasp_limits(s, u_ub, arms)
     static = static_hold(s, make_energy_qp(s, limits, arms), arms)
     limited = [f"{name}.effort_limit = {getattr(s, name).effort_limit:g}" for name in ARMS
                if getattr(s, name).effort_limit is not None]
@@ -252,10 +266,26 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement,
         paper_g=[a.g for a in arms] if s.distributor.paper_tau_prime else None,
         measurement_delay=s.control_period() if slower else 0.0,
         augmented=augmented_arms(s),
-        tip_rolls=tuple(0.0 if k.linear else roll for k, roll in zip(
-            kin, (s.arm0.fingertip_radius, -s.arm1.fingertip_radius))),
+        tip_rolls=tip_rolls(s, kin, tuple(box0 - tip for tip in tips0)),
         tip_angles0=tuple(0.0 if k.linear else float(k.tip_angle(x[:k.num_joints]))
                           for k, x in zip(kin, initial.arm_states)))
+
+
+def tip_rolls(scenario: Scenario, kinematics, grasp_offsets) -> typing.Tuple[float, float]:
+    """ControllerDesign.tip_rolls: for a fingertip that turns with its link,
+    +(r_0 - delta_0 / 2) (arm 0) and -(r_1 - delta_1 / 2) (arm 1), 0 for
+    the paper's arms. A compliant sphere rolls about its contact point,
+    which Drake's point contact puts halfway through the penetration
+    delta_i (measured: 0.52 delta per radian of the sphere's turn on the
+    robust case's 373 N squeeze); delta_i is read off the measured grasp
+    offsets, w/2 + r_i - |d_i . e_x|."""
+    half = 0.5 * scenario.object.size[0]
+    out = []
+    for i, (k, d) in enumerate(zip(kinematics, grasp_offsets)):
+        r = getattr(scenario, f"arm{i}").fingertip_radius
+        delta = half + r - abs(float(d[0]))
+        out.append(0.0 if k.linear else (1.0 if i == 0 else -1.0) * (r - 0.5 * delta))
+    return tuple(out)
 
 
 def augmented_arms(scenario: Scenario):

@@ -147,6 +147,9 @@ class SlipGauge:
             with their link (revolute arms: PlanarChain.tip_angle); such a
             fingertip rolls along the face by -+ r_i (phi_i - phi_i(0)),
             which is no slip either.
+        rolling_radii: the radius such a fingertip rolls on: r_i - delta_i / 2,
+            its contact point halfway through the penetration delta_i at
+            t = 0 (design.tip_rolls).
 
     :meth:`for_plant` fills them from a plant.
     """
@@ -158,6 +161,7 @@ class SlipGauge:
     radii: typing.Tuple[float, float] = (0.0, 0.0)
     initial_theta: float = 0.0
     initial_tip_angles: typing.Tuple[float, float] = (0.0, 0.0)
+    rolling_radii: typing.Tuple[float, float] = (0.0, 0.0)
 
     @property
     def rotation_free(self) -> bool:
@@ -177,11 +181,17 @@ class SlipGauge:
                                               np.asarray(box0, float))) for i in range(2))
         angles = tuple(0.0 if k.linear else float(k.tip_angle(np.asarray(q0, float)))
                        for k, q0 in zip(ph.kinematics, initial_q)) if initial_q else (0.0, 0.0)
+        half = 0.5 * scenario.object.size[0]
+        rolling = []
+        for i, name in enumerate(("arm0", "arm1")):
+            r = float(getattr(scenario, name).fingertip_radius)
+            delta = half + r - abs(float(box0[0]) - float(tips0[i][0]))
+            rolling.append(r - 0.5 * delta)
         return cls(kinematics=tuple(ph.kinematics), joint_indices=joints,
                    box_indices=tuple(ph.box_position_indices), initial_offsets=offsets,
                    radii=(float(scenario.arm0.fingertip_radius),
                           float(scenario.arm1.fingertip_radius)),
-                   initial_tip_angles=angles)
+                   initial_tip_angles=angles, rolling_radii=tuple(rolling))
 
     def _slip(self, arm_q, box_xy, theta):
         """slip() of each arm's joint positions arm_q[i] (vectors, or
@@ -194,7 +204,7 @@ class SlipGauge:
         for i, (k, q) in enumerate(zip(self.kinematics, arm_q)):
             if not k.linear:   # the fingertip's own rolling (its turn with the link)
                 turn = k.tip_angle(np.asarray(q, float)) - self.initial_tip_angles[i]
-                out[i] = out[i] - ROLLING_SIGN[i] * self.radii[i] * turn
+                out[i] = out[i] - ROLLING_SIGN[i] * self.rolling_radii[i] * turn
         return out
 
     def from_state(self, x):

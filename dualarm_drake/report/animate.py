@@ -138,8 +138,12 @@ def revolute_joints(L, i, k) -> np.ndarray:
 
 
 def _extent(L, pad=0.3):
-    bases = (L[META + "arm_base"] if META + "link_lengths" in L
-             else np.column_stack([L[META + "arm_base_x"], [0.0, 0.0]]))
+    if META + "link_lengths" in L:   # revolute arms: every joint they take
+        every = range(0, len(L["t"]), max(1, len(L["t"]) // 200))
+        bases = np.vstack([revolute_joints(L, i, k) for i in (0, 1) for k in every])
+        pad = 0.1
+    else:
+        bases = np.column_stack([L[META + "arm_base_x"], [0.0, 0.0]])
     pts = np.vstack([L["x_ee0"], L["x_ee1"], L["x_obj"], L["x_ref"], bases])
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     return pts.min(axis=0) - pad, pts.max(axis=0) + pad

@@ -188,14 +188,10 @@ def validate_scenario(s: "Scenario") -> None:
     # Kp = C and Kv = B on that axis. The augmented object's bound does not
     # contain u (mode off: u = 0; neither assumes anything of it).
     revolute = [n for n in ("arm0", "arm1") if getattr(s, n).kind == "revolute"]
-    if revolute and k.u_tilde_ub is None:
-        _fail("controller.u_tilde_ub", None, f"given for revolute arms ({', '.join(revolute)}: "
-              "the computed bound is derived for arms whose task-space mass is diagonal and "
-              "constant)")
-    if revolute and s.uncertainty.joint_friction > 0:
-        _fail("uncertainty.joint_friction", s.uncertainty.joint_friction,
-              "0 with revolute arms (the grasp margins' friction term is derived for "
-              "prismatic joints)")
+    if revolute and k.u_tilde_ub is None and not k.augmented_object:
+        _fail("controller.u_tilde_ub", None, f"given for revolute arms ({', '.join(revolute)}) "
+              "with the paper's arm law (the computed bound for arms whose J depends on q is "
+              "derived for the augmented object), or set controller.augmented_object: true")
     if revolute and o.rotation == "free":
         _fail("object.rotation", o.rotation, "locked with revolute arms (a free box on "
               "revolute arms is not built yet)")
