@@ -253,3 +253,44 @@ def test_general_rows_two_sided_bounds():
 def test_input_checks():
     with pytest.raises(ValueError):
         ActiveSetQP([[1.0, 0.0, 0.0]])
+
+
+def test_the_metric_active_set_equals_clarabel_with_a_hessian_not_I():
+    """With Q = blockdiag(J_i J_i^T) != I (J_i the revolute arms' contact
+    Jacobians along revolute_ramp's path, effort rows on), the fast path
+    (MetricActiveSetQP, warm started along the path as the distributor
+    runs it) returns Clarabel's forces to 1e-9 relative, certified, on at
+    least 95 % of the steps (measured 100 %)."""
+    from dualarm_drake.controller.distribution.energy_qp import EnergyQP, GraspLimits
+    from dualarm_drake.controller.distribution.fast_qp import MetricActiveSetQP
+    from dualarm_drake.robot.planar_chain import PlanarChain
+    chains = (PlanarChain((-0.3, 0.15), 0.0, (0.5, 0.45), 1.0, 0.02, 1.0),
+              PlanarChain((0.6, 0.15), np.pi, (0.5, 0.45), 1.0, 0.02, -1.0))
+    limits = GraspLimits(mu=0.5, friction_safety_factor=1.5, min_normal_force=1.0,
+                         effort_limits=[40.0, 40.0, 40.0, 40.0], tangential_margin=(3.0, 3.0))
+    J0 = tuple(c.contact_jacobian(c.joint_positions([-0.12, 0.0] if i == 0 else [0.12, 0.0]))
+               for i, c in enumerate(chains))
+    qp = EnergyQP(limits, J0, varying_jacobians=True, solver="active_set")
+    clarabel = EnergyQP(limits, J0, varying_jacobians=True, solver="clarabel")
+    metric = MetricActiveSetQP(tol=1e-8)
+    rng = np.random.default_rng(2)
+    side, served, n = None, 0, 0
+    for s in np.linspace(0.0, 1.0, 200):
+        box = np.array([0.3 * s, 0.3 * s])
+        J = np.concatenate([np.ravel(c.contact_jacobian(c.joint_positions(
+            box + ([-0.12, 0.0] if i == 0 else [0.12, 0.0])))) for i, c in enumerate(chains)])
+        f_d = np.array([0.5, 9.81]) + rng.normal(0, 2, 2)
+        tau = rng.uniform(-3, 3, 4)
+        step = qp.step_data(f_d, tau, jacobians=J)
+        found = metric.solve(step[0], step[1], step[2], step[3], step[4], step[6], side)
+        c = clarabel.solve(f_d, tau, jacobians=J)
+        assert c.certified
+        n += 1
+        if found is None:
+            side = None
+            continue
+        served += 1
+        side = found.side
+        assert found.certificate.residual <= 1e-9
+        np.testing.assert_allclose(found.f, c.f, rtol=0, atol=1e-9 * (1 + np.abs(c.f).max()))
+    assert served >= 0.95 * n, (served, n)

@@ -233,3 +233,35 @@ def test_revolute_fields_are_validated():
     # the designs hold H(q), g(q) at the start and M(q) along the path
     arms = arm_designs(load_scenario("revolute_ramp"))
     assert not arms[0].linear and len(arms[0].path_task_masses) > 50
+
+
+def test_the_cpp_arm_law_is_the_python_formula():
+    """tau'_i of the C++ block (general_arm_feedforward on the controller
+    plant converted to symbolic expressions, its round-off chopped) equals
+    the same formula on floats (ArmModel's H, C qd, g) at random states
+    and references, to 1e-10 relative, for both arms (arm 1's base turned
+    by pi)."""
+    from dualarm_drake.controller.laws.arm_actuation import general_arm_feedforward
+    from dualarm_drake.simulation.diagram import design_for
+    from dualarm_drake.controller.controller import make_controller
+    s = load_scenario("revolute_ramp")
+    d = design_for(s)
+    controller = make_controller(s, d)
+    rng = np.random.default_rng(7)
+    for i, name in enumerate(("arm0", "arm1")):
+        act, a = controller.systems[f"{name}_actuation"], d.arms[i]
+        context = act.CreateDefaultContext()
+        act.GetInputPort("f_d").FixValue(context, np.zeros(2))
+        for _ in range(10):
+            reference = rng.uniform(-0.3, 0.3, 9)
+            reference[2] = reference[5] = reference[8] = 0.0
+            x = np.r_[a.q0 + rng.uniform(-0.3, 0.3, 2), rng.uniform(-1, 1, 2)]
+            act.GetInputPort("reference").FixValue(context, reference)
+            act.GetInputPort("arm_state").FixValue(context, x)
+            got = act.GetOutputPort("tau_prime").Eval(context)
+            want = general_arm_feedforward(
+                reference, x, kinematics=a.kinematics, model=a.model,
+                grasp_offset=d.grasp_offsets[i], kp=s.controller.kp, kv=s.controller.kv,
+                turning=False, roll=d.rolls[i], tip_roll=d.tip_rolls[i],
+                tip_angle0=d.tip_angles0[i])
+            np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)

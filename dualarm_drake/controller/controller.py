@@ -188,6 +188,9 @@ class Controller(Diagram):
         exports = {port: (f"{name}_actuation", "tau_act")
                    for name, port in zip(ARMS, ACTUATION_PORTS)}
         exports.update({port: (key, output) for port, key, output in SIGNALS})
+        if dist.leaf.qp.varying_jacobians:   # (for the log: the energy's J_c,i(q))
+            exports.update({f"jacobian{i}": (f"{name}_actuation", "jacobian")
+                            for i, name in enumerate(ARMS)})
         if edit is not None:
             edit(builder, sys, exports)
         for port, (key, output) in exports.items():

@@ -81,3 +81,18 @@ def cos_sin(theta):
     if isinstance(theta, float):
         return math.cos(theta), math.sin(theta)
     return np.cos(theta), np.sin(theta)
+
+
+def chop(expression, tol=1e-12):
+    """A symbolic expression with every constant of magnitude below tol
+    replaced by 0 (floats are returned as they are). The round-off a
+    converted plant carries, such as sin(pi) = 1.2e-16 in a base turned by
+    pi, would otherwise keep terms that multiply a symbolic expression's
+    size (arm_model.ArmModel.symbolic_dynamics: 14 times for arm 1 of
+    revolute_ramp) and the cost of its every evaluation in C++."""
+    if not isinstance(expression, sym.Expression):
+        return expression
+    function, arguments = expression.Unapply()
+    chopped = [(0.0 if abs(a) < tol else a) if isinstance(a, float)
+               else chop(a, tol) if isinstance(a, sym.Expression) else a for a in arguments]
+    return function(*chopped)

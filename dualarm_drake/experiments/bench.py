@@ -112,9 +112,9 @@ def physics_only_us_per_step(scenario, duration):
     h = add_plant(builder, scenario)
     d = design_for(scenario)
     f = d.f_static
-    for i, (m, arm) in enumerate(zip(h.arms, h.arm_models)):
-        q = np.zeros(arm.num_joints)  # the plant's own g_i and J_i (constant)
-        tau = arm.gravity(q) + arm.jacobian(q).T @ f[2 * i:2 * i + 2]
+    for i, (m, arm) in enumerate(zip(h.arms, d.arms)):
+        # the static hold's joint forces: g_i and J_i at the start
+        tau = arm.g + arm.J.T @ f[2 * i:2 * i + 2]
         src = builder.AddSystem(ConstantVectorSource(tau))
         builder.Connect(src.get_output_port(), h.plant.get_actuation_input_port(m))
     diagram = builder.Build()
@@ -164,9 +164,14 @@ def distributor_timings(scenario, run, samples=2000):
                           active_set_code(L["active_set"][before].T)[:, None]])
     system = LoadDistribution(make_energy_qp(scenario), rows_turn=turning,
                               compiled_warm_start=scenario.distributor.compiled_warm_start)
+    varying = system.qp.varying_jacobians
+    # arms whose J depends on q: each step's J_c,i(q), as logged
+    jac = (np.hstack([L["jacobian0"][idx], L["jacobian1"][idx]]) if varying
+           else np.zeros((len(idx), 0)))
     context = system.CreateDefaultContext()
     hold = system.GetSubsystemByName("previous_step").GetMyMutableContextFromRoot(context)
-    inputs = [system.GetInputPort(n) for n in ("f_d", "m_d", "tau_prime0", "tau_prime1", "grasp")]
+    names = ("f_d", "m_d", "tau_prime0", "tau_prime1", "grasp") + (("jacobians",) if varying else ())
+    inputs = [system.GetInputPort(n) for n in names]
     applied = system.applied
     applied_context = applied.get_system().GetMyContextFromRoot(context)
     leaf = system.leaf
@@ -174,7 +179,7 @@ def distributor_timings(scenario, run, samples=2000):
     step_us, python_us, forces, python_steps = [], [], [], 0
     for k in range(len(idx)):
         for port, value in zip(inputs, (f_d[k], m_d[k:k + 1], tau_prime[k, :2], tau_prime[k, 2:],
-                                        grasp[k])):
+                                        grasp[k], jac[k])):
             port.FixValue(context, value)
         hold.SetDiscreteState(previous[k])
         t0 = CLOCK()
@@ -189,21 +194,23 @@ def distributor_timings(scenario, run, samples=2000):
 
     solver = ClarabelSolver()
     fresh, fresh_forces = [], []
-    A = system.qp.A
     for k in range(len(idx)):
         t0 = CLOCK()
         prog = MathematicalProgram()
         f = prog.NewContinuousVariables(4, "f")
-        prog.AddQuadraticCost(system.qp.Q, system.qp.J_block @ tau_prime[k], f, is_convex=True)
+        Q, b, _, _, A_k, lb, ub = system.qp.problem(f_d[k], tau_prime[k],
+                                                    jacobians=jac[k] if varying else None)
+        prog.AddQuadraticCost(Q, b, f, is_convex=True)
         prog.AddLinearEqualityConstraint(np.hstack([np.eye(2), np.eye(2)]), f_d[k], f)
-        prog.AddLinearConstraint(A, *system.qp.bounds(tau_prime[k]), f)
+        prog.AddLinearConstraint(A_k, lb, ub, f)
         result = solver.Solve(prog)
         fresh_forces.append(result.GetSolution(f))
         fresh.append(CLOCK() - t0)
     clarabel = EnergyQP(system.qp.limits, system.qp.J, solver="clarabel",
-                        moment_balance=system.qp.moment_balance)
-    certified_clarabel = np.array([clarabel.solve(f_d[k], tau_prime[k], grasp=grasp[k],
-                                                  m_d=m_d[k]).f for k in range(len(idx))])
+                        moment_balance=system.qp.moment_balance, varying_jacobians=varying)
+    certified_clarabel = np.array([clarabel.solve(
+        f_d[k], tau_prime[k], grasp=grasp[k], m_d=m_d[k],
+        jacobians=jac[k] if varying else None).f for k in range(len(idx))])
 
     def rel(a, b):
         a, b = np.asarray(a), np.asarray(b)
@@ -227,8 +234,8 @@ LOGGED_OUTPUTS = {
     "object_law": {"f_d": "f_d", "m_d": "m_d", "w_d": ("f_d", "m_d")},
     "distributor": {"f_d0": "f_d0", "f_d1": "f_d1",
                     "certificate": ("kkt", "status", "active_set")},
-    "arm0_actuation": {"tau_prime": "tau_prime0", "tau_act": "tau_act0"},
-    "arm1_actuation": {"tau_prime": "tau_prime1", "tau_act": "tau_act1"},
+    "arm0_actuation": {"tau_prime": "tau_prime0", "tau_act": "tau_act0", "jacobian": "jacobian0"},
+    "arm1_actuation": {"tau_prime": "tau_prime1", "tau_act": "tau_act1", "jacobian": "jacobian1"},
     "contact": {"f_contact": "f_contact"},
 }
 

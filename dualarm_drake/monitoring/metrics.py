@@ -70,6 +70,9 @@ def collect_logs(handles, root_context) -> dict:
         "torque_disturbance": (raw["disturbance_torque"][:, 0] if "disturbance_torque" in raw
                                else np.zeros(len(times))),
     }
+    for name in ("jacobian0", "jacobian1"):   # J_c,i(q) of arms whose J depends on q
+        if name in raw:
+            logs[name] = raw[name]
     d = handles.design
     logs["thetad_obj"] = box[:, nq + 2] if nq == 3 else np.zeros(len(times))
     logs["u_tilde"] = realized_perturbation(

@@ -20,6 +20,7 @@ import dataclasses
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
+from dualarm_drake.controller.generic import chop
 from dualarm_drake.robot.description import SCOPE, fingertip_frame_name
 
 
@@ -95,6 +96,25 @@ class ArmModel:
         force is -g)."""
         self._set(q)
         return -self.plant.CalcGravityGeneralizedForces(self._context)[self._v]
+
+    def symbolic_dynamics(self, q, qd):
+        """(H(q), C(q, qd) qd, g(q)) as pydrake symbolic expressions of the
+        expressions q, qd: the same plant converted to symbolic scalars
+        (MultibodyPlant.ToSymbolic), so that a law built from them runs as
+        a C++ SymbolicVectorSystem and evaluates the plant's own dynamics;
+        constants below 1e-12 (the conversion's round-off) chopped.""" 
+        if getattr(self, "_symbolic", None) is None:
+            plant = self.plant.ToSymbolic()
+            self._symbolic = (plant, plant.CreateDefaultContext(),
+                              plant.GetModelInstanceByName(SCOPE + self.name))
+        plant, context, instance = self._symbolic
+        plant.SetPositions(context, instance, np.asarray(q))
+        plant.SetVelocities(context, instance, np.asarray(qd))
+        v = self._v
+        H = plant.CalcMassMatrix(context)[np.ix_(v, v)]
+        Cqd, g = plant.CalcBiasTerm(context)[v], -plant.CalcGravityGeneralizedForces(context)[v]
+        # (without the conversion's round-off terms: generic.chop)
+        return tuple(np.vectorize(chop, otypes=[object])(x) for x in (H, Cqd, g))
 
     def probe_configurations(self):
         """The configurations at which a quantity is checked for being

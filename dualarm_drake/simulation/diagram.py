@@ -194,6 +194,9 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
         "f_d1": ctrl("f_d1"),
         "certificate": ctrl("certificate"),
     }
+    for name in ("jacobian0", "jacobian1"):   # arms whose J depends on q
+        if controller.HasOutputPort(name):
+            signals[name] = ctrl(name)
     if station.HasOutputPort("box.disturbance_force"):
         signals["disturbance"] = station.GetOutputPort("box.disturbance_force")
         signals["disturbance_torque"] = station.GetOutputPort("box.disturbance_torque")

@@ -45,7 +45,8 @@ from pydrake.solvers import (ClarabelSolver, MathematicalProgram, OsqpSolver,
 
 from dualarm_drake.controller.distribution.certificate import (EFFORT_ROWS, GRASP_ROWS, active_set_index,
                                                active_set_vector)
-from dualarm_drake.controller.distribution.fast_qp import ActiveSetQP, DenseActiveSetQP, LineQP
+from dualarm_drake.controller.distribution.fast_qp import (ActiveSetQP, DenseActiveSetQP, LineQP,
+                                                           MetricActiveSetQP)
 from dualarm_drake.controller.generic import maximum
 from dualarm_drake.controller.laws.grasp_matrix import face_frames, moment_row
 from dualarm_drake.controller.distribution.kkt import (NO_CERTIFICATE, Certificate, detect_active,
@@ -310,9 +311,13 @@ class EnergyQP:
         fast = solver == "active_set" and self.identity_hessian
         self._fast = ActiveSetQP(A, tol=self.tol) if fast else None
         self._line = LineQP(len(names), tol=self.tol) if fast and moment_balance else None
-        #: Any other Hessian's certified fast path (revolute arms).
+        #: Any other Hessian's certified fast paths (revolute arms): the
+        #: plane's projection in the Hessian's metric for the force balance,
+        #: then the dense active set (any equality).
         self._dense = (DenseActiveSetQP(tol=self.tol)
                        if solver == "active_set" and not self.identity_hessian else None)
+        self._metric = (MetricActiveSetQP(tol=self.tol)
+                        if self._dense is not None and not moment_balance else None)
         #: kkt_certificate's Q: None (I) where the Hessian is I.
         self._Q_rows = None if self.identity_hessian else self.Q.tolist()
         self._relaxed = None
@@ -404,32 +409,34 @@ class EnergyQP:
 
     def varying_step_data(self, f_d, tau_prime, cost_tau_prime, min_normal, grasp, m_d,
                           jacobians) -> tuple:
-        """step_data of arms whose Jacobians J_i(q) are this step's
-        (jacobians: J_0, J_1 row by row): b = [J_0 tau'_0; J_1 tau'_1], Q =
-        blockdiag(J_i J_i^T), the effort rows blockdiag(J_i^T) (the energy of
-        eq 41 and the rows |tau'_i + J_i^T f_di| <= limit at this q). Returns
-        (b, beq, lb, ub, A, Aeq, Q), A and Q as rows of 4."""
-        J = [float(v) for v in jacobians]
-        if not all(map(math.isfinite, J)):
-            raise NonFiniteInput(f"LoadDistributor: non-finite input J = {J}")
-        n0 = self.joints[0]
-        J0 = np.array(J[:2 * n0]).reshape(2, n0)
-        J1 = np.array(J[2 * n0:]).reshape(2, self.joints[1])
-        JT = joint_map((J0, J1))
+        """step_data of arms of two joints whose Jacobians J_i(q) are this
+        step's (jacobians: J_0, J_1 row by row): b = [J_0 tau'_0; J_1
+        tau'_1], Q = blockdiag(J_i J_i^T), the effort rows blockdiag(J_i^T)
+        (the energy of eq 41 and the rows |tau'_i + J_i^T f_di| <= limit at
+        this q), written out in floats. Returns (b, beq, lb, ub, A, Aeq,
+        Q), A and Q as rows of 4."""
+        if self.joints != (2, 2):
+            raise ValueError("EnergyQP: varying Jacobians of two arms of two joints each")
+        a, b_, c, d, e, f_, g, h = J = [float(v) for v in jacobians]
         tp = [float(v) for v in tau_prime]
-        cost = np.array(tp if cost_tau_prime is None else cost_tau_prime, float)
-        b = (JT.T @ cost).tolist()
         fd = [float(v) for v in f_d]
-        if not all(map(math.isfinite, fd + tp)):
-            raise NonFiniteInput(f"LoadDistributor: non-finite input f_d = {fd}, tau' = {tp}")
+        if not all(map(math.isfinite, J + fd + tp)):
+            raise NonFiniteInput(f"LoadDistributor: non-finite input J = {J}, f_d = {fd}, "
+                                 f"tau' = {tp}")
+        t0, t1, t2, t3 = tp if cost_tau_prime is None else [float(v) for v in cost_tau_prime]
+        b = [a * t0 + b_ * t1, c * t0 + d * t1, e * t2 + f_ * t3, g * t2 + h * t3]
+        q01, q23 = a * c + b_ * d, e * g + f_ * h
+        Q = ((a * a + b_ * b_, q01, 0.0, 0.0), (q01, c * c + d * d, 0.0, 0.0),
+             (0.0, 0.0, e * e + f_ * f_, q23), (0.0, 0.0, q23, g * g + h * h))
         lb, ub = self.row_bounds(tp, min_normal)
         theta = 0.0 if grasp is None else float(grasp[4])
         if not math.isfinite(theta):
             raise NonFiniteInput(f"LoadDistributor: non-finite input theta = {theta}")
-        effort = tuple(tuple(r) for r in JT.tolist()) if self._effort_rows else ()
-        rows = grasp_row_coefficients(self.limits.mu_eff, theta,
-                                      self.limits.friction_constraints) + effort
-        Q = tuple(tuple(r) for r in (JT.T @ JT).tolist())
+        # tau_act = tau' + J^T f: rows J_i^T (joint_map)
+        effort = ((a, c, 0.0, 0.0), (b_, d, 0.0, 0.0), (0.0, 0.0, e, g),
+                  (0.0, 0.0, f_, h)) if self._effort_rows else ()
+        rows = (self._A_rows[:self.n_grasp] if theta == 0.0 else grasp_row_coefficients(
+            self.limits.mu_eff, theta, self.limits.friction_constraints)) + effort
         if not self.moment_balance:
             return (b, fd, lb, ub, rows, None, Q)
         if grasp is None:
@@ -460,6 +467,13 @@ class EnergyQP:
     def _fast_solve(self, step, warm_side):
         """The fast path's certified Solution of a step, or None."""
         if self._dense is not None:
+            if self._metric is not None and step[5] is None:
+                found = self._metric.solve(
+                    step[0], step[1], step[2], step[3],
+                    self._A_rows if step[4] is None else step[4],
+                    step[6] if len(step) == 7 else self._Q_rows, warm_side)
+                if found is not None:
+                    return found
             return self._dense.solve(*self._numpy(step), warm_side)
         b, beq, lb, ub, A, Aeq = step
         if Aeq is None:

@@ -85,8 +85,7 @@ import typing
 
 import numpy as np
 
-from dualarm_drake.controller.distribution.kkt import (Certificate, kkt_certificate,
-                                                        solve_on_active_set)
+from dualarm_drake.controller.distribution.kkt import Certificate, kkt_certificate
 
 _INF = math.inf
 #: A pair of rows is dependent when |det D_W| <= _PARALLEL |d_i| |d_k|.
@@ -514,6 +513,30 @@ class LineQP:
         return Solution(f, y_eq, y, side, certificate, 1)
 
 
+def _kkt_solve(Q, b, Aeq, beq, A, lb, ub, side):
+    """kkt.solve_on_active_set without its rank test: numpy's LU solve of
+    the working set's KKT equations, None where it is singular or has more
+    rows than unknowns (a nearly dependent set that LU does pass gives a
+    solution the certificate then refuses)."""
+    rows = np.flatnonzero(side)
+    G = np.vstack([Aeq, A[rows]]) if len(rows) else Aeq
+    n, m = Q.shape[0], G.shape[0]
+    if m > n:
+        return None
+    K = np.zeros((n + m, n + m))
+    K[:n, :n] = Q
+    K[:n, n:] = -G.T
+    K[n:, :n] = G
+    rhs = np.concatenate([-b, beq, np.where(side[rows] > 0, lb[rows], ub[rows])])
+    try:
+        sol = np.linalg.solve(K, rhs)
+    except np.linalg.LinAlgError:
+        return None
+    y = np.zeros(len(lb))
+    y[rows] = sol[n + len(beq):]
+    return sol[:n], sol[n:n + len(beq)], y
+
+
 class DenseActiveSetQP:
     """The distributor's QP with any Hessian Q (blockdiag(J_i J_i^T) of arms
     whose Jacobians depend on q, revolute arms) and any equality (the force
@@ -524,8 +547,7 @@ class DenseActiveSetQP:
         subject to  Aeq f = beq,   lb <= A f <= ub
 
     Loop: hold the working set's rows at their bounds and solve the KKT
-    equations (kkt.solve_on_active_set: [[Q, -G^T], [G, 0]], G = [Aeq;
-    A_W]); drop the row whose multiplier has the most wrong sign (s_j y_j
+    equations ([[Q, -G^T], [G, 0]], G = [Aeq; A_W]: _kkt_solve); drop the row whose multiplier has the most wrong sign (s_j y_j
     < 0) if any, else add the most violated row, until neither remains.
     In steady motion the previous step's set is the answer, and one KKT
     solve (a 6 x 6 system) and the certificate are the whole step. The
@@ -556,7 +578,7 @@ class DenseActiveSetQP:
             if key in seen:
                 return None
             seen.add(key)
-            sol = solve_on_active_set(Q, b, Aeq, beq, A, lb, ub, side)
+            sol = _kkt_solve(Q, b, Aeq, beq, A, lb, ub, side)
             if sol is None:
                 return None
             f, y_eq, y = sol
@@ -581,4 +603,127 @@ class DenseActiveSetQP:
             if not cert.residual <= self.tol:
                 return None
             return Solution(f.tolist(), y_eq.tolist(), y.tolist(), side.tolist(), cert, iteration)
+        return None
+
+
+class MetricActiveSetQP:
+    """ActiveSetQP's reduction for a block-diagonal Hessian Q =
+    blockdiag(Q_0, Q_1) (2 x 2 blocks, J_i(q) J_i(q)^T of revolute arms)
+    and the paper's equality f_0 + f_1 = beq, in pure Python floats.
+
+    Eliminating f_1 = beq - x (x = f_0) leaves a QP in the plane,
+
+        minimise 1/2 x^T H x + c . x,   H = Q_0 + Q_1,
+                 c = b_0 - b_1 - Q_1 beq,
+        subject to t_lo,j <= d_j . x <= t_up,j,
+                 d_j = a_j,0 - a_j,1, t_j = bound_j - a_j,1 . beq,
+
+    the projection of -H^-1 c onto a polygon in H's metric. A working set
+    holds at most two independent rows:
+
+        |W| = 0:  x = -H^-1 c
+        |W| = 1:  x = -H^-1 (c - lam d),  lam = (t + d H^-1 c) / (d H^-1 d)
+        |W| = 2:  x = D^-1 t (the vertex),  lam = D^-T (H x + c)
+
+    lam the rows' multipliers (Drake's signs, kkt.py) and y_eq = Q_0 x + b_0
+    - sum_W lam_j a_j,0. Loop: from the warm set, drop the most wrong-signed
+    multiplier, else add the most violated row; every returned solution
+    carries kkt.kkt_certificate with Q and is returned only when it meets
+    tol. Otherwise None (the caller falls back): correctness never rests on
+    the loop.
+    """
+
+    def __init__(self, tol=1e-8, max_iterations=20):
+        self.tol = float(tol)
+        self.max_iterations = int(max_iterations)
+
+    def solve(self, b, beq, lb, ub, A, Q, warm_side=None) -> typing.Optional[Solution]:
+        """The certified Solution of plain-float data (step_data's b, beq,
+        lb, ub, rows A and Hessian rows Q), or None."""
+        (q00, q01, _, _), (_, q11, _, _), (_, _, p00, p01), (_, _, _, p11) = Q
+        h00, h01, h11 = q00 + p00, q01 + p01, q11 + p11
+        det = h00 * h11 - h01 * h01
+        if not det > 0.0:
+            return None
+        i00, i01, i11 = h11 / det, -h01 / det, h00 / det           # H^-1
+        e0, e1 = beq[0], beq[1]
+        c0 = b[0] - b[2] - (p00 * e0 + p01 * e1)
+        c1 = b[1] - b[3] - (p01 * e0 + p11 * e1)
+        m = len(lb)
+        D, lo, up = [], [], []
+        for (a0, a1, a2, a3), l, u in zip(A, lb, ub):
+            D.append((a0 - a2, a1 - a3))
+            shift = a2 * e0 + a3 * e1
+            lo.append(l - shift)
+            up.append(u - shift)
+        side = [0] * m
+        if warm_side is not None:
+            for j, s in enumerate(warm_side):
+                s = int(round(s))
+                if (s > 0 and lo[j] > -_INF) or (s < 0 and up[j] < _INF):
+                    side[j] = s
+        scale = 1.0 + max(max(map(abs, b)), abs(e0), abs(e1))
+        eps = _LOOP_EPS * scale
+        seen = set()
+        for iteration in range(1, self.max_iterations + 1):
+            W = [j for j in range(m) if side[j]]
+            key = tuple(side)
+            if key in seen or len(W) > 2:
+                return None
+            seen.add(key)
+            lam = [0.0] * m
+            if not W:
+                x0, x1 = -(i00 * c0 + i01 * c1), -(i01 * c0 + i11 * c1)
+            elif len(W) == 1:
+                j = W[0]
+                d0, d1 = D[j]
+                t = lo[j] if side[j] > 0 else up[j]
+                hd0, hd1 = i00 * d0 + i01 * d1, i01 * d0 + i11 * d1   # H^-1 d
+                dhd = d0 * hd0 + d1 * hd1
+                if not dhd > 1e-18 * (1.0 + d0 * d0 + d1 * d1):
+                    return None
+                hc0, hc1 = i00 * c0 + i01 * c1, i01 * c0 + i11 * c1
+                lam[j] = (t + d0 * hc0 + d1 * hc1) / dhd
+                x0, x1 = -hc0 + lam[j] * hd0, -hc1 + lam[j] * hd1
+            else:
+                j, k = W
+                (a0, a1), (b0, b1) = D[j], D[k]
+                dd = a0 * b1 - a1 * b0
+                if abs(dd) <= _PARALLEL * math.hypot(a0, a1) * math.hypot(b0, b1):
+                    return None
+                tj = lo[j] if side[j] > 0 else up[j]
+                tk = lo[k] if side[k] > 0 else up[k]
+                x0, x1 = (b1 * tj - a1 * tk) / dd, (-b0 * tj + a0 * tk) / dd
+                g0, g1 = h00 * x0 + h01 * x1 + c0, h01 * x0 + h11 * x1 + c1
+                # D^T lam = g:  lam_j a + lam_k b = g
+                lam[j], lam[k] = (g0 * b1 - g1 * b0) / dd, (a0 * g1 - a1 * g0) / dd
+            worst, drop = -eps, None
+            for j in W:
+                if side[j] * lam[j] < worst:
+                    worst, drop = side[j] * lam[j], j
+            if drop is not None:
+                side[drop] = 0
+                continue
+            viol, add, add_side = eps, None, 0
+            for j in range(m):
+                if side[j]:
+                    continue
+                v = D[j][0] * x0 + D[j][1] * x1
+                if lo[j] - v > viol:
+                    viol, add, add_side = lo[j] - v, j, 1
+                if v - up[j] > viol:
+                    viol, add, add_side = v - up[j], j, -1
+            if add is not None:
+                side[add] = add_side
+                continue
+            f = [x0, x1, e0 - x0, e1 - x1]
+            s0 = s1 = 0.0
+            for j in W:
+                s0 += lam[j] * A[j][0]
+                s1 += lam[j] * A[j][1]
+            y_eq = [q00 * x0 + q01 * x1 + b[0] - s0, q01 * x0 + q11 * x1 + b[1] - s1]
+            cert = kkt_certificate(b, beq, A, lb, ub, f, y_eq, lam, Q=Q)
+            if not cert.residual <= self.tol:
+                return None
+            return Solution(f, y_eq, lam, side, cert, iteration)
         return None

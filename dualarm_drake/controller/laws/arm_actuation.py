@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, MatrixGain
 
 from dualarm_drake.blocks import add_formula
-from dualarm_drake.controller.generic import cos_sin
+from dualarm_drake.controller.generic import cos_sin, is_symbolic
 from dualarm_drake.robot.arm_model import fingertip_position
 
 
@@ -190,74 +190,53 @@ def general_arm_feedforward(reference, arm_state, *, kinematics, model, grasp_of
     """tau'_i of an arm whose J_i, H_i and g_i depend on q (eq 31 in the
     paper's general form, section 4; docs/theory.md §7):
 
-        tau'_i = J_i^T Lambda_i (a_i - Jd_i qd_i) + C_i(q, qd) qd_i + g_i(q),
-        Lambda_i = (J_i H_i^-1 J_i^T)^-1
+        tau'_i = H_i(q) J_i(q)^-1 (a_i - Jd_i qd_i) + C_i(q, qd) qd_i + g_i(q)
 
-    with a_i the paper's commanded fingertip acceleration (arm_feedforward;
-    plus augmented_acceleration with u), x_i = p_i(q) and xd_i = J_i(q) qd
-    from ``kinematics`` (PlanarChain) and H_i(q), C_i qd, g_i(q) read off
-    ``model`` (the arm on the controller plant, robot/arm_model.ArmModel).
-    For a square J_i, J^T Lambda = H J^-1: eq 31 as printed with the PD
-    inside H_i J_i^-1, and the arm's task-space error dynamics are eq 32,
-    xdd_i = a_i + M_i^-1 (f_di - f_arm,i), whatever q. Floats only (numpy).
-    Returns (tau'_i, J_c,i(q)), J_c the contact point's Jacobian
-    (PlanarChain.contact_jacobian), through which the arm's share f_di
-    is applied: tau_act,i = tau'_i + J_c,i^T f_di."""
+    (J_i square: J^T (J H^-1 J^T)^-1 = H J^-1, written out for 2 joints),
+    with a_i the paper's commanded fingertip acceleration
+    (arm_feedforward; plus augmented_acceleration with u), x_i = p_i(q),
+    xd_i = J_i(q) qd and Jd_i qd_i from ``kinematics`` (PlanarChain), and
+    H_i, C_i qd, g_i the controller plant's (``model``, robot/arm_model.
+    ArmModel: evaluated for floats, its symbolic conversion for symbolic
+    inputs, so that the same formula builds the C++ block). The arm's
+    task-space error dynamics are then eq 32, xdd_i = a_i + M_i^-1 (f_di -
+    f_arm,i), whatever q."""
     n = kinematics.num_joints
-    q, qd = np.asarray(arm_state[:n], float), np.asarray(arm_state[n:], float)
+    if n != 2:
+        raise ValueError("general_arm_feedforward: an arm of 2 joints (J_i square)")
+    q, qd = arm_state[:n], arm_state[n:]
     kp, kv = np.asarray(kp, float), np.asarray(kv, float)
-    J = np.asarray(kinematics.jacobian(q), float)
-    x_r, xd_r, xdd_r = fingertip_target(np.asarray(reference, float), grasp_offset, roll, turning)
+    J = kinematics.jacobian(q)
+    x_r, xd_r, xdd_r = fingertip_target(reference, grasp_offset, roll, turning)
     # The fingertip turns with its link and rolls on the face: its centre's
     # target moves along the face by -tip_roll (phi - phi(0)) (a locked
     # box's face is vertical), at the measured phi.
     x_r = x_r - np.array([0.0, tip_roll * (kinematics.tip_angle(q) - tip_angle0)])
     xd_r = xd_r - np.array([0.0, tip_roll * kinematics.tip_rate(qd)])
-    a = xdd_r + kv * (xd_r - J @ qd) + kp * (x_r - np.asarray(kinematics.fingertip(q), float))
+    a = xdd_r + kv * (xd_r - J @ qd) + kp * (x_r - kinematics.fingertip(q))
     if u is not None:
         a = a + augmented_acceleration(reference, u, x_measured, grasp_offset=grasp_offset,
                                        roll=roll, kp=kp, kv=kv,
                                        orientation_gains=orientation_gains)
-    H = model.mass_matrix(q)
-    Hinv_JT = np.linalg.solve(H, J.T)
-    Lam = np.linalg.inv(J @ Hinv_JT)
-    accel = a - np.asarray(kinematics.jdot_qdot(q, qd), float)
-    tau = J.T @ (Lam @ accel) + model.bias(q, qd) + model.gravity(q)
-    return tau, np.asarray(kinematics.contact_jacobian(q), float)
-
-
-class _GeneralTauPrime(LeafSystem):
-    """general_arm_feedforward as a Python LeafSystem: the arm's H, C qd and
-    g are the controller plant's (ArmModel), evaluated at the input's q,
-    qd every call; no state (ArmModel's scratch context is written in
-    full before each evaluation). Outputs ``tau_prime`` (n) and
-    ``jacobian`` (2 n, J_i(q) row by row, for the distributor's energy)."""
-
-    def __init__(self, inputs, formula, kinematics):
-        super().__init__()
-        n = kinematics.num_joints
-        self._ports = [self.DeclareVectorInputPort(name, size) for name, size in inputs]
-        self._formula, self._kinematics, self._n = formula, kinematics, n
-        self.DeclareVectorOutputPort("tau_prime", n, self._calc_tau,
-                                     prerequisites_of_calc={p.ticket() for p in self._ports})
-        self.DeclareVectorOutputPort("jacobian", 2 * n, self._calc_jacobian,
-                                     prerequisites_of_calc={self._ports[1].ticket()})
-
-    def _calc_tau(self, context, output):
-        output.SetFromVector(self._formula(*(p.Eval(context) for p in self._ports))[0])
-
-    def _calc_jacobian(self, context, output):
-        q = self._ports[1].Eval(context)[:self._n]
-        output.SetFromVector(np.asarray(self._kinematics.contact_jacobian(q), float).ravel())
+    if any(is_symbolic(v) for v in np.ravel(arm_state)):
+        H, Cqd, g = model.symbolic_dynamics(q, qd)
+    else:
+        q, qd = np.asarray(q, float), np.asarray(qd, float)
+        H, Cqd, g = model.mass_matrix(q), model.bias(q, qd), model.gravity(q)
+    (j00, j01), (j10, j11) = J
+    det = j00 * j11 - j01 * j10
+    accel = a - kinematics.jdot_qdot(q, qd)
+    qdd = np.array([j11 * accel[0] - j01 * accel[1], -j10 * accel[0] + j00 * accel[1]]) / det
+    return H @ qdd + Cqd + g
 
 
 class GeneralArmActuation(Diagram):
     """ArmActuation's ports for an arm whose J_i, H_i and g_i depend on q
-    (a revolute arm): tau'_i from general_arm_feedforward (a Python
-    LeafSystem reading the controller plant), and tau_act = tau'_i +
-    J_c,i(q)^T f_di (eqs 30, 34; J_c the contact point's Jacobian,
-    PlanarChain.contact_jacobian) as a C++ SymbolicVectorSystem of the
-    chain's own formula. Inputs ``reference`` (9), ``arm_state`` (2 n), ``f_d`` (2) and,
+    (a revolute arm), all C++ SymbolicVectorSystems built from their
+    formulas: tau'_i of general_arm_feedforward (with the controller
+    plant's H, C qd and g converted to symbolic expressions), J_c,i(q)
+    (the contact point's Jacobian, PlanarChain.contact_jacobian) and
+    tau_act = tau'_i + J_c,i(q)^T f_di (eqs 30, 34). Inputs ``reference`` (9), ``arm_state`` (2 n), ``f_d`` (2) and,
     with ``augmented``, ``u`` (3) (and ``x_measured`` (6) on a box free to
     turn); outputs ``tau_prime``, ``tau_act`` (n) and ``jacobian`` (2 n,
     J_c,i(q) row by row, the distributor's energy)."""
@@ -271,20 +250,22 @@ class GeneralArmActuation(Diagram):
             general_arm_feedforward, n, augmented, kinematics=kinematics, model=model,
             grasp_offset=grasp_offset, kp=kp, kv=kv, turning=turning, roll=roll,
             tip_roll=tip_roll, tip_angle0=tip_angle0)
-        tau_prime = builder.AddNamedSystem(f"{name}_tau_prime",
-                                           _GeneralTauPrime(inputs, formula, kinematics))
+        tau_prime = add_formula(builder, f"{name}_tau_prime", inputs, "tau_prime", formula)
+        jacobian = add_formula(builder, f"{name}_jacobian", [("arm_state", 2 * n)], "jacobian",
+                               lambda x: kinematics.contact_jacobian(x[:n]).ravel())
         total = add_formula(
             builder, f"{name}_tau_act", [("tau_prime", n), ("arm_state", 2 * n), ("f_d", 2)],
             "tau_act", lambda t, x, f: t + kinematics.contact_jacobian(x[:n]).T @ f)
-        builder.Connect(tau_prime.GetOutputPort("tau_prime"), total.GetInputPort("tau_prime"))
+        builder.Connect(tau_prime.get_output_port(), total.GetInputPort("tau_prime"))
         builder.ExportInput(tau_prime.GetInputPort("reference"), "reference")
         builder.ExportInput(tau_prime.GetInputPort("arm_state"), "arm_state")
         builder.ConnectInput("arm_state", total.GetInputPort("arm_state"))
+        builder.ConnectInput("arm_state", jacobian.GetInputPort("arm_state"))
         builder.ExportInput(total.GetInputPort("f_d"), "f_d")
         for port, _ in inputs[2:]:
             builder.ExportInput(tau_prime.GetInputPort(port), port)
-        builder.ExportOutput(tau_prime.GetOutputPort("tau_prime"), "tau_prime")
+        builder.ExportOutput(tau_prime.get_output_port(), "tau_prime")
         builder.ExportOutput(total.get_output_port(), "tau_act")
-        builder.ExportOutput(tau_prime.GetOutputPort("jacobian"), "jacobian")
+        builder.ExportOutput(jacobian.get_output_port(), "jacobian")
         builder.BuildInto(self)
         self.set_name(name)
