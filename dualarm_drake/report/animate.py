@@ -71,6 +71,17 @@ def load_log(run_dir) -> dict:
         return {k: f[k] for k in LOG_KEYS + META_KEYS + OPTIONAL_KEYS if k in f.files}
 
 
+def run_name(run_dir) -> str:
+    """The scenario's name as the run wrote it (scenario.yaml's name:), or
+    the folder's name for a run folder without one."""
+    path = Path(run_dir) / "scenario.yaml"
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            if line.startswith("name:"):
+                return line.split(":", 1)[1].strip().strip("'\"")
+    return Path(run_dir).resolve().name
+
+
 def frame_indices(t, fps: float, speed: float) -> np.ndarray:
     """Indices of the logged samples nearest to t = 0, speed/fps, ... <= t[-1]."""
     n = math.floor(t[-1] * fps / speed + 1e-9) + 1
@@ -267,7 +278,7 @@ def animate(run_dir, out=None, fps=20, speed=1.0) -> Path:
         raise ScenarioError(f"--out {out}: an .mp4 needs ffmpeg, which is not installed (write a .gif)")
     L = load_log(run_dir)
     frames = frame_indices(L["t"], fps, speed)
-    scene = Scene(L, title=f"{run_dir.resolve().name}  (speed x{speed:g})")
+    scene = Scene(L, title=f"{run_name(run_dir)}  (speed x{speed:g})")
     writer = (animation.PillowWriter(fps=fps) if out.suffix.lower() == ".gif"
               else animation.FFMpegWriter(fps=fps))
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -110,4 +110,4 @@ def check_path(scenario, kinematics) -> None:
 
 
 def _xy(p) -> str:
-    return repr([float(v) for v in p])
+    return "[" + ", ".join(f"{float(v):.4g}" for v in p) + "]"
