@@ -265,3 +265,39 @@ def test_the_cpp_arm_law_is_the_python_formula():
                 turning=False, roll=d.rolls[i], tip_roll=d.tip_rolls[i],
                 tip_angle0=d.tip_angles0[i])
             np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
+
+
+def test_revolute_turn_turns_the_box_to_pi_over_6():
+    """Two revolute arms carry the free box up the ramp while it turns to
+    pi/6 (the moment balance, the faces' frames and J_c(q, theta) at the
+    measured theta, the fingertips rolling with the box and with their
+    links): final theta within 1 mrad, final position error and slip
+    below 1 mm, the grasp held, every step certified, the realised
+    u~_theta within the given bound once settled."""
+    run = simulate(scenario=load_scenario("revolute_turn"), figures=False)
+    S, L = run.summary, run.logs
+    assert S["status"] == "completed" and S["grasp_held"]
+    assert S["infeasible_steps"] == 0 and S["uncertified_steps"] == 0
+    assert S["kkt_residual_max"] <= 1e-12                  # measured 8.4e-16
+    assert abs(L["theta_obj"][-1] - math.pi / 6) < 1e-6    # measured 1.6e-7 rad (< 1 mrad asked)
+    assert S["final_position_error"] < 1.4e-4              # measured 0.068 mm (< 1 mm asked)
+    assert S["slip_max"] < 9e-5                            # measured 0.044 mm (< 1 mm asked)
+    assert S["orientation_error_max"] < 1.3e-2             # measured 6.4 mrad, the turn's start
+    assert S["contact_force_error_ss_rel"] < 0.01          # measured 0.06 %
+    assert S["u_tilde_ratio"][2] <= 0.25                   # measured 0.11
+    # the fingertips turned with their links while they held the box
+    assert abs(L["q0"][-1].sum() - L["q0"][0].sum()) > 1.0
+
+
+def test_measured_contact_forces_on_a_turning_box():
+    """-J_c(q, theta)^-T tau_c on the faces of the turned box (its true
+    theta) against the plant's ContactResults, as on the level box (the
+    application point inside the penetration: 2e-4 of the force)."""
+    s = replace(load_scenario("revolute_turn"), **{
+        "reference.segment_durations": [0.4], "reference.waypoints": [[0.0, 0.0], [0.04, 0.04]],
+        "reference.orientations": [0.0, 0.2], "duration": 0.5})
+    for (h, root), measured, expected, _ in measured_and_contact_results(s, (0.25, 0.45)):
+        theta = h.plant.GetPositions(h.plant.GetMyContextFromRoot(root), h.plant_handles.box)[2]
+        assert theta > 0.05  # measured 0.12, 0.21 rad
+        assert np.linalg.norm(expected[:2]) > 1.0 and np.linalg.norm(expected[2:]) > 1.0
+        np.testing.assert_allclose(measured, expected, rtol=0, atol=2e-4 * np.abs(expected).max())

@@ -46,6 +46,7 @@ class ArmDesign:
             through (grasp_pose.path_samples); (task_mass,) for the paper's.
         path_configurations: those configurations (q0 alone for the
             paper's arm, whose quantities do not depend on q).
+        path_thetas: the box's reference orientation at each of them.
     """
 
     kinematics: typing.Any
@@ -56,6 +57,7 @@ class ArmDesign:
     model: typing.Optional[ArmModel] = None
     path_task_masses: typing.Tuple[np.ndarray, ...] = ()
     path_configurations: typing.Tuple[np.ndarray, ...] = ()
+    path_thetas: typing.Tuple[float, ...] = ()
 
     @property
     def linear(self) -> bool:
@@ -92,7 +94,7 @@ def _prismatic(name, arm, kin) -> ArmDesign:
                             "along one world axis (J a signed permutation), as the paper's")
     M = kin.task_mass(H)
     return ArmDesign(kinematics=kin, H=H, g=g, task_mass=M, q0=zero, path_task_masses=(M,),
-                     path_configurations=(zero,))
+                     path_configurations=(zero,), path_thetas=(0.0,))
 
 
 def arm_designs(scenario: Scenario, q0=None) -> typing.Tuple[ArmDesign, ...]:
@@ -109,9 +111,10 @@ def arm_designs(scenario: Scenario, q0=None) -> typing.Tuple[ArmDesign, ...]:
             continue
         q = np.asarray(kin.joint_positions(tips[i]) if q0 is None else q0[i], float)
         H = arm.mass_matrix(q)
-        configurations = path_samples(scenario, kin, i)
+        samples = path_samples(scenario, kin, i)
+        thetas, configurations = tuple(t for t, _ in samples), tuple(q for _, q in samples)
         masses = tuple(kin.task_mass(arm.mass_matrix(qk), qk) for qk in configurations)
         out.append(ArmDesign(kinematics=kin, H=H, g=arm.gravity(q), task_mass=kin.task_mass(H, q),
                              q0=q, model=arm, path_task_masses=masses,
-                             path_configurations=configurations))
+                             path_configurations=configurations, path_thetas=thetas))
     return tuple(out)

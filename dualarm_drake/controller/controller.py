@@ -130,7 +130,8 @@ class Controller(Diagram):
                     kinematics=a.kinematics, model=a.model, grasp_offset=d.grasp_offsets[i],
                     kp=k.kp, kv=k.kv, turning=d.path.turns, roll=d.rolls[i],
                     augmented=d.augmented, tip_roll=d.tip_rolls[i],
-                    tip_angle0=d.tip_angles0[i], name=f"{name}_actuation"))
+                    tip_angle0=d.tip_angles0[i], free=d.rotation_free,
+                    name=f"{name}_actuation"))
         if dist.leaf.qp.varying_jacobians:
             # the energy's Hessian blockdiag(J_i(q) J_i(q)^T), each step's
             jac = builder.AddNamedSystem("jacobians", Multiplexer(
@@ -182,7 +183,7 @@ class Controller(Diagram):
             c(dist.GetOutputPort(f"f_d{i}"), act.GetInputPort("f_d"))
             if d.augmented is not None:
                 c(sl.GetOutputPort("u"), act.GetInputPort("u"))
-            if d.augmented not in (None, "locked"):
+            if d.augmented not in (None, "locked") or (d.rotation_free and not d.arms[i].linear):
                 c(est.GetOutputPort("x_measured"), act.GetInputPort("x_measured"))
 
         exports = {port: (f"{name}_actuation", "tau_act")

@@ -172,12 +172,13 @@ def grasp_limits(scenario: Scenario, u_ub, arms=None) -> GraspLimits:
         efforts = [e0, e0, e1, e1]
     masses = tuple(a.task_mass for a in arms)
     linear = all(a.linear for a in arms)
+    theta_ub = float(u_ub[2]) if scenario.object.rotation == "free" else 0.0
     margin = (d.tangential_margin if d.tangential_margin is not None
               else tangential_margin(scenario, masses, u_ub[:2], u_ub[2]) if linear
-              else general_face_margin(scenario, arms, 2, u_ub))
+              else general_face_margin(scenario, arms, 2, u_ub, theta_ub))
     normal = (d.normal_margin if d.normal_margin is not None
               else normal_margin(scenario, u_ub[:2], masses, u_ub[2]) if linear
-              else general_face_margin(scenario, arms, 0, u_ub))
+              else general_face_margin(scenario, arms, 0, u_ub, theta_ub))
     return GraspLimits(mu=scenario.controller_mu(),
                        tangential_margin=tuple(float(m) for m in margin),
                        normal_margin=tuple(float(m) for m in normal),

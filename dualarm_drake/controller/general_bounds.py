@@ -72,11 +72,12 @@ class ArmTerms(typing.NamedTuple):
     JcinvT: np.ndarray
 
 
-def arm_terms(arm, q, qd) -> ArmTerms:
-    """ArmTerms of an ArmDesign ``arm`` (its controller-plant model) at q, qd."""
+def arm_terms(arm, q, qd, theta=0.0) -> ArmTerms:
+    """ArmTerms of an ArmDesign ``arm`` (its controller-plant model) at q,
+    qd, on the faces of a box turned by theta."""
     kin, model = arm.kinematics, arm.model
     J = np.asarray(kin.jacobian(q), float)
-    JcinvT = np.linalg.inv(np.asarray(kin.contact_jacobian(q), float)).T
+    JcinvT = np.linalg.inv(np.asarray(kin.contact_jacobian(q, float(theta)), float)).T
     H = model.mass_matrix(q)
     HJinv = H @ np.linalg.inv(J)
     phi = JcinvT @ (model.bias(q, qd) + model.gravity(q) - HJinv @ kin.jdot_qdot(q, qd))
@@ -84,15 +85,17 @@ def arm_terms(arm, q, qd) -> ArmTerms:
 
 
 def _samples(scenario, arms):
-    """Per path sample: each arm's ArmTerms at the joint rates of the
-    fingertip velocities (+-V_x, +-V_y), V the TIRT's largest speeds."""
+    """Per path sample: (theta, each arm's ArmTerms) at the joint rates of
+    the fingertip velocities (+-V_x, +-V_y), V the TIRT's largest speeds,
+    on the faces of the box turned by the path's theta there."""
     V = max_tirt_speed(scenario)
     corners = [np.array([sx * V[0], sy * V[1]]) for sx in (-1, 1) for sy in (-1, 1)]
     out = []
-    for qs in zip(*(a.path_configurations for a in arms)):
+    for theta, qs in zip(arms[0].path_thetas, zip(*(a.path_configurations for a in arms))):
         for v in corners:
-            out.append(tuple(arm_terms(a, q, np.linalg.solve(
-                np.asarray(a.kinematics.jacobian(q), float), v)) for a, q in zip(arms, qs)))
+            out.append((theta, tuple(arm_terms(a, q, np.linalg.solve(
+                np.asarray(a.kinematics.jacobian(q), float), v), theta)
+                for a, q in zip(arms, qs))))
     return out
 
 
@@ -116,7 +119,7 @@ def general_u_tilde_bound(scenario, arms) -> np.ndarray:
     scales = (1 - eps_a, 1.0, 1 + eps_a)
     base, gain = np.zeros(2), np.zeros((2, 2))
     rows = []
-    for terms in _samples(scenario, arms):
+    for _, terms in _samples(scenario, arms):
         for m0, *s in itertools.product(masses, *[scales] * len(arms)):
             d = m0 - m_model
             # the truth: the model's masses over s_i
@@ -143,7 +146,7 @@ def general_u_tilde_bound(scenario, arms) -> np.ndarray:
     return b
 
 
-def general_face_margin(scenario, arms, frame, u_tilde_ub) -> np.ndarray:
+def general_face_margin(scenario, arms, frame, u_tilde_ub, u_tilde_ub_theta=0.0) -> np.ndarray:
     """[m_0, m_1] of face direction ``frame`` (uncertainty.face_margin's)
     for arms whose J depends on q, with the augmented object's law: arm i
     puts f_arm,i - f_di = -M_c,i (xdd - a') + (s_i - 1) Phi_i(a') (module
@@ -153,22 +156,27 @@ def general_face_margin(scenario, arms, frame, u_tilde_ub) -> np.ndarray:
                         + |v . phi_i|) + f_fric sum_l |(v^T J_c^-T)_l|]
 
     at the heaviest admitted arm (s_i = 1 - eps_a), over the path's
-    configurations and joint rates (a locked box: its faces' frames at
-    theta = 0). With the paper's arm law the same is taken (its a_pd - xdd
-    = u + u~ is u~ itself in mode off)."""
+    configurations and joint rates, in the frames of the faces turned by
+    the path's theta there; on a box free to turn also the arm's inertia
+    resisting the turn, (w/2) |v . M_c,i t| ut_theta (contacts at the
+    faces' centres). With the paper's arm law the same is taken (its a_pd
+    - xdd = u + u~ is u~ itself in mode off)."""
     u = scenario.uncertainty
     eps_a, fric = u.arm_mass_error, u.joint_friction
     ub = np.asarray(u_tilde_ub, float)[:2]
     A = max_tirt_acceleration(scenario)[:2]
     eta = np.asarray(scenario.controller.eta, float)
     a = A + eta + ub if scenario.controller.augmented_object else A
-    v = np.asarray(face_frames(0.0)[frame], float)
     heaviest = 1.0 / (1.0 - eps_a)
+    half_w = 0.5 * scenario.object.size[0]
     out = np.zeros(len(arms))
-    for terms in _samples(scenario, arms):
+    for theta, terms in _samples(scenario, arms):
+        frames = face_frames(float(theta))
+        v, tangent = np.asarray(frames[frame], float), np.asarray(frames[2], float)
         for i, t in enumerate(terms):
             vM = np.abs(v @ t.M_c) * heaviest
             margin = (vM @ ub + eps_a * (vM @ a + abs(v @ t.phi) * heaviest)
-                      + fric * np.abs(v @ t.JcinvT).sum())
+                      + fric * np.abs(v @ t.JcinvT).sum()
+                      + half_w * abs(v @ t.M_c @ tangent) * heaviest * u_tilde_ub_theta)
             out[i] = max(out[i], margin)
     return out

@@ -11,33 +11,37 @@ from dualarm_drake.blocks import AffineBlock, formula_block
 from dualarm_drake.controller.laws.grasp_matrix import face_frames
 
 
-def fingertip_contact_force(tau_c, q, kinematics):
+def fingertip_contact_force(tau_c, q, kinematics, theta=0.0):
     """f_arm,i = -J_c,i(q)^-T tau_c,i (2 joints, written out: -adj(J_c^T)
     tau_c / det J_c), the force fingertip i applies to the box from the
     arm's generalized contact force at q, J_c the Jacobian of the
     fingertip's contact point (PlanarChain.contact_jacobian: the force
     acts there, r_i from the centre of a sphere that turns with its link).
     Floats or symbolic."""
-    (a, b), (c, d) = kinematics.contact_jacobian(q)  # J_c = [[a, b], [c, d]]
+    (a, b), (c, d) = kinematics.contact_jacobian(q, theta)  # J_c = [[a, b], [c, d]]
     det = a * d - b * c
     return -np.array([d * tau_c[0] - c * tau_c[1], -b * tau_c[0] + a * tau_c[1]]) / det
 
 
-def fingertip_contact_forces(kinematics):
+def fingertip_contact_forces(kinematics, free=False):
     """fingertip_contact_forces_linear for the paper's arms (J constant);
     for arms whose J depends on q a C++ formula block of
     fingertip_contact_force with the arms' true states as inputs too
-    (``arm0_state``, ``arm1_state``), the station's truth."""
+    (``arm0_state``, ``arm1_state``) and, for a box free to turn, its true
+    state (``box_state``, theta its third entry): the station's truth."""
     if all(k.linear for k in kinematics):
         return fingertip_contact_forces_linear([k.J for k in kinematics])
     n0, n1 = (k.num_joints for k in kinematics)
+    box = [("box_state", 6)] if free else []
+
+    def forces(t0, t1, x0, x1, *b):
+        theta = b[0][2] if b else 0.0
+        return np.concatenate([fingertip_contact_force(t0, x0[:n0], kinematics[0], theta),
+                               fingertip_contact_force(t1, x1[:n1], kinematics[1], theta)])
     return formula_block(
         "fingertip_contact_forces",
         [("arm0_contact_forces", n0), ("arm1_contact_forces", n1), ("arm0_state", 2 * n0),
-         ("arm1_state", 2 * n1)], "f_contact",
-        lambda t0, t1, x0, x1: np.concatenate([
-            fingertip_contact_force(t0, x0[:n0], kinematics[0]),
-            fingertip_contact_force(t1, x1[:n1], kinematics[1])]))
+         ("arm1_state", 2 * n1)] + box, "f_contact", forces)
 
 
 def fingertip_contact_forces_linear(J) -> AffineBlock:

@@ -170,7 +170,7 @@ class LinearKinematics:
         """J, the same at every q."""
         return self.J
 
-    def contact_jacobian(self, q) -> np.ndarray:
+    def contact_jacobian(self, q, theta=0.0) -> np.ndarray:
         """J: a fingertip that never turns moves its contact point with
         its centre."""
         return self.J

@@ -10,15 +10,19 @@ from dualarm_drake.robot.description import ARMS
 from dualarm_drake.scenario.validation import ScenarioError
 
 
-def fingertip_positions(scenario, box_xy, penetration=(0.0, 0.0)):
-    """Fingertip centres that touch the faces of the level box at box_xy
-    (arm 0 the left face, arm 1 the right), each pressing penetration[i]
-    into the box."""
+def fingertip_positions(scenario, box_xy, penetration=(0.0, 0.0), theta=0.0):
+    """Fingertip centres that touch the faces of the box at box_xy (arm 0
+    the left face, arm 1 the right) at the faces' centres, each pressing
+    penetration[i] into the box; the box level, or turned by theta."""
     w = scenario.object.size[0]
     r0, r1 = scenario.arm0.fingertip_radius, scenario.arm1.fingertip_radius
     x, y = box_xy
-    return (np.array([x - 0.5 * w - r0 + penetration[0], y]),
-            np.array([x + 0.5 * w + r1 - penetration[1], y]))
+    if theta == 0.0:
+        return (np.array([x - 0.5 * w - r0 + penetration[0], y]),
+                np.array([x + 0.5 * w + r1 - penetration[1], y]))
+    n = np.array([np.cos(theta), np.sin(theta)])
+    return (np.array([x, y]) - (0.5 * w + r0 - penetration[0]) * n,
+            np.array([x, y]) + (0.5 * w + r1 - penetration[1]) * n)
 
 
 def joint_positions_for_object(kinematics, scenario, box_xy, penetration=(0.0, 0.0)):
@@ -34,36 +38,40 @@ PATH_SPACING = 0.005
 
 
 def path_points(scenario):
-    """(t, box_xy) samples of the box's reference positions: the start
-    (object.initial_position, t = 0) and each segment of the path at most
-    PATH_SPACING apart, its corners included; t the time along the path
-    the sample is reached."""
+    """(t, box_xy, theta) samples of the box's reference poses: the start
+    (object.initial_position, level, t = 0) and each segment of the path at
+    most PATH_SPACING apart (and 0.01 rad of its turn), its corners
+    included; t the time along the path the sample is reached."""
     r = scenario.reference
     w = np.asarray(r.waypoints, float)
-    out = [(0.0, np.asarray(scenario.object.initial_position, float))]
+    th = np.zeros(len(w)) if r.orientations is None else np.asarray(r.orientations, float)
+    out = [(0.0, np.asarray(scenario.object.initial_position, float), 0.0)]
     t = float(r.start_time)
     for k, duration in enumerate(r.segment_durations):
-        n = max(1, int(np.ceil(np.linalg.norm(w[k + 1] - w[k]) / PATH_SPACING)))
+        n = max(1, int(np.ceil(np.linalg.norm(w[k + 1] - w[k]) / PATH_SPACING)),
+                int(np.ceil(abs(th[k + 1] - th[k]) / 0.01)))
         for s in np.linspace(0.0, 1.0, n + 1):
-            out.append((t + s * duration, w[k] + s * (w[k + 1] - w[k])))
+            out.append((t + s * duration, w[k] + s * (w[k + 1] - w[k]),
+                        float(th[k] + s * (th[k + 1] - th[k]))))
         t += duration
     return out
 
 
 def path_samples(scenario, kinematics, i):
-    """Arm i's configurations grasping the level box along path_points
-    (those it can reach; check_path refuses the others)."""
+    """((theta, q), ...): arm i's configurations q grasping the box, turned
+    by theta, along path_points (those it can reach; check_path refuses
+    the others)."""
     out = []
-    for _, box in path_points(scenario):
+    for _, box, theta in path_points(scenario):
         try:
-            out.append(np.asarray(kinematics.joint_positions(
-                fingertip_positions(scenario, box)[i]), float))
+            out.append((theta, np.asarray(kinematics.joint_positions(
+                fingertip_positions(scenario, box, theta=theta)[i]), float)))
         except ValueError:
             continue
     return tuple(out)
 
 
-def check_reach(scenario, kinematics, path: str, box_xy, t=None) -> None:
+def check_reach(scenario, kinematics, path: str, box_xy, t=None, theta=0.0) -> None:
     """Both arms can grasp the box centred at box_xy within their reach,
     their joint limits and, for an arm whose J depends on q, at a
     manipulability sqrt(det(J J^T)) >= safety.min_manipulability;
@@ -71,7 +79,7 @@ def check_reach(scenario, kinematics, path: str, box_xy, t=None) -> None:
     there), the arm, the time t along the path if given, and the figure
     otherwise."""
     where = "" if t is None else f" (at t = {t:.3f} s along the path)"
-    tips = fingertip_positions(scenario, box_xy)
+    tips = fingertip_positions(scenario, box_xy, theta=theta)
     for i, (name, kin) in enumerate(zip(ARMS, kinematics)):
         lim = getattr(scenario, name)
         unit = "m" if kin.linear else "rad"
@@ -105,8 +113,8 @@ def check_path(scenario, kinematics) -> None:
         for k, w in enumerate(scenario.reference.waypoints):
             check_reach(scenario, kinematics, f"reference.waypoints[{k}]", w)
         return
-    for t, box in path_points(scenario)[1:]:   # the waypoints among them
-        check_reach(scenario, kinematics, "reference.waypoints", box, t)
+    for t, box, theta in path_points(scenario)[1:]:   # the waypoints among them
+        check_reach(scenario, kinematics, "reference.waypoints", box, t, theta)
 
 
 def _xy(p) -> str:

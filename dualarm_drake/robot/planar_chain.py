@@ -81,16 +81,22 @@ class PlanarChain:
         cols.reverse()
         return np.array([[c[0] for c in cols], [c[1] for c in cols]])
 
-    def contact_jacobian(self, q) -> np.ndarray:
+    def contact_jacobian(self, q, theta=0.0) -> np.ndarray:
         """J_c(q) (2 x n): the Jacobian of the fingertip's point at its
-        contact with a level box's face, c + r n (n = side e_x): the
-        sphere turns with its link (phi = phi_0 + sum q), so that point
-        moves at J qd + (e_z x r n) phi_d, J_c = J + side r e_y [1 ... 1].
-        A force f at the contact loads the joints with J_c^T f, not J^T
-        f: the two differ by the moment r n x f of the tangential force
-        about the sphere's centre (docs/theory.md §7)."""
+        contact with the face of a box turned by theta, c + r n (n = side
+        (cos theta, sin theta)): the sphere turns with its link (phi =
+        phi_0 + sum q), so that point moves at J qd + (e_z x r n) phid,
+        J_c = J + side r (-sin theta, cos theta) [1 ... 1] (side r e_y [1
+        ... 1] on a level box). A force f at the contact loads the joints
+        with J_c^T f, not J^T f: the two differ by the moment r n x f of
+        the tangential force about the sphere's centre (docs/theory.md
+        §7). Floats or symbolic."""
         J = self.jacobian(q)
-        return np.array([list(J[0]), [v + self.side * self.radius for v in J[1]]])
+        if isinstance(theta, float) and theta == 0.0:
+            return np.array([list(J[0]), [v + self.side * self.radius for v in J[1]]])
+        c, s = cos_sin(theta)
+        k = self.side * self.radius
+        return np.array([[v - k * s for v in J[0]], [v + k * c for v in J[1]]])
 
     def velocity(self, q, qd):
         """xd = J(q) qd."""

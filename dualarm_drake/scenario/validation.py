@@ -193,8 +193,13 @@ def validate_scenario(s: "Scenario") -> None:
               "with the paper's arm law (the computed bound for arms whose J depends on q is "
               "derived for the augmented object), or set controller.augmented_object: true")
     if revolute and o.rotation == "free":
-        _fail("object.rotation", o.rotation, "locked with revolute arms (a free box on "
-              "revolute arms is not built yet)")
+        if k.u_tilde_ub is None:
+            _fail("controller.u_tilde_ub", None, "given for revolute arms holding a box free "
+                  "to turn (the computed bound for arms whose J depends on q is derived for a "
+                  "box that cannot turn)")
+        if ko.u_tilde_ub is None:
+            _fail("controller.orientation.u_tilde_ub", None, "given for revolute arms (the "
+                  "computed theta bound is derived for arms whose task-space mass is constant)")
     assumes_u = k.mode != "off" and not k.augmented_object
     if k.u_tilde_ub is None and assumes_u:
         for i in range(len(k.kp)):

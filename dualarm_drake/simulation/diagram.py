@@ -162,7 +162,12 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
         builder.Connect(controller.GetOutputPort(port), station.GetInputPort(port))
 
     ph = station.plant_handles
-    monitors = {"contact": builder.AddSystem(fingertip_contact_forces(ph.kinematics))}
+    free_revolute = s.object.rotation == "free" and not all(k.linear for k in ph.kinematics)
+    monitors = {"contact": builder.AddSystem(fingertip_contact_forces(ph.kinematics,
+                                                                      free_revolute))}
+    if free_revolute:
+        builder.Connect(station.GetOutputPort("box.state"),
+                        monitors["contact"].GetInputPort("box_state"))
     for i, name in enumerate(ARMS):
         builder.Connect(station.GetOutputPort(f"{name}.generalized_contact_forces"),
                         monitors["contact"].GetInputPort(f"arm{i}_contact_forces"))

@@ -209,10 +209,17 @@ def general_arm_feedforward(reference, arm_state, *, kinematics, model, grasp_of
     J = kinematics.jacobian(q)
     x_r, xd_r, xdd_r = fingertip_target(reference, grasp_offset, roll, turning)
     # The fingertip turns with its link and rolls on the face: its centre's
-    # target moves along the face by -tip_roll (phi - phi(0)) (a locked
-    # box's face is vertical), at the measured phi.
-    x_r = x_r - np.array([0.0, tip_roll * (kinematics.tip_angle(q) - tip_angle0)])
-    xd_r = xd_r - np.array([0.0, tip_roll * kinematics.tip_rate(qd)])
+    # target moves along the face (t = R(theta_r) e_y, e_y on a box that
+    # does not turn) by -tip_roll (phi - phi(0)), at the measured phi.
+    turn, rate = kinematics.tip_angle(q) - tip_angle0, kinematics.tip_rate(qd)
+    if turning:
+        c, s = cos_sin(reference[2])
+        t, n_ = np.array([-s, c]), np.array([c, s])
+        x_r = x_r - tip_roll * turn * t
+        xd_r = xd_r - tip_roll * (rate * t - turn * reference[5] * n_)
+    else:
+        x_r = x_r - np.array([0.0, tip_roll * turn])
+        xd_r = xd_r - np.array([0.0, tip_roll * rate])
     a = xdd_r + kv * (xd_r - J @ qd) + kp * (x_r - kinematics.fingertip(q))
     if u is not None:
         a = a + augmented_acceleration(reference, u, x_measured, grasp_offset=grasp_offset,
@@ -242,7 +249,7 @@ class GeneralArmActuation(Diagram):
     J_c,i(q) row by row, the distributor's energy)."""
 
     def __init__(self, *, kinematics, model, grasp_offset, kp, kv, turning=False, roll=0.0,
-                 augmented=None, tip_roll=0.0, tip_angle0=0.0, name="arm_actuation"):
+                 augmented=None, tip_roll=0.0, tip_angle0=0.0, free=False, name="arm_actuation"):
         super().__init__()
         n = kinematics.num_joints
         builder = DiagramBuilder()
@@ -251,11 +258,17 @@ class GeneralArmActuation(Diagram):
             grasp_offset=grasp_offset, kp=kp, kv=kv, turning=turning, roll=roll,
             tip_roll=tip_roll, tip_angle0=tip_angle0)
         tau_prime = add_formula(builder, f"{name}_tau_prime", inputs, "tau_prime", formula)
-        jacobian = add_formula(builder, f"{name}_jacobian", [("arm_state", 2 * n)], "jacobian",
-                               lambda x: kinematics.contact_jacobian(x[:n]).ravel())
+        # J_c at the measured theta of a box free to turn (its faces turn)
+        pose = [("x_measured", 6)] if free else []
+
+        def J_c(x, *x_m):
+            return kinematics.contact_jacobian(x[:n], x_m[0][2] if x_m else 0.0)
+        jacobian = add_formula(builder, f"{name}_jacobian", [("arm_state", 2 * n)] + pose,
+                               "jacobian", lambda x, *m: J_c(x, *m).ravel())
         total = add_formula(
-            builder, f"{name}_tau_act", [("tau_prime", n), ("arm_state", 2 * n), ("f_d", 2)],
-            "tau_act", lambda t, x, f: t + kinematics.contact_jacobian(x[:n]).T @ f)
+            builder, f"{name}_tau_act",
+            [("tau_prime", n), ("arm_state", 2 * n), ("f_d", 2)] + pose, "tau_act",
+            lambda t, x, f, *m: t + J_c(x, *m).T @ f)
         builder.Connect(tau_prime.get_output_port(), total.GetInputPort("tau_prime"))
         builder.ExportInput(tau_prime.GetInputPort("reference"), "reference")
         builder.ExportInput(tau_prime.GetInputPort("arm_state"), "arm_state")
@@ -264,6 +277,12 @@ class GeneralArmActuation(Diagram):
         builder.ExportInput(total.GetInputPort("f_d"), "f_d")
         for port, _ in inputs[2:]:
             builder.ExportInput(tau_prime.GetInputPort(port), port)
+        if free:
+            if "x_measured" not in dict(inputs):
+                builder.ExportInput(jacobian.GetInputPort("x_measured"), "x_measured")
+            else:
+                builder.ConnectInput("x_measured", jacobian.GetInputPort("x_measured"))
+            builder.ConnectInput("x_measured", total.GetInputPort("x_measured"))
         builder.ExportOutput(tau_prime.get_output_port(), "tau_prime")
         builder.ExportOutput(total.get_output_port(), "tau_act")
         builder.ExportOutput(jacobian.get_output_port(), "jacobian")
