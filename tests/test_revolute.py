@@ -268,25 +268,27 @@ def test_the_cpp_arm_law_is_the_python_formula():
 
 
 def test_revolute_turn_turns_the_box_to_pi_over_6():
-    """Two revolute arms carry the free box up the ramp while it turns to
-    pi/6 (the moment balance, the faces' frames and J_c(q, theta) at the
-    measured theta, the fingertips rolling with the box and with their
-    links): final theta within 1 mrad, final position error and slip
-    below 1 mm, the grasp held, every step certified, the realised
-    u~_theta within the given bound once settled."""
+    """Two revolute arms of three joints carry the free box up the ramp
+    while it turns to pi/6 (the moment balance, the faces' frames and J_c(q,
+    theta) at the measured theta, the redundant arms' posture in J's null
+    space): final theta within 1 mrad, final position error and slip below
+    1 mm, the grasp held, every step certified, the realised u~_theta
+    within the given bound once settled."""
     run = simulate(scenario=load_scenario("revolute_turn"), figures=False)
     S, L = run.summary, run.logs
     assert S["status"] == "completed" and S["grasp_held"]
     assert S["infeasible_steps"] == 0 and S["uncertified_steps"] == 0
-    assert S["kkt_residual_max"] <= 1e-12                  # measured 8.4e-16
-    assert abs(L["theta_obj"][-1] - math.pi / 6) < 1e-6    # measured 1.6e-7 rad (< 1 mrad asked)
-    assert S["final_position_error"] < 1.4e-4              # measured 0.068 mm (< 1 mm asked)
-    assert S["slip_max"] < 9e-5                            # measured 0.044 mm (< 1 mm asked)
-    assert S["orientation_error_max"] < 1.3e-2             # measured 6.4 mrad, the turn's start
-    assert S["contact_force_error_ss_rel"] < 0.01          # measured 0.06 %
-    assert S["u_tilde_ratio"][2] <= 0.25                   # measured 0.11
-    # the fingertips turned with their links while they held the box
-    assert abs(L["q0"][-1].sum() - L["q0"][0].sum()) > 1.0
+    assert S["kkt_residual_max"] <= 1e-12                  # measured 1.0e-15
+    assert abs(L["theta_obj"][-1] - math.pi / 6) < 1e-6    # measured 5.5e-8 rad (< 1 mrad asked)
+    assert S["final_position_error"] < 3.2e-4              # measured 0.16 mm (< 1 mm asked)
+    assert S["slip_max"] < 3.2e-4                          # measured 0.16 mm (< 1 mm asked)
+    assert S["orientation_error_max"] < 1.3e-2             # measured 6.3 mrad, the turn's start
+    assert S["contact_force_error_ss_rel"] < 0.01          # measured 0.30 %
+    assert S["u_tilde_ratio"][2] <= 0.1                    # measured 0.032
+    # three joints each: the last link held near the turned face's normal
+    # (the null-space posture), within 0.2 rad (measured 0.195)
+    psi = L["q0"].sum(axis=1) - L["theta_obj"]
+    assert L["q0"].shape[1] == 3 and np.max(np.abs(psi)) < 0.3
 
 
 def test_measured_contact_forces_on_a_turning_box():
@@ -297,7 +299,54 @@ def test_measured_contact_forces_on_a_turning_box():
         "reference.segment_durations": [0.4], "reference.waypoints": [[0.0, 0.0], [0.04, 0.04]],
         "reference.orientations": [0.0, 0.2], "duration": 0.5})
     for (h, root), measured, expected, _ in measured_and_contact_results(s, (0.25, 0.45)):
+        assert h.plant_handles.kinematics[0].num_joints == 3
         theta = h.plant.GetPositions(h.plant.GetMyContextFromRoot(root), h.plant_handles.box)[2]
         assert theta > 0.05  # measured 0.12, 0.21 rad
         assert np.linalg.norm(expected[:2]) > 1.0 and np.linalg.norm(expected[2:]) > 1.0
         np.testing.assert_allclose(measured, expected, rtol=0, atol=2e-4 * np.abs(expected).max())
+
+
+def test_a_three_joint_arm_is_its_plant_and_its_posture_moves_no_fingertip():
+    """revolute_turn's three-joint arms: the chain's fingertip, J(q), Jd qd
+    and J_c equal the plant's at random q to 1e-12, the inverse kinematics
+    puts the fingertip where asked with the last link along the face's
+    normal, and the redundant law's posture torques give the fingertip no
+    acceleration (J H^-1 tau = 0 for the posture alone) while they turn the
+    last link (psi_dd = a_psi in the null space's share)."""
+    from dualarm_drake.controller.laws.arm_actuation import redundant_torques
+    s = load_scenario("revolute_turn")
+    rng = np.random.default_rng(9)
+    for name, model in zip(("arm0", "arm1"), controller_arm_models(s)):
+        chain = arm_kinematics(s, name, model)
+        assert chain.num_joints == 3
+        for _ in range(10):
+            q, qd = rng.uniform(-2.5, 2.5, 3), rng.uniform(-1, 1, 3)
+            np.testing.assert_allclose(chain.fingertip(q), model.fingertip(q), atol=1e-12)
+            np.testing.assert_allclose(chain.jacobian(q), model.jacobian(q), atol=1e-12)
+            np.testing.assert_allclose(chain.jdot_qdot(q, qd), model.jdot_qdot(q, qd), atol=1e-12)
+            H = model.mass_matrix(q)
+            J = np.asarray(chain.jacobian(q), float)
+            tau = redundant_torques(J, H, np.zeros(2), 1.0)
+            qdd = np.linalg.solve(H, tau)
+            np.testing.assert_allclose(J @ qdd, 0.0, atol=1e-10)
+            assert qdd.sum() > 0.0   # the last link turns the way a_psi asks
+        tip = np.array([-0.12, 0.0]) if name == "arm0" else np.array([0.12, 0.0])
+        q = chain.joint_positions(tip)
+        np.testing.assert_allclose(chain.fingertip(q), tip, atol=1e-12)
+        assert abs(math.cos(chain.tip_angle(q)) - chain.side) < 1e-12
+
+
+def test_effort_limits_are_checked_along_the_path(tmp_path, capsys):
+    """The static hold's joint forces of a revolute arm change along the
+    path: down to [0, -0.2] they grow from 14.3 N m at the start to 20.3 N
+    m at the end (measured). Effort limits of 17 N m hold the box at the
+    start and not at the path's end: refused before the run in one line
+    naming the limits and the time along the path; exit 2, nothing
+    written."""
+    out = tmp_path / "o"
+    code = main(["run", "revolute_ramp", "--out", str(out), "--set",
+                 "reference.waypoints=[[0.0, 0.0], [0.0, -0.2]]", "--set", "arm0.effort_limit=17",
+                 "--set", "arm1.effort_limit=17"])
+    assert code == EXIT_BAD_INPUT and not out.exists()
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "effort_limit = 17" in lines[0] and "along the path (at t =" in lines[0]

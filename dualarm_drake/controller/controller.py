@@ -131,7 +131,7 @@ class Controller(Diagram):
                     kp=k.kp, kv=k.kv, turning=d.path.turns, roll=d.rolls[i],
                     augmented=d.augmented, tip_roll=d.tip_rolls[i],
                     tip_angle0=d.tip_angles0[i], free=d.rotation_free,
-                    name=f"{name}_actuation"))
+                    posture=d.postures[i], name=f"{name}_actuation"))
         if dist.leaf.qp.varying_jacobians:
             # the energy's Hessian blockdiag(J_i(q) J_i(q)^T), each step's
             jac = builder.AddNamedSystem("jacobians", Multiplexer(

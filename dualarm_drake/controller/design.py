@@ -23,7 +23,7 @@ from dualarm_drake.controller.uncertainty import (model_object_inertia, normal_m
 from dualarm_drake.controller.arm_design import ArmDesign, arm_designs
 from dualarm_drake.controller.general_bounds import general_face_margin, general_u_tilde_bound
 from dualarm_drake.robot.description import ARMS
-from dualarm_drake.robot.grasp_pose import check_path, check_reach
+from dualarm_drake.robot.grasp_pose import check_path, check_reach, path_points
 from dualarm_drake.scenario.config import Scenario
 from dualarm_drake.scenario.validation import ScenarioError
 
@@ -88,6 +88,10 @@ class ControllerDesign:
             for the paper's (their fingertips never turn).
         tip_angles0: those fingertips' directions at t = 0 (the measured
             joints).
+        postures: each 3-joint arm's (psi_0, Kp_n, Kv_n), the posture held
+            in J's null space: the last link at psi_0 from the normal of
+            the face (turned by theta_r) into the box (postures); None for
+            the others.
         augmented: how the arms are commanded (augmented_arms): None for
             the paper's arm law (eq 31), else the augmented object's
             ("locked", or the orientation law's (kp_o, kv_o) for a box free
@@ -116,6 +120,7 @@ class ControllerDesign:
     augmented: typing.Any = None
     tip_rolls: typing.Tuple[float, float] = (0.0, 0.0)
     tip_angles0: typing.Tuple[float, float] = (0.0, 0.0)
+    postures: typing.Tuple[typing.Any, typing.Any] = (None, None)
 
     @property
     def held_between_instants(self) -> bool:
@@ -246,6 +251,8 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement,
         # 0, say) is a run's result, and runs.
         raise ScenarioError(f"{', '.join(limited)}: must let the arms hold the box at rest "
                             "(no split of its weight meets the grasp's rows within them)")
+    if limited and not all(a.linear for a in arms):
+        check_efforts_along_path(s, limits, arms, limited)
     # A controller slower than the plant: the station holds its readings
     # and reads the actuation between the controller's instants.
     slower = abs(s.control_period() - s.plant.time_step) > 1e-12
@@ -269,7 +276,41 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement,
         augmented=augmented_arms(s),
         tip_rolls=tip_rolls(s, kin, tuple(box0 - tip for tip in tips0)),
         tip_angles0=tuple(0.0 if k.linear else float(k.tip_angle(x[:k.num_joints]))
-                          for k, x in zip(kin, initial.arm_states)))
+                          for k, x in zip(kin, initial.arm_states)),
+        postures=tuple(postures(s, kin, initial.arm_states)))
+
+
+def check_efforts_along_path(scenario: Scenario, limits, arms, limited) -> None:
+    """Arms whose J and g depend on q: the box held at rest at each of the
+    path's sampled poses (ArmDesign.path_configurations), its weight split
+    within the effort limits, where a split exists without them; else
+    ScenarioError naming the limits and the time along the path (one
+    line)."""
+    from_path = path_points(scenario)
+    qp = make_energy_qp(scenario, limits, arms)
+    free = make_energy_qp(scenario, dataclasses.replace(limits, effort_limits=None), arms)
+    f_d = np.array([0.0, scenario.model_object_mass() * scenario.plant.gravity])
+    for k, qs in enumerate(zip(*(a.path_configurations for a in arms))):
+        J = np.concatenate([np.ravel(a.kinematics.contact_jacobian(q, theta))
+                            for a, q, theta in zip(arms, qs, [arms[0].path_thetas[k]] * 2)])
+        g = np.concatenate([a.model.gravity(q) for a, q in zip(arms, qs)])
+        if not qp.solve(f_d, g, jacobians=J).feasible and free.solve(f_d, g, jacobians=J).feasible:
+            t = from_path[k][0] if len(from_path) == len(arms[0].path_configurations) else math.nan
+            raise ScenarioError(f"{', '.join(limited)}: must let the arms hold the box along the "
+                                f"path (at t = {t:.3f} s no split of its weight meets the grasp's "
+                                "rows within them)")
+
+
+def postures(scenario: Scenario, kinematics, arm_states):
+    """ControllerDesign.postures: each 3-joint arm's (psi_0, Kp_n, Kv_n),
+    psi_0 its last link's direction relative to its face's normal into the
+    box (0 for arm 0, pi for arm 1 on a level box)."""
+    for i, (name, k) in enumerate(zip(ARMS, kinematics)):
+        a = getattr(scenario, name)
+        if k.linear or k.num_joints != 3:
+            yield None
+            continue
+        yield (0.0 if i == 0 else math.pi, float(a.posture_kp), float(a.posture_kv))
 
 
 def tip_rolls(scenario: Scenario, kinematics, grasp_offsets) -> typing.Tuple[float, float]:

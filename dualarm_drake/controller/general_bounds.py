@@ -64,8 +64,11 @@ def _max_speed(waypoints, durations, start_time, T, kp, kv, x0):
 
 class ArmTerms(typing.NamedTuple):
     """One arm at one configuration and joint rate, at its model's masses
-    (divide by s for a truth of scale s): M_c = J_c^-T H J^-1 and phi =
-    J_c^-T (C qd + g - H J^-1 Jd qd) (module docstring), and J_c^-T."""
+    (divide by s for a truth of scale s): M_c = (J H^-1 J_c^T)^-1 and phi =
+    M_c (J H^-1 (C qd + g) - Jd qd) (module docstring: J_c^-T H J^-1 and
+    J_c^-T (C qd + g - H J^-1 Jd qd) for 2 joints; for 3 the same with the
+    dynamically consistent inverse, whose posture torques move no
+    fingertip), and J_c^-T (its pseudo-inverse for 3 joints)."""
 
     M_c: np.ndarray
     phi: np.ndarray
@@ -77,11 +80,15 @@ def arm_terms(arm, q, qd, theta=0.0) -> ArmTerms:
     qd, on the faces of a box turned by theta."""
     kin, model = arm.kinematics, arm.model
     J = np.asarray(kin.jacobian(q), float)
-    JcinvT = np.linalg.inv(np.asarray(kin.contact_jacobian(q, float(theta)), float)).T
+    Jc = np.asarray(kin.contact_jacobian(q, float(theta)), float)
     H = model.mass_matrix(q)
-    HJinv = H @ np.linalg.inv(J)
-    phi = JcinvT @ (model.bias(q, qd) + model.gravity(q) - HJinv @ kin.jdot_qdot(q, qd))
-    return ArmTerms(JcinvT @ HJinv, phi, JcinvT)
+    HinvJ = np.linalg.solve(H, J.T).T                  # J H^-1
+    M_c = np.linalg.inv(HinvJ @ Jc.T)                  # (J H^-1 J_c^T)^-1
+    phi = M_c @ (HinvJ @ (model.bias(q, qd) + model.gravity(q)) - kin.jdot_qdot(q, qd))
+    # tau_fric through the contact: the force whose joint torques J_c^T f
+    # best meet it (J_c^-T for 2 joints)
+    JcinvT = np.linalg.pinv(Jc.T)
+    return ArmTerms(M_c, phi, JcinvT)
 
 
 def _samples(scenario, arms):
@@ -93,8 +100,9 @@ def _samples(scenario, arms):
     out = []
     for theta, qs in zip(arms[0].path_thetas, zip(*(a.path_configurations for a in arms))):
         for v in corners:
-            out.append((theta, tuple(arm_terms(a, q, np.linalg.solve(
-                np.asarray(a.kinematics.jacobian(q), float), v), theta)
+            # (the least-norm joint rates of a redundant arm: pinv)
+            out.append((theta, tuple(arm_terms(a, q, np.linalg.pinv(
+                np.asarray(a.kinematics.jacobian(q), float)) @ v, theta)
                 for a, q in zip(arms, qs))))
     return out
 

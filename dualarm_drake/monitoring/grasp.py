@@ -18,7 +18,15 @@ def fingertip_contact_force(tau_c, q, kinematics, theta=0.0):
     fingertip's contact point (PlanarChain.contact_jacobian: the force
     acts there, r_i from the centre of a sphere that turns with its link).
     Floats or symbolic."""
-    (a, b), (c, d) = kinematics.contact_jacobian(q, theta)  # J_c = [[a, b], [c, d]]
+    J = kinematics.contact_jacobian(q, theta)
+    if len(J[0]) == 3:
+        # a redundant arm: tau_c = J_c^T f has one equation more than f
+        # unknowns; f = -(J_c J_c^T)^-1 J_c tau_c, exact where consistent
+        G = J @ J.T
+        (a, b), (c, d) = G
+        y = J @ np.asarray(tau_c)
+        return -np.array([d * y[0] - b * y[1], -c * y[0] + a * y[1]]) / (a * d - b * c)
+    (a, b), (c, d) = J                                 # J_c = [[a, b], [c, d]]
     det = a * d - b * c
     return -np.array([d * tau_c[0] - c * tau_c[1], -b * tau_c[0] + a * tau_c[1]]) / det
 

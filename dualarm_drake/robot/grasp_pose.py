@@ -64,8 +64,8 @@ def path_samples(scenario, kinematics, i):
     out = []
     for _, box, theta in path_points(scenario):
         try:
-            out.append((theta, np.asarray(kinematics.joint_positions(
-                fingertip_positions(scenario, box, theta=theta)[i]), float)))
+            tip = fingertip_positions(scenario, box, theta=theta)[i]
+            out.append((theta, np.asarray(_joints(kinematics, tip, theta), float)))
         except ValueError:
             continue
     return tuple(out)
@@ -84,7 +84,7 @@ def check_reach(scenario, kinematics, path: str, box_xy, t=None, theta=0.0) -> N
         lim = getattr(scenario, name)
         unit = "m" if kin.linear else "rad"
         try:
-            q = kin.joint_positions(tips[i])
+            q = _joints(kin, tips[i], theta)
         except ValueError as e:
             raise ScenarioError(f"{path} = {_xy(box_xy)}: must be reachable{where}: {name} "
                                 f"cannot reach it ({e})") from None
@@ -115,6 +115,13 @@ def check_path(scenario, kinematics) -> None:
         return
     for t, box, theta in path_points(scenario)[1:]:   # the waypoints among them
         check_reach(scenario, kinematics, "reference.waypoints", box, t, theta)
+
+
+def _joints(kinematics, tip, theta):
+    """kinematics.joint_positions of tip, on a box turned by theta (a
+    3-link chain points its last link into the face)."""
+    return (kinematics.joint_positions(tip) if kinematics.linear
+            else kinematics.joint_positions(tip, theta))
 
 
 def _xy(p) -> str:

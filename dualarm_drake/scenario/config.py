@@ -80,7 +80,8 @@ class ArmConfig:
     # (link_lengths, link_masses, link_inertias, base_position, base_angle,
     # elbow).
     kind: str = "prismatic"
-    # revolute: each link's length [m]; their count is the arm's joints (2).
+    # revolute: each link's length [m]; their count is the arm's joints (2
+    # or 3).
     link_lengths: typing.Optional[list[float]] = None
     # revolute: each link's mass [kg], at its midpoint.
     link_masses: typing.Optional[list[float]] = None
@@ -95,6 +96,14 @@ class ArmConfig:
     # fingertip at the start, "up" (the elbow above the base-fingertip
     # line) or "down".
     elbow: str = "up"
+    # revolute, 3 joints: the last link's direction in the world at the
+    # start [rad] (the inverse kinematics' free parameter: the first two
+    # links reach its wrist); null means pointing into the box's face.
+    last_link_angle: typing.Optional[float] = None
+    # revolute, 3 joints: the gains of the posture held in J's null space,
+    # the last link along the face's normal into the box [1/s^2, 1/s].
+    posture_kp: float = 100.0
+    posture_kv: float = 20.0
     # m_i1, mass of link 1 [kg].
     link1_mass: float = 2.0
     # m_i2, mass of link 2 (the fingertip link) [kg].

@@ -60,13 +60,21 @@ def _choice(path, value, allowed):
 
 def _revolute_arm(name, a) -> None:
     """A revolute arm's own fields (config.ArmConfig)."""
-    if not isinstance(a.link_lengths, list) or len(a.link_lengths) != 2:
+    if not isinstance(a.link_lengths, list) or len(a.link_lengths) not in (2, 3):
         _fail(f"{name}.link_lengths", a.link_lengths,
-              "a list of 2 link lengths for a revolute arm (2 joints)")
-    _vector(f"{name}.link_lengths", a.link_lengths, n=2, check=_positive)
-    _vector(f"{name}.link_masses", a.link_masses, n=2, check=_positive)
+              "a list of 2 or 3 link lengths for a revolute arm (its joints)")
+    n = len(a.link_lengths)
+    _vector(f"{name}.link_lengths", a.link_lengths, n=n, check=_positive)
+    _vector(f"{name}.link_masses", a.link_masses, n=n, check=_positive)
     if a.link_inertias is not None:
-        _vector(f"{name}.link_inertias", a.link_inertias, n=2, check=_positive)
+        _vector(f"{name}.link_inertias", a.link_inertias, n=n, check=_positive)
+    if a.last_link_angle is not None:
+        _finite(f"{name}.last_link_angle", a.last_link_angle)
+    _positive(f"{name}.posture_kp", a.posture_kp)
+    _positive(f"{name}.posture_kv", a.posture_kv)
+    if n == 3 and a.effort_limit is not None:
+        _fail(f"{name}.effort_limit", a.effort_limit, "null for an arm of 3 joints (the "
+              "distributor's effort rows are built for 2 joints an arm)")
     _vector(f"{name}.base_position", a.base_position, n=2)
     _finite(f"{name}.base_angle", a.base_angle)
     _choice(f"{name}.elbow", a.elbow, ("up", "down"))

@@ -248,8 +248,9 @@ class EnergyQP:
         #: and J_block = JT^T.
         self.J = tuple(np.asarray(Ji, float) for Ji in J)
         JT = joint_map(self.J)
-        if JT.shape != (4, 4):
-            raise ValueError("EnergyQP: two arms of two joints each (J_i 2 x 2) are built here")
+        if JT.shape != (4, 4) and not (varying_jacobians and limits.effort_limits is None):
+            raise ValueError("EnergyQP: two arms of two joints each (J_i 2 x 2) are built here "
+                             "(arms of 3 joints: varying Jacobians, no effort rows)")
         self.JT, self.J_block = JT, JT.T.copy()
         #: The energy's Hessian blockdiag(J_i J_i^T) (eq 42); I for arms
         #: whose J_i is orthogonal (the paper's), which the fast paths
@@ -377,6 +378,8 @@ class EnergyQP:
         as a seventh entry Q (rows of 4), and its own linear term and
         effort rows, and A is always given (varying_step_data).
         """
+        if jacobians is None and self.varying_jacobians and self.joints != (2, 2):
+            jacobians = self._J   # (the constructor's: the static hold's)
         if jacobians is not None:
             return self.varying_step_data(f_d, tau_prime, cost_tau_prime, min_normal, grasp,
                                           m_d, jacobians)
@@ -416,7 +419,8 @@ class EnergyQP:
         this q), written out in floats. Returns (b, beq, lb, ub, A, Aeq,
         Q), A and Q as rows of 4."""
         if self.joints != (2, 2):
-            raise ValueError("EnergyQP: varying Jacobians of two arms of two joints each")
+            return self._varying_step_data_any(f_d, tau_prime, cost_tau_prime, min_normal,
+                                               grasp, m_d, jacobians)
         a, b_, c, d, e, f_, g, h = J = [float(v) for v in jacobians]
         tp = [float(v) for v in tau_prime]
         fd = [float(v) for v in f_d]
@@ -437,6 +441,34 @@ class EnergyQP:
                   (0.0, 0.0, f_, h)) if self._effort_rows else ()
         rows = (self._A_rows[:self.n_grasp] if theta == 0.0 else grasp_row_coefficients(
             self.limits.mu_eff, theta, self.limits.friction_constraints)) + effort
+        if not self.moment_balance:
+            return (b, fd, lb, ub, rows, None, Q)
+        if grasp is None:
+            grasp = LEVEL_GRASP
+        return (b, fd + [float(m_d)], lb, ub, rows,
+                FORCE_ROWS + (tuple(float(v) for v in moment_row(grasp)),), Q)
+
+    def _varying_step_data_any(self, f_d, tau_prime, cost_tau_prime, min_normal, grasp, m_d,
+                               jacobians) -> tuple:
+        """varying_step_data for arms of any joint counts (3-joint arms, no
+        effort rows), in numpy."""
+        J = np.asarray([float(v) for v in jacobians])
+        n0, n1 = self.joints
+        J0, J1 = J[:2 * n0].reshape(2, n0), J[2 * n0:].reshape(2, n1)
+        tp = np.asarray([float(v) for v in tau_prime])
+        fd = [float(v) for v in f_d]
+        if not (np.all(np.isfinite(J)) and np.all(np.isfinite(tp)) and all(map(math.isfinite, fd))):
+            raise NonFiniteInput(f"LoadDistributor: non-finite input J = {J.tolist()}, f_d = {fd}, "
+                                 f"tau' = {tp.tolist()}")
+        cost = tp if cost_tau_prime is None else np.asarray(cost_tau_prime, float)
+        b = np.r_[J0 @ cost[:n0], J1 @ cost[n0:]].tolist()
+        Q = np.zeros((4, 4))
+        Q[:2, :2], Q[2:, 2:] = J0 @ J0.T, J1 @ J1.T
+        lb, ub = self.row_bounds(tp.tolist(), min_normal)
+        theta = 0.0 if grasp is None else float(grasp[4])
+        rows = (self._A_rows[:self.n_grasp] if theta == 0.0 else grasp_row_coefficients(
+            self.limits.mu_eff, theta, self.limits.friction_constraints))
+        Q = tuple(tuple(r) for r in Q.tolist())
         if not self.moment_balance:
             return (b, fd, lb, ub, rows, None, Q)
         if grasp is None:

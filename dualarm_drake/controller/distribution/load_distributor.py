@@ -84,7 +84,9 @@ def packed_input(qp: EnergyQP):
     depend on q."""
     if not qp.varying_jacobians:
         return PACKED_INPUT
-    return PACKED_INPUT[:-1] + ((JACOBIANS, 2 * sum(qp.joints)),) + PACKED_INPUT[-1:]
+    n0, n1 = qp.joints
+    return (PACKED_INPUT[:2] + (("tau_prime0", n0), ("tau_prime1", n1)) + PACKED_INPUT[4:-1]
+            + ((JACOBIANS, 2 * (n0 + n1)),) + PACKED_INPUT[-1:])
 
 
 def _starts(layout):

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, MatrixGain
 
 from dualarm_drake.blocks import add_formula
@@ -186,7 +188,7 @@ class ArmActuation(Diagram):
 
 def general_arm_feedforward(reference, arm_state, *, kinematics, model, grasp_offset, kp, kv,
                             turning, roll=0.0, u=None, x_measured=None, orientation_gains=None,
-                            tip_roll=0.0, tip_angle0=0.0):
+                            tip_roll=0.0, tip_angle0=0.0, posture=None):
     """tau'_i of an arm whose J_i, H_i and g_i depend on q (eq 31 in the
     paper's general form, section 4; docs/theory.md §7):
 
@@ -200,10 +202,9 @@ def general_arm_feedforward(reference, arm_state, *, kinematics, model, grasp_of
     ArmModel: evaluated for floats, its symbolic conversion for symbolic
     inputs, so that the same formula builds the C++ block). The arm's
     task-space error dynamics are then eq 32, xdd_i = a_i + M_i^-1 (f_di -
-    f_arm,i), whatever q."""
+    f_arm,i), whatever q. An arm of 3 joints (redundant) takes
+    redundant_torques instead of H J^-1 (floats only: a Python leaf)."""
     n = kinematics.num_joints
-    if n != 2:
-        raise ValueError("general_arm_feedforward: an arm of 2 joints (J_i square)")
     q, qd = arm_state[:n], arm_state[n:]
     kp, kv = np.asarray(kp, float), np.asarray(kv, float)
     J = kinematics.jacobian(q)
@@ -230,11 +231,62 @@ def general_arm_feedforward(reference, arm_state, *, kinematics, model, grasp_of
     else:
         q, qd = np.asarray(q, float), np.asarray(qd, float)
         H, Cqd, g = model.mass_matrix(q), model.bias(q, qd), model.gravity(q)
+    accel = a - kinematics.jdot_qdot(q, qd)
+    if n == 3:
+        psi_0, kp_n, kv_n = posture
+        psi = kinematics.tip_angle(q)
+        target = reference[2] + psi_0 if turning else psi_0
+        rate = reference[5] if turning else 0.0
+        # the last link's direction relative to the turned normal, wrapped
+        error = math.atan2(math.sin(target - psi), math.cos(target - psi))
+        a_psi = kp_n * error + kv_n * (rate - kinematics.tip_rate(qd))
+        return redundant_torques(J, H, accel, a_psi) + Cqd + g
     (j00, j01), (j10, j11) = J
     det = j00 * j11 - j01 * j10
-    accel = a - kinematics.jdot_qdot(q, qd)
     qdd = np.array([j11 * accel[0] - j01 * accel[1], -j10 * accel[0] + j00 * accel[1]]) / det
     return H @ qdd + Cqd + g
+
+
+def redundant_torques(J, H, accel, a_psi):
+    """The task and posture torques of a 3-joint arm (J 2 x 3), floats:
+
+        J^T Lambda accel + N^T J_psi^T Lambda_psi a_psi
+        Lambda = (J H^-1 J^T)^-1,   N^T = I - J^T Jbar^T,   Jbar = H^-1 J^T Lambda,
+        J_psi = [1 1 1],   Lambda_psi = (J_psi H^-1 J_psi^T)^-1
+
+    Jbar is the dynamically consistent inverse of J (Khatib): the posture's
+    torques N^T tau_0 give the fingertip no acceleration (J H^-1 N^T = 0),
+    so the task-space error dynamics stay eq 32's. The posture is the last
+    link's direction psi = phi_0 + sum q (the fingertip sphere's), driven
+    at a_psi in J's null space. Why not a joint posture: the fingertip
+    rolls on the face, so turning it with the fingertip's centre held moves
+    no contact force the task can see; a joint posture of moderate gains
+    let arm 1's last joint drift 1.8 rad into its limit on revolute_turn,
+    where the tangential contact force's moment r f_t pushed it."""
+    J, H = np.asarray(J, float), np.asarray(H, float)
+    HinvJT = np.linalg.solve(H, J.T)
+    Lam = np.linalg.inv(J @ HinvJT)
+    Jbar = HinvJT @ Lam
+    Jpsi = np.ones(3)
+    lam_psi = 1.0 / (Jpsi @ np.linalg.solve(H, Jpsi))
+    tau0 = Jpsi * (lam_psi * a_psi)
+    return J.T @ (Lam @ accel) + tau0 - J.T @ (Jbar.T @ tau0)
+
+
+class _PythonFormula(LeafSystem):
+    """y = fn(u_1, ..., u_k) as a Python LeafSystem (floats), with
+    add_formula's named ports: for a formula that is numeric only (a
+    redundant arm's law, which inverts J H^-1 J^T). Stateless."""
+
+    def __init__(self, inputs, output, size, fn):
+        super().__init__()
+        self._ports = [self.DeclareVectorInputPort(name, n) for name, n in inputs]
+        self._fn = fn
+        self.DeclareVectorOutputPort(output, size, self._calc,
+                                     prerequisites_of_calc={p.ticket() for p in self._ports})
+
+    def _calc(self, context, out):
+        out.SetFromVector(np.asarray(self._fn(*(p.Eval(context) for p in self._ports)), float))
 
 
 class GeneralArmActuation(Diagram):
@@ -249,15 +301,20 @@ class GeneralArmActuation(Diagram):
     J_c,i(q) row by row, the distributor's energy)."""
 
     def __init__(self, *, kinematics, model, grasp_offset, kp, kv, turning=False, roll=0.0,
-                 augmented=None, tip_roll=0.0, tip_angle0=0.0, free=False, name="arm_actuation"):
+                 augmented=None, tip_roll=0.0, tip_angle0=0.0, free=False, posture=None,
+                 name="arm_actuation"):
         super().__init__()
         n = kinematics.num_joints
         builder = DiagramBuilder()
         inputs, formula = tau_prime_formula(
             general_arm_feedforward, n, augmented, kinematics=kinematics, model=model,
             grasp_offset=grasp_offset, kp=kp, kv=kv, turning=turning, roll=roll,
-            tip_roll=tip_roll, tip_angle0=tip_angle0)
-        tau_prime = add_formula(builder, f"{name}_tau_prime", inputs, "tau_prime", formula)
+            tip_roll=tip_roll, tip_angle0=tip_angle0, posture=posture)
+        if n == 2:
+            tau_prime = add_formula(builder, f"{name}_tau_prime", inputs, "tau_prime", formula)
+        else:   # a redundant arm's law: numeric, a Python leaf
+            tau_prime = builder.AddNamedSystem(f"{name}_tau_prime",
+                                               _PythonFormula(inputs, "tau_prime", n, formula))
         # J_c at the measured theta of a box free to turn (its faces turn)
         pose = [("x_measured", 6)] if free else []
 

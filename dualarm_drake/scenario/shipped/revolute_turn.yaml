@@ -1,16 +1,18 @@
-# revolute_ramp with the box free to turn: the same two revolute arms of
-# two joints carry it up the 0.3 m diagonal ramp while it turns from 0 to
-# pi/6, then hold it. The distributor balances the moment too (G f =
-# [f_d; m_d] with the measured contact points), on the faces turned by the
-# measured theta, with J_c,i(q, theta) the contact points' Jacobians; each
-# fingertip rolls on its face both as the box turns and as its own link
-# turns. (The issue asks for three-joint arms here; two-joint arms are
-# what is built.)
+# The paper's method on two planar arms of three revolute joints each
+# (links 0.4, 0.35 and 0.15 m): they carry the box, free to turn, up a 0.3
+# m diagonal ramp in 3 s while it turns from 0 to pi/6, then hold it. The
+# distributor balances the moment too (G f = [f_d; m_d] with the measured
+# contact points), on the faces turned by the measured theta, with J_c,i(q,
+# theta) the contact points' Jacobians. Each arm is redundant: its law
+# uses the dynamically consistent inverse of J and holds, in J's null
+# space, its last link along the face's normal into the box
+# (arm*.posture_kp, posture_kv), so its fingertip hardly rolls.
 #
-# Geometry: revolute_ramp's. Turned to pi/6, arm 0's fingertip sits 0.104
-# m left of and 0.06 m below the box's centre, arm 1's as far right and
-# above: arm 0's stays 0.23-0.50 m from its base, arm 1's 0.29-0.50 m,
-# inside the reach [0.05, 0.95] m with the elbows bent.
+# Geometry: the last link points into the face, so each arm's first two
+# links reach the wrist 0.15 m behind its fingertip. The bases sit 0.25 m
+# above the start, 0.33 m outside the start's fingertips: along the path
+# each wrist stays 0.28-0.54 m from its base, inside the first two links'
+# reach [0.05, 0.75] m with the elbows bent, the joints inside +-3.1 rad.
 name: revolute_turn
 duration: 5.0
 seed: 0
@@ -21,9 +23,9 @@ object:
   rotation: free
 arm0:
   kind: revolute
-  link_lengths: [0.5, 0.45]
-  link_masses: [1.5, 1.0]
-  base_position: [-0.3, 0.15]
+  link_lengths: [0.4, 0.35, 0.15]
+  link_masses: [1.2, 0.8, 0.3]
+  base_position: [-0.45, 0.25]
   base_angle: 0.0
   elbow: up
   fingertip_radius: 0.02
@@ -31,9 +33,9 @@ arm0:
   joint_upper: 3.1
 arm1:
   kind: revolute
-  link_lengths: [0.5, 0.45]
-  link_masses: [1.5, 1.0]
-  base_position: [0.6, 0.15]
+  link_lengths: [0.4, 0.35, 0.15]
+  link_masses: [1.2, 0.8, 0.3]
+  base_position: [0.75, 0.25]
   base_angle: 3.141592653589793
   elbow: up
   fingertip_radius: 0.02
@@ -59,10 +61,10 @@ controller:
   u_tilde_ub: [1.0, 1.0]
   omega_max: [100.0, 100.0]
   # The augmented object: each arm commanded the box's a', its turn with
-  # the orientation's gains. With the paper's arm law the arms turn the box
-  # with their x, y gains (25, 10) while the TIRT lags the turn's start:
-  # the realised u~_theta reached 1.31 of the 5 rad/s^2 below (0.11 with
-  # this law).
+  # the orientation's gains. (With the paper's arm law the realised
+  # u~_theta settles at 0.059 of the 5 rad/s^2 below here, 0.032 with this
+  # law; two-joint arms, whose fingertips must turn with the box, reached
+  # 1.31 with the paper's law.)
   augmented_object: true
   # The theta axis: given (the computed theta bound is derived for arms
   # whose task-space mass is constant).
