@@ -72,11 +72,13 @@ def test_the_arm_model_is_the_two_link_formulas():
             np.testing.assert_allclose(chain.fingertip(chain.joint_positions(p)), p, atol=1e-12)
 
 
-def test_the_contact_jacobian_is_the_contact_points_own():
-    """J_c(q) = J + side r e_y [1 1] is the plant's Jacobian of the
-    fingertip sphere's point at its contact with the level box's face
-    (centre + r n, n = +-e_x), to 1e-12: the force f_di acts there."""
-    s = load_scenario("revolute_ramp")
+@pytest.mark.parametrize("name", ["revolute_ramp", "revolute_turn"])
+def test_the_contact_jacobian_is_the_contact_points_own(name):
+    """J_c(q, theta) = J + side r (-sin, cos)(theta) [1 ... 1] is the plant's
+    Jacobian of the fingertip sphere's point at its contact with the face
+    of the box turned by theta (centre + r n, n = +-(cos, sin)(theta)), to
+    1e-12, for two and three joints: the force f_di acts there."""
+    s = load_scenario(name)
     h = build_diagram(s)
     plant, ph = h.plant, h.plant_handles
     context = plant.CreateDefaultContext()
@@ -85,15 +87,16 @@ def test_the_contact_jacobian_is_the_contact_points_own():
         chain = ph.kinematics[i]
         frame = model.fingertip_frame
         for _ in range(10):
-            q = rng.uniform(-3, 3, 2)
+            q, theta = rng.uniform(-3, 3, chain.num_joints), float(rng.uniform(-0.6, 0.6))
             plant.SetPositions(context, ph.arms[i], q)
             R = frame.CalcPoseInWorld(context).rotation().matrix()
-            n = np.array([chain.side, 0.0, 0.0])
+            n = chain.side * np.array([math.cos(theta), math.sin(theta), 0.0])
             Jv = plant.CalcJacobianTranslationalVelocity(
                 context, JacobianWrtVariable.kV, frame, R.T @ (chain.radius * n),
                 plant.world_frame(), plant.world_frame())
             cols = model._v
-            np.testing.assert_allclose(chain.contact_jacobian(q), Jv[:2, cols], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(chain.contact_jacobian(q, theta), Jv[:2, cols],
+                                       rtol=0, atol=1e-12)
 
 
 def test_measured_contact_forces_are_the_contact_results():
@@ -279,16 +282,16 @@ def test_revolute_turn_turns_the_box_to_pi_over_6():
     assert S["status"] == "completed" and S["grasp_held"]
     assert S["infeasible_steps"] == 0 and S["uncertified_steps"] == 0
     assert S["kkt_residual_max"] <= 1e-12                  # measured 1.0e-15
-    assert abs(L["theta_obj"][-1] - math.pi / 6) < 1e-6    # measured 5.5e-8 rad (< 1 mrad asked)
-    assert S["final_position_error"] < 3.2e-4              # measured 0.16 mm (< 1 mm asked)
-    assert S["slip_max"] < 3.2e-4                          # measured 0.16 mm (< 1 mm asked)
+    assert abs(L["theta_obj"][-1] - math.pi / 6) < 3e-6    # measured 1.4e-6 rad (< 1 mrad asked)
+    assert S["final_position_error"] < 3.3e-4              # measured 0.16 mm (< 1 mm asked)
+    assert S["slip_max"] < 3.3e-4                          # measured 0.17 mm (< 1 mm asked)
     assert S["orientation_error_max"] < 1.3e-2             # measured 6.3 mrad, the turn's start
-    assert S["contact_force_error_ss_rel"] < 0.01          # measured 0.30 %
-    assert S["u_tilde_ratio"][2] <= 0.1                    # measured 0.032
-    # three joints each: the last link held near the turned face's normal
-    # (the null-space posture), within 0.2 rad (measured 0.195)
+    assert S["contact_force_error_ss_rel"] < 0.01          # measured 0.18 %
+    assert S["u_tilde_ratio"][2] <= 0.05                   # measured 0.017
+    # three joints each: the last link held along the turned face's normal
+    # (the null-space posture), within 3 mrad (measured 1.5 mrad)
     psi = L["q0"].sum(axis=1) - L["theta_obj"]
-    assert L["q0"].shape[1] == 3 and np.max(np.abs(psi)) < 0.3
+    assert L["q0"].shape[1] == 3 and np.max(np.abs(psi)) < 3e-3
 
 
 def test_measured_contact_forces_on_a_turning_box():
@@ -312,7 +315,9 @@ def test_a_three_joint_arm_is_its_plant_and_its_posture_moves_no_fingertip():
     puts the fingertip where asked with the last link along the face's
     normal, and the redundant law's posture torques give the fingertip no
     acceleration (J H^-1 tau = 0 for the posture alone) while they turn the
-    last link (psi_dd = a_psi in the null space's share)."""
+    last link at exactly the acceleration asked (psi_dd = a_psi); with a
+    task acceleration too, both are met (the posture does not disturb the
+    task, nor the task the posture)."""
     from dualarm_drake.controller.laws.arm_actuation import redundant_torques
     s = load_scenario("revolute_turn")
     rng = np.random.default_rng(9)
@@ -329,7 +334,11 @@ def test_a_three_joint_arm_is_its_plant_and_its_posture_moves_no_fingertip():
             tau = redundant_torques(J, H, np.zeros(2), 1.0)
             qdd = np.linalg.solve(H, tau)
             np.testing.assert_allclose(J @ qdd, 0.0, atol=1e-10)
-            assert qdd.sum() > 0.0   # the last link turns the way a_psi asks
+            assert qdd.sum() == pytest.approx(1.0, abs=1e-9)
+            accel = rng.uniform(-1, 1, 2)
+            qdd = np.linalg.solve(H, redundant_torques(J, H, accel, -0.5))
+            np.testing.assert_allclose(J @ qdd, accel, atol=1e-9)
+            assert qdd.sum() == pytest.approx(-0.5, abs=1e-9)
         tip = np.array([-0.12, 0.0]) if name == "arm0" else np.array([0.12, 0.0])
         q = chain.joint_positions(tip)
         np.testing.assert_allclose(chain.fingertip(q), tip, atol=1e-12)

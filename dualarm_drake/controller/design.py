@@ -286,16 +286,21 @@ def check_efforts_along_path(scenario: Scenario, limits, arms, limited) -> None:
     within the effort limits, where a split exists without them; else
     ScenarioError naming the limits and the time along the path (one
     line)."""
-    from_path = path_points(scenario)
     qp = make_energy_qp(scenario, limits, arms)
     free = make_energy_qp(scenario, dataclasses.replace(limits, effort_limits=None), arms)
     f_d = np.array([0.0, scenario.model_object_mass() * scenario.plant.gravity])
-    for k, qs in enumerate(zip(*(a.path_configurations for a in arms))):
+    half = 0.5 * scenario.object.size[0]
+    # (check_path has refused a path that leaves an arm's reach: every
+    # sample is a configuration)
+    for (t, _, theta), qs in zip(path_points(scenario),
+                                 zip(*(a.path_configurations for a in arms))):
         J = np.concatenate([np.ravel(a.kinematics.contact_jacobian(q, theta))
-                            for a, q, theta in zip(arms, qs, [arms[0].path_thetas[k]] * 2)])
+                            for a, q in zip(arms, qs)])
         g = np.concatenate([a.model.gravity(q) for a, q in zip(arms, qs)])
-        if not qp.solve(f_d, g, jacobians=J).feasible and free.solve(f_d, g, jacobians=J).feasible:
-            t = from_path[k][0] if len(from_path) == len(arms[0].path_configurations) else math.nan
+        n = (half * math.cos(theta), half * math.sin(theta))
+        grasp = (-n[0], -n[1], n[0], n[1], theta)   # contacts at the faces' centres
+        if not qp.solve(f_d, g, jacobians=J, grasp=grasp).feasible and free.solve(
+                f_d, g, jacobians=J, grasp=grasp).feasible:
             raise ScenarioError(f"{', '.join(limited)}: must let the arms hold the box along the "
                                 f"path (at t = {t:.3f} s no split of its weight meets the grasp's "
                                 "rows within them)")

@@ -40,7 +40,7 @@ import typing
 import numpy as np
 
 from dualarm_drake.controller.laws.reference import PiecewiseLinearPath, tirt_run
-from dualarm_drake.controller.uncertainty import max_tirt_acceleration
+from dualarm_drake.controller.uncertainty import arm_turn_terms, max_tirt_acceleration
 from dualarm_drake.controller.laws.grasp_matrix import face_frames
 from dualarm_drake.scenario.validation import ScenarioError
 
@@ -68,7 +68,8 @@ class ArmTerms(typing.NamedTuple):
     M_c (J H^-1 (C qd + g) - Jd qd) (module docstring: J_c^-T H J^-1 and
     J_c^-T (C qd + g - H J^-1 Jd qd) for 2 joints; for 3 the same with the
     dynamically consistent inverse, whose posture torques move no
-    fingertip), and J_c^-T (its pseudo-inverse for 3 joints)."""
+    fingertip), and M_c J H^-1 (J_c^-T for 2 joints), a joint torque's
+    force at the contact."""
 
     M_c: np.ndarray
     phi: np.ndarray
@@ -85,10 +86,9 @@ def arm_terms(arm, q, qd, theta=0.0) -> ArmTerms:
     HinvJ = np.linalg.solve(H, J.T).T                  # J H^-1
     M_c = np.linalg.inv(HinvJ @ Jc.T)                  # (J H^-1 J_c^T)^-1
     phi = M_c @ (HinvJ @ (model.bias(q, qd) + model.gravity(q)) - kin.jdot_qdot(q, qd))
-    # tau_fric through the contact: the force whose joint torques J_c^T f
-    # best meet it (J_c^-T for 2 joints)
-    JcinvT = np.linalg.pinv(Jc.T)
-    return ArmTerms(M_c, phi, JcinvT)
+    # a joint torque's force at the contact, M_c J H^-1 (J_c^-T for 2
+    # joints): how the dynamics map joint friction onto the box
+    return ArmTerms(M_c, phi, M_c @ HinvJ)
 
 
 def _samples(scenario, arms):
@@ -166,8 +166,10 @@ def general_face_margin(scenario, arms, frame, u_tilde_ub, u_tilde_ub_theta=0.0)
     at the heaviest admitted arm (s_i = 1 - eps_a), over the path's
     configurations and joint rates, in the frames of the faces turned by
     the path's theta there; on a box free to turn also the arm's inertia
-    resisting the turn, (w/2) |v . M_c,i t| ut_theta (contacts at the
-    faces' centres). With the paper's arm law the same is taken (its a_pd
+    resisting the turn and its model error there, (w/2) |v . M_c,i t|
+    (ut_theta + eps_a alpha), alpha the turn's acceleration (A_theta +
+    eta_theta + ut_theta for the augmented object, A_arm for the paper's
+    law; contacts at the faces' centres). With the paper's arm law the same is taken (its a_pd
     - xdd = u + u~ is u~ itself in mode off)."""
     u = scenario.uncertainty
     eps_a, fric = u.arm_mass_error, u.joint_friction
@@ -175,6 +177,10 @@ def general_face_margin(scenario, arms, frame, u_tilde_ub, u_tilde_ub_theta=0.0)
     A = max_tirt_acceleration(scenario)[:2]
     eta = np.asarray(scenario.controller.eta, float)
     a = A + eta + ub if scenario.controller.augmented_object else A
+    # the turn's model error through the lever (a box free to turn)
+    from_turn = (max_tirt_acceleration(scenario)[2] + scenario.controller.orientation.eta
+                 + u_tilde_ub_theta if scenario.controller.augmented_object
+                 else arm_turn_terms(scenario)[0]) if u_tilde_ub_theta else 0.0
     heaviest = 1.0 / (1.0 - eps_a)
     half_w = 0.5 * scenario.object.size[0]
     out = np.zeros(len(arms))
@@ -185,6 +191,7 @@ def general_face_margin(scenario, arms, frame, u_tilde_ub, u_tilde_ub_theta=0.0)
             vM = np.abs(v @ t.M_c) * heaviest
             margin = (vM @ ub + eps_a * (vM @ a + abs(v @ t.phi) * heaviest)
                       + fric * np.abs(v @ t.JcinvT).sum()
-                      + half_w * abs(v @ t.M_c @ tangent) * heaviest * u_tilde_ub_theta)
+                      + half_w * abs(v @ t.M_c @ tangent) * heaviest
+                      * (u_tilde_ub_theta + eps_a * from_turn))
             out[i] = max(out[i], margin)
     return out

@@ -99,7 +99,7 @@ def check_reach(scenario, kinematics, path: str, box_xy, t=None, theta=0.0) -> N
             if w < scenario.safety.min_manipulability:
                 raise ScenarioError(
                     f"{path} = {_xy(box_xy)}: must keep the arms away from a singularity{where}: "
-                    f"{name}'s manipulability sqrt(det(J J^T)) would be {w:.4g} m^2, below "
+                    f"{name}'s manipulability {_figure(kin)} would be {w:.4g} m^2, below "
                     f"safety.min_manipulability = {scenario.safety.min_manipulability:g}")
 
 
@@ -115,6 +115,11 @@ def check_path(scenario, kinematics) -> None:
         return
     for t, box, theta in path_points(scenario)[1:]:   # the waypoints among them
         check_reach(scenario, kinematics, "reference.waypoints", box, t, theta)
+
+
+def _figure(kinematics) -> str:
+    """How PlanarChain.manipulability reads for this arm."""
+    return "|det [J; 1 1 1]|" if kinematics.num_joints == 3 else "sqrt(det(J J^T))"
 
 
 def _joints(kinematics, tip, theta):

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import typing
 
 import numpy as np
 
@@ -42,9 +41,6 @@ class PlanarChain:
         side: +1 for a fingertip pressing along +x (arm 0, the box's left
             face), -1 along -x (arm 1): the face normal n = side e_x of a
             level box (contact_jacobian).
-        last_link_angle: a 3-link chain's last link direction for the
-            inverse kinematics [rad], None: along the face's normal into
-            the box (joint_positions).
     """
 
     base: tuple
@@ -53,7 +49,6 @@ class PlanarChain:
     elbow: float = 1.0
     radius: float = 0.0
     side: float = 1.0
-    last_link_angle: typing.Optional[float] = None
 
     linear = False
 
@@ -132,8 +127,14 @@ class PlanarChain:
         return w
 
     def manipulability(self, q) -> float:
-        """sqrt(det(J J^T)) (|det J| for 2 joints)."""
+        """sqrt(det(J J^T)) (|det J| for 2 joints); for 3 joints |det [J;
+        1 1 1]|, the fingertip's and its last link's direction together
+        (L1 L2 |sin q2|): the posture held in J's null space loses its
+        authority where the first two links straighten, which J's own
+        figure does not see."""
         J = np.asarray(self.jacobian(np.asarray(q, float)), float)
+        if self.num_joints == 3:
+            return float(abs(np.linalg.det(np.vstack([J, np.ones(3)]))))
         return float(math.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
 
     def reach(self):
@@ -145,17 +146,20 @@ class PlanarChain:
 
     def joint_positions(self, tip, theta=0.0) -> np.ndarray:
         """q with p(q) = tip on the chain's elbow branch (closed form). A
-        3-link chain points its last link along last_link_angle, or along
-        the normal into the face of a box turned by theta: the first two
-        links reach its wrist, tip - L3 (cos psi, sin psi). Raises
-        ValueError for a tip out of reach."""
+        3-link chain points its last link along the normal into the face of
+        a box turned by theta (the posture its law holds in J's null space,
+        arm_actuation.redundant_torques): the first two links reach its
+        wrist, tip - L3 (cos psi, sin psi). Raises ValueError for a point
+        out of reach."""
         if self.num_joints == 3:
-            psi = (self.last_link_angle if self.last_link_angle is not None
-                   else theta + (0.0 if self.side > 0 else math.pi))
+            psi = theta + (0.0 if self.side > 0 else math.pi)
             L3 = self.lengths[2]
             wrist = (float(tip[0]) - L3 * math.cos(psi), float(tip[1]) - L3 * math.sin(psi))
-            two = dataclasses.replace(self, lengths=self.lengths[:2], last_link_angle=None)
-            q1, q2 = two.joint_positions(wrist)
+            two = dataclasses.replace(self, lengths=self.lengths[:2])
+            try:
+                q1, q2 = two.joint_positions(wrist)
+            except ValueError as e:
+                raise ValueError(f"its wrist, {L3:g} m behind the fingertip: {e}") from None
             return np.array([q1, q2, _wrap(psi - self.angle - q1 - q2)])
         if self.num_joints != 2:
             raise ValueError("PlanarChain.joint_positions: a chain of 2 or 3 links")
@@ -177,11 +181,6 @@ class PlanarChain:
                 best = (side, q1, q2)
         _, q1, q2 = best
         return np.array([_wrap(q1 - self.angle), q2])
-
-    def manipulability_of(self, J) -> float:
-        """sqrt(det(J J^T)) of a Jacobian."""
-        J = np.asarray(J, float)
-        return float(math.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
 
     def task_mass(self, H, q) -> np.ndarray:
         """M(q) = (J H^-1 J^T)^-1, the fingertip's apparent mass at q."""
@@ -210,8 +209,7 @@ def arm_kinematics(scenario, name, model):
                         angle=float(a.base_angle),
                         lengths=tuple(float(v) for v in a.link_lengths),
                         elbow=1.0 if a.elbow == "up" else -1.0,
-                        radius=float(a.fingertip_radius), side=1.0 if name == "arm0" else -1.0,
-                        last_link_angle=a.last_link_angle)
+                        radius=float(a.fingertip_radius), side=1.0 if name == "arm0" else -1.0)
     for q in model.probe_configurations():
         if model.num_joints != chain.num_joints or not (
                 np.allclose(model.fingertip(q), chain.fingertip(q), rtol=0, atol=1e-12)

@@ -96,10 +96,6 @@ class ArmConfig:
     # fingertip at the start, "up" (the elbow above the base-fingertip
     # line) or "down".
     elbow: str = "up"
-    # revolute, 3 joints: the last link's direction in the world at the
-    # start [rad] (the inverse kinematics' free parameter: the first two
-    # links reach its wrist); null means pointing into the box's face.
-    last_link_angle: typing.Optional[float] = None
     # revolute, 3 joints: the gains of the posture held in J's null space,
     # the last link along the face's normal into the box [1/s^2, 1/s].
     posture_kp: float = 100.0

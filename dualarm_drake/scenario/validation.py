@@ -68,8 +68,6 @@ def _revolute_arm(name, a) -> None:
     _vector(f"{name}.link_masses", a.link_masses, n=n, check=_positive)
     if a.link_inertias is not None:
         _vector(f"{name}.link_inertias", a.link_inertias, n=n, check=_positive)
-    if a.last_link_angle is not None:
-        _finite(f"{name}.last_link_angle", a.last_link_angle)
     _positive(f"{name}.posture_kp", a.posture_kp)
     _positive(f"{name}.posture_kv", a.posture_kv)
     if n == 3 and a.effort_limit is not None:
@@ -196,6 +194,11 @@ def validate_scenario(s: "Scenario") -> None:
     # Kp = C and Kv = B on that axis. The augmented object's bound does not
     # contain u (mode off: u = 0; neither assumes anything of it).
     revolute = [n for n in ("arm0", "arm1") if getattr(s, n).kind == "revolute"]
+    if s.arm1.kind != s.arm0.kind:
+        _fail("arm1.kind", s.arm1.kind, f"= arm0.kind ({s.arm0.kind!r}): both arms of one kind")
+    if revolute and s.uncertainty.contact_offset > 0:
+        _fail("uncertainty.contact_offset", s.uncertainty.contact_offset,
+              "0 with revolute arms (their bounds take the contacts at the faces' centres)")
     if revolute and k.u_tilde_ub is None and not k.augmented_object:
         _fail("controller.u_tilde_ub", None, f"given for revolute arms ({', '.join(revolute)}) "
               "with the paper's arm law (the computed bound for arms whose J depends on q is "

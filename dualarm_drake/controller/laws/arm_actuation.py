@@ -250,27 +250,33 @@ def general_arm_feedforward(reference, arm_state, *, kinematics, model, grasp_of
 def redundant_torques(J, H, accel, a_psi):
     """The task and posture torques of a 3-joint arm (J 2 x 3), floats:
 
-        J^T Lambda accel + N^T J_psi^T Lambda_psi a_psi
-        Lambda = (J H^-1 J^T)^-1,   N^T = I - J^T Jbar^T,   Jbar = H^-1 J^T Lambda,
-        J_psi = [1 1 1],   Lambda_psi = (J_psi H^-1 J_psi^T)^-1
+        J^T Lambda accel + N^T J_psi^T Lambda_psi|t (a_psi - J_psi Jbar accel)
+        Lambda = (J H^-1 J^T)^-1,   Jbar = H^-1 J^T Lambda,   N^T = I - J^T Jbar^T,
+        J_psi = [1 1 1],   Lambda_psi|t = (J_psi H^-1 N^T J_psi^T)^-1
 
-    Jbar is the dynamically consistent inverse of J (Khatib): the posture's
-    torques N^T tau_0 give the fingertip no acceleration (J H^-1 N^T = 0),
-    so the task-space error dynamics stay eq 32's. The posture is the last
-    link's direction psi = phi_0 + sum q (the fingertip sphere's), driven
-    at a_psi in J's null space. Why not a joint posture: the fingertip
+    Jbar is the dynamically consistent inverse of J (Khatib): the
+    posture's torques N^T tau_0 give the fingertip no acceleration (J H^-1
+    N^T = 0), so the task-space error dynamics stay eq 32's. The posture
+    is the last link's direction psi = phi_0 + sum q (the fingertip
+    sphere's), which the task-consistent inertia Lambda_psi|t and the
+    task's own share J_psi Jbar accel subtracted give psi_dd = a_psi
+    exactly, the task undisturbed. Why not a joint posture: the fingertip
     rolls on the face, so turning it with the fingertip's centre held moves
-    no contact force the task can see; a joint posture of moderate gains
-    let arm 1's last joint drift 1.8 rad into its limit on revolute_turn,
-    where the tangential contact force's moment r f_t pushed it."""
+    no contact force the task can see, while the tangential force's moment
+    r f_t pushes it; a joint posture at gains (25, 10) let arm 1's last
+    joint drift 1.8 rad into its limit on revolute_turn. Lambda_psi|t
+    grows without bound where the first two links straighten (the
+    manipulability of PlanarChain.manipulability: the path checks keep
+    the arms away from it)."""
     J, H = np.asarray(J, float), np.asarray(H, float)
     HinvJT = np.linalg.solve(H, J.T)
     Lam = np.linalg.inv(J @ HinvJT)
     Jbar = HinvJT @ Lam
     Jpsi = np.ones(3)
-    lam_psi = 1.0 / (Jpsi @ np.linalg.solve(H, Jpsi))
-    tau0 = Jpsi * (lam_psi * a_psi)
-    return J.T @ (Lam @ accel) + tau0 - J.T @ (Jbar.T @ tau0)
+    NT = np.eye(3) - J.T @ Jbar.T
+    lam_psi = 1.0 / (Jpsi @ np.linalg.solve(H, NT @ Jpsi))
+    tau0 = Jpsi * (lam_psi * (a_psi - Jpsi @ (Jbar @ accel)))
+    return J.T @ (Lam @ accel) + NT @ tau0
 
 
 class _PythonFormula(LeafSystem):

@@ -62,7 +62,7 @@ controller:
   omega_max: [100.0, 100.0]
   # The augmented object: each arm commanded the box's a', its turn with
   # the orientation's gains. (With the paper's arm law the realised
-  # u~_theta settles at 0.059 of the 5 rad/s^2 below here, 0.032 with this
+  # u~_theta settles at 0.083 of the 5 rad/s^2 below here, 0.017 with this
   # law; two-joint arms, whose fingertips must turn with the box, reached
   # 1.31 with the paper's law.)
   augmented_object: true
