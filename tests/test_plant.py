@@ -11,6 +11,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from dualarm_drake.robot.grasp_pose import joint_positions_for_object
 from dualarm_drake.station.plant import add_plant, set_initial_state, static_penetrations
 from dualarm_drake.scenario.config import load_scenario, replace
+from dualarm_drake.monitoring.grasp import fingertip_contact_force
 
 
 def _open_loop(scenario, normal_force, duration=1.0):
@@ -129,12 +130,20 @@ def measured_and_contact_results(s, times):
     box = plant.GetBodyByName("box", ph.box).index()
     tips = [plant.GetBodyByName(fingertip_body_name(a, s), m).index()
             for a, m in zip(("arm0", "arm1"), ph.arms)]
-    port = h.systems["contact"].GetOutputPort("f_contact")
     for t in times:
         sim.AdvanceTo(t)
         root = sim.get_context()
-        measured = port.Eval(h.systems["contact"].GetMyContextFromRoot(root))
-        results = plant.get_contact_results_output_port().Eval(plant.GetMyContextFromRoot(root))
+        pc = plant.GetMyContextFromRoot(root)
+        if "contact" in h.systems:   # the paper's arms: the diagram's monitor
+            measured = h.systems["contact"].GetOutputPort("f_contact").Eval(
+                h.systems["contact"].GetMyContextFromRoot(root))
+        else:                        # revolute arms: the logs' formula, at this state
+            theta = plant.GetPositions(pc, ph.box)[2] if ph.rotation_free else 0.0
+            measured = np.concatenate([fingertip_contact_force(
+                plant.get_generalized_contact_forces_output_port(m).Eval(pc),
+                plant.GetPositions(pc, m), k, float(theta))
+                for m, k in zip(ph.arms, ph.kinematics)])
+        results = plant.get_contact_results_output_port().Eval(pc)
         yield (h, root), measured, _forces_from_contact_results(
             plant, results, box, tips, ph.box_geometry, ph.fingertip_geometries), results
 

@@ -9,6 +9,7 @@ from dualarm_drake.controller.laws.sliding import boundary_layer
 from dualarm_drake.controller.laws.chi import chi_from_forces
 from dualarm_drake.controller.laws.grasp_matrix import contact_geometry, face_components, moment_row
 from dualarm_drake.controller.distribution.load_distributor import STATISTICS as STAT_FIELDS
+from dualarm_drake.monitoring.grasp import fingertip_contact_force
 
 #: Seconds after each corner of the reference (and the start) before the
 #: motion counts as steady.
@@ -39,6 +40,15 @@ def collect_logs(handles, root_context) -> dict:
         raw["box_state"].T, raw["arm0_state"].T, raw["arm1_state"].T)
     ref, tirt, box = raw["reference"], raw["tirt"], raw["box_state"]
     nq = box.shape[1] // 2  # 2 (locked box) or 3 (free: x, y, theta)
+    if "f_contact" in raw:
+        f_contact = raw["f_contact"]
+    else:   # arms whose J depends on q: from the logged generalized contact forces
+        theta = box[:, 2] if nq == 3 else np.zeros(len(times))
+        f_contact = np.array([np.concatenate([
+            fingertip_contact_force(raw[f"arm{i}_contact_forces"][k],
+                                    raw[f"arm{i}_state"][k, :kin[i].num_joints], kin[i],
+                                    float(theta[k])) for i in (0, 1)])
+            for k in range(len(times))]).reshape(len(times), 4)
     logs = {
         "t": times,
         "x_ref": ref[:, 0:2], "xd_ref": ref[:, 3:5], "xdd_ref": ref[:, 6:8],
@@ -54,7 +64,7 @@ def collect_logs(handles, root_context) -> dict:
         "f_d": raw["f_d"], "m_d": raw["m_d"][:, 0], "f_d0": raw["f_d0"], "f_d1": raw["f_d1"],
         "tau_prime": np.hstack([raw["tau_prime0"], raw["tau_prime1"]]),
         "tau": np.hstack([raw["tau_act0"], raw["tau_act1"]]),
-        "f_contact0": raw["f_contact"][:, 0:2], "f_contact1": raw["f_contact"][:, 2:4],
+        "f_contact0": f_contact[:, 0:2], "f_contact1": f_contact[:, 2:4],
         "chi": chi_from_forces(np.hstack([raw["f_d0"], raw["f_d1"]]), raw["f_d"],
                                dist.internal_force)[0],
         "u": raw["u"], "integral": raw["integral"], "s": raw["s"],

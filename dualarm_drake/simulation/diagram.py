@@ -162,18 +162,16 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
         builder.Connect(controller.GetOutputPort(port), station.GetInputPort(port))
 
     ph = station.plant_handles
-    free_revolute = s.object.rotation == "free" and not all(k.linear for k in ph.kinematics)
-    monitors = {"contact": builder.AddSystem(fingertip_contact_forces(ph.kinematics,
-                                                                      free_revolute))}
-    if free_revolute:
-        builder.Connect(station.GetOutputPort("box.state"),
-                        monitors["contact"].GetInputPort("box_state"))
-    for i, name in enumerate(ARMS):
-        builder.Connect(station.GetOutputPort(f"{name}.generalized_contact_forces"),
-                        monitors["contact"].GetInputPort(f"arm{i}_contact_forces"))
-        if not all(k.linear for k in ph.kinematics):
-            builder.Connect(station.GetOutputPort(f"{name}.state"),
-                            monitors["contact"].GetInputPort(f"arm{i}_state"))
+    monitors = {}
+    if all(k.linear for k in ph.kinematics):
+        monitors["contact"] = builder.AddSystem(fingertip_contact_forces(ph.kinematics))
+        for i, name in enumerate(ARMS):
+            builder.Connect(station.GetOutputPort(f"{name}.generalized_contact_forces"),
+                            monitors["contact"].GetInputPort(f"arm{i}_contact_forces"))
+    # (arms whose J depends on q: their generalized contact forces are
+    # logged and turned into fingertip forces after the run, from the logged
+    # states, metrics.collect_logs: a formula of the truth for the logs,
+    # which the loop need not evaluate every step)
 
     def ctrl(port):
         return controller.GetOutputPort(port)
@@ -194,7 +192,9 @@ def build_diagram(scenario: Scenario, design: typing.Optional[ControllerDesign] 
         "tau_prime1": ctrl("tau_prime1"),
         "tau_act0": ctrl("arm0.actuation"),
         "tau_act1": ctrl("arm1.actuation"),
-        "f_contact": monitors["contact"].GetOutputPort("f_contact"),
+        **({"f_contact": monitors["contact"].GetOutputPort("f_contact")} if monitors else {
+            f"{name}_contact_forces": station.GetOutputPort(f"{name}.generalized_contact_forces")
+            for name in ARMS}),
         "f_d0": ctrl("f_d0"),
         "f_d1": ctrl("f_d1"),
         "certificate": ctrl("certificate"),
