@@ -178,8 +178,9 @@ def distributor_timings(scenario, run, samples=2000):
     leaf_context = leaf.GetMyContextFromRoot(context)
     step_us, python_us, forces, python_steps = [], [], [], 0
     for k in range(len(idx)):
-        for port, value in zip(inputs, (f_d[k], m_d[k:k + 1], tau_prime[k, :2], tau_prime[k, 2:],
-                                        grasp[k], jac[k])):
+        n0 = system.qp.joints[0]
+        for port, value in zip(inputs, (f_d[k], m_d[k:k + 1], tau_prime[k, :n0],
+                                        tau_prime[k, n0:], grasp[k], jac[k])):
             port.FixValue(context, value)
         hold.SetDiscreteState(previous[k])
         t0 = CLOCK()

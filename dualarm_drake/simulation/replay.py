@@ -40,7 +40,7 @@ def replay_actuation(run, clock=time.process_time):
     hold = PiecewisePolynomial.ZeroOrderHold(np.append(t, t[-1] + h_step),
                                              np.vstack([tau, tau[-1]]).T)
     source = builder.AddSystem(TrajectorySource(hold))
-    split = builder.AddSystem(Demultiplexer([2, 2]))
+    split = builder.AddSystem(Demultiplexer([h.plant.num_actuated_dofs(m) for m in h.arms]))
     builder.Connect(source.get_output_port(), split.get_input_port())
     for i, m in enumerate(h.arms):
         builder.Connect(split.get_output_port(i), h.plant.get_actuation_input_port(m))
