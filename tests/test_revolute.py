@@ -359,3 +359,25 @@ def test_effort_limits_are_checked_along_the_path(tmp_path, capsys):
     assert code == EXIT_BAD_INPUT and not out.exists()
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "effort_limit = 17" in lines[0] and "along the path (at t =" in lines[0]
+
+
+def test_a_run_whose_arm_nears_a_singularity_stops():
+    """The run's monitor reads the plant's truth: with arm 1 straightened
+    (q2 = 0: manipulability L1 L2 |sin q2| = 0) it ends the run with that
+    reason, naming the arm and the figure; at the start's bent elbow it
+    lets the run go on."""
+    from dualarm_drake.simulation.diagram import set_initial_conditions
+    from dualarm_drake.simulation.simulate import _Interrupt, make_monitor
+    # (no slip stop: straightening the arm moves its fingertip off the face)
+    s = load_scenario("revolute_ramp", ["safety.max_slip=null"])
+    h = build_diagram(s)
+    root = h.diagram.CreateDefaultContext()
+    set_initial_conditions(h, root, s)
+    monitor = make_monitor(h, s, _Interrupt())
+    assert "singularity" not in monitor(root).message()
+    plant_context = h.plant.GetMyMutableContextFromRoot(root)
+    q = h.plant.GetPositions(plant_context, h.plant_handles.arms[1]).copy()
+    h.plant.SetPositions(plant_context, h.plant_handles.arms[1], np.array([q[0], 0.0]))
+    status = monitor(root)
+    assert "near a singularity" in status.message() and "arm 1" in status.message()
+    assert "safety.min_manipulability" in status.message()
