@@ -233,9 +233,9 @@ def test_revolute_fields_are_validated():
         load_scenario("revolute_ramp", ["controller.u_tilde_ub=null"])
     with pytest.raises(ScenarioError, match="arm0.link_lengths"):
         load_scenario("paper_ramp", ["arm0.link_lengths=[0.5, 0.4]"])
-    # the designs hold H(q), g(q) at the start and M(q) along the path
+    # the designs hold H(q), g(q) at the start and the path's configurations
     arms = arm_designs(load_scenario("revolute_ramp"))
-    assert not arms[0].linear and len(arms[0].path_task_masses) > 50
+    assert not arms[0].linear and len(arms[0].path_configurations) > 50
 
 
 def test_the_cpp_arm_law_is_the_python_formula():

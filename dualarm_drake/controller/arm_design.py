@@ -6,8 +6,8 @@ The paper's prismatic arms have constant J_i, H_i and g_i, and the laws
 hold them as constants (C++ affine blocks). A revolute arm's depend on q:
 its laws read them off the controller plant every step (ArmModel, through
 laws/arm_actuation.GeneralArmActuation), and the design keeps them at the
-configuration the design is made for (the start) and the apparent masses
-along the path (path_task_masses), over which the grasp's margins are
+configuration the design is made for (the start) and the configurations
+along the path (path_configurations), over which the grasp's margins are
 taken."""
 
 from __future__ import annotations
@@ -42,10 +42,10 @@ class ArmDesign:
             of the box at its initial position).
         model: the arm on the controller plant (ArmModel), which a revolute
             arm's law reads every step; None for the paper's arm.
-        path_task_masses: M_i at the configurations the path takes the arm
-            through (grasp_pose.path_samples); (task_mass,) for the paper's.
-        path_configurations: those configurations (q0 alone for the
-            paper's arm, whose quantities do not depend on q).
+        path_configurations: the configurations the path takes the arm
+            through (grasp_pose.path_samples), over which the margins and
+            bounds are taken (general_bounds); q0 alone for the paper's
+            arm, whose quantities do not depend on q.
         path_thetas: the box's reference orientation at each of them.
     """
 
@@ -55,7 +55,6 @@ class ArmDesign:
     task_mass: np.ndarray
     q0: np.ndarray
     model: typing.Optional[ArmModel] = None
-    path_task_masses: typing.Tuple[np.ndarray, ...] = ()
     path_configurations: typing.Tuple[np.ndarray, ...] = ()
     path_thetas: typing.Tuple[float, ...] = ()
 
@@ -93,7 +92,7 @@ def _prismatic(name, arm, kin) -> ArmDesign:
         raise ScenarioError(f"{name}: must be an arm whose joints each move the fingertip "
                             "along one world axis (J a signed permutation), as the paper's")
     M = kin.task_mass(H)
-    return ArmDesign(kinematics=kin, H=H, g=g, task_mass=M, q0=zero, path_task_masses=(M,),
+    return ArmDesign(kinematics=kin, H=H, g=g, task_mass=M, q0=zero,
                      path_configurations=(zero,), path_thetas=(0.0,))
 
 
@@ -113,8 +112,7 @@ def arm_designs(scenario: Scenario, q0=None) -> typing.Tuple[ArmDesign, ...]:
         H = arm.mass_matrix(q)
         samples = path_samples(scenario, kin, i)
         thetas, configurations = tuple(t for t, _ in samples), tuple(q for _, q in samples)
-        masses = tuple(kin.task_mass(arm.mass_matrix(qk), qk) for qk in configurations)
         out.append(ArmDesign(kinematics=kin, H=H, g=arm.gravity(q), task_mass=kin.task_mass(H, q),
-                             q0=q, model=arm, path_task_masses=masses,
-                             path_configurations=configurations, path_thetas=thetas))
+                             q0=q, model=arm, path_configurations=configurations,
+                             path_thetas=thetas))
     return tuple(out)

@@ -23,7 +23,7 @@ from dualarm_drake.controller.uncertainty import (model_object_inertia, normal_m
 from dualarm_drake.controller.arm_design import ArmDesign, arm_designs
 from dualarm_drake.controller.general_bounds import general_face_margin, general_u_tilde_bound
 from dualarm_drake.robot.description import ARMS
-from dualarm_drake.robot.grasp_pose import check_path, check_reach, path_points
+from dualarm_drake.robot.grasp_pose import check_path, check_reach, path_points, rolling_radius
 from dualarm_drake.scenario.config import Scenario
 from dualarm_drake.scenario.validation import ScenarioError
 
@@ -320,19 +320,11 @@ def postures(scenario: Scenario, kinematics, arm_states):
 
 def tip_rolls(scenario: Scenario, kinematics, grasp_offsets) -> typing.Tuple[float, float]:
     """ControllerDesign.tip_rolls: for a fingertip that turns with its link,
-    +(r_0 - delta_0 / 2) (arm 0) and -(r_1 - delta_1 / 2) (arm 1), 0 for
-    the paper's arms. A compliant sphere rolls about its contact point,
-    which Drake's point contact puts halfway through the penetration
-    delta_i (measured: 0.52 delta per radian of the sphere's turn on the
-    robust case's 373 N squeeze); delta_i is read off the measured grasp
-    offsets, w/2 + r_i - |d_i . e_x|."""
-    half = 0.5 * scenario.object.size[0]
-    out = []
-    for i, (k, d) in enumerate(zip(kinematics, grasp_offsets)):
-        r = getattr(scenario, f"arm{i}").fingertip_radius
-        delta = half + r - abs(float(d[0]))
-        out.append(0.0 if k.linear else (1.0 if i == 0 else -1.0) * (r - 0.5 * delta))
-    return tuple(out)
+    +rho_0 (arm 0) and -rho_1 (arm 1), rho_i its rolling radius
+    (grasp_pose.rolling_radius) read off the measured grasp offsets d_i; 0
+    for the paper's arms."""
+    return tuple(0.0 if k.linear else (1.0 if i == 0 else -1.0) * rolling_radius(scenario, i, d[0])
+                 for i, (k, d) in enumerate(zip(kinematics, grasp_offsets)))
 
 
 def augmented_arms(scenario: Scenario):

@@ -33,33 +33,15 @@ x, y bound of uncertainty._xy_candidates, axis by axis.
 
 from __future__ import annotations
 
-import functools
 import itertools
 import typing
 
 import numpy as np
 
-from dualarm_drake.controller.laws.reference import PiecewiseLinearPath, tirt_run
-from dualarm_drake.controller.uncertainty import arm_turn_terms, max_tirt_acceleration
+from dualarm_drake.controller.uncertainty import (arm_turn_terms, max_tirt_acceleration,
+                                                   max_tirt_speed)
 from dualarm_drake.controller.laws.grasp_matrix import face_frames
 from dualarm_drake.scenario.validation import ScenarioError
-
-
-def max_tirt_speed(scenario) -> np.ndarray:
-    """max_t |xd_t| per axis [x, y] of eq. (83) run on the path from rest
-    (as max_tirt_acceleration)."""
-    r, k = scenario.reference, scenario.controller
-    return np.array(_max_speed(tuple(map(tuple, r.waypoints)), tuple(r.segment_durations),
-                               r.start_time, scenario.control_period(), tuple(k.kp),
-                               tuple(k.kv), tuple(scenario.object.initial_position)))
-
-
-@functools.lru_cache(maxsize=8)
-def _max_speed(waypoints, durations, start_time, T, kp, kv, x0):
-    path = PiecewiseLinearPath(waypoints, durations, start_time)
-    horizon = path.end_time + 5.0 * max(b / a for a, b in zip(kp, kv)) + T
-    xd_t = tirt_run(path, (*kp, 1.0), (*kv, 1.0), T, horizon, x0=(*x0, 0.0))[1]
-    return tuple(np.max(np.abs(xd_t[:, :2]), axis=0))
 
 
 class ArmTerms(typing.NamedTuple):

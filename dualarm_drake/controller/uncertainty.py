@@ -124,7 +124,13 @@ def arm_turn_terms(scenario) -> typing.Tuple[float, float]:
     is the TIRT's lag behind the path times the gains' difference. Both
     maxima over the path (eq. 83 run as for max_tirt_acceleration), over
     the x and y gains where they differ."""
-    return _tirt_profile(*_tirt_key(scenario))[1:]
+    return _tirt_profile(*_tirt_key(scenario))[1:3]
+
+
+def max_tirt_speed(scenario) -> np.ndarray:
+    """max_t |xd_t| per axis [x, y] of eq. (83) run on the path from rest
+    (as max_tirt_acceleration)."""
+    return np.array(_tirt_profile(*_tirt_key(scenario))[3])
 
 
 def _tirt_key(scenario):
@@ -138,7 +144,8 @@ def _tirt_key(scenario):
 @functools.lru_cache(maxsize=16)
 def _tirt_profile(waypoints, durations, start_time, orientations, T, kp, kv, x0):
     """(Cached: ut_ub and the margins all need it.) Run until the TIRT has
-    settled after the path's end. Returns (A per axis, A_arm, Delta)."""
+    settled after the path's end. Returns (A per axis, A_arm, Delta, the
+    largest speed per axis [x, y])."""
     path = PiecewiseLinearPath(waypoints, durations, start_time, orientations)
     horizon = path.end_time + 5.0 * float(np.max(np.asarray(kv) / np.asarray(kp))) + T
     x_t, xd_t, xdd_t, x_r, xd_r = tirt_run(path, kp, kv, T, horizon, x0=x0)
@@ -148,7 +155,7 @@ def _tirt_profile(waypoints, durations, start_time, orientations, T, kp, kv, x0)
     for kp_a, kv_a in zip(kp[:2], kv[:2]):
         a_arm = max(a_arm, float(np.max(np.abs(kv_a * rate + kp_a * lag))))
         delta = max(delta, float(np.max(np.abs((kv[2] - kv_a) * rate + (kp[2] - kp_a) * lag))))
-    return A, a_arm, delta
+    return A, a_arm, delta, tuple(np.max(np.abs(xd_t[:, :2]), axis=0))
 
 
 def true_mass_band(model_mass, eps_a):
@@ -368,33 +375,27 @@ def face_margin(scenario, frame, task_masses, u_tilde_ub, u_tilde_ub_theta=0.0):
         alpha = A[2] + eta[2] + u_tilde_ub_theta
     else:
         a, alpha = A[:2], arm_turn_terms(scenario)[0]
-    def vMw(v, M, w):
-        """v . M w, written term by term (M's zeros add exact zeros)."""
-        return (v[0] * M[0, 0] * w[0] + v[0] * M[0, 1] * w[1] + v[1] * M[1, 0] * w[0]
-                + v[1] * M[1, 1] * w[1])
-
     out = []
-    for arm_masses in masses:
-        # one M per arm, or (an arm whose J depends on q) M at each
-        # configuration along the path: the largest margin of them
+    for m in masses:
+        if m[0, 1] != 0.0 or m[1, 0] != 0.0:
+            raise ValueError("face_margin: an arm whose task-space mass couples x and y is "
+                             "not covered by this bound (general_bounds.general_face_margin)")
+        M = true_mass_band(m, u.arm_mass_error)[1]  # the heaviest admitted arm
         worst = 0.0
-        for m in ((arm_masses,) if np.ndim(arm_masses) == 2 else arm_masses):
-            M = true_mass_band(m, u.arm_mass_error)[1]  # the heaviest admitted arm
-            for theta in thetas:
-                frames = face_frames(float(theta))
-                v, t, n = frames[frame], frames[2], frames[0]
-                vx, vy = abs(v[0]), abs(v[1])
-                # |(M v)_j|: |v_x| M_xx, |v_y| M_yy for the paper's diagonal M
-                Mv0, Mv1 = abs(M[0, 0] * v[0] + M[0, 1] * v[1]), abs(M[1, 0] * v[0] + M[1, 1] * v[1])
-                inertia = Mv0 * ub[0] + Mv1 * ub[1]
-                if u_tilde_ub_theta:
-                    inertia += (half_w * abs(vMw(v, M, t)) + S * abs(vMw(v, M, n))) * u_tilde_ub_theta
-                model = u.arm_mass_error * (Mv0 * a[0] + Mv1 * (a[1] + g))
-                if free and u.arm_mass_error:
-                    st, ct = abs(float(np.sin(theta))), abs(float(np.cos(theta)))
-                    lev = (half_w * st + S * ct, half_w * ct + S * st)
-                    model += u.arm_mass_error * (Mv0 * lev[0] + Mv1 * lev[1]) * alpha
-                worst = max(worst, inertia + model + (vx + vy) * u.joint_friction)
+        for theta in thetas:
+            frames = face_frames(float(theta))
+            v, (tx, ty), (nx, ny) = frames[frame], frames[2], frames[0]
+            vx, vy = abs(v[0]), abs(v[1])
+            inertia = vx * M[0, 0] * ub[0] + vy * M[1, 1] * ub[1]
+            if u_tilde_ub_theta:
+                inertia += (half_w * abs(v[0] * M[0, 0] * tx + v[1] * M[1, 1] * ty)
+                            + S * abs(v[0] * M[0, 0] * nx + v[1] * M[1, 1] * ny)) * u_tilde_ub_theta
+            model = u.arm_mass_error * (vx * M[0, 0] * a[0] + vy * M[1, 1] * (a[1] + g))
+            if free and u.arm_mass_error:
+                st, ct = abs(float(np.sin(theta))), abs(float(np.cos(theta)))
+                lev = (half_w * st + S * ct, half_w * ct + S * st)
+                model += u.arm_mass_error * (vx * M[0, 0] * lev[0] + vy * M[1, 1] * lev[1]) * alpha
+            worst = max(worst, inertia + model + (vx + vy) * u.joint_friction)
         out.append(float(worst))
     return np.array(out)
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from dualarm_drake.blocks import AffineBlock, formula_block
 from dualarm_drake.controller.laws.grasp_matrix import face_frames
+from dualarm_drake.robot.grasp_pose import rolling_radius
 
 
 def fingertip_contact_force(tau_c, q, kinematics, theta=0.0):
@@ -159,9 +160,8 @@ class SlipGauge:
             with their link (revolute arms: PlanarChain.tip_angle); such a
             fingertip rolls along the face by -+ r_i (phi_i - phi_i(0)),
             which is no slip either.
-        rolling_radii: the radius such a fingertip rolls on: r_i - delta_i / 2,
-            its contact point halfway through the penetration delta_i at
-            t = 0 (design.tip_rolls).
+        rolling_radii: the radius such a fingertip rolls on
+            (grasp_pose.rolling_radius), at the penetration of t = 0.
 
     :meth:`for_plant` fills them from a plant.
     """
@@ -193,12 +193,8 @@ class SlipGauge:
                                               np.asarray(box0, float))) for i in range(2))
         angles = tuple(0.0 if k.linear else float(k.tip_angle(np.asarray(q0, float)))
                        for k, q0 in zip(ph.kinematics, initial_q)) if initial_q else (0.0, 0.0)
-        half = 0.5 * scenario.object.size[0]
-        rolling = []
-        for i, name in enumerate(("arm0", "arm1")):
-            r = float(getattr(scenario, name).fingertip_radius)
-            delta = half + r - abs(float(box0[0]) - float(tips0[i][0]))
-            rolling.append(r - 0.5 * delta)
+        rolling = [rolling_radius(scenario, i, float(box0[0]) - float(tips0[i][0]))
+                   for i in (0, 1)]
         return cls(kinematics=tuple(ph.kinematics), joint_indices=joints,
                    box_indices=tuple(ph.box_position_indices), initial_offsets=offsets,
                    radii=(float(scenario.arm0.fingertip_radius),

@@ -179,9 +179,6 @@ class LinearKinematics:
         """xd = J qd."""
         return self.J @ qd
 
-    def manipulability(self, q) -> float:
-        """sqrt(det(J J^T)), the same at every q."""
-        return float(np.sqrt(max(np.linalg.det(self.J @ self.J.T), 0.0)))
 
     def joint_positions(self, tip) -> np.ndarray:
         """q with J q + b = tip (J square and invertible)."""

@@ -25,6 +25,18 @@ def fingertip_positions(scenario, box_xy, penetration=(0.0, 0.0), theta=0.0):
             np.array([x, y]) + (0.5 * w + r1 - penetration[1]) * n)
 
 
+def rolling_radius(scenario, i, tip_to_box_x) -> float:
+    """r_i - delta_i / 2: the radius fingertip i rolls on when it turns with
+    its link. A compliant sphere rolls about its contact point, which
+    Drake's point contact puts halfway through the penetration delta_i
+    (measured: 0.52 delta per radian of the sphere's turn on revolute_ramp's
+    robust case's 373 N squeeze); delta_i = w/2 + r_i - |tip_to_box_x|, the
+    x distance of the box's centre from the fingertip's on a level box."""
+    r = float(getattr(scenario, ARMS[i]).fingertip_radius)
+    delta = 0.5 * scenario.object.size[0] + r - abs(float(tip_to_box_x))
+    return r - 0.5 * delta
+
+
 def joint_positions_for_object(kinematics, scenario, box_xy, penetration=(0.0, 0.0)):
     """Each arm's joint positions (a tuple, in ARMS order) that grasp the
     level box at box_xy, from each arm's LinearKinematics."""

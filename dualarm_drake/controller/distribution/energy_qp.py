@@ -432,21 +432,10 @@ class EnergyQP:
         q01, q23 = a * c + b_ * d, e * g + f_ * h
         Q = ((a * a + b_ * b_, q01, 0.0, 0.0), (q01, c * c + d * d, 0.0, 0.0),
              (0.0, 0.0, e * e + f_ * f_, q23), (0.0, 0.0, q23, g * g + h * h))
-        lb, ub = self.row_bounds(tp, min_normal)
-        theta = 0.0 if grasp is None else float(grasp[4])
-        if not math.isfinite(theta):
-            raise NonFiniteInput(f"LoadDistributor: non-finite input theta = {theta}")
         # tau_act = tau' + J^T f: rows J_i^T (joint_map)
         effort = ((a, c, 0.0, 0.0), (b_, d, 0.0, 0.0), (0.0, 0.0, e, g),
                   (0.0, 0.0, f_, h)) if self._effort_rows else ()
-        rows = (self._A_rows[:self.n_grasp] if theta == 0.0 else grasp_row_coefficients(
-            self.limits.mu_eff, theta, self.limits.friction_constraints)) + effort
-        if not self.moment_balance:
-            return (b, fd, lb, ub, rows, None, Q)
-        if grasp is None:
-            grasp = LEVEL_GRASP
-        return (b, fd + [float(m_d)], lb, ub, rows,
-                FORCE_ROWS + (tuple(float(v) for v in moment_row(grasp)),), Q)
+        return self._varying_step(b, fd, tp, min_normal, grasp, m_d, Q, effort)
 
     def _varying_step_data_any(self, f_d, tau_prime, cost_tau_prime, min_normal, grasp, m_d,
                                jacobians) -> tuple:
@@ -464,11 +453,20 @@ class EnergyQP:
         b = np.r_[J0 @ cost[:n0], J1 @ cost[n0:]].tolist()
         Q = np.zeros((4, 4))
         Q[:2, :2], Q[2:, 2:] = J0 @ J0.T, J1 @ J1.T
-        lb, ub = self.row_bounds(tp.tolist(), min_normal)
+        return self._varying_step(b, fd, tp.tolist(), min_normal, grasp, m_d,
+                                  tuple(tuple(r) for r in Q.tolist()), ())
+
+    def _varying_step(self, b, fd, tau_prime, min_normal, grasp, m_d, Q, effort) -> tuple:
+        """The rest of a varying step's data, whatever the joint counts: the
+        rows' bounds, the grasp rows in the faces' frames turned by theta
+        (those of a level box precomputed) and the step's effort rows, and
+        the equality (with the moment balance, G of ``grasp``)."""
+        lb, ub = self.row_bounds(tau_prime, min_normal)
         theta = 0.0 if grasp is None else float(grasp[4])
+        if not math.isfinite(theta):
+            raise NonFiniteInput(f"LoadDistributor: non-finite input theta = {theta}")
         rows = (self._A_rows[:self.n_grasp] if theta == 0.0 else grasp_row_coefficients(
-            self.limits.mu_eff, theta, self.limits.friction_constraints))
-        Q = tuple(tuple(r) for r in Q.tolist())
+            self.limits.mu_eff, theta, self.limits.friction_constraints)) + effort
         if not self.moment_balance:
             return (b, fd, lb, ub, rows, None, Q)
         if grasp is None:

@@ -85,7 +85,8 @@ import typing
 
 import numpy as np
 
-from dualarm_drake.controller.distribution.kkt import Certificate, kkt_certificate
+from dualarm_drake.controller.distribution.kkt import (Certificate, kkt_certificate,
+                                                        solve_on_active_set)
 
 _INF = math.inf
 #: A pair of rows is dependent when |det D_W| <= _PARALLEL |d_i| |d_k|.
@@ -513,30 +514,6 @@ class LineQP:
         return Solution(f, y_eq, y, side, certificate, 1)
 
 
-def _kkt_solve(Q, b, Aeq, beq, A, lb, ub, side):
-    """kkt.solve_on_active_set without its rank test: numpy's LU solve of
-    the working set's KKT equations, None where it is singular or has more
-    rows than unknowns (a nearly dependent set that LU does pass gives a
-    solution the certificate then refuses)."""
-    rows = np.flatnonzero(side)
-    G = np.vstack([Aeq, A[rows]]) if len(rows) else Aeq
-    n, m = Q.shape[0], G.shape[0]
-    if m > n:
-        return None
-    K = np.zeros((n + m, n + m))
-    K[:n, :n] = Q
-    K[:n, n:] = -G.T
-    K[n:, :n] = G
-    rhs = np.concatenate([-b, beq, np.where(side[rows] > 0, lb[rows], ub[rows])])
-    try:
-        sol = np.linalg.solve(K, rhs)
-    except np.linalg.LinAlgError:
-        return None
-    y = np.zeros(len(lb))
-    y[rows] = sol[n + len(beq):]
-    return sol[:n], sol[n:n + len(beq)], y
-
-
 class DenseActiveSetQP:
     """The distributor's QP with any Hessian Q (blockdiag(J_i J_i^T) of arms
     whose Jacobians depend on q, revolute arms) and any equality (the force
@@ -547,7 +524,8 @@ class DenseActiveSetQP:
         subject to  Aeq f = beq,   lb <= A f <= ub
 
     Loop: hold the working set's rows at their bounds and solve the KKT
-    equations ([[Q, -G^T], [G, 0]], G = [Aeq; A_W]: _kkt_solve); drop the row whose multiplier has the most wrong sign (s_j y_j
+    equations ([[Q, -G^T], [G, 0]], G = [Aeq; A_W]: kkt.solve_on_active_set,
+    without its rank test); drop the row whose multiplier has the most wrong sign (s_j y_j
     < 0) if any, else add the most violated row, until neither remains.
     In steady motion the previous step's set is the answer, and one KKT
     solve (a 6 x 6 system) and the certificate are the whole step. The
@@ -578,7 +556,7 @@ class DenseActiveSetQP:
             if key in seen:
                 return None
             seen.add(key)
-            sol = _kkt_solve(Q, b, Aeq, beq, A, lb, ub, side)
+            sol = solve_on_active_set(Q, b, Aeq, beq, A, lb, ub, side, rank_check=False)
             if sol is None:
                 return None
             f, y_eq, y = sol

@@ -151,7 +151,7 @@ def detect_active(A, lb, ub, f, y, tol):
     return side
 
 
-def active_set_kkt_matrix(Q, Aeq, A, side):
+def active_set_kkt_matrix(Q, Aeq, A, side, rank_check=True):
     """(K, G rows) of the KKT equations with the rows of ``side`` held at
     their bounds (+1 lower, -1 upper) and the rest ignored:
 
@@ -160,11 +160,12 @@ def active_set_kkt_matrix(Q, Aeq, A, side):
 
     or None when G has dependent rows (the active rows are linearly
     dependent, or they and the equalities cannot hold together, e.g. the
-    paper's Case 4), or more rows than f has entries."""
+    paper's Case 4), or more rows than f has entries. rank_check=False
+    leaves the dependence to the solve (solve_on_active_set)."""
     rows = np.flatnonzero(side)
     G = np.vstack([Aeq, A[rows]])
     n, m = Q.shape[0], G.shape[0]
-    if m > n or np.linalg.matrix_rank(G) < m:
+    if m > n or (rank_check and np.linalg.matrix_rank(G) < m):
         return None
     K = np.zeros((n + m, n + m))
     K[:n, :n] = Q
@@ -173,17 +174,23 @@ def active_set_kkt_matrix(Q, Aeq, A, side):
     return K, rows
 
 
-def solve_on_active_set(Q, b, Aeq, beq, A, lb, ub, side):
+def solve_on_active_set(Q, b, Aeq, beq, A, lb, ub, side, rank_check=True):
     """Solves the KKT equations of active_set_kkt_matrix (the rows of
     ``side`` held at their bounds). Returns (f, y_eq, y) with y zero off
-    the working set, or None when the system is singular."""
-    system = active_set_kkt_matrix(Q, Aeq, A, side)
+    the working set, or None when the system is singular. rank_check=False
+    (the fast paths, whose every answer the certificate checks) skips the
+    rank test, an SVD a call: only a singular LU returns None then, and a
+    nearly dependent set's solution is the certificate's to refuse."""
+    system = active_set_kkt_matrix(Q, Aeq, A, side, rank_check)
     if system is None:
         return None
     K, rows = system
     h = np.concatenate([beq, np.where(side[rows] > 0, lb[rows], ub[rows])])
     n = Q.shape[0]
-    sol = np.linalg.solve(K, np.concatenate([-b, h]))
+    try:
+        sol = np.linalg.solve(K, np.concatenate([-b, h]))
+    except np.linalg.LinAlgError:
+        return None
     f, mult = sol[:n], sol[n:]
     y = np.zeros(len(lb))
     y[rows] = mult[len(beq):]

@@ -37,6 +37,25 @@ def rolling_offset(theta, offset0, roll):
     return Ro, SRo + Rk, -Ro + 2.0 * SRk
 
 
+def tip_rolling(kinematics, arm_state, tip_roll, tip_angle0, theta=None, thetad=0.0):
+    """(r, rd): how far, and how fast, a fingertip that turns with its link
+    (a revolute arm, PlanarChain.tip_angle phi) has rolled along the face
+    it touches since t = 0: its centre moves by -tip_roll (phi - phi(0)) t
+    relative to the contact (docs/theory.md §7); r is tip_roll (phi -
+    phi(0)) t, with t = R(theta) e_y the face's tangent (e_y for a box that
+    does not turn: theta None) and d/dt t = -thetad n. The leader estimate
+    adds it to the fingertip's centre, the arm's target subtracts it.
+    Floats or symbolic."""
+    n = kinematics.num_joints
+    phi = kinematics.tip_angle(arm_state[:n]) - tip_angle0
+    rate = kinematics.tip_rate(arm_state[n:])
+    if theta is None:
+        return np.array([0.0 * phi, tip_roll * phi]), np.array([0.0 * rate, tip_roll * rate])
+    c, s = cos_sin(theta)
+    t, normal = np.array([-s, c]), np.array([c, s])
+    return tip_roll * phi * t, tip_roll * (rate * t - phi * thetad * normal)
+
+
 def fingertip_target(reference, grasp_offset, roll=0.0, turning=True):
     """Arm i's fingertip reference (position, velocity, acceleration) on a
     box whose reference pose is (x_r, theta_r): x_r + p(theta_r), p the
@@ -210,17 +229,11 @@ def general_arm_feedforward(reference, arm_state, *, kinematics, model, grasp_of
     J = kinematics.jacobian(q)
     x_r, xd_r, xdd_r = fingertip_target(reference, grasp_offset, roll, turning)
     # The fingertip turns with its link and rolls on the face: its centre's
-    # target moves along the face (t = R(theta_r) e_y, e_y on a box that
-    # does not turn) by -tip_roll (phi - phi(0)), at the measured phi.
-    turn, rate = kinematics.tip_angle(q) - tip_angle0, kinematics.tip_rate(qd)
-    if turning:
-        c, s = cos_sin(reference[2])
-        t, n_ = np.array([-s, c]), np.array([c, s])
-        x_r = x_r - tip_roll * turn * t
-        xd_r = xd_r - tip_roll * (rate * t - turn * reference[5] * n_)
-    else:
-        x_r = x_r - np.array([0.0, tip_roll * turn])
-        xd_r = xd_r - np.array([0.0, tip_roll * rate])
+    # target moves along the face by its rolling, at the measured phi, on
+    # the face at the reference's orientation.
+    roll_p, roll_pd = tip_rolling(kinematics, arm_state, tip_roll, tip_angle0,
+                                  *((reference[2], reference[5]) if turning else ()))
+    x_r, xd_r = x_r - roll_p, xd_r - roll_pd
     a = xdd_r + kv * (xd_r - J @ qd) + kp * (x_r - kinematics.fingertip(q))
     if u is not None:
         a = a + augmented_acceleration(reference, u, x_measured, grasp_offset=grasp_offset,

@@ -6,8 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from dualarm_drake.blocks import formula_block
-from dualarm_drake.controller.generic import cos_sin
-from dualarm_drake.controller.laws.arm_actuation import rolling_offset
+from dualarm_drake.controller.laws.arm_actuation import rolling_offset, tip_rolling
 
 from dualarm_drake.scenario.choices import SOURCES
 
@@ -38,18 +37,11 @@ def object_estimate(arm0_state, pose, *, kinematics0, grasp_offset0, source, tur
         p, p1, _ = rolling_offset(pose[2], -np.asarray(grasp_offset0, float), roll0)
         x, xd = c0 - p, cd0 - p1 * pose[5]
     if not kinematics0.linear:
-        # a fingertip that turns with its link rolls along the face: its
-        # centre moves by -tip_roll0 (phi - phi(0)) t along it (t = R(theta)
-        # e_y; docs/theory.md §7), the box's centre does not
-        phi = kinematics0.tip_angle(arm0_state[:n]) - tip_angle0
-        rate = kinematics0.tip_rate(arm0_state[n:])
-        if not turning:
-            x = x + np.array([0.0 * phi, tip_roll0 * phi])
-            xd = xd + np.array([0.0 * rate, tip_roll0 * rate])
-        else:
-            c, s = cos_sin(pose[2])
-            x = x + tip_roll0 * phi * np.array([-s, c])
-            xd = xd + tip_roll0 * (rate * np.array([-s, c]) - phi * pose[5] * np.array([c, s]))
+        # a fingertip that turns with its link rolls along the face, its
+        # centre moving relative to the box's (arm_actuation.tip_rolling)
+        roll_p, roll_pd = tip_rolling(kinematics0, arm0_state, tip_roll0, tip_angle0,
+                                      *((pose[2], pose[5]) if turning else ()))
+        x, xd = x + roll_p, xd + roll_pd
     return np.concatenate([x, pose[2:3], xd, pose[5:6]])
 
 
