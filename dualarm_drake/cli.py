@@ -18,23 +18,37 @@ from pathlib import Path
 EXIT_OK, EXIT_PROBLEM, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 #: The subcommands each module adds (add_arguments) and runs (main).
 COMMANDS = {"compare": "dualarm_drake.experiments.compare",
+            "stability": "dualarm_drake.experiments.stability",
+            "envelope": "dualarm_drake.experiments.envelope",
             "sweep": "dualarm_drake.experiments.sweep",
             "bench": "dualarm_drake.experiments.bench",
             "animate": "dualarm_drake.report.animate"}
 
 
-def _scenario_args(p, default="paper_ramp"):
+def _scenario_args(p, default="paper_ramp", duration=True):
     p.add_argument("scenario", nargs="?", default=default,
                    help="a shipped scenario name or a YAML file (default: %(default)s)")
-    p.add_argument("--duration", type=float, default=None, help="simulated time [s]")
+    if duration:
+        p.add_argument("--duration", type=float, default=None, help="simulated time [s]")
+    else:
+        p.set_defaults(duration=None)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario field by its dotted path, e.g. object.mass=3")
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("dualarm_drake")
+    except PackageNotFoundError:
+        return "(not installed)"
 
 
 def _parser():
     parser = argparse.ArgumentParser(
         prog="dualarm-sim",
         description="Robust control of a planar dual-arm cooperative manipulator (Drake).")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("run", help="simulate one scenario and write its logs and figures")
@@ -45,7 +59,7 @@ def _parser():
     p.add_argument("--animate", action="store_true", help="also write animation.gif (dualarm-sim animate)")
 
     p = sub.add_parser("diagram", help="write the diagram's Graphviz source (and PNG/SVG)")
-    _scenario_args(p)
+    _scenario_args(p, duration=False)
     p.add_argument("--out", type=Path, required=True, help="output folder")
 
     p = sub.add_parser("scenarios", help="list the shipped scenarios")

@@ -286,9 +286,10 @@ def test_effort_limits_too_low_to_hold_the_box_are_refused_before_the_run(tmp_pa
     assert not out.exists()
     # a limit the hold meets runs (its infeasible steps relaxed, not a failure)
     design_for(load_scenario("paper_ramp", ["arm0.effort_limit=45"]))
-    # and a grasp that cannot hold whatever the limits is the run's result
-    design_for(load_scenario("paper_ramp", ["arm0.effort_limit=1000",
-                                                   "contact.controller_mu=0"]))
+    # and a grasp that friction cannot hold is refused too, naming mu
+    with pytest.raises(ScenarioError, match=r"^contact.controller_mu = 0.0: must let friction"):
+        design_for(load_scenario("paper_ramp", ["arm0.effort_limit=1000",
+                                                "contact.controller_mu=0"]))
 
 
 def test_one_arm_effort_limited_the_other_unbounded():
@@ -416,3 +417,50 @@ def test_a_coupling_without_a_fixed_point_is_refused_in_one_line():
         load_scenario("free_ramp", ["uncertainty.contact_offset=0.1"])
     # mode off has no u to bound: any gains with a computed ut_ub
     load_scenario("paper_ramp", ["controller.mode=off", "controller.u_tilde_ub=null"])
+
+
+@pytest.mark.parametrize("overrides, message", [
+    # a TIRT whose discretised poles leave the unit circle (it overflowed)
+    (["controller.kv=[3000,3000]"], "controller.kv[0] = 3000.0: must be <= 500 at the control "
+                                    "period 0.001 s"),
+    (["controller.kp=[1e6,1e6]", "controller.kv=[200,200]"],
+     "controller.kp[0] = 1000000.0: must be <= 250000"),
+    (["controller.B=[600,600]"], "controller.B[0] = 600.0: must be <= 500"),
+    (["controller.orientation.kv=900"], "controller.orientation.kv = 900.0: must be <= 500"),
+    # horizons bounded before anything is allocated (a 21.8 TiB array, a
+    # 20,000 s Python loop)
+    (["reference.segment_durations=[1e9]"], "reference.segment_durations = [1000000000.0]: "
+                                            "must be a path that ends"),
+    (["controller.kp=[1e-4,1e-4]"], "reference.segment_durations = [10.0]: must be a path that "
+                                    "ends, with the TIRT's settling after it (5 kv/kp = 500000 s)"),
+    (["duration=1e7"], "duration = 10000000.0: must be <= 2000 s"),
+])
+def test_numerics_the_controller_cannot_run_are_refused(overrides, message):
+    """Gains the control period cannot realise and horizons too long to
+    walk: one line naming the field and its allowed range, before any
+    build (these crashed Drake, stalled or exhausted memory)."""
+    with pytest.raises(ScenarioError) as e:
+        load_scenario("paper_ramp", overrides)
+    assert str(e.value).startswith(message) and "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("mu", ["0", "1e-400"])
+def test_a_grasp_friction_cannot_hold_is_refused_before_the_run(tmp_path, mu):
+    """contact.mu = 0 (and 1e-400, which reads as 0): exit 2, one line
+    naming contact.mu, nothing written (it ran and lost the box at 0.03 s)."""
+    from dualarm_drake.cli import main
+    out = tmp_path / "run"
+    assert main(["run", "paper_ramp", "--set", f"contact.mu={mu}", "--out", str(out)]) == 2
+    assert not out.exists()
+    from dualarm_drake.simulation.diagram import design_for
+    with pytest.raises(ScenarioError, match=r"^contact.mu = 0.0: must let friction hold"):
+        design_for(load_scenario("paper_ramp", [f"contact.mu={mu}"]))
+
+
+def test_compare_refuses_a_bad_tradeoff_duration_before_any_run(tmp_path, capsys):
+    from dualarm_drake.cli import main
+    out = tmp_path / "cmp"
+    assert main(["compare", "paper_ramp", "--tradeoff", "--tradeoff-duration", "0",
+                 "--duration", "0.1", "--out", str(out)]) == 2
+    assert "--tradeoff-duration 0.0: must be a finite time > 0" in capsys.readouterr().err
+    assert not out.exists()

@@ -244,13 +244,19 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement,
     static = static_hold(s, make_energy_qp(s, limits, arms), arms)
     limited = [f"{name}.effort_limit = {getattr(s, name).effort_limit:g}" for name in ARMS
                if getattr(s, name).effort_limit is not None]
-    if limited and not static.feasible and static_hold(s, make_energy_qp(
-            s, dataclasses.replace(limits, effort_limits=None), arms), arms).feasible:
-        # Effort limits too low to hold the box at rest are a setting, found
-        # before the run; a grasp that cannot hold whatever the limits (mu =
-        # 0, say) is a run's result, and runs.
-        raise ScenarioError(f"{', '.join(limited)}: must let the arms hold the box at rest "
-                            "(no split of its weight meets the grasp's rows within them)")
+    if not static.feasible:
+        # A grasp that cannot hold the box at rest is a setting, found
+        # before the run: effort limits too low, or too little friction.
+        if limited and static_hold(s, make_energy_qp(
+                s, dataclasses.replace(limits, effort_limits=None), arms), arms).feasible:
+            raise ScenarioError(f"{', '.join(limited)}: must let the arms hold the box at rest "
+                                "(no split of its weight meets the grasp's rows within them)")
+        key = "contact.controller_mu" if s.contact.controller_mu is not None else "contact.mu"
+        raise ScenarioError(
+            f"{key} = {s.controller_mu()!r}: must let friction hold the box at rest (no split of "
+            f"its weight {s.model_object_mass() * s.plant.gravity:g} N meets the friction cones "
+            f"mu / {s.distributor.friction_safety_factor:g} and the grasp's margins at any "
+            "squeeze)")
     if limited and not all(a.linear for a in arms):
         check_efforts_along_path(s, limits, arms, limited)
     # A controller slower than the plant: the station holds its readings

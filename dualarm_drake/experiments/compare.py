@@ -69,6 +69,7 @@ penetration into the box), reported as well.
 from __future__ import annotations
 
 import concurrent.futures
+import math
 import multiprocessing
 import sys
 import typing
@@ -633,6 +634,10 @@ def main(args) -> int:
     result), 1 when one failed or was interrupted."""
     if args.workers < 1:
         raise ScenarioError(f"--workers {args.workers}: must be >= 1")
+    if args.tradeoff_duration is not None and not (math.isfinite(args.tradeoff_duration)
+                                                   and args.tradeoff_duration > 0):
+        raise ScenarioError(f"--tradeoff-duration {args.tradeoff_duration}: must be a finite "
+                            "time > 0 [s]")
     scenario = load_scenario(args.scenario, args.overrides, args.duration)
     design_for(scenario)  # the grasp's geometry refused before any run starts
     if args.moment_balance:

@@ -223,6 +223,47 @@ def _error_kind(exc: BaseException) -> str:
     return "executor" if type(exc).__name__ in EXECUTOR_ERRORS else "run"
 
 
+def run_all(work: typing.Callable, items: typing.Sequence[tuple], *, workers: int = 1,
+            scheduler: typing.Optional[str] = None, progress: typing.Optional[str] = None,
+            on_result: typing.Optional[typing.Callable] = None) -> list:
+    """work(*item) for every item on make_executor's pool, in order. A
+    local pool is replaced by a fresh one every MAX_TASKS_PER_CHILD items
+    per worker (not with max_tasks_per_child: on Python 3.11 a pool that
+    has to replace its workers can hang, as one did here after its 50th
+    sample; and Python LeafSystems are not collected there, drake#23930).
+    An item whose work raises gets {"error": ..., "error_kind": ...}.
+    on_result(index, result) is called as each finishes; ``progress``
+    (a label) prints a line per item on stderr. Returns (results,
+    description, worker count)."""
+    results = [None] * len(items)
+    batch = len(items) if scheduler is not None else MAX_TASKS_PER_CHILD * workers
+    start, done = time.perf_counter(), 0
+    description, n_workers = "none (nothing to run)", 0
+    for first in range(0, len(items), batch):
+        executor, description, n_workers, close = make_executor(workers, scheduler)
+        try:
+            futures = {executor.submit(work, *items[i]): i
+                       for i in range(first, min(first + batch, len(items)))}
+            for future in concurrent.futures.as_completed(futures):
+                done += 1
+                i = futures[future]
+                try:
+                    result = future.result()
+                except Exception as e:
+                    result = {"error": f"{type(e).__name__}: {e}", "error_kind": _error_kind(e)}
+                results[i] = result
+                if on_result is not None:
+                    on_result(i, result)
+                if progress:
+                    elapsed = time.perf_counter() - start
+                    left = elapsed / done * (len(items) - done)
+                    print(f"[{progress}] {done}/{len(items)} done, {elapsed:.0f} s, "
+                          f"about {left:.0f} s left", file=sys.stderr, flush=True)
+        finally:
+            close()
+    return results, description, n_workers
+
+
 # ------------------------------------------------------------- the sweep
 
 
@@ -279,33 +320,24 @@ def sweep(scenario: Scenario, samples: int, out_dir: Path, *, workers: int = 1,
     todo = [i for i in range(samples) if not _finished(records[i], retry_failed)]
     skipped = samples - len(todo)
     start = time.perf_counter()
-    description, n_workers = "none (every sample already recorded)", 0
-    # A local pool is replaced by a fresh one every MAX_TASKS_PER_CHILD
-    # samples per worker (not with max_tasks_per_child: on Python 3.11 a
-    # pool that has to replace its workers can hang, as one did here after
-    # its 50th sample).
-    batch = len(todo) if scheduler is not None else MAX_TASKS_PER_CHILD * workers
-    done = 0
-    for first in range(0, len(todo), batch):
-        executor, description, n_workers, close = make_executor(workers, scheduler)
-        try:
-            futures = {executor.submit(work, text, i): i for i in todo[first:first + batch]}
-            for future in concurrent.futures.as_completed(futures):
-                done += 1
-                i = futures[future]
-                try:
-                    record = future.result()
-                except Exception as e:
-                    record = {"index": i, "seed": scenario.seed + i,
-                              "error": f"{type(e).__name__}: {e}", "error_kind": _error_kind(e)}
-                outputs.write_json(runs_dir / f"{i}.json", outputs.finite_or_none(record))
-                records[i] = record
-                if progress:
-                    print(f"[sweep] {done}/{len(todo)} (sample {i}: "
-                          f"{record.get('error') or record['summary']['status']}), "
-                          f"{time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)
-        finally:
-            close()
+    done = []
+
+    def record_of(k, record):
+        i = todo[k]
+        if "error" in record and "index" not in record:
+            record = {"index": i, "seed": scenario.seed + i, **record}
+        outputs.write_json(runs_dir / f"{i}.json", outputs.finite_or_none(record))
+        records[i] = record
+        done.append(i)
+        if progress:
+            print(f"[sweep] {len(done)}/{len(todo)} (sample {i}: "
+                  f"{record.get('error') or record['summary']['status']}), "
+                  f"{time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)
+
+    _, description, n_workers = run_all(work, [(text, i) for i in todo], workers=workers,
+                                        scheduler=scheduler, on_result=record_of)
+    if not todo:
+        description = "none (every sample already recorded)"
     wall = time.perf_counter() - start
     result = aggregate(scenario, [records[i] for i in range(samples)])
     result.update({"ran": len(todo), "skipped": skipped, "wall_time_s": wall,

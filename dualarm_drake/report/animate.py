@@ -35,6 +35,7 @@ from dualarm_drake.controller.laws.grasp_matrix import face_frames  # noqa: E402
 # box_corners is re-exported: `from dualarm_drake.report.animate import
 # box_corners` keeps working.
 from dualarm_drake.report.common import META, atomic_path, box_corners  # noqa: E402
+from dualarm_drake.robot.planar_chain import PlanarChain  # noqa: E402
 from dualarm_drake.scenario.config import ScenarioError  # noqa: E402
 
 #: Time series the drawing reads.
@@ -139,13 +140,16 @@ def cone_polygon(point, normal, mu, length):
 
 def revolute_joints(L, i, k) -> np.ndarray:
     """(n + 1) x 2: revolute arm i's base, joints and fingertip at sample
-    k, from its logged q and the log's geometry (planar_chain's formula)."""
-    base, phi = L[META + "arm_base"][i], float(L[META + "base_angle"][i])
-    points = [np.asarray(base, float)]
-    for L_k, q in zip(L[META + "link_lengths"][i], L[f"q{i}"][k]):
-        phi += q
-        points.append(points[-1] + L_k * np.array([math.cos(phi), math.sin(phi)]))
-    return np.array(points)
+    k, from its logged q and the log's geometry (PlanarChain.joint_points)."""
+    n = len(L[META + "link_lengths"][i])
+    get = lambda key, default: (tuple(float(v) for v in L[META + key][i])   # noqa: E731
+                                if META + key in L else default)
+    chain = PlanarChain(base=tuple(float(v) for v in L[META + "arm_base"][i]),
+                        angle=float(L[META + "base_angle"][i]),
+                        lengths=get("link_lengths", None),
+                        offsets=get("link_offsets", (0.0,) * n),
+                        signs=get("joint_signs", (1.0,) * n))
+    return chain.joint_points(np.asarray(L[f"q{i}"][k], float))
 
 
 def _extent(L, pad=0.3):

@@ -129,9 +129,17 @@ def log_metadata(scenario, design) -> dict:
         #   meta_arm_base (2, 2) [m]: each arm's first joint axis
         #   meta_base_angle (2,) [rad]: each chain's direction at q = 0
         #   meta_link_lengths (2, n) [m]
+        #   meta_link_offsets (2, n) [rad]: each link's direction at q = 0
+        #     relative to base_angle (0 for a generated arm)
+        #   meta_joint_signs (2, n): +1 for a joint about +z, -1 about -z
+        n = design.kinematics[0].num_joints
         extra = {f"{META}arm_base": np.array([k.base for k in design.kinematics], float),
                  f"{META}base_angle": np.array([k.angle for k in design.kinematics], float),
-                 f"{META}link_lengths": np.array([k.lengths for k in design.kinematics], float)}
+                 f"{META}link_lengths": np.array([k.lengths for k in design.kinematics], float),
+                 f"{META}link_offsets": np.array([k.offsets or (0.0,) * n
+                                                  for k in design.kinematics], float),
+                 f"{META}joint_signs": np.array([k.signs or (1.0,) * n
+                                                 for k in design.kinematics], float)}
     bases = [k.base[0] if not k.linear else k.b[0] for k in design.kinematics]
     return {**extra, f"{META}arm_base_x": np.array(bases, float),
             f"{META}link1_size": np.array(link1.text.split()[:2], float),

@@ -21,7 +21,7 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from dualarm_drake.controller.generic import chop
-from dualarm_drake.robot.description import SCOPE, fingertip_frame_name
+from dualarm_drake.robot.description import arm_instance_name, fingertip_frame_name
 
 
 class ArmModel:
@@ -33,13 +33,19 @@ class ArmModel:
     Args:
         plant: a finalized MultibodyPlant holding the arm's model instance
             (f"dual_arm::{name}").
-        name: the arm's instance name in the model ("arm0", "arm1").
+        name: the arm's name in the grasp ("arm0", "arm1").
+        scenario: the scenario whose arm it is, for an arm of the user's
+            own model (its instance and fingertip frame are the
+            directives'); None: the generated model's (dual_arm::arm0,
+            arm0_fingertip).
     """
 
-    def __init__(self, plant, name: str):
+    def __init__(self, plant, name: str, scenario=None):
         self.plant, self.name = plant, name
-        self.instance = plant.GetModelInstanceByName(SCOPE + name)
-        self.fingertip_frame = plant.GetFrameByName(fingertip_frame_name(name), self.instance)
+        self.instance_name = arm_instance_name(name, scenario)
+        self.instance = plant.GetModelInstanceByName(self.instance_name)
+        self.fingertip_frame = plant.GetFrameByName(fingertip_frame_name(name, scenario),
+                                                    self.instance)
         self.num_joints = plant.num_positions(self.instance)
         if plant.num_velocities(self.instance) != self.num_joints:
             raise ValueError(f"{name}: an arm's joints must have one velocity per position")
@@ -61,6 +67,12 @@ class ArmModel:
         p = self.plant.CalcPointsPositions(self._context, self.fingertip_frame, np.zeros(3),
                                            self._world)
         return p[:2, 0].copy()
+
+    def fingertip_z(self, q) -> float:
+        """The fingertip centre's height out of the motion's plane [m]."""
+        self._set(q)
+        return float(self.plant.CalcPointsPositions(
+            self._context, self.fingertip_frame, np.zeros(3), self._world)[2, 0])
 
     def jacobian(self, q) -> np.ndarray:
         """J_i(q) (2 x n): xd_i = J_i qd, the fingertip centre's velocity in
@@ -106,7 +118,7 @@ class ArmModel:
         if getattr(self, "_symbolic", None) is None:
             plant = self.plant.ToSymbolic()
             self._symbolic = (plant, plant.CreateDefaultContext(),
-                              plant.GetModelInstanceByName(SCOPE + self.name))
+                              plant.GetModelInstanceByName(self.instance_name))
         plant, context, instance = self._symbolic
         plant.SetPositions(context, instance, np.asarray(q))
         plant.SetVelocities(context, instance, np.asarray(qd))

@@ -12,14 +12,17 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
 from dualarm_drake.robot.arm_model import ArmModel
-from dualarm_drake.robot.description import ARMS, render_model_sdf
+from dualarm_drake.robot.description import (ARMS, add_directive_arms, from_directives,
+                                             render_model_sdf)
 
 
 def make_controller_plant(scenario):
     """A finalized continuous MultibodyPlant of the scenario's arms, each
     link's mass times its arm's model_mass_scale, gravity along -y."""
     plant = MultibodyPlant(0.0)
-    Parser(plant).AddModelsFromString(render_model_sdf(scenario, arms_only=True), "sdf")
+    if not all(from_directives(scenario, a) for a in ARMS):
+        Parser(plant).AddModelsFromString(render_model_sdf(scenario, arms_only=True), "sdf")
+    add_directive_arms(plant, scenario)
     plant.mutable_gravity_field().set_gravity_vector([0.0, -scenario.plant.gravity, 0.0])
     plant.Finalize()
     return plant
@@ -28,4 +31,4 @@ def make_controller_plant(scenario):
 def controller_arm_models(scenario) -> typing.Tuple[ArmModel, ...]:
     """Each arm's ArmModel on a controller plant of the scenario."""
     plant = make_controller_plant(scenario)
-    return tuple(ArmModel(plant, name) for name in ARMS)
+    return tuple(ArmModel(plant, name, scenario) for name in ARMS)

@@ -15,6 +15,14 @@ import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+from pydrake.geometry import (AddCompliantHydroelasticProperties, AddContactMaterial,
+                              ProximityProperties, Sphere)
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import ModelDirectives, Parser, ProcessModelDirectives
+from pydrake.multibody.plant import CoulombFriction
+
+from dualarm_drake.scenario.validation import ScenarioError, package_map
+
 MODEL_FILE = Path(__file__).resolve().parent.parent / "models" / "dual_arm.sdf"
 DRAKE_NS = "http://drake.mit.edu"
 ET.register_namespace("drake", DRAKE_NS)
@@ -32,6 +40,21 @@ MEASURED_PORTS = tuple(f"{a}.state_measured" for a in ARMS) + ("box.pose_measure
 ACTUATION_PORTS = tuple(f"{a}.actuation" for a in ARMS)
 
 
+def from_directives(scenario, arm: str) -> bool:
+    """Whether the arm comes from a model file of the user's
+    (config.ArmConfig.directives), not from the generated SDF."""
+    return scenario is not None and bool(getattr(scenario, arm).directives)
+
+
+def arm_instance_name(arm: str, scenario=None) -> str:
+    """The arm's model instance: dual_arm::arm0 in the generated model, or
+    the name its directives' add_model gives it."""
+    if not from_directives(scenario, arm):
+        return SCOPE + arm
+    (name,) = [d.add_model.name for d in getattr(scenario, arm).directives if d.add_model]
+    return name
+
+
 def fingertip_body_name(arm: str, scenario=None) -> str:
     """The arm's last link, which carries the fingertip (link 2 of the
     paper's arm, whose frame origin is the fingertip centre; a revolute
@@ -41,9 +64,84 @@ def fingertip_body_name(arm: str, scenario=None) -> str:
     return f"{arm}_link{len(getattr(scenario, arm).link_lengths)}"
 
 
-def fingertip_frame_name(arm: str) -> str:
-    """The frame at the fingertip centre (on fingertip_body_name's link)."""
+def fingertip_frame_name(arm: str, scenario=None) -> str:
+    """The frame at the fingertip centre (on fingertip_body_name's link; the
+    directives' fingertip_frame for a model of the user's)."""
+    if from_directives(scenario, arm):
+        return getattr(scenario, arm).fingertip_frame
     return f"{arm}_fingertip"
+
+
+def _contact_entries(scenario):
+    """The fingertip's and the box's proximity properties, as (SDF tag,
+    value) pairs (a value None: a tag of its own). Two equal geometries
+    in series give the scenario's values: stiffnesses combine as k1 k2 /
+    (k1 + k2), relaxation times add, equal mu and Hunt-Crossley
+    dissipations are kept."""
+    c = scenario.contact
+    out = [("point_contact_stiffness", 2 * c.stiffness),
+           ("hunt_crossley_dissipation", c.dissipation),
+           ("relaxation_time", 0.5 * c.relaxation_time),
+           ("mu_dynamic", c.mu), ("mu_static", c.mu)]
+    if c.model == "hydroelastic":
+        out += [("compliant_hydroelastic", None),
+                ("hydroelastic_modulus", c.hydroelastic_modulus),
+                ("mesh_resolution_hint", 0.25 * min(
+                    scenario.arm0.fingertip_radius, scenario.arm1.fingertip_radius))]
+    return out
+
+
+def _proximity_properties(scenario):
+    """_contact_entries as SceneGraph's ProximityProperties (the same
+    values the SDF's drake:proximity_properties give), for the fingertip
+    sphere added to an arm of the user's."""
+    v = dict(_contact_entries(scenario))
+    props = ProximityProperties()
+    AddContactMaterial(dissipation=v["hunt_crossley_dissipation"],
+                       point_stiffness=v["point_contact_stiffness"],
+                       friction=CoulombFriction(v["mu_static"], v["mu_dynamic"]),
+                       properties=props)
+    props.AddProperty("material", "relaxation_time", v["relaxation_time"])
+    if "compliant_hydroelastic" in v:
+        AddCompliantHydroelasticProperties(resolution_hint=v["mesh_resolution_hint"],
+                                           hydroelastic_modulus=v["hydroelastic_modulus"],
+                                           properties=props)
+    return props
+
+
+def package_map_add(parser) -> None:
+    """package://dualarm_drake/ names this package's folder (its models)."""
+    if not parser.package_map().Contains("dualarm_drake"):
+        parser.package_map().AddMap(package_map())
+
+
+def add_directive_arms(plant, scenario) -> dict:
+    """Adds each arm given by directives (config.ArmConfig.directives) to
+    ``plant`` (not finalized) with Drake's ProcessModelDirectives, and a
+    fingertip sphere of fingertip_radius with the scenario's contact at
+    its fingertip_frame. Returns {arm: the sphere's GeometryId}. Drake's
+    own errors (a missing file, a weld to an unknown frame) become one
+    line naming the arm's directives (ScenarioError)."""
+    out = {}
+    for arm in ARMS:
+        if not from_directives(scenario, arm):
+            continue
+        a = getattr(scenario, arm)
+        parser = Parser(plant)
+        package_map_add(parser)
+        try:
+            ProcessModelDirectives(ModelDirectives(directives=a.directives), plant, parser)
+            instance = plant.GetModelInstanceByName(arm_instance_name(arm, scenario))
+            frame = plant.GetFrameByName(a.fingertip_frame, instance)
+        except RuntimeError as e:
+            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise ScenarioError(f"{arm}.directives: Drake cannot build the arm: {first}") from None
+        X_BF = frame.GetFixedPoseInBodyFrame()
+        if plant.geometry_source_is_registered():
+            out[arm] = plant.RegisterCollisionGeometry(
+                frame.body(), RigidTransform(X_BF), Sphere(a.fingertip_radius), "fingertip",
+                _proximity_properties(scenario))
+    return out
 
 
 def _box_inertia(m, a, b, c):
@@ -70,29 +168,13 @@ def render_model_sdf(scenario, *, arms_only: bool = False) -> str:
             inertia.find(tag).text = repr(float(v))
 
     def set_contact(collision):
-        c = scenario.contact
         props = collision.find("drake:proximity_properties", ns)
         for child in list(props):
             props.remove(child)
-
-        def put(tag, value=None):
+        for tag, value in _contact_entries(scenario):
             e = ET.SubElement(props, f"{{{DRAKE_NS}}}{tag}")
             if value is not None:
                 e.text = repr(float(value))
-
-        # Two equal geometries in series give the scenario's values:
-        # stiffnesses combine as k1 k2 / (k1 + k2), relaxation times add,
-        # equal mu and Hunt-Crossley dissipations are kept.
-        put("point_contact_stiffness", 2 * c.stiffness)
-        put("hunt_crossley_dissipation", c.dissipation)
-        put("relaxation_time", 0.5 * c.relaxation_time)
-        put("mu_dynamic", c.mu)
-        put("mu_static", c.mu)
-        if c.model == "hydroelastic":
-            put("compliant_hydroelastic")
-            put("hydroelastic_modulus", c.hydroelastic_modulus)
-            put("mesh_resolution_hint", 0.25 * min(
-                scenario.arm0.fingertip_radius, scenario.arm1.fingertip_radius))
 
     o = scenario.object
     size = f"{o.size[0]!r} {o.size[1]!r} {o.depth!r}"
@@ -117,6 +199,10 @@ def render_model_sdf(scenario, *, arms_only: bool = False) -> str:
     for name in ARMS:
         a = getattr(scenario, name)
         scale = a.model_mass_scale if arms_only else 1.0
+        if from_directives(scenario, name):   # added by add_directive_arms
+            (model,) = [m for m in root.iter("model") if m.get("name") == name]
+            root.find("model").remove(model)
+            continue
         if a.kind == "revolute":
             (model,) = [m for m in root.iter("model") if m.get("name") == name]
             outer = root.find("model")

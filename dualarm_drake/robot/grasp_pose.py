@@ -100,12 +100,14 @@ def check_reach(scenario, kinematics, path: str, box_xy, t=None, theta=0.0) -> N
         except ValueError as e:
             raise ScenarioError(f"{path} = {_xy(box_xy)}: must be reachable{where}: {name} "
                                 f"cannot reach it ({e})") from None
+        limits = getattr(kin, "limits", None)
         for j, qj in enumerate(q):
-            if not lim.joint_lower <= qj <= lim.joint_upper:
+            lo, hi = limits[j] if limits else (lim.joint_lower, lim.joint_upper)
+            if not lo <= qj <= hi:
+                origin = "its model file" if limits else f"{name}.joint_lower/upper"
                 raise ScenarioError(
                     f"{path} = {_xy(box_xy)}: must be reachable{where}: {name} joint {j + 1} "
-                    f"would need q = {qj:.3f} {unit}, outside [{lim.joint_lower}, "
-                    f"{lim.joint_upper}] ({name}.joint_lower/upper)")
+                    f"would need q = {qj:.3f} {unit}, outside [{lo}, {hi}] ({origin})")
         if not kin.linear:
             w = kin.manipulability(q)
             if w < scenario.safety.min_manipulability:

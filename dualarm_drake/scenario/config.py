@@ -22,7 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-from pydrake.common.yaml import yaml_load, yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
+from pydrake.multibody.parsing import ModelDirective, ModelDirectives
 
 # validate_scenario is re-exported: `from dualarm_drake.scenario.config import
 # validate_scenario` keeps working.
@@ -80,6 +81,21 @@ class ArmConfig:
     # (link_lengths, link_masses, link_inertias, base_position, base_angle,
     # elbow).
     kind: str = "prismatic"
+    # revolute: the arm from a model file of one's own (SDF or URDF),
+    # spelled as Drake's ModelDirectives (hardware_sim's scenarios): one
+    # add_model (its name becomes the arm's model instance) and the
+    # add_weld of its base to the world. Its file is a package:// URL
+    # (package dualarm_drake is this package) or a file:// path. Its
+    # joints (2 or 3, revolute about z, each actuated) must move
+    # fingertip_frame in the x-y plane at z = 0; a sphere of
+    # fingertip_radius with the scenario's contact is added there. The
+    # file gives the masses, joint limits and damping: link_lengths,
+    # link_masses, link_inertias and base_position stay null. Empty: the
+    # arm is built from those fields.
+    directives: typing.List[ModelDirective] = field(default_factory=list)
+    # revolute with directives: the frame of the model at the fingertip
+    # sphere's centre ("tip", in the add_model's instance).
+    fingertip_frame: typing.Optional[str] = None
     # revolute: each link's length [m]; their count is the arm's joints (2
     # or 3).
     link_lengths: typing.Optional[list[float]] = None
@@ -633,7 +649,22 @@ def dump_scenario(scenario: Scenario) -> str:
     """The scenario as YAML that scenario_from_yaml reads back equal. (Drake's
     yaml_dump_typed leaves out a field that is None, which would read back
     as its default: an explicit null is written instead.)"""
-    return yaml.safe_dump(dataclasses.asdict(scenario), sort_keys=False, default_flow_style=None)
+    return yaml.dump(dataclasses.asdict(scenario), Dumper=_Dumper, sort_keys=False,
+                     default_flow_style=None)
+
+
+class _Dumper(yaml.SafeDumper):
+    """SafeDumper that writes a ModelDirective as Drake's yaml_dump_typed
+    does (its tags, e.g. !Rpy, kept), so that Drake reads it back."""
+
+
+def _directive_node(dumper, directive):
+    text = yaml_dump_typed(ModelDirectives(directives=[directive]))
+    (_, sequence), = yaml.compose(text).value   # {directives: [the one]}
+    return sequence.value[0]
+
+
+_Dumper.add_representer(ModelDirective, _directive_node)
 
 
 def replace(scenario: Scenario, **dotted) -> Scenario:

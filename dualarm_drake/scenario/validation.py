@@ -9,8 +9,22 @@ field, its value and the allowed range, as one line
 from __future__ import annotations
 
 import math
+from pathlib import Path
+
+from pydrake.multibody.parsing import PackageMap
 
 from dualarm_drake.scenario.choices import KINDS, MODES, SOLVERS, SOURCES
+
+
+#: This package's folder: package://dualarm_drake/ in a model's URL.
+PACKAGE_DIR = Path(__file__).resolve().parent.parent
+
+
+def package_map() -> PackageMap:
+    """Drake's PackageMap with package dualarm_drake (PACKAGE_DIR) added."""
+    packages = PackageMap()
+    packages.Add("dualarm_drake", str(PACKAGE_DIR))
+    return packages
 
 
 class ScenarioError(ValueError):
@@ -58,8 +72,66 @@ def _choice(path, value, allowed):
         _fail(path, value, "one of " + ", ".join(repr(a) for a in allowed))
 
 
-def _revolute_arm(name, a) -> None:
+def _directive_arm(name, a, other) -> None:
+    """A revolute arm from the user's model file (config.ArmConfig
+    directives): add_model and add_weld (and add_frame) only, one model, a
+    file that resolves, and none of the fields the file gives. ``other``
+    is the other arm's config (the two instances' names differ)."""
+    defaults = type(a)()   # config.ArmConfig's defaults
+    for key in ("link_lengths", "link_masses", "link_inertias", "base_position"):
+        if getattr(a, key) is not None:
+            _fail(f"{name}.{key}", getattr(a, key), f"null for an arm given by {name}.directives "
+                  "(its model file gives the links)")
+    for key, why in (("joint_lower", "its model file's joint limits apply"),
+                     ("joint_upper", "its model file's joint limits apply"),
+                     ("joint_damping", "its model file's damping applies"),
+                     ("base_angle", "its add_weld places the base"),
+                     ("model_mass_scale", "the controller's model is the file's")):
+        if getattr(a, key) != getattr(defaults, key):
+            _fail(f"{name}.{key}", getattr(a, key), f"left at {getattr(defaults, key)!r} for an "
+                  f"arm given by {name}.directives ({why})")
+    models = []
+    for k, d in enumerate(a.directives):
+        given = [f for f in ("add_model", "add_model_instance", "add_frame", "add_weld",
+                             "add_collision_filter_group", "add_directives")
+                 if getattr(d, f, None) is not None]
+        if not set(given) <= {"add_model", "add_weld", "add_frame"} or len(given) != 1:
+            _fail(f"{name}.directives[{k}]", "+".join(given) or "{}",
+                  "one of add_model, add_weld, add_frame")
+        if d.add_model is not None:
+            models.append((k, d.add_model))
+    if len(models) != 1:
+        _fail(f"{name}.directives", f"{len(models)} add_model", "exactly one add_model (the arm)")
+    (k, model), = models
+    path = f"{name}.directives[{k}].add_model"
+    if not model.name or "::" in model.name:
+        _fail(f"{path}.name", model.name, "a model instance name without '::'")
+    if model.name == "dual_arm" or any(
+            d.add_model is not None and d.add_model.name == model.name for d in other.directives):
+        _fail(f"{path}.name", model.name, "a name of its own (not dual_arm's, nor the other "
+              "arm's)")
+    try:
+        file = package_map().ResolveUrl(model.file)
+    except RuntimeError as e:
+        _fail(f"{path}.file", model.file, "a package:// URL (package dualarm_drake is this "
+              f"package) or a file:// path to an existing file ({str(e).splitlines()[0]})")
+    if not file.lower().endswith((".sdf", ".urdf")):
+        _fail(f"{path}.file", model.file, "an .sdf or .urdf file")
+    if not isinstance(a.fingertip_frame, str) or not a.fingertip_frame:
+        _fail(f"{name}.fingertip_frame", a.fingertip_frame,
+              f"the name of the model's frame at the fingertip centre (for {name}.directives)")
+
+
+def _revolute_arm(name, a, other) -> None:
     """A revolute arm's own fields (config.ArmConfig)."""
+    _positive(f"{name}.posture_kp", a.posture_kp)
+    _positive(f"{name}.posture_kv", a.posture_kv)
+    _choice(f"{name}.elbow", a.elbow, ("up", "down"))
+    if a.directives:
+        return _directive_arm(name, a, other)
+    if a.fingertip_frame is not None:
+        _fail(f"{name}.fingertip_frame", a.fingertip_frame,
+              f"null without {name}.directives (the generated arm's frame is its own)")
     if not isinstance(a.link_lengths, list) or len(a.link_lengths) not in (2, 3):
         _fail(f"{name}.link_lengths", a.link_lengths,
               "a list of 2 or 3 link lengths for a revolute arm (its joints)")
@@ -68,19 +140,44 @@ def _revolute_arm(name, a) -> None:
     _vector(f"{name}.link_masses", a.link_masses, n=n, check=_positive)
     if a.link_inertias is not None:
         _vector(f"{name}.link_inertias", a.link_inertias, n=n, check=_positive)
-    _positive(f"{name}.posture_kp", a.posture_kp)
-    _positive(f"{name}.posture_kv", a.posture_kv)
     if n == 3 and a.effort_limit is not None:
         _fail(f"{name}.effort_limit", a.effort_limit, "null for an arm of 3 joints (the "
               "distributor's effort rows are built for 2 joints an arm)")
     _vector(f"{name}.base_position", a.base_position, n=2)
     _finite(f"{name}.base_angle", a.base_angle)
-    _choice(f"{name}.elbow", a.elbow, ("up", "down"))
     for key in ("joint_lower", "joint_upper"):
         v = getattr(a, key)
         _finite(f"{name}.{key}", v)
         if abs(v) > math.pi:
             _fail(f"{name}.{key}", v, "in [-pi, pi] rad for a revolute arm")
+
+
+#: The most control periods a run, or the path with the TIRT's settling
+#: after it (uncertainty.py walks it), may take: bounds the time and the
+#: memory (logs, the TIRT's profile) before anything is allocated.
+MAX_STEPS = 2_000_000
+#: The most a gain may take of the control rate: T kv and T sqrt(kp) at
+#: most this, the discrete loop's poles then inside the unit circle with a
+#: margin, on the positive real side (not alternating step to step).
+MAX_GAIN_PER_STEP = 0.5
+
+
+def _discrete_loop(section, kp, kv, T, i=None, names=("kp", "kv")):
+    """A second-order loop xdd = -kv xd - kp x as the controller steps it
+    (semi-implicit Euler at the control period T, reference.tirt_step; the
+    sliding law's B, C likewise): T kv and T sqrt(kp) at most
+    MAX_GAIN_PER_STEP, or the discrete poles leave the unit circle (the
+    TIRT of kv = 3000 at T = 1 ms overflows in a second)."""
+    at = "" if i is None else f"[{i}]"
+    for name, value, per_step in ((names[1], kv, T * kv), (names[0], kp, T * math.sqrt(kp))):
+        if per_step > MAX_GAIN_PER_STEP:
+            limit = (MAX_GAIN_PER_STEP / T if name == names[1]
+                     else (MAX_GAIN_PER_STEP / T) ** 2)
+            _fail(f"{section}.{name}{at}", value,
+                  f"<= {limit:g} at the control period {T:g} s (T {name} "
+                  f"{'' if name == names[1] else 'squared '}at most "
+                  f"{MAX_GAIN_PER_STEP:g}: the discretised loop's poles inside the unit circle "
+                  "with margin)")
 
 
 def validate_scenario(s: "Scenario") -> None:
@@ -108,12 +205,16 @@ def validate_scenario(s: "Scenario") -> None:
         if a.kind == "prismatic":
             _positive(f"{name}.link1_mass", a.link1_mass)
             _positive(f"{name}.link2_mass", a.link2_mass)
-            for key in ("link_lengths", "link_masses", "link_inertias", "base_position"):
+            for key in ("link_lengths", "link_masses", "link_inertias", "base_position",
+                        "fingertip_frame"):
                 if getattr(a, key) is not None:
                     _fail(f"{name}.{key}", getattr(a, key), f"null for {name}.kind = prismatic "
                           "(a revolute arm's field)")
+            if a.directives:
+                _fail(f"{name}.directives", "[...]", f"empty for {name}.kind = prismatic (an "
+                      "arm of the user's model file is kind revolute)")
         else:
-            _revolute_arm(name, a)
+            _revolute_arm(name, a, getattr(s, "arm1" if name == "arm0" else "arm0"))
         _positive(f"{name}.fingertip_radius", a.fingertip_radius)
         if a.fingertip_radius > 0.5 * min(o.size):
             _fail(f"{name}.fingertip_radius", a.fingertip_radius,
@@ -176,11 +277,16 @@ def validate_scenario(s: "Scenario") -> None:
             _fail(f"controller.omega_max[{i}]", w,
                   f"<= 0.5 / control_period = {0.5 / T:g} rad/s (the control "
                   "rate cannot realise a faster boundary layer)")
+    for i in range(2):
+        _discrete_loop("controller", k.kp[i], k.kv[i], T, i)
+        _discrete_loop("controller", k.C[i], k.B[i], T, i, names=("C", "B"))
     if k.model_object_mass is not None:
         _positive("controller.model_object_mass", k.model_object_mass)
     ko = k.orientation
     for key in ("kp", "kv", "B", "C", "eta", "omega_max"):
         _positive(f"controller.orientation.{key}", getattr(ko, key))
+    _discrete_loop("controller.orientation", ko.kp, ko.kv, T)
+    _discrete_loop("controller.orientation", ko.C, ko.B, T, names=("C", "B"))
     if ko.u_tilde_ub is not None:
         _nonneg("controller.orientation.u_tilde_ub", ko.u_tilde_ub)
     if ko.omega_max * T > 0.5:
@@ -340,5 +446,14 @@ def validate_scenario(s: "Scenario") -> None:
             _fail("reference.orientations", r.orientations,
                   "null or all 0 while object.rotation = 'locked' (the box cannot "
                   "turn: set object.rotation = free)")
+    end = r.start_time + sum(r.segment_durations)
+    settle = 5.0 * max(max(kv / kp for kp, kv in zip(k.kp, k.kv)), ko.kv / ko.kp)
+    if (end + settle) / T > MAX_STEPS:
+        _fail("reference.segment_durations", r.segment_durations,
+              f"a path that ends, with the TIRT's settling after it (5 kv/kp = {settle:g} s), "
+              f"within {MAX_STEPS:g} control periods ({MAX_STEPS * T:g} s; it takes "
+              f"{end + settle:g} s)")
+    if s.duration / T > MAX_STEPS:
+        _fail("duration", s.duration, f"<= {MAX_STEPS * T:g} s ({MAX_STEPS:g} control periods)")
     # The box's start and the path within the arms' reach: the design
     # checks (robot/grasp_pose.check_reach), on the arms' kinematics.

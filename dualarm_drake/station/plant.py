@@ -31,7 +31,9 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
 
 from dualarm_drake.robot.arm_model import ArmModel
-from dualarm_drake.robot.description import ARMS, SCOPE, fingertip_body_name, render_model_sdf
+from dualarm_drake.robot.description import (ARMS, SCOPE, add_directive_arms,
+                                             arm_instance_name, fingertip_body_name,
+                                             render_model_sdf)
 from dualarm_drake.robot.planar_chain import arm_kinematics
 from dualarm_drake.robot.grasp_pose import fingertip_positions, joint_positions_for_object
 from dualarm_drake.scenario.validation import ScenarioError
@@ -75,11 +77,12 @@ def add_plant(builder, scenario) -> PlantHandles:
                        else "hydroelastic_with_fallback"))
     plant, scene_graph = AddMultibodyPlant(config, builder)
     Parser(plant).AddModelsFromString(render_model_sdf(scenario), "sdf")
+    spheres = add_directive_arms(plant, scenario)
     plant.mutable_gravity_field().set_gravity_vector([0.0, -scenario.plant.gravity, 0.0])
     plant.Finalize()
     box = plant.GetModelInstanceByName(SCOPE + "box")
-    arms = tuple(plant.GetModelInstanceByName(SCOPE + a) for a in ARMS)
-    tips = tuple(plant.GetCollisionGeometriesForBody(
+    arms = tuple(plant.GetModelInstanceByName(arm_instance_name(a, scenario)) for a in ARMS)
+    tips = tuple(spheres[a] if a in spheres else plant.GetCollisionGeometriesForBody(
         plant.GetBodyByName(fingertip_body_name(a, scenario), m))[0] for a, m in zip(ARMS, arms))
     box_geom = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("box", box))[0]
     free = scenario.object.rotation == "free"
@@ -89,7 +92,7 @@ def add_plant(builder, scenario) -> PlantHandles:
     # The box's instance state lists its joints in this order ([x, y, (theta)]).
     order = plant.GetPositionsFromArray(box, np.arange(plant.num_positions(), dtype=float))
     assert [int(k) for k in order] == list(q_box), (order, q_box)
-    models = tuple(ArmModel(plant, a) for a in ARMS)
+    models = tuple(ArmModel(plant, a, scenario) for a in ARMS)
     kinematics = tuple(arm_kinematics(scenario, a, m) for a, m in zip(ARMS, models))
     return PlantHandles(plant, scene_graph, box, arms, tips, box_geom,
                         rotation_free=free, box_position_indices=q_box,

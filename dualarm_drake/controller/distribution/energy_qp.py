@@ -49,8 +49,9 @@ from dualarm_drake.controller.distribution.fast_qp import (ActiveSetQP, DenseAct
                                                            MetricActiveSetQP)
 from dualarm_drake.controller.generic import maximum
 from dualarm_drake.controller.laws.grasp_matrix import face_frames, moment_row
-from dualarm_drake.controller.distribution.kkt import (NO_CERTIFICATE, Certificate, detect_active,
-                                       kkt_certificate, solve_on_active_set)
+from dualarm_drake.controller.distribution.kkt import (NO_CERTIFICATE, Certificate,
+                                                       active_set_kkt_matrix, detect_active,
+                                                       kkt_certificate, solve_on_active_set)
 
 from dualarm_drake.scenario.choices import SOLVERS
 _INFEASIBLE = (SolutionResult.kInfeasibleConstraints, SolutionResult.kInfeasibleOrUnbounded)
@@ -522,6 +523,40 @@ class EnergyQP:
                 return found.f, found.side, found.certificate, True, True, False
         d = self._solve_program(step)
         return d.f.tolist(), d.side.tolist(), d.certificate, d.feasible, d.certified, d.refined
+
+    def solve_step_on(self, step, side):
+        """solve_step with the active set held at ``side`` (one entry per
+        row, +1 lower, -1 upper, 0 inactive): the KKT equations of that set
+        solved (kkt.solve_on_active_set) whatever the signs of their
+        multipliers or the other rows' slacks, certified as every step.
+        On a fixed active set the solution is linear in the step's data
+        (the implicit function theorem): the piece of the distribution a
+        linearisation of the closed loop differentiates
+        (LoadDistribution.hold_active_set). A set whose rows cannot hold
+        together raises ValueError."""
+        data = self._numpy(step)
+        side = np.array([int(round(s)) for s in side], dtype=int)
+        sol = solve_on_active_set(*data, side, rank_check=False)
+        if sol is None:
+            raise ValueError(f"solve_step_on: the active set {side.tolist()} is singular")
+        d = self._finish(data, *sol, "held_active_set", False, side=side)
+        return d.f.tolist(), d.side.tolist(), d.certificate, True, d.certified, False
+
+    def active_set_derivative(self, step, side):
+        """(df/db, df/dbeq) of solve_step_on's solution: on the active set
+        ``side`` the KKT equations K [f; y] = [-b; h] (kkt.
+        active_set_kkt_matrix, h = [beq; the active rows' bounds]) are
+        linear in the step's data, so f is too (the implicit function
+        theorem where K is invertible): df/db = -K^-1[:n, :n], df/dbeq =
+        K^-1[:n, n:n + len(beq)]. b is the energy's linear term (tau' and
+        J, eq 44), beq the wrench the arms must apply ([f_d] or [f_d;
+        m_d])."""
+        Q, b, Aeq, beq, A, lb, ub = self._numpy(step)
+        side = np.array([int(round(s)) for s in side], dtype=int)
+        K, _ = active_set_kkt_matrix(Q, Aeq, A, side, rank_check=False)
+        Kinv = np.linalg.inv(K)
+        n = Q.shape[0]
+        return -Kinv[:n, :n], Kinv[:n, n:n + len(beq)]
 
     def solve(self, f_d, tau_prime, cost_tau_prime=None, min_normal=None,
               warm_side=None, grasp=None, m_d=0.0, jacobians=None) -> Distribution:

@@ -173,6 +173,10 @@ class LoadDistributor(LeafSystem):
         self._m_d = _IN["m_d"]
         self._jacobians = (slice(_IN[JACOBIANS], _IN[JACOBIANS] + 2 * sum(qp.joints))
                            if qp.varying_jacobians else None)
+        #: Solve every step on the previous step's active set (the input's
+        #: ``previous``) instead of finding it: LoadDistribution.
+        #: hold_active_set, for a diagram built to be linearised.
+        self.hold_previous_active_set = False
         self._input = self.DeclareVectorInputPort("packed", sum(n for _, n in self.layout))
         self.DeclareVectorOutputPort("packed", sum(n for _, n in PACKED_OUTPUT), self._calc)
 
@@ -186,7 +190,10 @@ class LoadDistributor(LeafSystem):
         step = self.qp.step_data(v[0:2], v[self._tau_prime], self._paper_g, min_normal,
                                  v[self._grasp], v[self._m_d],
                                  None if self._jacobians is None else v[self._jacobians])
-        f, side, c, feasible, certified, refined = self.qp.solve_step(step, self._warm(v))
+        if self.hold_previous_active_set:
+            f, side, c, feasible, certified, refined = self.qp.solve_step_on(step, self._warm(v))
+        else:
+            f, side, c, feasible, certified, refined = self.qp.solve_step(step, self._warm(v))
         active = active_set_vector(self._index, side)
         defined_x, defined_y = chi_defined(v[0], v[1])
         stationarity, primal, dual, complementarity = c
@@ -431,6 +438,19 @@ class LoadDistribution(Diagram):
         context = self._switch.GetMyMutableContextFromRoot(root_context)
         self._switch.get_port_selector_input_port().FixValue(
             context, AbstractValue.Make(self._warm_index))
+
+    def hold_active_set(self, root_context):
+        """Makes the distribution of every step the solution on the
+        previous step's active set (its held state), whatever it would
+        choose: the warm start pinned in ``root_context`` where there is
+        one, else the Python leaf told so (for every context of this
+        diagram: build a diagram for it). The closed loop is then smooth in
+        its state on that piece (EnergyQP.solve_step_on), the map
+        simulation/linearize.py differentiates (experiments/stability.py)."""
+        if self.warm_start is not None:
+            self.pin_warm_start(root_context)
+        else:
+            self.leaf.hold_previous_active_set = True
 
     def warm_start_misses(self, root_context) -> int:
         """Steps so far the warm start did not certify (the statistics' state)."""

@@ -1,0 +1,213 @@
+"""The grasp envelope: a grid of runs over two parameters, against the design's prediction.
+
+``dualarm-sim envelope SCENARIO --x KEY=a:b:n --y KEY=a:b:n --out DIR
+[--workers N | --scheduler ADDRESS] [--set ...] [--duration T]`` runs the
+scenario at every (x, y) of the grid, on the sweep's process pool or dask
+(sweep.run_all), and classifies each cell's outcome:
+
+- ``held``: the run completed, the grasp held, every distributor step
+  feasible;
+- ``relaxed``: held, with infeasible steps (the distributor applied its
+  least-violating split: the grasp's rows could not all hold);
+- ``lost``: the grasp was lost (or the run failed);
+- ``refused``: the scenario was refused before the run (validation or the
+  design: effort limits too low for the static hold, a path out of
+  reach).
+
+Each cell's prediction (predict) is the design's own QP, with friction and
+the effort limits, at the static hold (f_d = m^0 g, tau'_i = g_i) and at
+the path's peak accelerations (the TIRT's largest |xdd_t| per axis, every
+sign: f_d = m^0 (a + g e_y), tau'_i = H_i J_i^-1 a + g_i): feasible at all
+of them, or not. Predicted feasible agrees with ``held``; predicted
+infeasible agrees with ``relaxed``, ``lost`` or ``refused``.
+envelope.json holds ``cells`` (x, y, ``outcome``, ``predicted`` and why),
+``agreement`` (the share of cells where the two agree) and
+``disagreements``; envelope.png shows the cells coloured by outcome with
+the predicted boundary drawn over them.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import sys
+import time
+import typing
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # as report.plots: no display needed
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from dualarm_drake.controller.arm_design import arm_designs  # noqa: E402
+from dualarm_drake.controller.design import grasp_limits, make_energy_qp, u_tilde_ub  # noqa: E402
+from dualarm_drake.controller.uncertainty import max_tirt_acceleration  # noqa: E402
+from dualarm_drake.experiments.stability import parse_range, with_value  # noqa: E402
+from dualarm_drake.experiments.sweep import (ExecutorError, MissingDependency,  # noqa: E402
+                                             run_all)
+from dualarm_drake.report import files as outputs  # noqa: E402
+from dualarm_drake.report.common import save_figure  # noqa: E402
+from dualarm_drake.scenario.config import (Scenario, ScenarioError, dump_scenario,  # noqa: E402
+                                           load_scenario, scenario_from_yaml)
+from dualarm_drake.simulation.simulate import simulate  # noqa: E402
+
+OUTCOMES = ("held", "relaxed", "lost", "refused")
+_COLOURS = {"held": "#4c9f50", "relaxed": "#f0b429", "lost": "#d64545", "refused": "#888888"}
+
+
+def predict(scenario: Scenario) -> dict:
+    """The design's QP at the static hold and the path's peak
+    accelerations (module docstring): {"feasible": bool, "why": ...}."""
+    arms = arm_designs(scenario)
+    limits = grasp_limits(scenario, u_tilde_ub(scenario, arms), arms)
+    qp = make_energy_qp(scenario, limits, arms)
+    m0, g = scenario.model_object_mass(), scenario.plant.gravity
+    peak = max_tirt_acceleration(scenario)[:2]
+    cases = [("static hold", np.zeros(2))]
+    cases += [(f"peak acceleration [{sx * peak[0]:+.2f}, {sy * peak[1]:+.2f}] m/s^2",
+               np.array([sx * peak[0], sy * peak[1]])) for sx, sy in itertools.product((1, -1), (1, -1))]
+    for name, a in cases:
+        f_d = m0 * (a + np.array([0.0, g]))
+        tau = np.concatenate([arm.H @ np.linalg.solve(np.asarray(arm.kinematics.jacobian(
+            np.zeros(arm.H.shape[0])), float), a) + arm.g for arm in arms])
+        if not qp.solve(f_d, tau).feasible:
+            return {"feasible": False, "why": f"no split meets the grasp's rows at the {name}"}
+    return {"feasible": True, "why": "every case feasible"}
+
+
+def run_cell(scenario_yaml: str, x_key: str, x: float, y_key: str, y: float) -> dict:
+    """One cell: its prediction and its run's outcome (plain data, for the
+    process pool)."""
+    cell = {"x": x, "y": y}
+    try:
+        s = with_value(with_value(scenario_from_yaml(scenario_yaml), x_key, x), y_key, y)
+    except ScenarioError as e:
+        return {**cell, "outcome": "refused", "reason": str(e), "predicted": False,
+                "predicted_why": "refused by validation"}
+    try:
+        p = predict(s)
+    except ScenarioError as e:
+        p = {"feasible": False, "why": f"refused by the design: {e}"}
+    cell.update(predicted=p["feasible"], predicted_why=p["why"])
+    try:
+        run = simulate(scenario=s, figures=False)
+    except ScenarioError as e:
+        return {**cell, "outcome": "refused", "reason": str(e)}
+    summary = run.summary
+    if summary["status"] == "interrupted":
+        return {**cell, "outcome": "interrupted", "reason": summary["reason"]}
+    held = summary["grasp_held"] and summary["status"] == "completed"
+    outcome = ("lost" if not held else "relaxed" if summary["infeasible_steps"] else "held")
+    return {**cell, "outcome": outcome, "reason": summary["reason"],
+            "infeasible_steps": summary["infeasible_steps"],
+            "first_infeasible_time": summary.get("first_infeasible_time"),
+            "slip_max": summary["slip_max"], "status": summary["status"]}
+
+
+def agrees(cell: dict) -> bool:
+    return cell["predicted"] == (cell["outcome"] == "held")
+
+
+def envelope(scenario: Scenario, x, y, out_dir: Path, *, workers: int = 1,
+             scheduler: typing.Optional[str] = None, progress: bool = False) -> dict:
+    """The grid's cells (module docstring); envelope.json and envelope.png
+    in out_dir."""
+    (x_key, xs), (y_key, ys) = x, y
+    out_dir = outputs.writable_dir(Path(out_dir))
+    text = dump_scenario(scenario)
+    items = [(text, x_key, float(a), y_key, float(b)) for b in ys for a in xs]
+    start = time.perf_counter()
+    cells, description, n = run_all(run_cell, items, workers=workers, scheduler=scheduler,
+                                    progress="envelope" if progress else None)
+    for cell, item in zip(cells, items):
+        if "error" in cell:   # the work raised: keep where
+            cell.update(x=item[2], y=item[4], outcome="lost", predicted=None,
+                        reason=cell["error"])
+    scored = [c for c in cells if c.get("predicted") is not None and c["outcome"] in OUTCOMES]
+    result = {"scenario": scenario.name, "x_key": x_key, "y_key": y_key,
+              "x": [float(v) for v in xs], "y": [float(v) for v in ys], "cells": cells,
+              "counts": {o: sum(c["outcome"] == o for c in cells) for o in OUTCOMES},
+              "agreement": (sum(agrees(c) for c in scored) / len(scored)) if scored else None,
+              "disagreements": [c for c in scored if not agrees(c)],
+              "wall_time_s": time.perf_counter() - start, "executor": description,
+              "workers": n}
+    outputs.write_json(out_dir / "envelope.json", outputs.finite_or_none(result))
+    plot_envelope(result, out_dir / "envelope.png")
+    return result
+
+
+def plot_envelope(result: dict, path: Path) -> None:
+    """Cells coloured by outcome; the predicted-feasible cells' boundary
+    drawn over them; disagreements marked."""
+    xs, ys = np.array(result["x"]), np.array(result["y"])
+    fig, ax = plt.subplots(figsize=(7.5, 6))
+    dx = (xs[1] - xs[0]) if len(xs) > 1 else 1.0
+    dy = (ys[1] - ys[0]) if len(ys) > 1 else 1.0
+    pred = np.zeros((len(ys), len(xs)))
+    for c in result["cells"]:
+        i, j = int(np.argmin(np.abs(ys - c["y"]))), int(np.argmin(np.abs(xs - c["x"])))
+        ax.add_patch(plt.Rectangle((c["x"] - dx / 2, c["y"] - dy / 2), dx, dy,
+                                   color=_COLOURS.get(c["outcome"], "white"), ec="white", lw=0.5))
+        pred[i, j] = 1.0 if c.get("predicted") else 0.0
+        if c.get("predicted") is not None and not agrees(c):
+            ax.plot(c["x"], c["y"], "kx", ms=7)
+    for i in range(len(ys)):   # the boundary along the cells' edges
+        for j in range(len(xs)):
+            if j + 1 < len(xs) and pred[i, j] != pred[i, j + 1]:
+                ax.plot([xs[j] + dx / 2] * 2, [ys[i] - dy / 2, ys[i] + dy / 2], "k-", lw=2.5)
+            if i + 1 < len(ys) and pred[i, j] != pred[i + 1, j]:
+                ax.plot([xs[j] - dx / 2, xs[j] + dx / 2], [ys[i] + dy / 2] * 2, "k-", lw=2.5)
+    for o in OUTCOMES:
+        ax.plot([], [], "s", color=_COLOURS[o], ms=10, label=f"{o} ({result['counts'][o]})")
+    ax.plot([], [], "k-", lw=2, label="predicted boundary")
+    ax.plot([], [], "kx", label="disagreement")
+    ax.set_xlim(xs.min() - dx / 2, xs.max() + dx / 2)
+    ax.set_ylim(ys.min() - dy / 2, ys.max() + dy / 2)
+    ax.set_xlabel(result["x_key"])
+    ax.set_ylabel(result["y_key"])
+    agreement = result["agreement"]
+    ax.set_title(f"{result['scenario']}: grasp envelope, prediction agrees in "
+                 f"{'-' if agreement is None else f'{100 * agreement:.0f}'} % of cells", fontsize=10)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def add_arguments(parser, scenario_args):
+    scenario_args(parser)
+    parser.add_argument("--x", required=True, metavar="KEY=a:b:n", help="the grid's x axis")
+    parser.add_argument("--y", required=True, metavar="KEY=a:b:n", help="the grid's y axis")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="local worker processes (default 1; ignored with --scheduler)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="run on the dask.distributed scheduler at ADDRESS (the 'cluster' extra)")
+
+
+def main(args) -> int:
+    """Exit status 0 when every cell ran (whatever its outcome), 1 when one
+    raised, 2 bad input."""
+    if args.workers < 1:
+        raise ScenarioError(f"--workers {args.workers}: must be >= 1")
+    x, y = parse_range(args.x, "--x"), parse_range(args.y, "--y")
+    scenario = load_scenario(args.scenario, args.overrides, args.duration)
+    for key, values in (x, y):   # a key that is not a scalar field refused up front
+        with_value(scenario, key, values[0])
+    try:
+        result = envelope(scenario, x, y, args.out, workers=args.workers,
+                          scheduler=args.scheduler, progress=True)
+    except (MissingDependency, ExecutorError) as e:
+        print(f"dualarm-sim: error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps({k: result[k] for k in ("scenario", "counts", "agreement", "wall_time_s",
+                                              "workers")} | {
+        "disagreements": [f"{c['x']:g}, {c['y']:g}: {c['outcome']} (predicted "
+                          f"{'feasible' if c['predicted'] else 'infeasible'}: "
+                          f"{c['predicted_why']}; {c.get('reason', '')})"
+                          for c in result["disagreements"]]}, indent=2))
+    print(f"wrote {args.out}/envelope.json, {args.out}/envelope.png", file=sys.stderr)
+    return 1 if any("error" in c for c in result["cells"]) else 0
