@@ -32,6 +32,7 @@ def _scenario_args(p, default="paper_ramp", duration=True):
         p.add_argument("--duration", type=float, default=None, help="simulated time [s]")
     else:
         p.set_defaults(duration=None)
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario field by its dotted path, e.g. object.mass=3")
 
@@ -127,6 +128,19 @@ def _diagram(args) -> int:
 def main(argv=None) -> int:
     from dualarm_drake.scenario.config import ScenarioError, shipped_scenarios
     args = _parser().parse_args(argv)
+    from dualarm_drake.report.progress import set_quiet
+    set_quiet(getattr(args, "quiet", False))
+    import warnings
+    from dualarm_drake.scenario.validation import IgnoredSetting
+
+    def one_line(message, category, *_, **__):
+        if issubclass(category, IgnoredSetting):
+            print(f"dualarm-sim: warning: {message}", file=sys.stderr)
+        else:
+            _default_show(message, category, *_, **__)
+    _default_show = warnings.showwarning
+    warnings.showwarning = one_line
+    warnings.simplefilter("always", IgnoredSetting)   # every run says it, not the first
     try:
         if args.command == "run":
             return _run(args)

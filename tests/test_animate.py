@@ -5,6 +5,7 @@ import shutil
 
 import numpy as np
 import pytest
+from matplotlib.colors import to_rgb
 from PIL import Image
 
 from dualarm_drake.report import animate as anim
@@ -63,10 +64,11 @@ def test_gif_frames_follow_fps_and_speed(run_dir, gif):
     assert im.info["duration"] == 50  # ms, 20 fps
     out = anim.animate(run_dir, run_dir.parent / "slow" / "a.gif", fps=10, speed=3.0)
     im = Image.open(out)
-    assert im.n_frames == math.floor(2.0 * 10 / 3.0) + 1 == 7 and im.info["duration"] == 100
+    # t = 0, 0.3, ..., 1.8 and the log's end, 2.0
+    assert im.n_frames == math.floor(2.0 * 10 / 3.0) + 2 == 8 and im.info["duration"] == 100
     t = np.load(run_dir / "log.npz")["t"]
     k = anim.frame_indices(t, 10, 3.0)
-    np.testing.assert_allclose(t[k], 0.3 * np.arange(7), atol=0.5e-3)  # nearest 1 ms sample
+    np.testing.assert_allclose(t[k], np.append(0.3 * np.arange(7), 2.0), atol=0.5e-3)  # nearest 1 ms sample
 
 
 def test_box_moves_along_the_logged_path(run_dir, gif):
@@ -140,6 +142,139 @@ def test_run_animate_writes_animation_beside_figures(tmp_path):
     assert (out / "fig5_trajectories.png").is_file()
     assert Image.open(out / "animation.gif").n_frames == 7  # t = 0, 0.05, ..., 0.3
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
+
+
+def test_title_labels_and_scale_say_what_they_are(run_dir, tmp_path):
+    assert run_dir.name != "paper_ramp" and anim.run_name(run_dir) == "paper_ramp"
+    (tmp_path / "scenario.yaml").write_text(
+        "name: 'my: run'\ndirectives:\n- add_frame:\n    X_PF:\n      rotation: !Rpy {deg: [0, 0, 90]}\n")
+    assert anim.run_name(tmp_path) == "my: run"  # quoted, beside a Drake tag
+    assert anim.run_name(tmp_path / "nowhere") == "nowhere"
+    scene = anim.Scene(anim.load_log(run_dir), title="t")
+    try:
+        assert scene.ax1.get_ylabel() == scene.ax0.get_ylabel() == "y [m]"
+        bar, = [a for a in scene.ax1.artists if hasattr(a, "txt_label")]
+        # force_scale: 0.005 m/N, the bar 20 N long
+        assert bar.txt_label.get_text() == "force scale: 20 N per 0.1 m"
+    finally:
+        anim.plt.close(scene.fig)
+
+
+def test_frame_times_end_at_the_last_sample():
+    """A run interrupted at 7.4 s (frames 0.4 s apart) ended on its 7.2 s
+    frame, one stopped at 10.15 s (0.2 s apart) on 10.0 s."""
+    for end, fps, speed in ((7.4, 10, 4.0), (10.15, 10, 2.0), (0.03, 20, 1.0)):
+        t = np.round(np.arange(round(end * 1000) + 1) * 1e-3, 9)
+        times = anim.frame_times(t, fps, speed)
+        step = speed / fps
+        n = math.floor(end / step + 1e-9) + 1
+        np.testing.assert_allclose(times, np.append(step * np.arange(n), end), atol=1e-12)
+        assert times[-1] == t[-1] and np.all(np.diff(times) > 0)
+    t = np.arange(2001) * 1e-3  # the grid ends on the last sample: not twice
+    assert len(anim.frame_times(t, 20, 1.0)) == 41 and anim.frame_times(t, 20, 1.0)[-1] == t[-1]
+    np.testing.assert_array_equal(anim.frame_indices(np.zeros(1), 20, 1.0), [0])
+
+
+def test_stop_text_uses_the_last_sample_time():
+    reason = "grasp lost at t = 10.132 s: arm 1 slipped +0.0102 m (safety.max_slip = 0.01 m)"
+    assert (anim.stop_text({"status": "stopped", "reason": reason}, 10.15)
+            == "stopped at t = 10.150 s: grasp lost at t = 10.132 s: arm 1 slipped +0.0102 m "
+               "(safety.max_slip = 0.01 m)")
+    assert anim.stop_text({"status": "interrupted", "reason": "interrupted at t = 7.412 s"},
+                          7.4) == "interrupted at t = 7.400 s"
+    assert anim.stop_text({"status": "interrupted", "reason": "interrupted by SIGINT at t = 7.412 s"},
+                          7.4) == "interrupted at t = 7.400 s"
+    assert anim.stop_text({"status": "failed", "reason": "simulation failed at t = 3.201 s: boom"},
+                          3.2) == "failed at t = 3.200 s: boom"
+    assert anim.stop_text({"status": "completed", "reason": ""}, 2.0) is None
+    assert anim.stop_text({}, 2.0) is None
+
+
+def test_progress_line():
+    assert (anim.progress_line(120, 480, 14.2)
+            == "[animate] frame 120/480 (25 %), 14 s, about 43 s left")
+
+
+# ------------------------------------------------------------- a run that stops early
+
+
+@pytest.fixture(scope="module")
+def stopped_dir(tmp_path_factory):
+    """mu = 0 under a controller that counts on mu = 0.5: the grasp is lost,
+    the run stopped at t = 0.030 s."""
+    out = tmp_path_factory.mktemp("stopped")
+    simulate(scenario=load_scenario("paper_ramp", ["contact.mu=0", "contact.controller_mu=0.5",
+                                                   "safety.check_period=0.01"], 1.0),
+             out_dir=out, figures=False)
+    return out
+
+
+def _stop_box_pixels(frame):
+    """Pixels of the stop box's face colour."""
+    face = 255 * np.array(to_rgb(anim.STOP_FACE))
+    return int(np.sum(np.all(np.abs(frame - face) < 4, axis=2)))
+
+
+def test_stopped_run_ends_on_its_last_sample_with_the_stop_drawn(stopped_dir, capsys, monkeypatch):
+    summary = anim.load_summary(stopped_dir)
+    t = anim.load_log(stopped_dir)["t"]
+    assert summary["status"] == "stopped" and "grasp lost" in summary["reason"] and t[-1] < 1.0
+    assert anim.frame_times(t, 5, 1.0)[-1] == t[-1]
+    text = anim.stop_text(summary, t[-1])
+    assert text.startswith(f"stopped at t = {t[-1]:.3f} s: grasp lost")
+
+    monkeypatch.setattr(anim, "PROGRESS_EVERY", 0.0)  # a line after every frame
+    assert main(["animate", str(stopped_dir), "--fps", "5"]) == 0
+    out, err = capsys.readouterr()
+    assert out.strip() == str(stopped_dir / "animation.gif")
+    lines = err.splitlines()
+    # t = 0, t[-1], then t[-1] held 1 s (5 frames at 5 fps)
+    assert len(lines) == 7 and all(line.startswith("[animate] frame ") for line in lines)
+    assert lines[-1].startswith("[animate] frame 7/7 (100 %), ")
+    im = Image.open(stopped_dir / "animation.gif")
+    durations = []
+    for k in range(im.n_frames):  # Pillow merges the held (equal) frames into one
+        im.seek(k)
+        durations.append(im.info["duration"])
+    assert durations == [200, 1200]
+    first, last = _frames(stopped_dir / "animation.gif")
+    assert _stop_box_pixels(first) == 0 and _stop_box_pixels(last) > 5000
+
+    scene = anim.Scene(anim.load_log(stopped_dir), title="s")
+    try:
+        scene.update(len(t) - 1, text)
+        assert scene.stop.get_visible() and scene.stop.get_text() == text
+        assert f"t = {t[-1]:6.3f} s" in scene.time.get_text()  # the same stop time
+        scene.update(0)
+        assert not scene.stop.get_visible()
+    finally:
+        anim.plt.close(scene.fig)
+
+
+def test_quiet_and_an_existing_file_replaced(stopped_dir, capsys, monkeypatch):
+    monkeypatch.setattr(anim, "PROGRESS_EVERY", 0.0)
+    target = stopped_dir / "named.gif"
+    target.write_bytes(b"an older animation")
+    assert main(["animate", str(stopped_dir), "--out", str(target), "--fps", "2", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
+    assert Image.open(target).n_frames == 2  # t = 0 and t[-1], held
+    assert not [p for p in stopped_dir.iterdir() if p.name.startswith(".")]
+
+
+def test_revolute_links_under_the_box_and_the_stop_box(tmp_path):
+    simulate(scenario=load_scenario("revolute_ramp", [], 0.02), out_dir=tmp_path, figures=False)
+    scene = anim.Scene(anim.load_log(tmp_path), title="r")
+    try:
+        scene.update(0, "stopped at t = 0.020 s")
+        links = [rod for carriage, rod, tip in scene.arms]
+        assert all(carriage is None for carriage, rod, tip in scene.arms)  # revolute
+        assert max(a.get_zorder() for a in links) < min(b.get_zorder() for b in scene.boxes)
+        # The stop box is the figure's, drawn after (over) both panels.
+        assert scene.stop in scene.fig.texts
+        assert scene.stop.get_zorder() > max(a.get_zorder() for a in (scene.ax0, scene.ax1))
+        assert scene.stop.get_bbox_patch().get_facecolor()[3] == 1.0  # opaque
+    finally:
+        anim.plt.close(scene.fig)
 
 
 # ------------------------------------------------------------- a box free to turn

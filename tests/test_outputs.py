@@ -91,54 +91,64 @@ def test_a_plant_drake_refuses_to_build_is_one_line_before_the_folder(tmp_path, 
     assert "object.mass" in capsys.readouterr().err and not out.exists()
 
 
-def test_no_friction_reports_infeasible_and_lost_grasp(tmp_path):
+def test_a_plant_without_friction_loses_the_grasp(tmp_path):
+    """A plant with no friction (contact.mu = 0) while the controller
+    believes mu = 0.5 (contact.controller_mu): the design holds, the box
+    slips out between the fingertips, and the run stops as "grasp lost"
+    with its logs and summary. (A controller told mu = 0 is refused before
+    the run: test_validation.py.)"""
     out = tmp_path / "mu0"
-    # Checked every 10 ms: the run stops before the falling box presses into
-    # a face (the contact rows' violation stays at rounding).
-    code = main(["run", "paper_ramp", "--set", "contact.mu=0", "--set", "safety.check_period=0.01",
-                 "--out", str(out), "--no-figures"])
+    code = main(["run", "paper_ramp", "--set", "contact.mu=0", "--set", "contact.controller_mu=0.5",
+                 "--set", "safety.check_period=0.01", "--out", str(out), "--no-figures"])
     assert code == 1
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "stopped"
     assert summary["reason"].startswith("grasp lost at t = ")
-    assert summary["infeasible_steps"] > 0 and summary["first_infeasible_time"] == 0.0
-    # Why: with mu = 0 no tangential force is allowed, and the weight needs one.
-    why = summary["infeasible_violation_max"]
-    assert why["friction"] > 1.0 and why["contact"] < 1e-6
-    assert not summary["grasp_held"]
+    assert not summary["grasp_held"] and summary["slip_max"] >= 0.01
     logs = np.load(out / "log.npz")
     assert logs["t"][-1] == summary["duration"] > 0
-    assert np.all(logs["feasible"][:-1] == 0)
 
 
 def test_stop_on_infeasible(tmp_path):
+    """Joint-force limits the box's weight fits but not the start's
+    acceleration (paper_ramp, 45 N on arm 0), with distributor.on_infeasible
+    = stop: the run ends at its first infeasible step, that one relaxed
+    step counted and logged like any other."""
     out = tmp_path / "stop"
-    code = main(["run", "paper_ramp", "--set", "contact.mu=0", "--set",
+    code = main(["run", "paper_ramp", "--set", "arm0.effort_limit=45", "--set",
                  "distributor.on_infeasible=stop", "--out", str(out), "--no-figures"])
     assert code == 1
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "stopped" and summary["reason"].startswith("infeasible grasp at t = 0.000")
-    # the one step taken, relaxed, is counted and logged like any other
-    assert summary["infeasible_steps"] == summary["distributor_steps"] == 1
-    assert summary["first_infeasible_time"] == 0.0
+    assert summary["status"] == "stopped" and summary["reason"].startswith("infeasible grasp at t = ")
+    assert summary["infeasible_steps"] == 1
     logs = np.load(out / "log.npz")
-    assert list(logs["t"]) == [0.0, 0.001] and logs["feasible"][0] == 0
+    assert logs["feasible"][-2] == 0 and np.all(logs["feasible"][:-2] == 1)
+    assert summary["first_infeasible_time"] == logs["t"][-2]
 
 
-@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # kp = 1e300 overflows in the logs
-def test_a_failure_inside_the_distributor_still_leaves_logs(tmp_path):
-    """A non-finite command reaches the distributor (NonFiniteInput): the
-    run fails, says where the NaN came from, and writes its logs and
-    summary (the run statistics are read from their state, not by
-    evaluating the failed step again)."""
+def test_a_failure_inside_the_distributor_still_leaves_logs(tmp_path, monkeypatch):
+    """A non-finite input reaches the distributor at its fourth step
+    (NonFiniteInput, injected: validation leaves no scenario that makes
+    one): the run fails, says so, and writes its logs and summary (the run
+    statistics are read from their state, not by evaluating the failed
+    step again)."""
+    from dualarm_drake.controller.distribution.energy_qp import NonFiniteInput
+    from dualarm_drake.controller.distribution.load_distributor import LoadDistributor
+    calls = []
+    original = LoadDistributor.distribute
+
+    def failing(self, v):
+        calls.append(1)
+        if len(calls) > 3:
+            raise NonFiniteInput("LoadDistributor: non-finite input f_d = [nan, 0.0]")
+        return original(self, v)
+    monkeypatch.setattr(LoadDistributor, "distribute", failing)
     out = tmp_path / "nan"
-    code = main(["run", "paper_ramp", "--duration", "0.3", "--set", "controller.kp=[1e300, 25]",
-                 "--out", str(out), "--no-figures"])
+    code = main(["run", "free_ramp", "--duration", "0.3", "--out", str(out), "--no-figures"])
     assert code == 1
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed"
-    assert summary["reason"] == ("non-finite value from boundary_layer_sliding_controller.u "
-                                 "at t = 0.002 s")
+    assert summary["reason"].startswith("non-finite value from ")
     logs = np.load(out / "log.npz")
     assert logs["t"][0] == 0.0 and len(logs["t"]) >= 2
     assert np.all(np.isfinite(logs["f_d0"][:-1]))

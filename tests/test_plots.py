@@ -3,12 +3,14 @@ time_histories.png's orientation and moment panels, and the trajectory
 figure's turned box."""
 
 import math
+import types
 
 import numpy as np
 import pytest
 from matplotlib import patches
 from PIL import Image
 
+from dualarm_drake.experiments import sweep
 from dualarm_drake.report import plots
 from dualarm_drake.report.animate import box_corners, face_frame
 from dualarm_drake.scenario.config import load_scenario
@@ -52,9 +54,9 @@ def test_figures_are_written(request, which):
     w, h = Image.open(out / "time_histories.png").size
     # Two columns for a free box, one for a locked one; sane either way.
     if which == "locked":
-        assert w == 990 and 2150 < h < 2350  # 9 in wide, 8 panels (with the moment)
+        assert w == 1210 and 2150 < h < 2350  # 11 in wide, 8 panels (with the moment)
     else:
-        assert w == 1760 and 1400 < h < 1500  # 16 in wide, 2 columns of 5 panels
+        assert w == 2090 and 1400 < h < 1500  # 19 in wide, 2 columns of 5 panels
 
 
 def test_free_box_panels_show_theta_and_the_moment(turn):
@@ -174,3 +176,152 @@ def test_figures_redraw_from_the_run_folder(turn, tmp_path):
     plots.time_histories(again, tmp_path / "th.png")
     plots.fig5_trajectories(again, tmp_path / "fig5.png")
     assert Image.open(tmp_path / "th.png").size == Image.open(out / "time_histories.png").size
+
+
+# ------------------------------------------------------------- layout
+
+
+#: An L-shaped path (right, then up), the shape a fixed inset covered.
+L_WAYPOINTS = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]]
+
+
+def _l_run():
+    """A run along L_WAYPOINTS drawn from made-up logs (the figure needs no
+    simulation): the box on the path, the fingertips 0.12 m either side."""
+    scenario = load_scenario("paper_ramp", ["reference.waypoints=[[0, 0], [10, 0], [10, 10]]",
+                                            "reference.segment_durations=[8, 8]"], 18.0)
+    t = np.linspace(0.0, 18.0, 1801)
+    u = np.clip(t / 8.0, 0.0, 2.0)
+    x = np.column_stack([10.0 * np.minimum(u, 1.0), 10.0 * np.maximum(u - 1.0, 0.0)])
+    zero = np.zeros(len(t))
+    logs = {"t": t, "x_obj": x, "x_ref": x, "x_ee0": x - [0.12, 0.0], "x_ee1": x + [0.12, 0.0],
+            "theta_obj": zero, "theta_ref": zero}
+    return types.SimpleNamespace(scenario=scenario, logs=logs,
+                                 summary={"final_position_error": 1e-4})
+
+
+def _densified(points, n=200):
+    points = np.asarray(points, float)
+    return np.vstack([a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+                      for a, b in zip(points[:-1], points[1:])])
+
+
+def _inside(points, bounds):
+    x0, y0, w, h = bounds
+    return np.sum((points[:, 0] >= x0) & (points[:, 0] <= x0 + w)
+                  & (points[:, 1] >= y0) & (points[:, 1] <= y0 + h))
+
+
+def test_inset_corner_is_the_one_the_path_leaves_empty():
+    l_path = _densified([[0.05, 0.05], [0.95, 0.05], [0.95, 0.95]])
+    corner = plots.inset_corner(l_path)
+    assert corner == "upper left"
+    assert _inside(l_path, plots._corner_bounds(corner, plots.INSET_FOOTPRINT)) == 0
+    # The paper's ramp leaves two corners empty: the tie goes to the first.
+    assert plots.inset_corner(_densified([[0.05, 0.05], [0.95, 0.95]])) == "lower right"
+    # Every corner holds some: the one with fewest wins.
+    crowded = np.vstack([np.full((n, 2), c) for n, c in
+                         ((5, [0.1, 0.1]), (3, [0.9, 0.1]), (1, [0.1, 0.9]), (4, [0.9, 0.9]))])
+    assert plots.inset_corner(crowded) == "upper left"
+    assert plots.inset_corner(np.full((2, 2), np.nan)) == plots.INSET_CORNERS[0]
+
+
+def _check_trajectory_layout(fig, logs):
+    """The inset, its title and tick labels inside the main axes and clear
+    of every drawn path sample; the time labels inside the axes and clear
+    of each other and of the inset; the legend outside the axes."""
+    ax = fig.axes[0]
+    renderer = fig.canvas.get_renderer()
+    frame = ax.get_window_extent(renderer)
+    (inset,) = ax.child_axes
+    tight = inset.get_tightbbox(renderer)
+    assert frame.x0 < tight.x0 and tight.x1 < frame.x1
+    assert frame.y0 < tight.y0 and tight.y1 < frame.y1
+    drawn = ax.transData.transform(np.vstack([logs[k] for k in ("x_obj", "x_ee0", "x_ee1")]))
+    assert not np.any((drawn[:, 0] > tight.x0) & (drawn[:, 0] < tight.x1)
+                      & (drawn[:, 1] > tight.y0) & (drawn[:, 1] < tight.y1))
+    labels = [t.get_window_extent(renderer) for t in ax.texts if t.get_text().endswith(" s")]
+    assert len(labels) >= plots.POSE_COUNT - 1
+    for n, a in enumerate(labels):
+        assert frame.x0 <= a.x0 and a.x1 <= frame.x1 and frame.y0 <= a.y0 and a.y1 <= frame.y1
+        assert not a.overlaps(tight)
+        assert not any(a.overlaps(b) for b in labels[n + 1:])
+    assert not ax.get_legend().get_window_extent(renderer).overlaps(frame)
+
+
+def test_trajectory_figure_on_an_l_shaped_path_leaves_the_corner_visible():
+    run = _l_run()
+    fig = plots.trajectories_figure(run)
+    try:
+        _check_trajectory_layout(fig, run.logs)
+        assert len(fig.axes[0].texts) == plots.POSE_COUNT  # room for every time label
+    finally:
+        plots.plt.close(fig)
+
+
+@pytest.mark.parametrize("which", ["turn", "locked"])
+def test_trajectory_figure_layout_on_the_ramp(request, which):
+    run, _ = request.getfixturevalue(which)
+    fig = plots.trajectories_figure(run)
+    try:
+        _check_trajectory_layout(fig, run.logs)
+    finally:
+        plots.plt.close(fig)
+
+
+@pytest.mark.parametrize("which", ["turn", "locked"])
+def test_time_histories_legends_and_labels_fit(request, which):
+    """Each panel's legend lies outside every panel's frame and clear of
+    the other panels' titles and labels; each y label is no taller than
+    its panel."""
+    run, _ = request.getfixturevalue(which)
+    fig = plots.time_histories_figure(run)
+    try:
+        renderer = fig.canvas.get_renderer()
+        panels = _panels(fig)
+        frames = [a.get_window_extent(renderer) for a in fig.axes if a.get_visible()]
+        for name, ax in panels.items():
+            legend = ax.get_legend().get_window_extent(renderer)
+            assert 0 <= legend.x0 and legend.x1 <= fig.bbox.x1, name
+            assert not any(legend.overlaps(f) for f in frames), name
+            others = [a for a in fig.axes if a.get_visible()
+                      and a.get_subplotspec() != ax.get_subplotspec()]
+            assert not any(legend.overlaps(a.get_tightbbox(renderer)) for a in others), name
+            label = ax.yaxis.label.get_window_extent(renderer)
+            assert label.height <= ax.get_window_extent(renderer).height, name
+    finally:
+        plots.plt.close(fig)
+
+
+def test_time_histories_labels_name_what_they_show(turn):
+    run, _ = turn
+    fig = plots.time_histories_figure(run)
+    try:
+        panels = _panels(fig)
+        legend = [t.get_text() for t in panels["contact"].get_legend().get_texts()]
+        assert {f"desired f_d{i}{j}" for i in "01" for j in "xy"} <= set(legend)
+        share = panels["share"].get_title()
+        assert "⁰" not in share and r"\hat m_0 g" in share  # the model's weight, as mathtext
+    finally:
+        plots.plt.close(fig)
+
+
+def test_sweep_histogram_bars_have_edges(monkeypatch):
+    figures = []
+    monkeypatch.setattr(sweep.outputs, "save_figure", lambda fig, path: figures.append(fig))
+    rng = np.random.default_rng(0)
+    records = [{"summary": {"tracking_error_ss_max": e, "tirt_error_ss_max": e, "slip_max": e},
+                "parameters": {"object.mass": m, "disturbance.force": [0.0, 0.1]}}
+               for e, m in zip(rng.uniform(1e-4, 1e-3, 40), rng.uniform(0.8, 1.2, 40))]
+    scenario = types.SimpleNamespace(name="fake", duration=1.0)
+    sweep.plot_histograms(scenario, records, None)
+    (fig,) = figures
+    try:
+        for ax in fig.axes[:3]:
+            bars = [p for p in ax.patches if isinstance(p, patches.Rectangle)]
+            assert bars
+            for bar in bars:
+                assert bar.get_linewidth() > 0 and bar.get_edgecolor()[3] > 0
+                assert bar.get_edgecolor()[:3] != bar.get_facecolor()[:3]
+    finally:
+        plots.plt.close(fig)

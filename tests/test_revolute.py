@@ -367,13 +367,14 @@ def test_a_run_whose_arm_nears_a_singularity_stops():
     reason, naming the arm and the figure; at the start's bent elbow it
     lets the run go on."""
     from dualarm_drake.simulation.diagram import set_initial_conditions
-    from dualarm_drake.simulation.simulate import _Interrupt, make_monitor
+    from dualarm_drake.report.files import SigintFlag
+    from dualarm_drake.simulation.simulate import make_monitor
     # (no slip stop: straightening the arm moves its fingertip off the face)
     s = load_scenario("revolute_ramp", ["safety.max_slip=null"])
     h = build_diagram(s)
     root = h.diagram.CreateDefaultContext()
     set_initial_conditions(h, root, s)
-    monitor = make_monitor(h, s, _Interrupt())
+    monitor = make_monitor(h, s, SigintFlag())
     assert "singularity" not in monitor(root).message()
     plant_context = h.plant.GetMyMutableContextFromRoot(root)
     q = h.plant.GetPositions(plant_context, h.plant_handles.arms[1]).copy()

@@ -279,8 +279,22 @@ def test_sweep_rerun_skips_and_failure_is_recorded(local_sweep):
 def test_sweep_refuses_another_scenario_in_the_same_folder(local_sweep):
     from dualarm_drake.scenario.config import ScenarioError
     out, _ = local_sweep
-    with pytest.raises(ScenarioError, match="another scenario"):
+    with pytest.raises(ScenarioError, match="holds a sweep of (another scenario|the same "
+                                            "scenario with duration)"):
         sweep(short_robust_ramp(duration=1.0), 4, out, work=must_not_run)
+
+
+def test_sweep_overwrite_replaces_a_sweep_of_other_settings(tmp_path):
+    """Only the duration differs: the refusal says so; --overwrite
+    replaces the recorded sweep (its records and its summary go)."""
+    from dualarm_drake.scenario.config import ScenarioError
+    first = sweep(short_robust_ramp(duration=0.2), 2, tmp_path)
+    assert first["runs"] == 2
+    with pytest.raises(ScenarioError, match="the same scenario with duration 0.2 s, not 0.1 s"):
+        sweep(short_robust_ramp(duration=0.1), 1, tmp_path)
+    again = sweep(short_robust_ramp(duration=0.1), 1, tmp_path, overwrite=True)
+    assert again["runs"] == 1 and again["ran"] == 1
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["0.json"]
 
 
 @pytest.mark.slow

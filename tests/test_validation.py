@@ -464,3 +464,24 @@ def test_compare_refuses_a_bad_tradeoff_duration_before_any_run(tmp_path, capsys
                  "--duration", "0.1", "--out", str(out)]) == 2
     assert "--tradeoff-duration 0.0: must be a finite time > 0" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_an_ignored_setting_is_warned_about_in_one_line(tmp_path, capsys):
+    """disturbance.force with kind none, and theta's gains on a box that
+    cannot turn: each named in one warning line; the run still runs."""
+    from dualarm_drake.cli import main
+    code = main(["run", "paper_ramp", "--duration", "0.05", "--no-figures", "--quiet",
+                 "--set", "disturbance.force=[1,1]", "--set", "controller.orientation.kp=50",
+                 "--out", str(tmp_path / "o")])
+    assert code == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[:2] == [
+        "dualarm-sim: warning: disturbance.force = [1.0, 1.0] is ignored: disturbance.kind is "
+        "'none'",
+        "dualarm-sim: warning: controller.orientation.kp = 50.0 is ignored: object.rotation is "
+        "'locked' (the box cannot turn)"]
+
+
+def test_null_for_a_string_field_is_refused_as_null():
+    with pytest.raises(ScenarioError, match=r"controller.mode = null: must be a string"):
+        load_scenario("paper_ramp", ["controller.mode=null"])

@@ -24,6 +24,7 @@ from dualarm_drake.robot.grasp_pose import fingertip_positions, path_samples
 from dualarm_drake.robot.planar_chain import arm_kinematics
 from dualarm_drake.scenario.config import Scenario
 from dualarm_drake.scenario.validation import ScenarioError
+from dualarm_drake.scenario.validation import ScenarioError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,7 +109,11 @@ def arm_designs(scenario: Scenario, q0=None) -> typing.Tuple[ArmDesign, ...]:
         if kin.linear:
             out.append(_prismatic(name, arm, kin))
             continue
-        q = np.asarray(kin.joint_positions(tips[i]) if q0 is None else q0[i], float)
+        try:
+            q = np.asarray(kin.joint_positions(tips[i]) if q0 is None else q0[i], float)
+        except ValueError as e:   # (check_path names the path's points the same way)
+            raise ScenarioError(f"object.initial_position = {list(scenario.object.initial_position)}"
+                                f": must be reachable: {name} cannot reach it ({e})") from None
         H = arm.mass_matrix(q)
         samples = path_samples(scenario, kin, i)
         thetas, configurations = tuple(t for t, _ in samples), tuple(q for _, q in samples)

@@ -85,6 +85,7 @@ from dualarm_drake.controller.distribution.warm_start import active_set_code
 from dualarm_drake.controller.laws.grasp_matrix import contact_geometry
 from dualarm_drake.experiments import sweep
 from dualarm_drake.report.files import writable_dir, write_json
+from dualarm_drake.report.progress import Progress  # noqa: E402
 from dualarm_drake.scenario.config import ScenarioError, load_scenario, replace, validate_scenario
 from dualarm_drake.simulation.diagram import build_diagram, design_for, set_initial_conditions
 from dualarm_drake.simulation.replay import replay_actuation
@@ -189,8 +190,12 @@ def distributor_timings(scenario, run, samples=2000):
         parts = split_packed(value)
         forces.append(parts["f"].copy())
         python_steps += int(parts["status"][6])
+        # The Python leaf's own solve of this step, whichever the applied
+        # output was (on a free box it is the leaf's, and a second Eval
+        # would read its cache, not solve).
+        packed = leaf.get_input_port().Eval(leaf_context).tolist()
         t0 = CLOCK()
-        leaf.get_output_port().Eval(leaf_context)
+        leaf.distribute(packed)
         python_us.append(CLOCK() - t0)
 
     solver = ClarabelSolver()
@@ -404,8 +409,12 @@ def main(args) -> int:
             raise ScenarioError(f"--duration {duration:g}: bench also times runs of {d:g} s, "
                                 f"and {e}") from None
     out = writable_dir(Path(args.out))
+    # Progress by the phases' shares of a default bench's time (measured).
+    meter = Progress("bench", 100.0)
     physics, closed, replay, runs = [], [], [], []
-    for _ in range(args.repeats):
+    for k in range(args.repeats):
+        meter.update(30.0 * k / args.repeats, f"physics, closed loop and replay, repeat "
+                     f"{k + 1}/{args.repeats}", force=True)
         physics.append(physics_only_us_per_step(scenario, duration))
         us, run = closed_loop_us_per_step(scenario, duration)
         closed.append(us)
@@ -416,11 +425,14 @@ def main(args) -> int:
     # other tenants disturbed least (medians beside, in "medians").
     p, c = min(physics), min(closed)
     r = min(replay) if replay else None
+    meter.update(30.0, "the distributor alone", force=True)
     distributor = distributor_timings(scenario, runs[0])
     # Half-length runs, at least 7 pairs of each (per_system_us).
+    meter.update(35.0, "each system replaced by its replay", force=True)
     systems = (per_system_us(scenario, duration / 2, max(args.repeats, 7), min(replay))
                if r is not None else {})
     per_second = {}
+    meter.update(70.0, "time per simulated second", force=True)
     for d in (duration / 4, duration / 2, duration):
         us = min(closed_loop_us_per_step(scenario, d)[0] for _ in range(args.repeats))
         per_second[f"{d:g}"] = us * 1e-6 * round(1.0 / scenario.plant.time_step)
@@ -429,9 +441,13 @@ def main(args) -> int:
         "duration": duration,
         "physics_only_us_per_step": p,
         "closed_loop_us_per_step": c,
+        # Each ratio reads numerator over denominator; the two old keys,
+        # which read the other way, stay until nothing quotes them.
+        "physics_over_closed_loop": p / c,
         "closed_loop_over_physics": p / c,
         # None when the log period is coarser than the plant step (no replay).
         "physics_replay_us_per_step": r,
+        "replay_over_closed_loop": None if r is None else r / c,
         "closed_loop_over_replay": None if r is None else r / c,
         "control_stack_us_per_step": None if r is None else c - r,
         # Chunks the run loop ran again (run_loop.py), in each closed-loop run.
@@ -446,15 +462,18 @@ def main(args) -> int:
                     "physics_replay_us_per_step": statistics.median(replay) if replay else None},
     }
     if not args.no_sweep:
+        meter.update(80.0, "sweep efficiency, 1 and 2 workers", force=True)
         eff, times, per_sample = sweep_efficiency(scenario, out)
         result["sweep_efficiency"] = eff
         result["sweep_wall_times_s"] = times
         result["sweep_run_time_per_sample"] = per_sample
     if not args.no_memory:
+        meter.update(92.0, "peak memory", force=True)
         result["peak_rss_mb"] = peak_rss_mb(args.scenario, args.overrides, scenario.duration, 0.001)
         result["peak_rss_mb_by_log_period"] = {
             f"duration {d:g} s, log period {lp:g} s": peak_rss_mb(args.scenario, args.overrides, d, lp)
             for d in (scenario.duration, 4 * scenario.duration) for lp in (0.001, 0.01)}
+    meter.update(100.0, "done", force=True)
     write_json(out / "bench.json", result)
     width = max(len(k) for k in result)
     for key, value in result.items():

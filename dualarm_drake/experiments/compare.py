@@ -68,9 +68,7 @@ penetration into the box), reported as well.
 
 from __future__ import annotations
 
-import concurrent.futures
 import math
-import multiprocessing
 import sys
 import typing
 from pathlib import Path
@@ -85,7 +83,9 @@ from matplotlib.ticker import NullFormatter  # noqa: E402
 from dualarm_drake.controller.laws.reference import PiecewiseLinearPath  # noqa: E402
 from dualarm_drake.controller.laws.sliding import MODES  # noqa: E402  (compared, in this table order)
 from dualarm_drake.monitoring.metrics import SETTLE_TIME, steady_mask  # noqa: E402
+from dualarm_drake.experiments.sweep import run_all  # noqa: E402
 from dualarm_drake.report import files as outputs  # noqa: E402
+from dualarm_drake.report.progress import Progress  # noqa: E402
 from dualarm_drake.scenario.config import (Scenario, ScenarioError, dump_scenario,  # noqa: E402
                                            load_scenario, replace, scenario_from_yaml)
 from dualarm_drake.simulation.diagram import design_for  # noqa: E402
@@ -147,24 +147,36 @@ def error_bounds(phi, B, C) -> dict:
 
 
 def _run_job(scenario_yaml: str, out_dir: typing.Optional[str], overwrite: bool,
-             figures: bool) -> dict:
+             figures: bool, progress: bool = False) -> dict:
     """One simulate() call from plain data (a top-level function, so that a
     process pool can run it); returns the run's summary."""
     run = simulate(scenario=scenario_from_yaml(scenario_yaml),
                    out_dir=None if out_dir is None else Path(out_dir),
-                   overwrite=overwrite, figures=figures)
+                   overwrite=overwrite, figures=figures, progress=progress)
     return run.summary
 
 
 def _run_all(jobs: typing.Sequence[tuple], workers: int) -> list:
     """_run_job(*job) for every job, in order; in this process when
-    workers <= 1, else in a pool of fresh (spawned) processes."""
+    workers <= 1, else on the sweep's pool of fresh (spawned) processes
+    (sweep.run_all). A run ended by Ctrl-C (its summary written, status
+    interrupted) starts nothing more: KeyboardInterrupt is raised."""
     if workers <= 1 or len(jobs) <= 1:
-        return [_run_job(*job) for job in jobs]
-    context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
-                                                mp_context=context) as pool:
-        return list(pool.map(_run_job, *zip(*jobs)))
+        summaries, meter = [], Progress("compare", len(jobs))
+        for k, job in enumerate(jobs):
+            where = Path(job[1]).name if job[1] else f"run {k + 1}"
+            meter.update(k, f"running {where}", force=True)
+            summaries.append(_run_job(*job, True))
+            if summaries[-1]["status"] == "interrupted":
+                raise KeyboardInterrupt
+        meter.update(len(jobs), "done", force=True)
+        return summaries
+    summaries, _, _ = run_all(_run_job, list(jobs), workers=min(workers, len(jobs)),
+                              progress="compare")
+    for s in summaries:
+        if "error" in s:
+            raise RuntimeError(f"a compare run raised: {s['error']}")
+    return summaries
 
 
 def _steady_axis_max(values, steady):
@@ -497,7 +509,7 @@ def plot_moment_balance(logs: dict, variants: dict, path: Path, name: str):
         c, ls, lw = style[n]
         label = f"distributor.moment_balance = {str(f['moment_balance']).lower()}"
         if f["status"] != "completed":
-            label += f", {f['status']} at t = {L['t'][-1]:.3g} s"
+            label += f", {f['status']} at t = {L['t'][-1]:.3f} s"
         axes[0].plot(L["t"], L["theta_obj"], color=c, ls=ls, lw=lw, label=label)
         axes[1].semilogy(L["t"], np.maximum(np.abs(L["orientation_error"]), 1e-9), color=c, ls=ls,
                          lw=lw, label=n)

@@ -62,6 +62,7 @@ from pydrake.systems.framework import DiagramBuilder  # noqa: E402
 from dualarm_drake.controller.distribution.load_distributor import STATISTICS  # noqa: E402
 from dualarm_drake.report import files as outputs  # noqa: E402
 from dualarm_drake.report.common import save_figure  # noqa: E402
+from dualarm_drake.report.progress import Progress  # noqa: E402
 from dualarm_drake.experiments.sweep import run_all  # noqa: E402
 from dualarm_drake.scenario.config import (Scenario, ScenarioError, dump_scenario,  # noqa: E402
                                            load_scenario, replace, scenario_from_yaml,
@@ -607,9 +608,12 @@ def main(args) -> int:
     if out is not None:
         outputs.writable_dir(out)
     start = time.perf_counter()
+    meter = Progress("stability", 3 if args.impulse is not None else 1)
+    meter.update(0, f"running {scenario.name} to T = {args.at:g} s and linearising", force=True)
     result = linearize(scenario, args.at)
     impulse = None
     if args.impulse is not None:
+        meter.update(1, "the impulse's two runs", force=True)
         if not (math.isfinite(args.impulse) and args.impulse != 0):
             raise ScenarioError(f"--impulse {args.impulse}: must be a finite, non-zero torque")
         impulse = impulse_decay(scenario, torque=args.impulse)

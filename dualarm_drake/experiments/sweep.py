@@ -57,9 +57,12 @@ distribution.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import json
 import math
 import multiprocessing
+import os
+import signal
 import sys
 import time
 import traceback
@@ -73,6 +76,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dualarm_drake.report import files as outputs  # noqa: E402
+from dualarm_drake.report.progress import Progress  # noqa: E402
 from dualarm_drake.scenario.config import (Scenario, ScenarioError, dump_scenario,  # noqa: E402
                                            load_scenario, replace, scenario_from_yaml)
 from dualarm_drake.simulation.diagram import design_for  # noqa: E402
@@ -192,12 +196,59 @@ def run_sample(scenario_yaml: str, index: int) -> dict:
 # ------------------------------------------------------------- executors
 
 
+#: Set in a pool worker once it has seen a SIGINT (a Ctrl-C reaches the
+#: whole process group): from then on it starts nothing (_guarded).
+_INTERRUPTED = False
+
+
+def _on_sigint(signum, frame):
+    global _INTERRUPTED
+    _INTERRUPTED = True
+
+
+def _worker_init():
+    signal.signal(signal.SIGINT, _on_sigint)
+
+
+def interrupted(result) -> bool:
+    """Whether a work item's result says its run was interrupted (a run's
+    summary, a sweep record, an envelope cell)."""
+    if not isinstance(result, dict):
+        return False
+    return ("interrupted" in (result.get("status"), result.get("outcome"),
+                              result.get("error_kind"))
+            or (result.get("summary") or {}).get("status") == "interrupted")
+
+
+def _guarded(work, *item):
+    """work(*item) in a pool worker, unless the worker was interrupted:
+    then nothing starts. A run that an interrupt ended marks the worker
+    (simulate's own handler took the signal while it ran)."""
+    global _INTERRUPTED
+    if _INTERRUPTED:
+        return {"error": "interrupted before it started", "error_kind": "interrupted"}
+    result = work(*item)
+    if interrupted(result):
+        _INTERRUPTED = True
+    return result
+
+
+def _interrupt_workers(executor) -> None:
+    """SIGINT to a local pool's worker processes (a signal sent to this
+    process alone does not reach them), so that their runs end
+    interrupted and they start nothing more."""
+    for process in list(getattr(executor, "_processes", {}).values()):
+        with contextlib.suppress(OSError):
+            os.kill(process.pid, signal.SIGINT)
+
+
 def make_executor(workers: int, scheduler: typing.Optional[str] = None):
     """(executor, description, worker count, close()) of a local process
     pool, or of the dask.distributed cluster at ``scheduler``."""
     if scheduler is None:
         pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+            initializer=_worker_init)
         return (pool, f"ProcessPoolExecutor(max_workers={workers})", workers,
                 lambda: pool.shutdown(wait=True, cancel_futures=True))
     try:
@@ -239,29 +290,52 @@ def run_all(work: typing.Callable, items: typing.Sequence[tuple], *, workers: in
     batch = len(items) if scheduler is not None else MAX_TASKS_PER_CHILD * workers
     start, done = time.perf_counter(), 0
     description, n_workers = "none (nothing to run)", 0
+    meter = Progress(progress, len(items)) if progress else None
+
+    def finish(i, future):
+        nonlocal done
+        done += 1
+        try:
+            result = future.result()
+        except Exception as e:
+            result = {"error": f"{type(e).__name__}: {e}", "error_kind": _error_kind(e)}
+        results[i] = result
+        if on_result is not None:
+            on_result(i, result)
+        if meter is not None:
+            meter.update(done, f"item {i + 1} done", force=True)
+
     for first in range(0, len(items), batch):
         executor, description, n_workers, close = make_executor(workers, scheduler)
+        futures = {}
         try:
-            futures = {executor.submit(work, *items[i]): i
+            task = _guarded if scheduler is None else _unguarded
+            futures = {executor.submit(task, work, *items[i]): i
                        for i in range(first, min(first + batch, len(items)))}
             for future in concurrent.futures.as_completed(futures):
-                done += 1
-                i = futures[future]
-                try:
-                    result = future.result()
-                except Exception as e:
-                    result = {"error": f"{type(e).__name__}: {e}", "error_kind": _error_kind(e)}
-                results[i] = result
-                if on_result is not None:
-                    on_result(i, result)
-                if progress:
-                    elapsed = time.perf_counter() - start
-                    left = elapsed / done * (len(items) - done)
-                    print(f"[{progress}] {done}/{len(items)} done, {elapsed:.0f} s, "
-                          f"about {left:.0f} s left", file=sys.stderr, flush=True)
+                finish(futures[future], future)
+            if any(interrupted(results[i]) for i in futures.values()):
+                raise KeyboardInterrupt   # a worker's run was: start no more batches
+        except KeyboardInterrupt:
+            # Nothing new starts: the queued items are cancelled, the
+            # workers told (they end their runs interrupted, with their
+            # records), and the runs already begun are waited for.
+            for future in futures:
+                future.cancel()
+            _interrupt_workers(executor)
+            for future, i in futures.items():
+                if results[i] is None and not future.cancelled():
+                    with contextlib.suppress(Exception):
+                        concurrent.futures.wait([future])
+                        finish(i, future)
+            raise
         finally:
             close()
     return results, description, n_workers
+
+
+def _unguarded(work, *item):
+    return work(*item)
 
 
 # ------------------------------------------------------------- the sweep
@@ -291,9 +365,21 @@ def _ub_rows(runs) -> np.ndarray:
                      for r in runs], float)
 
 
+def _other_sweep(stored_text: str, scenario: Scenario) -> str:
+    """What the recorded sweep differs in: only its duration, or more."""
+    try:
+        stored = scenario_from_yaml(stored_text)
+    except ScenarioError:
+        return "holds a sweep of another scenario"
+    if dump_scenario(replace(stored, duration=scenario.duration)) == dump_scenario(scenario):
+        return (f"holds a sweep of the same scenario with duration {stored.duration:g} s, not "
+                f"{scenario.duration:g} s")
+    return "holds a sweep of another scenario"
+
+
 def sweep(scenario: Scenario, samples: int, out_dir: Path, *, workers: int = 1,
           scheduler: typing.Optional[str] = None, work: typing.Callable = run_sample,
-          retry_failed: bool = False, progress: bool = False) -> dict:
+          retry_failed: bool = False, progress: bool = False, overwrite: bool = False) -> dict:
     """Runs samples 0 .. samples-1 of ``scenario`` (skipping those already
     in out_dir/runs/), writes out_dir/sweep.json and sweep_hist.png and
     returns sweep.json's content. ``work(scenario_yaml, index) -> record``
@@ -307,13 +393,19 @@ def sweep(scenario: Scenario, samples: int, out_dir: Path, *, workers: int = 1,
         raise ScenarioError(f"seed = {scenario.seed}: must be <= {2 ** 32 - samples} for "
                             f"--samples {samples} (sample i runs with seed + i, below 2^32)")
     out_dir = outputs.writable_dir(Path(out_dir))
-    runs_dir = outputs.writable_dir(out_dir / "runs")
     text = dump_scenario(scenario)
     stored = out_dir / "scenario.yaml"
     if stored.exists() and stored.read_text() != text:
-        raise ScenarioError(
-            f"--out {out_dir}: holds a sweep of another scenario ({stored}); choose another "
-            "folder (the recorded runs would not be comparable)")
+        if not overwrite:
+            raise ScenarioError(f"--out {out_dir}: {_other_sweep(stored.read_text(), scenario)} "
+                                f"({stored}); pass --overwrite to replace it, or choose another "
+                                "folder (the recorded runs would not be comparable)")
+        for old in (out_dir / "runs").glob("*.json"):
+            old.unlink()
+        for name in ("sweep.json", "sweep_hist.png"):
+            with contextlib.suppress(FileNotFoundError):
+                (out_dir / name).unlink()
+    runs_dir = outputs.writable_dir(out_dir / "runs")
     outputs.write_text(stored, text)
 
     records = {i: _read_record(runs_dir / f"{i}.json") for i in range(samples)}
@@ -321,18 +413,20 @@ def sweep(scenario: Scenario, samples: int, out_dir: Path, *, workers: int = 1,
     skipped = samples - len(todo)
     start = time.perf_counter()
     done = []
+    meter = Progress("sweep", len(todo)) if progress else None
 
     def record_of(k, record):
         i = todo[k]
+        if record.get("error_kind") == "interrupted":   # never started: nothing to record
+            return
         if "error" in record and "index" not in record:
             record = {"index": i, "seed": scenario.seed + i, **record}
         outputs.write_json(runs_dir / f"{i}.json", outputs.finite_or_none(record))
         records[i] = record
         done.append(i)
-        if progress:
-            print(f"[sweep] {len(done)}/{len(todo)} (sample {i}: "
-                  f"{record.get('error') or record['summary']['status']}), "
-                  f"{time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)
+        if meter is not None:
+            meter.update(len(done), f"sample {i}: "
+                         f"{record.get('error') or record['summary']['status']}", force=True)
 
     _, description, n_workers = run_all(work, [(text, i) for i in todo], workers=workers,
                                         scheduler=scheduler, on_result=record_of)
@@ -432,7 +526,8 @@ def plot_histograms(scenario: Scenario, records, path: Path):
     for ax, (key, scale, label) in zip(axes.flat, panels):
         v = values(key, scale)
         if v.size:
-            ax.hist(v, bins=min(30, max(5, v.size // 5)), color="C0", alpha=0.8)
+            ax.hist(v, bins=min(30, max(5, v.size // 5)), color="C0", alpha=0.8,
+                    edgecolor="k", linewidth=0.6)
         ax.set_xlabel(label)
         ax.set_ylabel("samples")
     ax = axes[1, 1]
@@ -468,6 +563,8 @@ def add_arguments(parser, scenario_args):
                              "(needs the 'cluster' extra)")
     parser.add_argument("--retry-failed", action="store_true",
                         help="re-run the samples recorded with an error")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace a sweep of other settings recorded in --out")
 
 
 def main(args) -> int:
@@ -478,7 +575,8 @@ def main(args) -> int:
     design_for(scenario)  # the grasp's geometry refused before any sample starts
     try:
         result = sweep(scenario, args.samples, args.out, workers=args.workers,
-                       scheduler=args.scheduler, retry_failed=args.retry_failed, progress=True)
+                       scheduler=args.scheduler, retry_failed=args.retry_failed, progress=True,
+                       overwrite=args.overwrite)
     except (MissingDependency, ExecutorError) as e:
         print(f"dualarm-sim: error: {e}", file=sys.stderr)
         return 2

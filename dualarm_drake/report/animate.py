@@ -1,14 +1,17 @@
 """Animate a run (arms, box, contact forces, friction cones) as a GIF or MP4.
 
-``dualarm-sim animate RUN_DIR [--out FILE] [--fps N] [--speed X]`` draws,
-from RUN_DIR/log.npz alone (its time series and the meta_ geometry keys of
+``dualarm-sim animate RUN_DIR [--out FILE] [--fps N] [--speed X] [--quiet]``
+draws, from RUN_DIR/log.npz alone (its time series and the meta_ geometry keys of
 files.log_metadata), no Meshcat. Two panels: the whole workspace (the arms
 on their rails, the box, the paths of the reference x_ref and the TIRT x_t)
 and a close-up that follows the box, with the measured contact forces
 f_contact_i (the force arm i puts on the box) as arrows at the contact
 points and each contact's friction cone |f_t| <= mu f_n (eqs 23-24),
 half-angle atan(mu). Frames are the logged samples nearest to
-t = 0, speed/fps, 2 speed/fps, ... up to the log's end.
+t = 0, speed/fps, 2 speed/fps, ... and the log's last sample. A run that
+stopped, failed or was interrupted (RUN_DIR/summary.json's status) ends on
+its last sample held for HOLD_S, with a box saying why (stop_text). Progress
+goes to stderr every PROGRESS_EVERY seconds of rendering.
 
 A box free to turn (object.rotation = free) is drawn at its logged pose
 (x_obj, theta_obj), the friction cones about each face's rotated normal
@@ -19,7 +22,12 @@ logged contact points p_contact0, p_contact1 when the log holds them
 
 from __future__ import annotations
 
+import json
 import math
+import re
+import sys
+import textwrap
+import time
 from pathlib import Path
 
 import matplotlib
@@ -27,6 +35,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 from matplotlib import animation, patches  # noqa: E402
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar  # noqa: E402
 
@@ -50,6 +59,17 @@ META_KEYS = tuple(META + k for k in ("arm_base_x", "link1_size", "fingertip_radi
 #: memory (~1 MB each at 800 x 400), so this also guards against a tiny --speed.
 MAX_FRAMES = 2000
 ARM_COLORS = ("C0", "C2")
+#: Seconds (of playback) the last frame of a stopped run is held, its stop
+#: box shown.
+HOLD_S = 1.0
+#: Seconds of rendering between two progress lines on stderr.
+PROGRESS_EVERY = 2.0
+#: Drawing order: the links under the box, the box under the fingertips,
+#: the stop box (a figure text) over both panels.
+LINK_Z, BOX_Z, TIP_Z, STOP_Z = 2, 3, 4, 10
+STOP_FACE = "#fff2cc"
+#: The statuses of a run that ended before its duration (simulate.simulate).
+STOPPED = ("stopped", "failed", "interrupted")
 
 
 def _positive(name, value):
@@ -72,26 +92,76 @@ def load_log(run_dir) -> dict:
         return {k: f[k] for k in LOG_KEYS + META_KEYS + OPTIONAL_KEYS if k in f.files}
 
 
+class _TagsIgnored(yaml.SafeLoader):
+    """SafeLoader that reads a Drake tag (!Rpy in a model directive) as null."""
+
+
+_TagsIgnored.add_multi_constructor("!", lambda loader, suffix, node: None)
+
+
 def run_name(run_dir) -> str:
     """The scenario's name as the run wrote it (scenario.yaml's name:), or
     the folder's name for a run folder without one."""
     path = Path(run_dir) / "scenario.yaml"
-    if path.is_file():
-        for line in path.read_text().splitlines():
-            if line.startswith("name:"):
-                return line.split(":", 1)[1].strip().strip("'\"")
-    return Path(run_dir).resolve().name
+    try:
+        name = yaml.load(path.read_text(), Loader=_TagsIgnored).get("name")
+    except (OSError, yaml.YAMLError, AttributeError):
+        name = None
+    return str(name) if name not in (None, "") else Path(run_dir).resolve().name
+
+
+def load_summary(run_dir) -> dict:
+    """run_dir/summary.json, or {} for a folder without a readable one."""
+    try:
+        summary = json.loads((Path(run_dir) / "summary.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    return summary if isinstance(summary, dict) else {}
+
+
+def stop_text(summary, t_last: float):
+    """What the last frames say of a run that stopped, failed or was
+    interrupted, e.g. "stopped at t = 10.150 s: grasp lost at t = 10.132 s:
+    arm 1 slipped ..."; None for a completed run (or no summary). The stop
+    time is the log's last sample, t_last, the time the last frame shows;
+    a reason that starts with a stop time of its own ("interrupted at t =
+    7.412 s", "interrupted by SIGINT at t = ...", "simulation failed at
+    t = ...: ") loses it."""
+    status = summary.get("status") if summary else None
+    if status not in STOPPED:
+        return None
+    reason = re.sub(r"^(simulation )?(stopped|failed|interrupted)( by \w+)? at t = \S+ s(:\s*|$)",
+                    "", str(summary.get("reason") or "").strip())
+    text = f"{status} at t = {t_last:.3f} s" + (f": {reason}" if reason else "")
+    return textwrap.fill(text, 110)
 
 
 def frame_indices(t, fps: float, speed: float) -> np.ndarray:
-    """Indices of the logged samples nearest to t = 0, speed/fps, ... <= t[-1]."""
+    """Indices of the logged samples nearest to t = 0, speed/fps, ... <= t[-1],
+    and the last sample's (len(t) - 1) when those end before it."""
     n = math.floor(t[-1] * fps / speed + 1e-9) + 1
-    if n > MAX_FRAMES:
-        raise ScenarioError(f"--fps / --speed: {n} frames; must give at most {MAX_FRAMES} "
+    if n + 1 > MAX_FRAMES:  # + 1: the last sample's
+        raise ScenarioError(f"--fps / --speed: {n + 1} frames; must give at most {MAX_FRAMES} "
                             "(raise --speed or lower --fps)")
+    if len(t) == 1:
+        return np.zeros(1, int)
     want = np.arange(n) * (speed / fps)
     k = np.clip(np.searchsorted(t, want), 1, len(t) - 1)
-    return np.where(want - t[k - 1] <= t[k] - want, k - 1, k)
+    k = np.where(want - t[k - 1] <= t[k] - want, k - 1, k)
+    return k if k[-1] == len(t) - 1 else np.append(k, len(t) - 1)
+
+
+def frame_times(t, fps: float, speed: float) -> np.ndarray:
+    """The logged times the frames show (frame_indices): 0, ~speed/fps,
+    ..., ending at t[-1]."""
+    return np.asarray(t)[frame_indices(t, fps, speed)]
+
+
+def progress_line(done: int, total: int, elapsed: float) -> str:
+    """'[animate] frame 120/480 (25 %), 14 s, about 42 s left'."""
+    left = elapsed / done * (total - done) if done else float("nan")
+    return (f"[animate] frame {done}/{total} ({100 * done // max(total, 1)} %), "
+            f"{elapsed:.0f} s, about {left:.0f} s left")
 
 
 def force_scale(L) -> tuple:
@@ -177,13 +247,14 @@ class Scene:
         lo, hi = _extent(L)
         self.ax0.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), xlabel="x [m]", ylabel="y [m]",
                      title="workspace")
-        self.ax1.set(xlabel="x [m]", title="close-up: contact forces and friction cones")
+        self.ax1.set(xlabel="x [m]", ylabel="y [m]", title="close-up: contact forces and friction cones")
         self.time = self.fig.suptitle("")
         self.title = title
         self.turns = "theta_obj" in L and bool(np.any(L["theta_obj"] != 0))  # say theta in the title
         self.arms = [self._arm(ax, i) for ax in (self.ax0, self.ax1) for i in (0, 1)]
         self.boxes = [ax.add_patch(patches.Polygon(np.zeros((4, 2)), fc="#d9822b", ec="k", lw=1,
-                                                   zorder=3, label="box")) for ax in (self.ax0, self.ax1)]
+                                                   zorder=BOX_Z, label="box"))
+                      for ax in (self.ax0, self.ax1)]
         self.paths = [(ax.plot([], [], "k-", lw=1, label="x_ref path")[0],
                        ax.plot([], [], "m--", lw=1, label="x_t (TIRT) path")[0],
                        ax.plot([], [], "kx", ms=8, mew=2, zorder=6, label="x_ref")[0],
@@ -200,13 +271,18 @@ class Scene:
             self.arrows.append(self.ax1.add_patch(patches.FancyArrowPatch(
                 (0, 0), (0, 0), arrowstyle="-|>", mutation_scale=15, color="r", lw=2, zorder=5,
                 label="f_contact (arm on box)" if i == 0 else None)))
-        self.ax1.add_artist(AnchoredSizeBar(self.ax1.transData, legend_n * self.m_per_n,
-                                            f"{legend_n:g} N ({1 / self.m_per_n:g} N/m)",
-                                            "lower right", frameon=False, size_vertical=0.004))
+        # The bar is legend_n N of arrow long, legend_n * m_per_n metres.
+        self.ax1.add_artist(AnchoredSizeBar(
+            self.ax1.transData, legend_n * self.m_per_n,
+            f"force scale: {legend_n:g} N per {legend_n * self.m_per_n:g} m",
+            "lower right", frameon=False, size_vertical=0.004))
         for ax in (self.ax0, self.ax1):
             ax.set_aspect("equal", adjustable="box")
             ax.grid(True, alpha=0.3)
-        self.ax1.legend(loc="upper left", fontsize=7)
+        self.ax1.legend(loc="upper left", fontsize=7, framealpha=1)  # no link seen through it
+        self.stop = self.fig.text(0.5, 0.94, "", ha="center", va="top", fontsize=10, color="k",
+                                  zorder=STOP_Z, visible=False,
+                                  bbox=dict(boxstyle="round,pad=0.4", fc=STOP_FACE, ec="#b00000", lw=2))
         # Fixed margins: a layout engine would lay out (draw) every frame twice.
         self.fig.subplots_adjust(left=0.07, right=0.99, bottom=0.11, top=0.87, wspace=0.15)
 
@@ -221,21 +297,24 @@ class Scene:
             base = L[META + "arm_base"][i]
             if ax is self.ax0:
                 ax.add_patch(patches.Rectangle(base - 0.03, 0.06, 0.06, fc="0.3", zorder=1))
-            return (None, ax.plot([], [], "o-", color=c, lw=4, ms=5, mfc="k", zorder=2)[0],
+            return (None, ax.plot([], [], "o-", color=c, lw=4, ms=5, mfc="k", zorder=LINK_Z)[0],
                     ax.add_patch(patches.Circle((0, 0), L[META + "fingertip_radius"][i], fc=c,
-                                                ec="k", lw=0.5, zorder=4,
+                                                ec="k", lw=0.5, zorder=TIP_Z,
                                                 label=f"arm {i}" if ax is self.ax1 else None)))
         bx, (w, h) = L[META + "arm_base_x"][i], L[META + "link1_size"]
         ax.axvline(bx, color="0.6", lw=2, zorder=0)
         if ax is self.ax0:
             y0 = ax.get_ylim()[0]
             ax.add_patch(patches.Rectangle((bx - w, y0), 2 * w, 0.4 * h, fc="0.3", zorder=1))
-        return (ax.add_patch(patches.Rectangle((0, 0), w, h, fc=c, ec="k", lw=0.5, zorder=2)),
-                ax.plot([], [], "-", color=c, lw=(5, 2)[i], solid_capstyle="butt", zorder=2)[0],
+        return (ax.add_patch(patches.Rectangle((0, 0), w, h, fc=c, ec="k", lw=0.5, zorder=LINK_Z)),
+                ax.plot([], [], "-", color=c, lw=(5, 2)[i], solid_capstyle="butt", zorder=LINK_Z)[0],
                 ax.add_patch(patches.Circle((0, 0), L[META + "fingertip_radius"][i], fc=c, ec="k",
-                                            lw=0.5, zorder=4, label=f"arm {i}" if ax is self.ax1 else None)))
+                                            lw=0.5, zorder=TIP_Z,
+                                            label=f"arm {i}" if ax is self.ax1 else None)))
 
-    def update(self, k):
+    def update(self, k, stop=None):
+        """Moves the artists to sample k; `stop` (stop_text), when given,
+        shown in a box over both panels."""
         L = self.L
         w, h = L[META + "link1_size"]
         for n, (carriage, rod, tip) in enumerate(self.arms):
@@ -265,13 +344,18 @@ class Scene:
             self.window.set_xy(c - self.half)
         turned = f"   θ = {theta:+.4f} rad" if self.turns else ""
         self.time.set_text(f"{self.title}   t = {L['t'][k]:6.3f} s{turned}")
+        self.stop.set_text(stop or "")
+        self.stop.set_visible(bool(stop))
 
 
-def animate(run_dir, out=None, fps=20, speed=1.0) -> Path:
+def animate(run_dir, out=None, fps=20, speed=1.0, quiet=False) -> Path:
     """Draws the run in run_dir (its log.npz) to `out` (default
     run_dir/animation.gif; .gif with Pillow, .mp4 with ffmpeg), one frame
-    per speed/fps simulated seconds, played at fps. Returns out's path.
-    Raises ScenarioError, before writing anything, on bad arguments."""
+    per speed/fps simulated seconds and one at the log's end, played at
+    fps; a run that stopped early (summary.json) ends on its stop_text,
+    held HOLD_S. An existing `out` is replaced. Progress goes to stderr
+    unless `quiet`. Returns out's path. Raises ScenarioError, before
+    writing anything, on bad arguments."""
     _positive("--fps", fps)
     _positive("--speed", speed)
     run_dir = Path(run_dir)
@@ -281,16 +365,27 @@ def animate(run_dir, out=None, fps=20, speed=1.0) -> Path:
     if out.suffix.lower() == ".mp4" and not animation.FFMpegWriter.isAvailable():
         raise ScenarioError(f"--out {out}: an .mp4 needs ffmpeg, which is not installed (write a .gif)")
     L = load_log(run_dir)
-    frames = frame_indices(L["t"], fps, speed)
+    frames = list(frame_indices(L["t"], fps, speed))
+    stop = stop_text(load_summary(run_dir), float(L["t"][-1]))
+    last = len(frames) - 1
+    if stop:
+        frames += [frames[-1]] * min(round(HOLD_S * fps), MAX_FRAMES - len(frames))
     scene = Scene(L, title=f"{run_name(run_dir)}  (speed x{speed:g})")
     writer = (animation.PillowWriter(fps=fps) if out.suffix.lower() == ".gif"
               else animation.FFMpegWriter(fps=fps))
     out.parent.mkdir(parents=True, exist_ok=True)
+    start = shown = time.monotonic()
     try:
+        # Written beside `out` and renamed onto it: an earlier file there is
+        # replaced whole, or kept whole if the drawing fails.
         with atomic_path(out) as tmp, writer.saving(scene.fig, str(tmp), dpi=80):
-            for k in frames:
-                scene.update(k)
+            for n, k in enumerate(frames):
+                scene.update(k, stop if n >= last else None)
                 writer.grab_frame()
+                now = time.monotonic()
+                if not quiet and now - shown >= PROGRESS_EVERY:
+                    print(progress_line(n + 1, len(frames), now - start), file=sys.stderr, flush=True)
+                    shown = now
     finally:
         plt.close(scene.fig)
     return out
@@ -302,8 +397,9 @@ def add_arguments(p, _scenario_args=None):
     p.add_argument("--fps", type=float, default=20.0, help="frames per second (default: %(default)s)")
     p.add_argument("--speed", type=float, default=1.0,
                    help="simulated seconds per wall-clock second (default: %(default)s)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
 
 def main(args) -> int:
-    print(animate(args.run_dir, args.out, args.fps, args.speed))
+    print(animate(args.run_dir, args.out, args.fps, args.speed, quiet=args.quiet))
     return 0

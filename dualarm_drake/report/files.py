@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import signal
 import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -149,7 +150,49 @@ def log_metadata(scenario, design) -> dict:
             f"{META}mu": np.array(scenario.contact.mu, float)}
 
 
+def write_started(out_dir: Path, scenario) -> None:
+    """summary.json at a run's start: "interrupted" until the run's own
+    replaces it, so that a run whose process ends early (a second Ctrl-C,
+    a kill) still says so."""
+    write_json(Path(out_dir) / "summary.json", {
+        "scenario": scenario.name, "status": "interrupted",
+        "reason": "the run started and its process ended before it did", "files": "none"})
+
+
+class SigintFlag:
+    """Turns SIGINT into a flag (``requested``) while in the block: the
+    simulator's monitor reads it to end a run at a step boundary, logs
+    intact (simulate.py), and write_run holds a Ctrl-C back with it while
+    the logs are written (a file half written would be worse than the
+    run's end a moment later). Outside the main thread it does nothing."""
+
+    def __init__(self):
+        self.requested = False
+        self._previous = None
+
+    def __enter__(self):
+        self.requested = False
+        try:
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        except ValueError:   # not the main thread
+            self._previous = None
+        return self
+
+    def _handle(self, signum, frame):
+        self.requested = True
+
+    def __exit__(self, *exc):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
 def write_run(run, out_dir: Path, *, figures: bool = True):
+    """The run's files in out_dir: summary.json first (the run's end is
+    known before its files are), the logs and the scenario (a Ctrl-C held
+    back meanwhile), the figures, then summary.json again, last, with
+    ``files`` saying how far the writing got ("complete", or
+    "logs" when an interrupt came before the figures: KeyboardInterrupt
+    is raised then)."""
     out_dir = Path(out_dir)
     # An earlier run's files (--overwrite) go first, once this run has its
     # results: none of them (a figure of other settings, an animation of
@@ -157,19 +200,27 @@ def write_run(run, out_dir: Path, *, figures: bool = True):
     for name in RUN_FILES:
         with contextlib.suppress(FileNotFoundError):
             (out_dir / name).unlink()
-    with atomic_path(out_dir / "log.npz") as tmp:
-        with open(tmp, "wb") as f:
-            np.savez(f, **run.logs, **log_metadata(run.scenario, run.handles.design))
-    names, table = csv_columns(run.logs)
-    buf = io.StringIO()
-    np.savetxt(buf, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
-    write_text(out_dir / "log.csv", buf.getvalue())
-    write_text(out_dir / "scenario.yaml", dump_scenario(run.scenario))
     summary = dict(run.summary)
+    write_json(out_dir / "summary.json", finite_or_none({**summary, "files": "summary"}))
+    with SigintFlag() as deferred:
+        with atomic_path(out_dir / "log.npz") as tmp:
+            with open(tmp, "wb") as f:
+                np.savez(f, **run.logs, **log_metadata(run.scenario, run.handles.design))
+        names, table = csv_columns(run.logs)
+        buf = io.StringIO()
+        np.savetxt(buf, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+        write_text(out_dir / "log.csv", buf.getvalue())
+        write_text(out_dir / "scenario.yaml", dump_scenario(run.scenario))
+    if deferred.requested:
+        write_json(out_dir / "summary.json", finite_or_none({**summary, "files": "logs"}))
+        raise KeyboardInterrupt
     if figures:
         try:
             plots.fig5_trajectories(run, out_dir / "fig5_trajectories.png")
             plots.time_histories(run, out_dir / "time_histories.png")
+        except KeyboardInterrupt:
+            write_json(out_dir / "summary.json", finite_or_none({**summary, "files": "logs"}))
+            raise
         except Exception as e:  # a figure must not cost the logs
             summary["figure_error"] = f"{type(e).__name__}: {e}"
-    write_json(out_dir / "summary.json", finite_or_none(summary))
+    write_json(out_dir / "summary.json", finite_or_none({**summary, "files": "complete"}))

@@ -11,7 +11,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib import patches  # noqa: E402
+from matplotlib import patches, ticker, transforms  # noqa: E402
 
 from dualarm_drake.controller.laws.grasp_matrix import face_components  # noqa: E402
 from dualarm_drake.report.common import META, box_corners, save_figure  # noqa: E402
@@ -59,17 +59,124 @@ def _draw_pose(ax, L, k, size, radii, *, alpha=0.35, zorder=3, label=True):
     return box
 
 
+#: Corners of the trajectory axes the inset may take, in the order ties go.
+INSET_CORNERS = ("lower right", "upper left", "upper right", "lower left")
+#: The inset's side and the square its title and tick labels take at a
+#: corner (axes fraction): inset_corner counts the points in the latter.
+INSET_SIZE, INSET_FOOTPRINT = 0.38, 0.46
+#: Gap between the inset's labels and the main axes' spines [pixels at
+#: the figure's dpi].
+INSET_PAD = 4.0
+
+
+def _corner_bounds(corner, width, height=None):
+    """[x0, y0, width, height] (axes fraction) of the rectangle at `corner`
+    (one of INSET_CORNERS)."""
+    height = width if height is None else height
+    vertical, horizontal = corner.split()
+    return [1.0 - width if horizontal == "right" else 0.0,
+            1.0 - height if vertical == "upper" else 0.0, width, height]
+
+
+def inset_corner(points, footprint=INSET_FOOTPRINT):
+    """The corner of the axes (one of INSET_CORNERS) whose footprint x
+    footprint square holds the fewest of `points` ((n, 2), axes fraction;
+    non-finite rows ignored); ties go to the earlier in INSET_CORNERS."""
+    points = np.asarray(points, float).reshape(-1, 2)
+    points = points[np.all(np.isfinite(points), axis=1)]
+
+    def count(corner):
+        x0, y0, w, h = _corner_bounds(corner, footprint)
+        return int(np.sum((points[:, 0] >= x0) & (points[:, 0] <= x0 + w)
+                          & (points[:, 1] >= y0) & (points[:, 1] <= y0 + h)))
+
+    return min(INSET_CORNERS, key=count)
+
+
+def _densify(path, step):
+    """The polyline `path` ((n, 2)) resampled at spacing <= step (its
+    corners kept), so that a long segment counts where it passes."""
+    path = np.asarray(path, float)
+    out = [path[:1]]
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
+        out.append(a + np.linspace(0.0, 1.0, n + 1)[1:, None] * (b - a))
+    return np.vstack(out)
+
+
+def _draw_inset(ax, bounds, L, k, size, radii):
+    """The close-up of sample k at bounds (axes fraction): the box, both
+    fingertips and the reference pose dashed."""
+    inset = ax.inset_axes(bounds)
+    _draw_pose(inset, L, k, size, radii, alpha=0.8, label=False)
+    inset.add_patch(patches.Polygon(box_corners(L["x_ref"][k], size, L["theta_ref"][k]),
+                                    closed=True, fill=False, ec="k", ls="--", lw=1, zorder=5))
+    half = 0.75 * size.max() + max(radii) + 0.02
+    c = L["x_obj"][k]
+    inset.set(xlim=(c[0] - half, c[0] + half), ylim=(c[1] - half, c[1] + half), aspect="equal")
+    inset.tick_params(labelsize=6)
+    inset.xaxis.set_major_locator(ticker.MaxNLocator(3, steps=[1, 2, 5, 10]))  # room for the labels
+    inset.set_title(f"t = {L['t'][k]:.3g} s; dashed: reference pose (x_r, θ_r)", fontsize=7)
+    return inset
+
+
+def _place_inset(ax, renderer, corner, L, k, size, radii):
+    """The inset at `corner`, moved in so that its title and tick labels
+    stay INSET_PAD inside the main axes' spines: a first inset measures
+    how far they reach beyond its frame, the second is drawn in place."""
+    probe = _draw_inset(ax, _corner_bounds(corner, INSET_SIZE), L, k, size, radii)
+    probe.apply_aspect()
+    frame, tight = probe.get_window_extent(renderer), probe.get_tightbbox(renderer)
+    probe.remove()
+    box = ax.get_window_extent(renderer)
+    left, right = frame.x0 - tight.x0 + INSET_PAD, tight.x1 - frame.x1 + INSET_PAD
+    below, above = frame.y0 - tight.y0 + INSET_PAD, tight.y1 - frame.y1 + INSET_PAD
+    # aspect = "equal" shrinks the frame inside its bounds: the side kept
+    # is the one measured.
+    w, h = frame.width / box.width, frame.height / box.height
+    vertical, horizontal = corner.split()
+    x0 = 1.0 - right / box.width - w if horizontal == "right" else left / box.width
+    y0 = 1.0 - above / box.height - h if vertical == "upper" else below / box.height
+    return _draw_inset(ax, [x0, y0, w, h], L, k, size, radii)
+
+
+def _label_instants(ax, renderer, L, ks, offset, avoid):
+    """Annotates each box drawn at the samples ks with its time, at the
+    first of four places beside it (lower right, upper left, upper right,
+    lower left) whose text stays inside the axes and clear of the labels
+    already placed and of the window extents `avoid`; an instant with no
+    such place goes unlabelled. Returns the annotations."""
+    box = ax.get_window_extent(renderer)
+    taken, placed = list(avoid), []
+    for k in ks:
+        for sx, sy in ((1, -1), (-1, 1), (1, 1), (-1, -1)):
+            text = ax.annotate(f"{L['t'][k]:.3g} s", L["x_obj"][k] + offset * np.array([sx, sy]),
+                               fontsize=7, ha="left" if sx > 0 else "right",
+                               va="top" if sy < 0 else "bottom")
+            extent = text.get_window_extent(renderer)
+            inside = (extent.x0 >= box.x0 and extent.x1 <= box.x1
+                      and extent.y0 >= box.y0 and extent.y1 <= box.y1)
+            if inside and not any(extent.overlaps(other) for other in taken):
+                taken.append(extent)
+                placed.append(text)
+                break
+            text.remove()
+    return placed
+
+
 def trajectories_figure(run):
     """The paper's Fig. 5: paths of arm 0's and arm 1's end-effectors and of
     the object, with the reference line; beyond the paper, the box drawn to
     scale (object.size at x_obj, turned by theta_obj) with both fingertips
     at POSE_COUNT instants, and an inset close-up of the last instant with
-    the box's reference pose (x_r, theta_r) outlined. Returns the figure
-    (the caller saves or closes it)."""
+    the box's reference pose (x_r, theta_r) outlined, at the corner of the
+    axes that holds the fewest path points (inset_corner). The legend sits
+    below the axes, where it covers nothing. Returns the figure (the
+    caller saves or closes it)."""
     L, sc = run.logs, run.scenario
     size = np.asarray(sc.object.size, float)
     radii = (sc.arm0.fingertip_radius, sc.arm1.fingertip_radius)
-    fig, ax = plt.subplots(figsize=(6.4, 6.0))
+    fig, ax = plt.subplots(figsize=(6.4, 6.8))
     wp = np.asarray(sc.reference.waypoints)
     ax.plot(wp[:, 0], wp[:, 1], "k:", lw=1, label="reference path $x_r$")
     ax.plot(L["x_ee0"][:, 0], L["x_ee0"][:, 1], "C0-", lw=2, label="arm 0 end-effector")
@@ -79,8 +186,6 @@ def trajectories_figure(run):
           and np.isfinite(L["theta_obj"][k])]
     for n, k in enumerate(ks):
         _draw_pose(ax, L, k, size, radii, label=n == 0)
-        ax.annotate(f"{L['t'][k]:.3g} s", L["x_obj"][k] + [0.6 * size.max(), -0.6 * size.max()],
-                    fontsize=7, ha="left", va="top")
     # The view holds what the run reached (a short or stopped run covers
     # part of the path; the rest of the reference line leaves the view).
     pts = np.vstack([L["x_ee0"], L["x_ee1"], L["x_obj"], L["x_ref"]])
@@ -94,7 +199,7 @@ def trajectories_figure(run):
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal", adjustable="box")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper left", fontsize=8)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=3, fontsize=8)
     s = run.summary
     title = (f"{sc.name}: mode {sc.controller.mode}, "
              f"final error {1e3 * s['final_position_error']:.3f} mm")
@@ -105,17 +210,22 @@ def trajectories_figure(run):
     else:
         title += "\n(object.rotation = locked: the box does not turn)"
     ax.set_title(title, fontsize=10)
+    # Twice: the first pass measures the axes before aspect = "equal"
+    # shrinks them, and leaves the legend below the figure's edge.
+    fig.tight_layout()
+    ax.apply_aspect()
+    fig.tight_layout()
+    ax.apply_aspect()
+    renderer = fig.canvas.get_renderer()
+    avoid = []
     if ks:
-        k = ks[-1]
-        inset = ax.inset_axes([0.6, 0.03, 0.38, 0.38])
-        _draw_pose(inset, L, k, size, radii, alpha=0.8, label=False)
-        inset.add_patch(patches.Polygon(box_corners(L["x_ref"][k], size, L["theta_ref"][k]),
-                                        closed=True, fill=False, ec="k", ls="--", lw=1, zorder=5))
-        half = 0.75 * size.max() + max(radii) + 0.02
-        c = L["x_obj"][k]
-        inset.set(xlim=(c[0] - half, c[0] + half), ylim=(c[1] - half, c[1] + half), aspect="equal")
-        inset.tick_params(labelsize=6)
-        inset.set_title(f"t = {L['t'][k]:.3g} s; dashed: reference pose (x_r, θ_r)", fontsize=7)
+        (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+        drawn = [_densify(wp, 0.005 * (x1 - x0))] + [L[key] for key in ("x_ee0", "x_ee1", "x_obj")]
+        drawn += [box_corners(L["x_obj"][k], size, L["theta_obj"][k]) for k in ks]
+        points = (np.vstack(drawn) - [x0, y0]) / [x1 - x0, y1 - y0]
+        inset = _place_inset(ax, renderer, inset_corner(points), L, ks[-1], size, radii)
+        avoid.append(inset.get_tightbbox(renderer))
+    _label_instants(ax, renderer, L, ks, 0.6 * size.max(), avoid)
     return fig
 
 
@@ -125,7 +235,7 @@ def fig5_trajectories(run, path):
 
 
 #: Share plots mask samples whose |f_d,j| is below this fraction of the
-#: box's modelled weight m^0 g: f_di,j / f_d,j is meaningless near 0.
+#: box's modelled weight m^0 g (m0_hat g in docs/theory.md): f_di,j / f_d,j is meaningless near 0.
 SHARE_MIN_FRACTION = 0.1
 #: Share axis range: a share outside it (an arm pushing against the other
 #: more than the axis needs) is drawn at the edge.
@@ -150,12 +260,20 @@ def _clipped_note(values, lim, what="transients"):
     return f" ({what} up to {peak:.3g} clipped)" if peak > lim else ""
 
 
+def _legend(ax, handles=None, labels=None, fontsize=8):
+    """The panel's legend outside it, right of the axes, where it covers
+    no curve (time_histories_figure moves it clear of a twin y axis)."""
+    args = () if handles is None else (handles, labels)
+    return ax.legend(*args, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+                     fontsize=fontsize)
+
+
 def _panel_tracking(ax, run):
     L = run.logs
     ax.semilogy(L["t"], np.maximum(L["tracking_error"], 1e-12), label="|x_r - x_obj|")
     ax.semilogy(L["t"], np.maximum(L["tirt_error"], 1e-12), label="|x_t - x_obj| (TIRT error)")
     ax.set_ylabel("tracking error [m]")
-    ax.legend(loc="upper right")
+    _legend(ax)
 
 
 def _panel_u(ax, run):
@@ -163,7 +281,7 @@ def _panel_u(ax, run):
     for j, axis in enumerate("xy"):
         ax.plot(L["t"], L["u"][:, j], label=f"u_{axis}")
     ax.set_ylabel("u [m/s²]")
-    ax.legend(loc="upper right")
+    _legend(ax)
 
 
 def _panel_s(ax, run):
@@ -176,7 +294,7 @@ def _panel_s(ax, run):
     lim = 5 * np.max(phi[:2])
     ax.set_ylim(-lim, lim)
     ax.set_ylabel("s [m/s]")
-    ax.legend(loc="upper right")
+    _legend(ax)
 
 
 def _panel_u_tilde(ax, run):
@@ -193,7 +311,7 @@ def _panel_u_tilde(ax, run):
     ax.set_title("realised perturbation (eq 82) against its bound (eq 92)"
                  + _clipped_note(L["u_tilde"][:, :2], lim, "contact transients"),
                  fontsize=9)
-    ax.legend(loc="upper right", ncol=2, fontsize=8)
+    _legend(ax)
 
 
 def _panel_orientation(ax, run):
@@ -210,7 +328,7 @@ def _panel_orientation(ax, run):
     twin.tick_params(axis="y", colors="C3")
     lines = ax.get_legend_handles_labels()
     more = twin.get_legend_handles_labels()
-    ax.legend(lines[0] + more[0], lines[1] + more[1], loc="upper left", ncol=4, fontsize=8)
+    _legend(ax, lines[0] + more[0], lines[1] + more[1])
     ax.set_title("box orientation (beyond the paper: object.rotation = free)", fontsize=9)
 
 
@@ -238,7 +356,7 @@ def _panel_theta_axis(ax, run):
     twin.set_ylim(-u_lim, u_lim)
     twin.set_ylabel("u_θ, ũ_θ [rad/s²]")
     lines, more = ax.get_legend_handles_labels(), twin.get_legend_handles_labels()
-    ax.legend(lines[0] + more[0], lines[1] + more[1], loc="upper left", ncol=5, fontsize=7)
+    _legend(ax, lines[0] + more[0], lines[1] + more[1])
     notes = [n for n in (_clipped_note(L["s"][:, 2], s_lim, "s_θ")[2:-1],
                          _clipped_note(L["u_tilde"][:, 2], u_lim, "ũ_θ")[2:-1]) if n]
     ax.set_title("θ axis: s_θ and u_θ (eqs 87, 97), ũ_θ against its bound (eq 92)"
@@ -256,14 +374,15 @@ def _panel_moment(ax, run):
     if np.any(L["torque_disturbance"] != 0):
         ax.plot(t, L["torque_disturbance"], "k:", lw=1, label="torque disturbance")
     ax.axhline(0.0, color="0.5", lw=0.6)
-    ax.set_ylabel("moment about the box centre [N m]")
+    ax.set_ylabel("moment [N m]")
     notes = []
     if sc.object.rotation == "locked":
         notes.append("object.rotation = locked: the rails absorb the moment")
     elif not sc.moment_balance():
         notes.append("distributor.moment_balance = false: the distributor ignores m_d")
-    ax.set_title("moment on the box" + (f" ({'; '.join(notes)})" if notes else ""), fontsize=9)
-    ax.legend(loc="upper right", ncol=3, fontsize=8)
+    ax.set_title("moment on the box about its centre" + (f" ({'; '.join(notes)})" if notes else ""),
+                 fontsize=9)
+    _legend(ax)
 
 
 def _panel_tangential(ax, run):
@@ -281,7 +400,7 @@ def _panel_tangential(ax, run):
     ax.set_ylabel("tangential force [N]")
     if s.object.rotation == "free":
         ax.set_title("desired forces in each face's frame (turned by θ)", fontsize=9)
-    ax.legend(loc="upper right", ncol=2)
+    _legend(ax)
 
 
 def _panel_contact(ax, run):
@@ -291,9 +410,9 @@ def _panel_contact(ax, run):
             ax.plot(L["t"], L[f"f_contact{key}"][:, j], c, ls=ls, lw=1.5,
                     label=f"measured f_arm{key}{'xy'[j]}")
             ax.plot(L["t"], L[f"f_d{key}"][:, j], "k", ls=ls, lw=0.6,
-                    label=f"desired f_d{key}{'xy'[j]}" if key == "0" else None)
+                    label=f"desired f_d{key}{'xy'[j]}")
     ax.set_ylabel("contact force [N]")
-    ax.legend(loc="upper right", ncol=3, fontsize=7)
+    _legend(ax, fontsize=7)
 
 
 def _panel_share(ax, run):
@@ -307,10 +426,10 @@ def _panel_share(ax, run):
     ax.set_ylim(SHARE_RANGE[0] - 0.05, SHARE_RANGE[1] + 0.05)
     ax.set_ylabel("share of f_dy")
     ax.set_title(f"each arm's share of the vertical load, where |f_dy| >= {min_force:.3g} N "
-                 f"({SHARE_MIN_FRACTION:g} m⁰g), clipped to [{SHARE_RANGE[0]:g}, "
-                 f"{SHARE_RANGE[1]:g}]; along x the squeeze dominates; χ is in the logs",
-                 fontsize=8)
-    ax.legend(loc="upper right", ncol=4, fontsize=8)
+                 rf"(${SHARE_MIN_FRACTION:g}\,\hat m_0 g$, the model's weight),"
+                 f"\nclipped to [{SHARE_RANGE[0]:g}, {SHARE_RANGE[1]:g}]; "
+                 "along x the squeeze dominates; χ is in the logs", fontsize=8)
+    _legend(ax)
 
 
 #: The panels of time_histories.png: (name, drawing function).
@@ -343,10 +462,12 @@ def time_histories_figure(run):
     crosses 0, is left to the logs); for a free box also theta_r, theta_t
     and theta with the orientation error, the theta axis's s, u and u~,
     and the moment (m_d, m_contact when logged). panel_layout says which
-    panels go where. Returns the figure (the caller saves or closes it)."""
+    panels go where. Each panel's legend sits right of it (_legend),
+    beyond its twin y axis when it has one. Returns the figure (the caller
+    saves or closes it)."""
     columns = panel_layout(run)
     nrows, ncols = max(len(c) for c in columns), len(columns)
-    width = 9.0 if ncols == 1 else 16.0
+    width = 11.0 if ncols == 1 else 19.0
     fig, axes = plt.subplots(nrows, ncols, figsize=(width, 0.8 + 2.45 * nrows), sharex=True,
                              squeeze=False)
     for j, names in enumerate(columns):
@@ -365,8 +486,28 @@ def time_histories_figure(run):
                 else "box locked (θ = 0: orientation panels omitted)")
     height = fig.get_figheight()
     fig.suptitle(f"{s.name}: mode {s.controller.mode}, {rotation}")
-    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.3 / height))  # room for the suptitle
+    rect = (0.0, 0.0, 1.0, 1.0 - 0.3 / height)  # room for the suptitle
+    fig.tight_layout(rect=rect)
+    _clear_twin_axes(fig)
+    fig.tight_layout(rect=rect)
     return fig
+
+
+def _clear_twin_axes(fig):
+    """Moves the legend of each panel with a twin y axis right of the
+    twin's tick labels and label, by their width in points (which the
+    layout does not change)."""
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        legend = ax.get_legend()
+        twins = [other for other in fig.axes if other is not ax
+                 and other.get_subplotspec() == ax.get_subplotspec()]
+        if legend is None or not twins:
+            continue
+        reach = max(twin.get_tightbbox(renderer).x1 for twin in twins) - ax.bbox.x1
+        shift = transforms.offset_copy(ax.transAxes, fig=fig, units="points",
+                                       x=reach * 72.0 / fig.dpi)
+        legend.set_bbox_to_anchor((1.01, 1.0), transform=shift)
 
 
 def time_histories(run, path):

@@ -18,6 +18,7 @@ import copy
 import dataclasses
 import functools
 import typing
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,7 +28,8 @@ from pydrake.multibody.parsing import ModelDirective, ModelDirectives
 
 # validate_scenario is re-exported: `from dualarm_drake.scenario.config import
 # validate_scenario` keeps working.
-from dualarm_drake.scenario.validation import ScenarioError, validate_scenario
+from dualarm_drake.scenario.validation import (IgnoredSetting, ScenarioError, ignored_settings,
+                                               validate_scenario)
 
 SCENARIO_DIR = Path(__file__).parent / "shipped"
 
@@ -616,7 +618,11 @@ def _override_document(item: str) -> str:
     if not all(parts):
         raise ScenarioError(f"--set '{item}': empty name in '{key}'")
     value = value.strip()
-    if _without_optional(_field_hint(key.strip(), f"--set {item}: ")) is str \
+    hint = _field_hint(key.strip(), f"--set {item}: ")
+    if hint is str and value in ("null", "~", ""):
+        raise ScenarioError(f"--set {item}: {key.strip()} = null: must be a string (the field "
+                            "has no null; quote the word 'null' for the string)")
+    if _without_optional(hint) is str \
             and value[:1] not in ("'", '"'):
         value = "'" + value.replace("'", "''") + "'"
     lines = [f"{'  ' * i}{p}:" for i, p in enumerate(parts)]
@@ -636,6 +642,8 @@ def load_scenario(name_or_file: str = "paper_ramp",
     if duration is not None:
         scenario.duration = duration
     validate_scenario(scenario)
+    for line in ignored_settings(scenario):
+        warnings.warn(line, IgnoredSetting, stacklevel=2)
     return scenario
 
 

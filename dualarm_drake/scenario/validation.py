@@ -60,6 +60,40 @@ def _nonneg(path, value):
         _fail(path, value, ">= 0")
 
 
+#: The largest mass [kg] a scenario may give: m g and the squeeze stay
+#: far inside the floats (1e308 kg made the static hold's f_d infinite).
+MAX_MASS = 1.0e6
+
+
+def _mass(path, value):
+    _positive(path, value)
+    if value > MAX_MASS:
+        _fail(path, value, f"<= {MAX_MASS:g} kg")
+
+
+#: The farthest a position may lie from the world's origin [m].
+MAX_DISTANCE = 1.0e3
+
+
+def _position(path, value):
+    _finite(path, value)
+    if abs(value) > MAX_DISTANCE:
+        _fail(path, value, f"within {MAX_DISTANCE:g} m of the origin")
+
+
+def _bounded(limit, unit, check=_positive):
+    """A check: ``check``, then |value| <= limit (magnitudes the floats of
+    the plant and the QP carry with room: m g, k delta, squeezes)."""
+    def bounded(path, value):
+        check(path, value)
+        if abs(value) > limit:
+            _fail(path, value, f"<= {limit:g} {unit}".rstrip())
+    return bounded
+
+
+_length = _bounded(MAX_DISTANCE, "m")
+
+
 def _vector(path, value, n=2, check=_finite):
     if not isinstance(value, list) or len(value) != n:
         _fail(path, value, f"a list of {n} numbers")
@@ -136,15 +170,15 @@ def _revolute_arm(name, a, other) -> None:
         _fail(f"{name}.link_lengths", a.link_lengths,
               "a list of 2 or 3 link lengths for a revolute arm (its joints)")
     n = len(a.link_lengths)
-    _vector(f"{name}.link_lengths", a.link_lengths, n=n, check=_positive)
-    _vector(f"{name}.link_masses", a.link_masses, n=n, check=_positive)
+    _vector(f"{name}.link_lengths", a.link_lengths, n=n, check=_length)
+    _vector(f"{name}.link_masses", a.link_masses, n=n, check=_mass)
     if a.link_inertias is not None:
-        _vector(f"{name}.link_inertias", a.link_inertias, n=n, check=_positive)
+        _vector(f"{name}.link_inertias", a.link_inertias, n=n, check=_bounded(1e6, "kg m^2"))
     if n == 3 and a.effort_limit is not None:
         _fail(f"{name}.effort_limit", a.effort_limit, "null for an arm of 3 joints (the "
               "distributor's effort rows are built for 2 joints an arm)")
-    _vector(f"{name}.base_position", a.base_position, n=2)
-    _finite(f"{name}.base_angle", a.base_angle)
+    _vector(f"{name}.base_position", a.base_position, n=2, check=_position)
+    _bounded(100.0, "rad", _finite)(f"{name}.base_angle", a.base_angle)
     for key in ("joint_lower", "joint_upper"):
         v = getattr(a, key)
         _finite(f"{name}.{key}", v)
@@ -190,21 +224,21 @@ def validate_scenario(s: "Scenario") -> None:
         _fail("seed", s.seed, "an integer in [0, 4294967295] (Drake's RandomGenerator)")
 
     o = s.object
-    _positive("object.mass", o.mass)
-    _vector("object.size", o.size, check=_positive)
-    _positive("object.depth", o.depth)
-    _vector("object.initial_position", o.initial_position)
+    _mass("object.mass", o.mass)
+    _vector("object.size", o.size, check=_length)
+    _length("object.depth", o.depth)
+    _vector("object.initial_position", o.initial_position, check=_position)
     _choice("object.rotation", o.rotation, ("locked", "free"))
     if o.inertia is not None:
-        _positive("object.inertia", o.inertia)
+        _bounded(1e6, "kg m^2")("object.inertia", o.inertia)
     free = o.rotation == "free"
 
     for name in ("arm0", "arm1"):
         a = getattr(s, name)  # a config.ArmConfig
         _choice(f"{name}.kind", a.kind, ("prismatic", "revolute"))
         if a.kind == "prismatic":
-            _positive(f"{name}.link1_mass", a.link1_mass)
-            _positive(f"{name}.link2_mass", a.link2_mass)
+            _mass(f"{name}.link1_mass", a.link1_mass)
+            _mass(f"{name}.link2_mass", a.link2_mass)
             for key in ("link_lengths", "link_masses", "link_inertias", "base_position",
                         "fingertip_frame"):
                 if getattr(a, key) is not None:
@@ -226,23 +260,30 @@ def validate_scenario(s: "Scenario") -> None:
                   f"> {name}.joint_lower ({a.joint_lower})")
         if a.effort_limit is not None:
             _positive(f"{name}.effort_limit", a.effort_limit)
-        _positive(f"{name}.model_mass_scale", a.model_mass_scale)
+        _bounded(1e3, "")(f"{name}.model_mass_scale", a.model_mass_scale)
         _nonneg(f"{name}.joint_damping", a.joint_damping)
 
     for name in ("arm0", "arm1"):
         q = getattr(s, name).initial_joint_positions
         if q is not None:  # on the box's face: the station checks (station/plant.py)
-            _vector(f"{name}.initial_joint_positions", q)
+            a = getattr(s, name)
+            n = (len(a.link_lengths) if a.kind == "revolute" and not a.directives
+                 else 2 if a.kind == "prismatic" else None)   # (a model file's: the station's)
+            if not isinstance(q, list) or (n is not None and len(q) != n):
+                _fail(f"{name}.initial_joint_positions", q,
+                      f"a list of {n or 'its'} joint positions (one per joint)")
+            for j, v in enumerate(q):
+                _finite(f"{name}.initial_joint_positions[{j}]", v)
 
     c = s.contact
     _nonneg("contact.mu", c.mu)
     if c.controller_mu is not None:
         _nonneg("contact.controller_mu", c.controller_mu)
     _choice("contact.model", c.model, ("point", "hydroelastic"))
-    _positive("contact.stiffness", c.stiffness)
-    _nonneg("contact.dissipation", c.dissipation)
+    _bounded(1e12, "N/m")("contact.stiffness", c.stiffness)
+    _bounded(1e6, "s/m", _nonneg)("contact.dissipation", c.dissipation)
     _positive("contact.relaxation_time", c.relaxation_time)
-    _positive("contact.hydroelastic_modulus", c.hydroelastic_modulus)
+    _bounded(1e14, "Pa")("contact.hydroelastic_modulus", c.hydroelastic_modulus)
 
     p = s.plant
     _positive("plant.time_step", p.time_step)
@@ -250,7 +291,7 @@ def validate_scenario(s: "Scenario") -> None:
         _fail("plant.time_step", p.time_step, "<= 0.01 s for stiff contact")
     _choice("plant.discrete_contact_approximation",
             p.discrete_contact_approximation, ("sap", "similar", "lagged"))
-    _positive("plant.gravity", p.gravity)
+    _bounded(1e3, "m/s^2")("plant.gravity", p.gravity)
 
     k = s.controller
     _choice("controller.mode", k.mode, MODES)
@@ -281,7 +322,7 @@ def validate_scenario(s: "Scenario") -> None:
         _discrete_loop("controller", k.kp[i], k.kv[i], T, i)
         _discrete_loop("controller", k.C[i], k.B[i], T, i, names=("C", "B"))
     if k.model_object_mass is not None:
-        _positive("controller.model_object_mass", k.model_object_mass)
+        _mass("controller.model_object_mass", k.model_object_mass)
     ko = k.orientation
     for key in ("kp", "kv", "B", "C", "eta", "omega_max"):
         _positive(f"controller.orientation.{key}", getattr(ko, key))
@@ -368,9 +409,10 @@ def validate_scenario(s: "Scenario") -> None:
         _nonneg(f"uncertainty.{key}", getattr(u, key))
         if getattr(u, key) >= 1:
             _fail(f"uncertainty.{key}", getattr(u, key), "< 1")
-    _vector("uncertainty.disturbance_force", u.disturbance_force, check=_nonneg)
-    _nonneg("uncertainty.joint_friction", u.joint_friction)
-    _nonneg("uncertainty.disturbance_torque", u.disturbance_torque)
+    _vector("uncertainty.disturbance_force", u.disturbance_force,
+            check=_bounded(1e6, "N", _nonneg))
+    _bounded(1e6, "N", _nonneg)("uncertainty.joint_friction", u.joint_friction)
+    _bounded(1e6, "N m", _nonneg)("uncertainty.disturbance_torque", u.disturbance_torque)
     _nonneg("uncertainty.contact_offset", u.contact_offset)
     if u.contact_offset >= 0.5 * min(o.size):
         _fail("uncertainty.contact_offset", u.contact_offset,
@@ -378,7 +420,7 @@ def validate_scenario(s: "Scenario") -> None:
 
     dist = s.disturbance
     _choice("disturbance.kind", dist.kind, KINDS)
-    _vector("disturbance.force", dist.force)
+    _vector("disturbance.force", dist.force, check=_bounded(1e6, "N", _finite))
     _nonneg("disturbance.start_time", dist.start_time)
     _nonneg("disturbance.duration", dist.duration)
     if dist.kind == "impulse" and dist.duration < s.plant.time_step * (1 - 1e-9):
@@ -390,15 +432,16 @@ def validate_scenario(s: "Scenario") -> None:
         _fail("disturbance.frequency", dist.frequency,
               f"<= 0.1 / plant.time_step = {0.1 / s.plant.time_step:g} Hz for a sinusoid "
               "(ten samples a period; above, the plant's steps alias it)")
-    _finite("disturbance.torque", dist.torque)
+    _bounded(1e6, "N m", _finite)("disturbance.torque", dist.torque)
     if dist.torque != 0 and not free:
         _fail("disturbance.torque", dist.torque,
               "0 while object.rotation = 'locked' (the rails take every moment: "
               "set object.rotation = free for a torque to act)")
 
-    _nonneg("sensors.position_noise", s.sensors.position_noise)
-    _nonneg("sensors.velocity_noise", s.sensors.velocity_noise)
-    _vector("sensors.object_pose_noise", s.sensors.object_pose_noise, n=4, check=_nonneg)
+    _bounded(1e3, "", _nonneg)("sensors.position_noise", s.sensors.position_noise)
+    _bounded(1e3, "", _nonneg)("sensors.velocity_noise", s.sensors.velocity_noise)
+    _vector("sensors.object_pose_noise", s.sensors.object_pose_noise, n=4,
+            check=_bounded(1e3, "", _nonneg))
     _choice("sensors.object_position", s.sensors.object_position, SOURCES)
 
     if s.safety.max_slip is not None:
@@ -428,7 +471,7 @@ def validate_scenario(s: "Scenario") -> None:
     if not isinstance(r.waypoints, list) or len(r.waypoints) < 2:
         _fail("reference.waypoints", r.waypoints, "a list of at least 2 [x, y] points")
     for i, w in enumerate(r.waypoints):
-        _vector(f"reference.waypoints[{i}]", w)
+        _vector(f"reference.waypoints[{i}]", w, check=_position)
     if not isinstance(r.segment_durations, list) or \
             len(r.segment_durations) != len(r.waypoints) - 1:
         _fail("reference.segment_durations", r.segment_durations,
@@ -441,7 +484,7 @@ def validate_scenario(s: "Scenario") -> None:
             _fail("reference.orientations", r.orientations,
                   f"null or a list of {len(r.waypoints)} angles [rad] (one per waypoint)")
         for i, th in enumerate(r.orientations):
-            _finite(f"reference.orientations[{i}]", th)
+            _bounded(100.0, "rad (16 turns)", _finite)(f"reference.orientations[{i}]", th)
         if not free and any(th != 0 for th in r.orientations):
             _fail("reference.orientations", r.orientations,
                   "null or all 0 while object.rotation = 'locked' (the box cannot "
@@ -457,3 +500,48 @@ def validate_scenario(s: "Scenario") -> None:
         _fail("duration", s.duration, f"<= {MAX_STEPS * T:g} s ({MAX_STEPS:g} control periods)")
     # The box's start and the path within the arms' reach: the design
     # checks (robot/grasp_pose.check_reach), on the arms' kinematics.
+
+
+class IgnoredSetting(UserWarning):
+    """A scenario field set away from its default that this scenario does
+    not read (a disturbance's force with kind none, say)."""
+
+
+def ignored_settings(s: "Scenario") -> list:
+    """One line for each field given a value the scenario never uses, in
+    the form "FIELD = VALUE is ignored: WHY"; empty when there is none.
+    Only fields changed from their defaults are named."""
+    defaults = type(s)()
+    out = []
+
+    def changed(section, key, default_section=None):
+        value = getattr(getattr(s, section) if isinstance(section, str) else section, key)
+        base = getattr(default_section if default_section is not None
+                       else getattr(defaults, section), key)
+        return value != base, value
+
+    d = s.disturbance
+    if d.kind == "none":
+        for key in ("force", "torque", "start_time", "duration", "frequency"):
+            moved, value = changed("disturbance", key)
+            if moved:
+                out.append(f"disturbance.{key} = {value!r} is ignored: disturbance.kind is 'none'")
+    if s.object.rotation == "locked":
+        ko, kd = s.controller.orientation, defaults.controller.orientation
+        for key in ("kp", "kv", "B", "C", "eta", "omega_max"):
+            if getattr(ko, key) != getattr(kd, key):
+                out.append(f"controller.orientation.{key} = {getattr(ko, key)!r} is ignored: "
+                           "object.rotation is 'locked' (the box cannot turn)")
+    for name in ("arm0", "arm1"):
+        a, ad = getattr(s, name), getattr(defaults, name)
+        keys = (("link1_mass", "link2_mass") if a.kind == "revolute"
+                else ("posture_kp", "posture_kv", "elbow", "base_angle"))
+        if a.kind == "revolute" and a.link_lengths is not None and len(a.link_lengths) == 2:
+            keys += ("posture_kp", "posture_kv")
+        for key in keys:
+            if getattr(a, key) != getattr(ad, key):
+                why = ("a revolute arm's masses are link_masses" if key.startswith("link")
+                       else f"a field of revolute arms of 3 joints" if key.startswith("posture")
+                       else "a field of revolute arms")
+                out.append(f"{name}.{key} = {getattr(a, key)!r} is ignored: {why}")
+    return out

@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import gc
 import math
-import signal
 import sys
 import time
 import typing
@@ -18,6 +17,7 @@ from pydrake.systems.framework import EventStatus
 from dualarm_drake.controller.distribution.load_distributor import NonFiniteInput
 from dualarm_drake.monitoring.metrics import collect_logs, summarize
 from dualarm_drake.report import files as outputs
+from dualarm_drake.report.progress import quiet
 from dualarm_drake.scenario.config import Scenario, validate_scenario
 from dualarm_drake.simulation.diagram import DiagramHandles, build_diagram, set_initial_conditions
 from dualarm_drake.simulation.run_loop import SpeculativeRun, chunk_ends
@@ -48,29 +48,6 @@ class RunResult:
     @property
     def status(self) -> str:
         return self.summary["status"]
-
-
-class _Interrupt:
-    """Turns SIGINT into a flag the simulator's monitor reads, so that a
-    Ctrl-C ends the run at a step boundary with its logs intact."""
-
-    def __init__(self):
-        self.requested = False
-        self._previous = None
-
-    def __enter__(self):
-        try:
-            self._previous = signal.signal(signal.SIGINT, self._handle)
-        except ValueError:  # not the main thread
-            self._previous = None
-        return self
-
-    def _handle(self, signum, frame):
-        self.requested = True
-
-    def __exit__(self, *exc):
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
 
 
 def _first_nonfinite(handles: DiagramHandles, root_context):
@@ -141,7 +118,7 @@ def _first_nonfinite_time(handles: DiagramHandles, root_context):
     return float(times[hits[0]]) if len(hits) else None
 
 
-def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: _Interrupt,
+def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: outputs.SigintFlag,
                  consolidate=None):
     """The run's check, called every check_period(scenario): ends the run,
     with a reason, on a SIGINT, a non-finite plant state (naming the system
@@ -224,13 +201,14 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
     handles = build_diagram(scenario)
     if out_dir is not None:
         out_dir = outputs.prepare_out_dir(Path(out_dir), overwrite=overwrite)
+        outputs.write_started(out_dir, scenario)
     simulator = Simulator(handles.diagram)
     set_initial_conditions(handles, simulator.get_mutable_context(), scenario)
     loop = SpeculativeRun(handles, simulator, speculate=speculate)
     status, reason = "completed", ""
     start = time.perf_counter()
     cpu = 0.0
-    with _Interrupt() as interrupt:
+    with outputs.SigintFlag() as interrupt:
         monitor = make_monitor(handles, scenario, interrupt, consolidate=loop.finish)
         try:
             loop.initialize()
@@ -266,9 +244,12 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
                     reason = check.message()
                     break
                 now = time.perf_counter()
-                if progress and now - last_print > 2.0:
-                    print(f"[dualarm-sim] t = {loop.context.get_time():6.2f} / {scenario.duration:g} s "
-                          f"({now - start:5.1f} s wall)", file=sys.stderr, flush=True)
+                if progress and now - last_print > 2.0 and not quiet():
+                    t_sim = loop.context.get_time()
+                    left = (now - start) * (scenario.duration - t_sim) / max(t_sim, 1e-9)
+                    print(f"[dualarm-sim] {scenario.name}: t = {t_sim:6.2f} / "
+                          f"{scenario.duration:g} s ({now - start:5.1f} s wall, about "
+                          f"{left:.0f} s left)", file=sys.stderr, flush=True)
                     last_print = now
         except NonFiniteInput:
             root = loop.finish()
@@ -291,7 +272,15 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
         cpu += clock() - c0
     wall = time.perf_counter() - start
     logs = collect_logs(handles, root)
+    if status != "completed" and len(logs["t"]):
+        # One stop time everywhere (summary, figures, animation, compare):
+        # the log's last sample. An event found at a check (a slip's
+        # crossing) keeps its own time in the reason, beside it.
+        stop = float(logs["t"][-1])
+        if f"t = {stop:.3f} s" not in reason:
+            reason = f"{reason}; the run stopped at t = {stop:.3f} s"
     summary = summarize(scenario, handles, logs, status=status, reason=reason, wall_time=wall)
+    summary["stop_time"] = float(logs["t"][-1]) if status != "completed" and len(logs["t"]) else None
     summary["cpu_time_s"] = cpu  # of the simulator's AdvanceTo calls and the checks
     summary["rollbacks"] = loop.rollbacks  # chunks run again unpinned (run_loop.py)
     run = RunResult(scenario=scenario, logs=logs, summary=summary, handles=handles, context=root)

@@ -176,6 +176,10 @@ def check_initial_joint_positions(handles: PlantHandles, scenario) -> None:
         q = getattr(scenario, name).initial_joint_positions
         if q is None:
             continue
+        n = handles.arm_models[i].num_joints
+        if len(q) != n:
+            raise ScenarioError(f"{name}.initial_joint_positions = {q!r}: must be a list of {n} "
+                                f"joint positions (the arm's joints)")
         tip = handles.arm_models[i].fingertip(q)
         r = getattr(scenario, name).fingertip_radius
         face = o.initial_position[0] + (-0.5 if i == 0 else 0.5) * o.size[0]
