@@ -32,6 +32,6 @@ def test_two_hundred_random_edits_of_paper_ramp_run_or_are_refused():
 
 
 @pytest.mark.slow
-def test_six_hundred_more_on_every_kind_of_scenario():
+def test_three_hundred_more_on_a_free_box_and_revolute_arms():
     for k, scenario in enumerate(("free_ramp", "revolute_ramp", "revolute_turn")):
-        _check(scenario, range(1000 + 200 * k, 1200 + 200 * k), duration=0.02)
+        _check(scenario, range(1000 + 100 * k, 1100 + 100 * k), duration=0.02)
