@@ -10,6 +10,7 @@ import json
 import math
 import random
 import contextlib
+import signal
 import tempfile
 import time
 import traceback
@@ -88,10 +89,20 @@ def draw(index: int, seed: int = 2026) -> typing.List[str]:
     return [f"{key}={value_for(hint, rng)}" for key, hint in picks]
 
 
-def run_draw(index: int, scenario: str, duration: float, seed: int = 2026) -> dict:
+class DrawTimeout(Exception):
+    """A draw ran past its time bound (a hang)."""
+
+
+def _timeout(signum, frame):
+    raise DrawTimeout("the draw ran past its time bound")
+
+
+def run_draw(index: int, scenario: str, duration: float, seed: int = 2026,
+             max_seconds: float = 60.0) -> dict:
     """Runs draw ``index`` through the command line (in this process, a
     worker of the pool) and reports how it ended: exit code, stderr's
-    lines, the summary's status, a traceback if one escaped, wall time."""
+    lines, the summary's status, a traceback if one escaped (a
+    DrawTimeout after max_seconds: a hang), wall time."""
     from dualarm_drake.cli import main
     overrides = draw(index, seed)
     argv = ["run", scenario, "--duration", str(duration), "--no-figures"]
@@ -102,6 +113,8 @@ def run_draw(index: int, scenario: str, duration: float, seed: int = 2026) -> di
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
         record = {"index": index, "overrides": overrides}
+        previous = signal.signal(signal.SIGALRM, _timeout)
+        signal.setitimer(signal.ITIMER_REAL, max_seconds)
         try:
             with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
                 code = main(argv + ["--out", str(out)])
@@ -109,6 +122,9 @@ def run_draw(index: int, scenario: str, duration: float, seed: int = 2026) -> di
         except BaseException as e:   # what must never happen: say what escaped
             record["code"] = None
             record["traceback"] = "".join(traceback.format_exception(e))[-2000:]
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
         summary = out / "summary.json"
         record["summary_status"] = (json.loads(summary.read_text())["status"]
                                     if summary.exists() else None)

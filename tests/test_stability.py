@@ -199,3 +199,26 @@ def test_a_small_envelope_agrees_with_its_prediction(tmp_path):
     assert all(c["outcome"] == "refused" and not c["predicted"] for c in low_mu)
     assert json.loads((tmp_path / "envelope.json").read_text())["cells"]
     assert (tmp_path / "envelope.png").stat().st_size > 10_000
+
+
+def test_noise_and_a_slower_controller_do_not_fake_modes():
+    """Sensor noise (a random source, abstract state) with a controller
+    slower than its plant (the map over the control period, run by a
+    Simulator): each call of the map draws the same noise, so no mode
+    grows, and the noise samples are structural, not neutral (measured:
+    0 unstable, 2 neutral: the box's y and arm 1's q1)."""
+    s = load_scenario("free_ramp", ["controller.control_period=0.002",
+                                    "sensors.position_noise=1e-5", "sensors.velocity_noise=1e-5"])
+    r = linearize(s, 1.0)
+    assert r["jacobian"] == "differences" and r["period"] == 0.002
+    assert r["counts"]["unstable"] == 0 and r["counts"]["neutral"] == 2
+
+
+def test_the_envelope_predicts_revolute_arms_at_their_grasp():
+    """The prediction takes each arm's J at its grasp of the box (a
+    straight revolute arm at q = 0 is singular; a 3-joint arm's J is 2 x 3):
+    both shipped revolute scenarios, which run with every step feasible,
+    are predicted feasible."""
+    from dualarm_drake.experiments.envelope import predict
+    assert predict(load_scenario("revolute_ramp"))["feasible"]
+    assert predict(load_scenario("revolute_turn"))["feasible"]

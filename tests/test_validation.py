@@ -426,13 +426,14 @@ def test_a_coupling_without_a_fixed_point_is_refused_in_one_line():
     (["controller.kp=[1e6,1e6]", "controller.kv=[200,200]"],
      "controller.kp[0] = 1000000.0: must be <= 250000"),
     (["controller.B=[600,600]"], "controller.B[0] = 600.0: must be <= 500"),
-    (["controller.orientation.kv=900"], "controller.orientation.kv = 900.0: must be <= 500"),
+    (["object.rotation=free", "controller.orientation.kv=900"],
+     "controller.orientation.kv = 900.0: must be <= 500"),
     # horizons bounded before anything is allocated (a 21.8 TiB array, a
     # 20,000 s Python loop)
     (["reference.segment_durations=[1e9]"], "reference.segment_durations = [1000000000.0]: "
                                             "must be a path that ends"),
-    (["controller.kp=[1e-4,1e-4]"], "reference.segment_durations = [10.0]: must be a path that "
-                                    "ends, with the TIRT's settling after it (5 kv/kp = 500000 s)"),
+    (["controller.kp=[1e-4,1e-4]"], "controller.kp[0] = 0.0001: must be >= 0.02513 with kv = 10 "
+                                    "(the TIRT's settling after the path, 5 kv/kp = 500000 s"),
     (["duration=1e7"], "duration = 10000000.0: must be <= 2000 s"),
 ])
 def test_numerics_the_controller_cannot_run_are_refused(overrides, message):

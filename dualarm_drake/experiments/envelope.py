@@ -12,7 +12,8 @@ scenario at every (x, y) of the grid, on the sweep's process pool or dask
 - ``lost``: the grasp was lost (or the run failed);
 - ``refused``: the scenario was refused before the run (validation or the
   design: effort limits too low for the static hold, a path out of
-  reach).
+  reach);
+- ``error``: the cell's work raised (reported, not scored).
 
 Each cell's prediction (predict) is the design's own QP, with friction and
 the effort limits, at the static hold (f_d = m^0 g, tau'_i = g_i) and at
@@ -69,10 +70,13 @@ def predict(scenario: Scenario) -> dict:
     cases = [("static hold", np.zeros(2))]
     cases += [(f"peak acceleration [{sx * peak[0]:+.2f}, {sy * peak[1]:+.2f}] m/s^2",
                np.array([sx * peak[0], sy * peak[1]])) for sx, sy in itertools.product((1, -1), (1, -1))]
+    # each arm's J at its grasp of the box at the start (q0: the prismatic
+    # arms' constant one); J^+ for a 3-joint arm (its task-space part)
+    inverses = [np.linalg.pinv(np.asarray(arm.kinematics.jacobian(arm.q0), float))
+                for arm in arms]
     for name, a in cases:
         f_d = m0 * (a + np.array([0.0, g]))
-        tau = np.concatenate([arm.H @ np.linalg.solve(np.asarray(arm.kinematics.jacobian(
-            np.zeros(arm.H.shape[0])), float), a) + arm.g for arm in arms])
+        tau = np.concatenate([arm.H @ (Jinv @ a) + arm.g for arm, Jinv in zip(arms, inverses)])
         if not qp.solve(f_d, tau).feasible:
             return {"feasible": False, "why": f"no split meets the grasp's rows at the {name}"}
     return {"feasible": True, "why": "every case feasible"}
@@ -120,16 +124,36 @@ def envelope(scenario: Scenario, x, y, out_dir: Path, *, workers: int = 1,
     text = dump_scenario(scenario)
     items = [(text, x_key, float(a), y_key, float(b)) for b in ys for a in xs]
     start = time.perf_counter()
-    cells, description, n = run_all(run_cell, items, workers=workers, scheduler=scheduler,
-                                    progress="envelope" if progress else None)
-    for cell, item in zip(cells, items):
-        if "error" in cell:   # the work raised: keep where
-            cell.update(x=item[2], y=item[4], outcome="lost", predicted=None,
-                        reason=cell["error"])
+    done = {}
+    try:
+        _, description, n = run_all(run_cell, items, workers=workers, scheduler=scheduler,
+                                    progress="envelope" if progress else None,
+                                    on_result=lambda i, c: done.__setitem__(i, c))
+    except KeyboardInterrupt:   # the cells done are kept
+        _write_envelope(scenario, x_key, y_key, xs, ys, items, done, start, "interrupted", 0,
+                        out_dir)
+        raise
+    return _write_envelope(scenario, x_key, y_key, xs, ys, items, done, start, description, n,
+                           out_dir)
+
+
+def _write_envelope(scenario, x_key, y_key, xs, ys, items, done, start, description, n,
+                    out_dir) -> dict:
+    cells = []
+    for i, item in enumerate(items):
+        if i not in done:
+            continue
+        cell = done[i]
+        if "error" in cell:   # the work raised (or never started): keep where
+            cell = {**cell, "x": item[2], "y": item[4], "outcome": "error", "predicted": None,
+                    "reason": cell["error"]}
+        cells.append(cell)
     scored = [c for c in cells if c.get("predicted") is not None and c["outcome"] in OUTCOMES]
     result = {"scenario": scenario.name, "x_key": x_key, "y_key": y_key,
               "x": [float(v) for v in xs], "y": [float(v) for v in ys], "cells": cells,
               "counts": {o: sum(c["outcome"] == o for c in cells) for o in OUTCOMES},
+              "unscored": [c for c in cells if c not in scored],
+              "complete": len(cells) == len(items) and description != "interrupted",
               "agreement": (sum(agrees(c) for c in scored) / len(scored)) if scored else None,
               "disagreements": [c for c in scored if not agrees(c)],
               "wall_time_s": time.perf_counter() - start, "executor": description,
@@ -210,4 +234,4 @@ def main(args) -> int:
                           f"{c['predicted_why']}; {c.get('reason', '')})"
                           for c in result["disagreements"]]}, indent=2))
     print(f"wrote {args.out}/envelope.json, {args.out}/envelope.png", file=sys.stderr)
-    return 1 if any("error" in c for c in result["cells"]) else 0
+    return 1 if any(c["outcome"] == "error" for c in result["cells"]) else 0

@@ -84,7 +84,7 @@ SLOW_RATE = 0.1
 IMPULSE = dict(torque=0.002, start=0.5, width=0.01, window=(1.0, 2.0), duration=2.0)
 
 #: The state categories that are memory and counters, never dynamics.
-STRUCTURAL = ("counter", "held_set", "memory", "hold")
+STRUCTURAL = ("counter", "held_set", "memory", "hold", "noise")
 _TIRT = ("x_t", "y_t", "theta_t", "xd_t", "yd_t", "thetad_t")
 _AXES = ("x", "y", "theta")
 _HELD = ("f_d0x", "f_d0y", "f_d1x", "f_d1y")
@@ -118,8 +118,11 @@ def state_labels(slots) -> typing.List[typing.Tuple[str, str]]:
             out.append((f"counter {STATISTICS[slot.index]}", "counter"))
         else:
             parent = slot.system.split("/")[-2] if "/" in slot.system else ""
+            path = slot.system.lower()
+            category = ("noise" if any(w in path for w in ("noise", "random", "sensor"))
+                        else "hold" if "hold" in leaf else "other")
             out.append((f"{parent}/{leaf}[{slot.index}]" if parent else f"{leaf}[{slot.index}]",
-                        "hold" if "hold" in leaf else "other"))
+                        category))
     return out
 
 
@@ -167,6 +170,8 @@ def linearize(scenario: Scenario, at: float, steps=STEPS) -> dict:
         raise ScenarioError(f"--at {at}: must be > 0")
     s = replace(scenario, duration=float(at))
     run = simulate(scenario=s, figures=False)
+    if run.summary["status"] == "interrupted":
+        raise KeyboardInterrupt
     if run.summary["status"] != "completed":
         raise RunEnded(f"the run to T = {at:g} s ended early ({run.summary['status']}: "
                        f"{run.summary['reason']}); linearise at an earlier --at")
@@ -286,6 +291,9 @@ def _structural_reason(category, name, mag, *, read) -> str:
                 "reads other states only, eigenvalue 0")
     if category == "hold":
         return f"{name}: a zero-order hold's copy of the plant: eigenvalue 0"
+    if category == "noise":
+        return (f"{name}: a sensor's noise sample, held between its draws (the map holds the "
+                "draw): eigenvalue 1 or 0, by construction")
     if category == "integral" and not read:
         return (f"{name}: an integral no state reads (the theta axis without the moment "
                 "balance, whose m_d the distributor does not use): its own eigenvalue 1")
@@ -517,9 +525,20 @@ def root_locus(scenario: Scenario, key: str, values, at: float, out_dir: Path, *
     for v in values:   # every value refused up front, before any run
         with_value(scenario, key, v)
     text = dump_scenario(scenario)
-    points, _, _ = run_all(_locus_point, [(text, key, float(v), at) for v in values], workers=workers,
-                     progress="root locus" if progress else None)
-    result = {"scenario": scenario.name, "key": key, "at": at, "points": points}
+    done = {}
+    try:
+        run_all(_locus_point, [(text, key, float(v), at) for v in values], workers=workers,
+                progress="root locus" if progress else None,
+                on_result=lambda i, r: done.__setitem__(i, r))
+    except KeyboardInterrupt:   # what was done is kept
+        _write_locus(scenario, key, at, [done[i] for i in sorted(done)], out_dir, True)
+        raise
+    return _write_locus(scenario, key, at, [done[i] for i in sorted(done)], out_dir, False)
+
+
+def _write_locus(scenario, key, at, points, out_dir, interrupted) -> dict:
+    result = {"scenario": scenario.name, "key": key, "at": at, "points": points,
+              "interrupted": interrupted}
     outputs.write_json(Path(out_dir) / "locus.json", outputs.finite_or_none(result))
     plot_locus(result, Path(out_dir) / "root_locus.png")
     return result
@@ -528,8 +547,10 @@ def root_locus(scenario: Scenario, key: str, values, at: float, out_dir: Path, *
 def plot_locus(result: dict, path: Path) -> None:
     """The leading eigenvalues in the plane, coloured by the parameter,
     and the leading rates against it."""
-    fig, (ax_z, ax_r) = plt.subplots(1, 2, figsize=(12, 4.5))
     points = [p for p in result["points"] if "error" not in p]
+    if not points:
+        return
+    fig, (ax_z, ax_r) = plt.subplots(1, 2, figsize=(12, 4.5))
     values = np.array([p["value"] for p in points])
     cmap = plt.get_cmap("viridis")
     span = (values.max() - values.min()) or 1.0

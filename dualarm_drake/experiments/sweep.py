@@ -196,18 +196,10 @@ def run_sample(scenario_yaml: str, index: int) -> dict:
 # ------------------------------------------------------------- executors
 
 
-#: Set in a pool worker once it has seen a SIGINT (a Ctrl-C reaches the
-#: whole process group): from then on it starts nothing (_guarded).
-_INTERRUPTED = False
-
-
-def _on_sigint(signum, frame):
-    global _INTERRUPTED
-    _INTERRUPTED = True
-
-
 def _worker_init():
-    signal.signal(signal.SIGINT, _on_sigint)
+    """A pool worker keeps every SIGINT it sees (files.make_sigint_sticky):
+    its run ends interrupted, and it starts nothing more (_guarded)."""
+    outputs.make_sigint_sticky()
 
 
 def interrupted(result) -> bool:
@@ -224,13 +216,12 @@ def _guarded(work, *item):
     """work(*item) in a pool worker, unless the worker was interrupted:
     then nothing starts. A run that an interrupt ended marks the worker
     (simulate's own handler took the signal while it ran)."""
-    global _INTERRUPTED
-    if _INTERRUPTED:
+    if outputs.sigint_seen():
         return {"error": "interrupted before it started", "error_kind": "interrupted"}
-    result = work(*item)
-    if interrupted(result):
-        _INTERRUPTED = True
-    return result
+    try:
+        return work(*item)
+    except KeyboardInterrupt:   # a run the interrupt ended, re-raised (write_run)
+        return {"error": "interrupted", "error_kind": "interrupted"}
 
 
 def _interrupt_workers(executor) -> None:
@@ -297,6 +288,8 @@ def run_all(work: typing.Callable, items: typing.Sequence[tuple], *, workers: in
         done += 1
         try:
             result = future.result()
+        except KeyboardInterrupt:
+            result = {"error": "interrupted", "error_kind": "interrupted"}
         except Exception as e:
             result = {"error": f"{type(e).__name__}: {e}", "error_kind": _error_kind(e)}
         results[i] = result

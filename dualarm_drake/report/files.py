@@ -159,19 +159,43 @@ def write_started(out_dir: Path, scenario) -> None:
         "reason": "the run started and its process ended before it did", "files": "none"})
 
 
+#: [sticky, seen]: in a pool worker (make_sigint_sticky) a SIGINT seen
+#: once holds for good, also one that came between two runs or while a
+#: run was being built, before its SigintFlag was in place.
+_SIGINT = [False, False]
+
+
+def make_sigint_sticky() -> None:
+    """This process (a pool worker) keeps every SIGINT it sees: from then
+    on each SigintFlag starts requested, and sigint_seen() is true."""
+    _SIGINT[0] = True
+    signal.signal(signal.SIGINT, _note_sigint)
+
+
+def _note_sigint(signum=None, frame=None) -> None:
+    _SIGINT[1] = True
+
+
+def sigint_seen() -> bool:
+    """Whether this (sticky) process has seen a SIGINT."""
+    return _SIGINT[0] and _SIGINT[1]
+
+
 class SigintFlag:
     """Turns SIGINT into a flag (``requested``) while in the block: the
     simulator's monitor reads it to end a run at a step boundary, logs
     intact (simulate.py), and write_run holds a Ctrl-C back with it while
     the logs are written (a file half written would be worse than the
-    run's end a moment later). Outside the main thread it does nothing."""
+    run's end a moment later). Outside the main thread it does nothing.
+    In a pool worker it starts requested once the worker has seen one
+    (make_sigint_sticky)."""
 
     def __init__(self):
         self.requested = False
         self._previous = None
 
     def __enter__(self):
-        self.requested = False
+        self.requested = sigint_seen()
         try:
             self._previous = signal.signal(signal.SIGINT, self._handle)
         except ValueError:   # not the main thread
@@ -180,6 +204,7 @@ class SigintFlag:
 
     def _handle(self, signum, frame):
         self.requested = True
+        _note_sigint()
 
     def __exit__(self, *exc):
         if self._previous is not None:

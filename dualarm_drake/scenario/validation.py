@@ -326,8 +326,9 @@ def validate_scenario(s: "Scenario") -> None:
     ko = k.orientation
     for key in ("kp", "kv", "B", "C", "eta", "omega_max"):
         _positive(f"controller.orientation.{key}", getattr(ko, key))
-    _discrete_loop("controller.orientation", ko.kp, ko.kv, T)
-    _discrete_loop("controller.orientation", ko.C, ko.B, T, names=("C", "B"))
+    if free:   # (a locked box's orientation law does not run)
+        _discrete_loop("controller.orientation", ko.kp, ko.kv, T)
+        _discrete_loop("controller.orientation", ko.C, ko.B, T, names=("C", "B"))
     if ko.u_tilde_ub is not None:
         _nonneg("controller.orientation.u_tilde_ub", ko.u_tilde_ub)
     if ko.omega_max * T > 0.5:
@@ -490,11 +491,21 @@ def validate_scenario(s: "Scenario") -> None:
                   "null or all 0 while object.rotation = 'locked' (the box cannot "
                   "turn: set object.rotation = free)")
     end = r.start_time + sum(r.segment_durations)
-    settle = 5.0 * max(max(kv / kp for kp, kv in zip(k.kp, k.kv)), ko.kv / ko.kp)
-    if (end + settle) / T > MAX_STEPS:
+    # The TIRT's settling after the path, 5 kv/kp, by the axis that sets it.
+    # (theta's too on a locked box: the design walks the TIRT's three axes)
+    loops = [(f"controller.kp[{i}]", kp, kv) for i, (kp, kv) in enumerate(zip(k.kp, k.kv))]
+    loops.append(("controller.orientation.kp", ko.kp, ko.kv))
+    field_, kp_, kv_ = max(loops, key=lambda f: f[2] / f[1])
+    settle = 5.0 * kv_ / kp_
+    horizon = MAX_STEPS * T
+    if end + settle > horizon:
+        if end < 0.5 * horizon:   # the settling is what is too long: name its gain
+            _fail(field_, kp_, f">= {5.0 * kv_ / (horizon - end):.4g} with kv = {kv_:g} (the "
+                  f"TIRT's settling after the path, 5 kv/kp = {settle:g} s, must end within "
+                  f"{MAX_STEPS:g} control periods, {horizon:g} s)")
         _fail("reference.segment_durations", r.segment_durations,
               f"a path that ends, with the TIRT's settling after it (5 kv/kp = {settle:g} s), "
-              f"within {MAX_STEPS:g} control periods ({MAX_STEPS * T:g} s; it takes "
+              f"within {MAX_STEPS:g} control periods ({horizon:g} s; it takes "
               f"{end + settle:g} s)")
     if s.duration / T > MAX_STEPS:
         _fail("duration", s.duration, f"<= {MAX_STEPS * T:g} s ({MAX_STEPS:g} control periods)")

@@ -135,7 +135,9 @@ class OneStepMap:
             return discrete_state_values(self.diagram.EvalUniquePeriodicDiscreteUpdate(
                 self._context))
         context = self._simulator.get_mutable_context()
-        context.SetTime(self.time)
+        # The whole saved state first (a random source's generator is
+        # abstract state: each call must draw the same noise), then x.
+        context.SetTimeStateAndParametersFrom(self._context)
         set_discrete_state(context, x)
         self._simulator.Initialize(InitializeParams(suppress_initialization_events=True))
         self._simulator.AdvanceTo(self.time + self.period)
