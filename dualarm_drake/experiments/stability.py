@@ -155,13 +155,6 @@ def at_rest(scenario: Scenario) -> Scenario:
     return replace(scenario, **changes)
 
 
-def _lcm_period(scenario: Scenario) -> float:
-    """The one-step map's period: the control period (a whole number of
-    plant steps, validation.py), every update of the diagram repeating
-    within it."""
-    return scenario.control_period()
-
-
 def linearize(scenario: Scenario, at: float, steps=STEPS) -> dict:
     """Runs ``scenario`` to ``at`` and linearises its one-step map there
     (module docstring). Returns stability.json's content, with the two
@@ -178,7 +171,9 @@ def linearize(scenario: Scenario, at: float, steps=STEPS) -> dict:
     root = run.context
     run.handles.systems["distributor"].hold_active_set(root)
     start = time.perf_counter()
-    phi = OneStepMap(run.handles.diagram, root, period=_lcm_period(s))
+    # (the control period, a whole number of plant steps: every update of
+    # the diagram repeats within it)
+    phi = OneStepMap(run.handles.diagram, root, period=s.control_period())
     labels = state_labels(phi.slots)
     plant = run.handles.station.plant_handles.plant
     plant_path = next(sl.system for sl in phi.slots if sl.system.endswith("station/plant"))
@@ -190,7 +185,8 @@ def linearize(scenario: Scenario, at: float, steps=STEPS) -> dict:
         builder = DiagramBuilder()
         add_plant(builder, s)
         ad = builder.Build().ToAutoDiffXd()
-        jacobians = [hybrid_jacobian(phi, plant, plant_path, ad, h) for h in steps]
+        jacobians = [hybrid_jacobian(phi, plant, plant_path, ad, h, D)
+                     for h, D in zip(steps, differences)]
         method = "autodiff"
     else:
         jacobians, method = differences, "differences"
@@ -202,7 +198,8 @@ def linearize(scenario: Scenario, at: float, steps=STEPS) -> dict:
     theta = slowest_theta_mode(modes)
     versus = None
     if method == "autodiff":
-        versus = compare_jacobians(jacobians[0], differences, phi.period, unread)
+        versus = compare_jacobians(jacobians[0], spectra[0].eigenvalues, differences,
+                                   phi.period, unread)
     return {
         "scenario": s.name, "at": float(at), "period": phi.period, "states": len(phi.x0),
         "state_names": [name for name, _ in labels],
@@ -220,13 +217,13 @@ def linearize(scenario: Scenario, at: float, steps=STEPS) -> dict:
     }
 
 
-def compare_jacobians(J, differences, period, unread) -> dict:
-    """The hybrid (AutoDiffXd) Jacobian J against the central differences'
-    of the two steps: its entries (the largest difference relative to
-    max(|J_ij|, 1), and in Frobenius norm), the eigenvalues (each of J's
-    to the nearest of the differences'), and the differences' own
-    agreement between their two steps (their trust)."""
-    a = spectrum(J, period, unread).eigenvalues
+def compare_jacobians(J, eigenvalues, differences, period, unread) -> dict:
+    """The hybrid (AutoDiffXd) Jacobian J, of ``eigenvalues``, against the
+    central differences' of the two steps: its entries (the largest
+    difference relative to max(|J_ij|, 1), and in Frobenius norm), the
+    eigenvalues (each of J's to the nearest of the differences'), and the
+    differences' own agreement between their two steps (their trust)."""
+    a = eigenvalues
     out = {}
     for name, D in zip(("step0", "step1"), differences):
         b = spectrum(D, period, unread).eigenvalues

@@ -25,9 +25,7 @@ from __future__ import annotations
 import json
 import math
 import re
-import sys
 import textwrap
-import time
 from pathlib import Path
 
 import matplotlib
@@ -44,6 +42,7 @@ from dualarm_drake.controller.laws.grasp_matrix import face_frames  # noqa: E402
 # box_corners is re-exported: `from dualarm_drake.report.animate import
 # box_corners` keeps working.
 from dualarm_drake.report.common import META, atomic_path, box_corners  # noqa: E402
+from dualarm_drake.report.progress import Progress  # noqa: E402
 from dualarm_drake.robot.planar_chain import PlanarChain  # noqa: E402
 from dualarm_drake.scenario.config import ScenarioError  # noqa: E402
 
@@ -158,10 +157,9 @@ def frame_times(t, fps: float, speed: float) -> np.ndarray:
 
 
 def progress_line(done: int, total: int, elapsed: float) -> str:
-    """'[animate] frame 120/480 (25 %), 14 s, about 42 s left'."""
-    left = elapsed / done * (total - done) if done else float("nan")
-    return (f"[animate] frame {done}/{total} ({100 * done // max(total, 1)} %), "
-            f"{elapsed:.0f} s, about {left:.0f} s left")
+    """'[animate] frame 120/480 (25 %), 14 s, about 43 s left' (the
+    commands' Progress line)."""
+    return Progress("animate", total, unit="frame").line(done, elapsed)
 
 
 def force_scale(L) -> tuple:
@@ -374,7 +372,7 @@ def animate(run_dir, out=None, fps=20, speed=1.0, quiet=False) -> Path:
     writer = (animation.PillowWriter(fps=fps) if out.suffix.lower() == ".gif"
               else animation.FFMpegWriter(fps=fps))
     out.parent.mkdir(parents=True, exist_ok=True)
-    start = shown = time.monotonic()
+    meter = Progress("animate", len(frames), every=PROGRESS_EVERY, unit="frame")
     try:
         # Written beside `out` and renamed onto it: an earlier file there is
         # replaced whole, or kept whole if the drawing fails.
@@ -382,10 +380,8 @@ def animate(run_dir, out=None, fps=20, speed=1.0, quiet=False) -> Path:
             for n, k in enumerate(frames):
                 scene.update(k, stop if n >= last else None)
                 writer.grab_frame()
-                now = time.monotonic()
-                if not quiet and now - shown >= PROGRESS_EVERY:
-                    print(progress_line(n + 1, len(frames), now - start), file=sys.stderr, flush=True)
-                    shown = now
+                if not quiet:
+                    meter.update(n + 1)
     finally:
         plt.close(scene.fig)
     return out

@@ -26,13 +26,16 @@ class Progress:
         label: the command ("bench", "compare", ...).
         total: the amount of work (items, or weights summing to it).
         every: the least time between two lines [s] (0: every update).
+        unit: what is counted, named before the count ("[animate] frame
+            3/8 ..."), or "".
     """
 
-    def __init__(self, label: str, total: float, every: float = 2.0):
+    def __init__(self, label: str, total: float, every: float = 2.0, unit: str = ""):
         self.label, self.total, self.every = label, float(total), float(every)
+        self.unit = unit
         self.done = 0.0
         self.start = time.perf_counter()
-        self._last = -float("inf")
+        self._last = self.start   # (forced lines aside, the first comes after `every`)
 
     def update(self, done: float, what: str = "", *, force: bool = False) -> None:
         """The work done so far (``done`` of total) and what runs now."""
@@ -41,13 +44,17 @@ class Progress:
         if quiet() or (not force and now - self._last < self.every):
             return
         self._last = now
-        elapsed = now - self.start
-        share = self.done / self.total if self.total > 0 else 1.0
+        print(self.line(self.done, now - self.start, what), file=sys.stderr, flush=True)
+
+    def line(self, done: float, elapsed: float, what: str = "") -> str:
+        """The progress line of ``done`` after ``elapsed`` seconds."""
+        share = done / self.total if self.total > 0 else 1.0
         left = elapsed / share - elapsed if share > 0 else None
         eta = "" if left is None else f", about {left:.0f} s left"
         lead = f"{what}: " if what else ""
-        print(f"[{self.label}] {lead}{self.done:g}/{self.total:g} ({100 * share:.0f} %), "
-              f"{elapsed:.0f} s{eta}", file=sys.stderr, flush=True)
+        unit = f"{self.unit} " if self.unit else ""
+        return (f"[{self.label}] {lead}{unit}{done:g}/{self.total:g} ({100 * share:.0f} %), "
+                f"{elapsed:.0f} s{eta}")
 
     def advance(self, amount: float = 1.0, what: str = "", *, force: bool = True) -> None:
         self.update(self.done + amount, what, force=force)

@@ -65,12 +65,6 @@ def _nonneg(path, value):
 MAX_MASS = 1.0e6
 
 
-def _mass(path, value):
-    _positive(path, value)
-    if value > MAX_MASS:
-        _fail(path, value, f"<= {MAX_MASS:g} kg")
-
-
 #: The farthest a position may lie from the world's origin [m].
 MAX_DISTANCE = 1.0e3
 
@@ -92,6 +86,7 @@ def _bounded(limit, unit, check=_positive):
 
 
 _length = _bounded(MAX_DISTANCE, "m")
+_mass = _bounded(MAX_MASS, "kg")
 
 
 def _vector(path, value, n=2, check=_finite):

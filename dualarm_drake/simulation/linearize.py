@@ -77,9 +77,7 @@ def state_slots(diagram, context) -> typing.List[StateSlot]:
 
 def discrete_state(context) -> np.ndarray:
     """x: every discrete group of the (root) context, concatenated."""
-    return np.concatenate([context.get_discrete_state(g).get_value()
-                           for g in range(context.num_discrete_state_groups())]
-                          or [np.zeros(0)])
+    return discrete_state_values(context.get_discrete_state())
 
 
 def set_discrete_state(context, x) -> None:
@@ -145,8 +143,8 @@ class OneStepMap:
 
 
 def discrete_state_values(values) -> np.ndarray:
-    """A DiscreteValues' groups, concatenated."""
-    return np.concatenate([values.get_vector(g).get_value()
+    """A DiscreteValues' groups, concatenated (floats, or AutoDiffXd)."""
+    return np.concatenate([values.get_vector(g).CopyToVector()
                            for g in range(values.num_groups())] or [np.zeros(0)])
 
 
@@ -239,9 +237,10 @@ def plant_slots(phi: OneStepMap, plant_path: str) -> np.ndarray:
 
 
 def hybrid_jacobian(phi: OneStepMap, plant, plant_path: str, plant_ad_diagram,
-                    step: float) -> np.ndarray:
+                    step: float, differences=None) -> np.ndarray:
     """dPhi/dx with the plant's rows by AutoDiffXd, the rest by central
-    differences (central_jacobian's step).
+    differences (central_jacobian's step; ``differences``: that Jacobian,
+    when already taken).
 
     The plant's next state P(x_p, w) is a function of its own state x_p
     and of its vector inputs w (the arms' actuation, the disturbance), and
@@ -258,7 +257,7 @@ def hybrid_jacobian(phi: OneStepMap, plant, plant_path: str, plant_ad_diagram,
     path (state_slots' system), ``plant_ad_diagram`` a diagram of
     AutoDiffXd holding a plant of the same model named "plant" and its
     SceneGraph (the station's add_plant converted)."""
-    J = central_jacobian(phi, step)
+    J = np.array(central_jacobian(phi, step) if differences is None else differences, float)
     rows = plant_slots(phi, plant_path)
     x = phi.x0
     context = phi._context
@@ -290,7 +289,7 @@ def hybrid_jacobian(phi: OneStepMap, plant, plant_path: str, plant_ad_diagram,
         plant_ad.get_input_port(p.get_index()).FixValue(ad_plant_context, seeds[k:k + size])
         k += size
     update = ad.EvalUniquePeriodicDiscreteUpdate(ad_context)
-    nxt = np.concatenate([update.get_vector(g).CopyToVector() for g in range(update.num_groups())])
+    nxt = discrete_state_values(update)
     value = ExtractValue(nxt)[:, 0]
     G = ExtractGradient(nxt)
     if not np.allclose(value, phi(x)[rows], rtol=0, atol=1e-9 * max(1.0, np.abs(value).max())):
