@@ -4,6 +4,7 @@ figure's turned box."""
 
 import math
 import types
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -49,8 +50,10 @@ def _panels(fig):
 def test_figures_are_written(request, which):
     run, out = request.getfixturevalue(which)
     assert "figure_error" not in run.summary
-    for name, min_size in (("time_histories.png", 150_000), ("fig5_trajectories.png", 30_000)):
+    for name, min_size in (("time_histories.png", 150_000), ("fig5_trajectories.png", 30_000),
+                           ("joints.png", 80_000)):
         assert (out / name).stat().st_size > min_size, name
+    assert Image.open(out / "joints.png").size == (1870, 990)   # 17 x 9 in: 2 arms, 3 rows
     w, h = Image.open(out / "time_histories.png").size
     # Two columns for a free box, one for a locked one; sane either way.
     if which == "locked":
@@ -175,7 +178,9 @@ def test_figures_redraw_from_the_run_folder(turn, tmp_path):
     np.testing.assert_array_equal(again.logs["theta_obj"], run.logs["theta_obj"])
     plots.time_histories(again, tmp_path / "th.png")
     plots.fig5_trajectories(again, tmp_path / "fig5.png")
+    plots.joints(again, tmp_path / "joints.png")
     assert Image.open(tmp_path / "th.png").size == Image.open(out / "time_histories.png").size
+    assert Image.open(tmp_path / "joints.png").size == Image.open(out / "joints.png").size
 
 
 # ------------------------------------------------------------- layout
@@ -325,3 +330,116 @@ def test_sweep_histogram_bars_have_edges(monkeypatch):
                 assert bar.get_edgecolor()[:3] != bar.get_facecolor()[:3]
     finally:
         plots.plt.close(fig)
+
+
+# ------------------------------------------------- revolute arms, joints.png
+
+OWN_ARM = Path(plots.__file__).parents[1] / "scenario/examples/own_arm.yaml"
+
+
+@pytest.fixture(scope="module")
+def own_arm(tmp_path_factory):
+    """The shipped example of two arms of a user's URDF (links of 0.6 and
+    0.5 m, limits +-2.9 rad, +-3 rad/s, 200 N m), 1 s."""
+    out = tmp_path_factory.mktemp("own_arm")
+    return simulate(scenario=load_scenario(str(OWN_ARM), duration=1.0), out_dir=out), out
+
+
+def test_the_trajectory_figure_draws_revolute_links(own_arm):
+    """At each marked instant each revolute arm's base, joints and fingertip
+    are drawn where the plant's chain puts them at the logged q
+    (PlanarChain.joint_points, to 1e-12): the base at the weld, the last
+    point at the logged fingertip; the view holds the bases."""
+    run, _ = own_arm
+    L = run.logs
+    ks = plots.pose_indices(L["t"])
+    fig = plots.trajectories_figure(run)
+    try:
+        ax = fig.axes[0]
+        for i, base in ((0, (-0.4, 0.25)), (1, (0.7, 0.25))):
+            lines = [ln for ln in ax.get_lines() if ln.get_gid() == f"links{i}"]
+            assert len(lines) == len(ks)
+            chain = run.handles.plant_handles.kinematics[i]
+            for line, k in zip(lines, ks):
+                drawn = np.column_stack(line.get_data())
+                np.testing.assert_allclose(drawn, chain.joint_points(L[f"q{i}"][k]), rtol=0,
+                                           atol=1e-12)
+                np.testing.assert_allclose(drawn[0], base, atol=1e-12)
+                np.testing.assert_allclose(drawn[-1], L[f"x_ee{i}"][k], atol=1e-12)
+                assert abs(np.linalg.norm(drawn[1] - drawn[0]) - 0.6) < 1e-12
+            x0, x1 = ax.get_xlim()
+            assert x0 < base[0] < x1
+    finally:
+        plots.plt.close(fig)
+
+
+def _legend_texts(ax):
+    return [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_joints_figure_shows_q_qd_tau_against_the_files_limits(own_arm, tmp_path):
+    """joints.png of the URDF arms: q, qd and tau_act of each joint as
+    logged; the file's +-2.9 rad travel drawn (within the view), its 3
+    rad/s and 200 N m named in the legend with how far beyond the peak
+    they lie (the curves would flatten: measured peaks 0.39 rad/s and
+    20.1 N m); each title the closest approach to a limit, the log's own.
+    The figure drawn again from the run folder has the same panels."""
+    run, out = own_arm
+    L = run.logs
+    fig = plots.joints_figure(run)
+    try:
+        panels = _panels(fig)
+        assert set(panels) == {f"arm{i}_{k}" for i in (0, 1) for k in ("q", "qd", "tau")}
+        for i in (0, 1):
+            series = {"q": L[f"q{i}"], "qd": L[f"qd{i}"], "tau": L["tau"][:, 2 * i:2 * i + 2]}
+            for key, data in series.items():
+                ax = panels[f"arm{i}_{key}"]
+                curves = [ln for ln in ax.get_lines() if ln.get_label() in ("shoulder", "elbow")]
+                for j, line in enumerate(curves):
+                    np.testing.assert_array_equal(line.get_ydata(), data[:, j])
+            q = panels[f"arm{i}_q"]
+            dashed = sorted(ln.get_ydata()[0] for ln in q.get_lines() if ln.get_linestyle() == "--"
+                            and len(ln.get_ydata()))
+            assert dashed == [-2.9, 2.9]
+            assert "limit ±2.9 rad" in _legend_texts(q)
+            room = min(float(np.min(2.9 - np.abs(L[f"q{i}"]))), 5.8)
+            assert f"closest to a limit {room:.3g} rad" in q.get_title()
+            (qd_note,) = [t for t in _legend_texts(panels[f"arm{i}_qd"]) if "limit" in t]
+            assert qd_note.startswith("limit ±3 rad/s (off the view: ")
+            peak = float(np.max(np.abs(L[f"qd{i}"])))
+            assert 0.2 < peak < 0.5   # measured 0.39, 0.36 rad/s
+            assert f"{3.0 / peak:.3g}× the peak" in qd_note
+            (tau_note,) = [t for t in _legend_texts(panels[f"arm{i}_tau"]) if "limit" in t]
+            assert tau_note.startswith("limit ±200 N m (off the view: ")
+    finally:
+        plots.plt.close(fig)
+    again = plots.joints_figure(plots.load_run(out))
+    try:
+        for key, ax in _panels(again).items():
+            assert ax.get_title() == panels[key].get_title()
+            assert _legend_texts(ax) == _legend_texts(panels[key])
+    finally:
+        plots.plt.close(again)
+
+
+def test_joints_figure_of_the_papers_arms_and_a_scenario_effort_limit(tmp_path):
+    """Prismatic arms: the scenario's +-15 m travel named off the view,
+    no velocity limit; arm0.effort_limit = 80 N drawn on arm 0's tau
+    (within the view: the run's forces reach 71 N) and none on arm 1's."""
+    run = simulate(scenario=load_scenario("paper_ramp", ["arm0.effort_limit=80"], 0.2),
+                   out_dir=tmp_path)
+    fig = plots.joints_figure(run)
+    try:
+        panels = _panels(fig)
+        (note,) = [t for t in _legend_texts(panels["arm0_q"]) if "limit" in t]
+        assert note.startswith("limit ±15 m (off the view")
+        assert panels["arm0_qd"].get_title() == "q̇: no limit given"
+        tau0 = panels["arm0_tau"]
+        dashed = sorted(ln.get_ydata()[0] for ln in tau0.get_lines() if ln.get_linestyle() == "--"
+                        and len(ln.get_ydata()))
+        assert dashed == [-80.0, 80.0] and "limit ±80 N" in _legend_texts(tau0)
+        assert panels["arm1_tau"].get_title() == "τ_act: no limit given"
+        assert 60 < float(np.max(np.abs(run.logs["tau"][:, :2]))) < 80   # measured 71 N
+    finally:
+        plots.plt.close(fig)
+    assert (tmp_path / "joints.png").is_file()

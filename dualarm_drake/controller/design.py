@@ -24,6 +24,8 @@ from dualarm_drake.controller.arm_design import ArmDesign, arm_designs
 from dualarm_drake.controller.general_bounds import general_face_margin, general_u_tilde_bound
 from dualarm_drake.robot.description import ARMS
 from dualarm_drake.robot.grasp_pose import check_path, check_reach, path_points, rolling_radius
+from dualarm_drake.robot.joint_limits import JointLimits, arm_joint_limits
+from dualarm_drake.robot.planar_chain import _wrap
 from dualarm_drake.scenario.config import Scenario
 from dualarm_drake.scenario.validation import ScenarioError
 
@@ -96,6 +98,9 @@ class ControllerDesign:
             the paper's arm law (eq 31), else the augmented object's
             ("locked", or the orientation law's (kp_o, kv_o) for a box free
             to turn).
+        joint_limits: each arm's JointLimits (the scenario's, or its model
+            file's), which the distributor's effort rows and the checks
+            before the run read.
     """
 
     control_period: float
@@ -121,6 +126,7 @@ class ControllerDesign:
     tip_rolls: typing.Tuple[float, float] = (0.0, 0.0)
     tip_angles0: typing.Tuple[float, float] = (0.0, 0.0)
     postures: typing.Tuple[typing.Any, typing.Any] = (None, None)
+    joint_limits: typing.Tuple[JointLimits, ...] = ()
 
     @property
     def held_between_instants(self) -> bool:
@@ -169,12 +175,11 @@ def grasp_limits(scenario: Scenario, u_ub, arms=None) -> GraspLimits:
     arms = arm_designs(scenario) if arms is None else arms
     d = scenario.distributor
     efforts = None
-    if scenario.arm0.effort_limit is not None or scenario.arm1.effort_limit is not None:
-        # an arm without a limit: its effort rows unbounded (an infinite
+    joint_limits = [arm_joint_limits(scenario, name, a.kinematics) for name, a in zip(ARMS, arms)]
+    if any(e is not None for lim in joint_limits for e in lim.effort):
+        # a joint without a limit: its effort row unbounded (an infinite
         # bound, which every solver reads as no row)
-        e0 = math.inf if scenario.arm0.effort_limit is None else scenario.arm0.effort_limit
-        e1 = math.inf if scenario.arm1.effort_limit is None else scenario.arm1.effort_limit
-        efforts = [e0, e0, e1, e1]
+        efforts = [b for lim in joint_limits for b in lim.effort_row_bounds()]
     masses = tuple(a.task_mass for a in arms)
     linear = all(a.linear for a in arms)
     theta_ub = float(u_ub[2]) if scenario.object.rotation == "free" else 0.0
@@ -214,7 +219,19 @@ def static_hold(scenario: Scenario, qp: typing.Optional[EnergyQP] = None,
     arms = arm_designs(scenario) if arms is None else arms
     qp = make_energy_qp(scenario, arms=arms) if qp is None else qp
     f_d = np.array([0.0, scenario.model_object_mass() * scenario.plant.gravity])
-    return qp.solve(f_d, np.concatenate([a.g for a in arms]))
+    return _solve_hold(qp, f_d, np.concatenate([a.g for a in arms]))
+
+
+def _solve_hold(qp: EnergyQP, f_d, g, **kwargs) -> Distribution:
+    """qp.solve of a hold at rest, the solver's own failure (numbers it
+    cannot take, 1e308 N) refused in one line."""
+    try:
+        return qp.solve(f_d, g, **kwargs)
+    except RuntimeError as e:
+        raise ScenarioError(
+            "object.mass, contact.mu, distributor.min_normal_force, normal_margin, "
+            "tangential_margin and controller.u_tilde_ub: must give the static hold a split the "
+            f"load distributor's QP can solve ({str(e).splitlines()[0]})") from None
 
 
 def normal_forces(distribution: Distribution) -> typing.Tuple[float, float]:
@@ -241,16 +258,17 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement,
     check_path(s, kin)
     u_ub = u_tilde_ub(s, arms)
     limits = grasp_limits(s, u_ub, arms)
+    joint_limits = tuple(arm_joint_limits(s, name, k) for name, k in zip(ARMS, kin))
     static = static_hold(s, make_energy_qp(s, limits, arms), arms)
-    limited = [f"{name}.effort_limit = {getattr(s, name).effort_limit:g}" for name in ARMS
-               if getattr(s, name).effort_limit is not None]
+    limited = limits.effort_limits is not None
     if not static.feasible:
         # A grasp that cannot hold the box at rest is a setting, found
         # before the run: effort limits too low, or too little friction.
         if limited and static_hold(s, make_energy_qp(
                 s, dataclasses.replace(limits, effort_limits=None), arms), arms).feasible:
-            raise ScenarioError(f"{', '.join(limited)}: must let the arms hold the box at rest "
-                                "(no split of its weight meets the grasp's rows within them)")
+            g = np.concatenate([a.g for a in arms])
+            raise ScenarioError(effort_refusal(joint_limits, "at rest", *effort_need(
+                s, limits, arms, g, [a.J for a in arms])))
         key = "contact.controller_mu" if s.contact.controller_mu is not None else "contact.mu"
         raise ScenarioError(
             f"{key} = {s.controller_mu()!r}: must let friction hold the box at rest (no split of "
@@ -258,7 +276,8 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement,
             f"mu / {s.distributor.friction_safety_factor:g} and the grasp's margins at any "
             "squeeze)")
     if limited and not all(a.linear for a in arms):
-        check_efforts_along_path(s, limits, arms, limited)
+        check_efforts_along_path(s, limits, arms, joint_limits)
+    check_joint_speeds(s, arms, joint_limits)
     # A controller slower than the plant: the station holds its readings
     # and reads the actuation between the controller's instants.
     slower = abs(s.control_period() - s.plant.time_step) > 1e-12
@@ -283,15 +302,97 @@ def design_controller(scenario: Scenario, initial: InitialMeasurement,
         tip_rolls=tip_rolls(s, kin, tuple(box0 - tip for tip in tips0)),
         tip_angles0=tuple(0.0 if k.linear else float(k.tip_angle(x[:k.num_joints]))
                           for k, x in zip(kin, initial.arm_states)),
-        postures=tuple(postures(s, kin, initial.arm_states)))
+        postures=tuple(postures(s, kin, initial.arm_states)), joint_limits=joint_limits)
 
 
-def check_efforts_along_path(scenario: Scenario, limits, arms, limited) -> None:
+def effort_need(scenario: Scenario, limits, arms, g, jacobians, grasp=None):
+    """(j, k e_j): what the hold of the box's weight m^0 g needs of effort
+    limits e too low for it, the arms' joint forces tau_act = g_i + J_c,i^T
+    f_di: k > 1 the least common factor of every limit at which a split
+    meeting the grasp's rows exists (bisected, to 1e-6, between 1 and the
+    factor the split without effort rows takes), j the joint (of the four
+    effort rows) whose |tau_act| reaches k e_j there. ``jacobians``: each
+    arm's J_c (2 x 2); ``grasp``: energy_qp's, for a pose along the
+    path."""
+    bounds = np.asarray(limits.effort_limits, float)
+    f_d = np.array([0.0, scenario.model_object_mass() * scenario.plant.gravity])
+    flat = None if grasp is None else np.concatenate([np.ravel(J) for J in jacobians])
+
+    def hold(k):
+        scaled = None if k is None else [float(b) * k for b in bounds]
+        qp = make_energy_qp(scenario, dataclasses.replace(limits, effort_limits=scaled), arms)
+        return _solve_hold(qp, f_d, g, jacobians=flat, grasp=grasp)
+
+    def ratios(distribution):
+        f = np.asarray(distribution.f, float)
+        tau = np.asarray(g, float) + np.concatenate([np.asarray(J, float).T @ f[2 * i:2 * i + 2]
+                                                     for i, J in enumerate(jacobians)])
+        return np.abs(tau) / bounds
+
+    lo, hi = 1.0, max(1.0, float(np.max(ratios(hold(None)))))
+    while hi - lo > 1e-6 * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if hold(mid).feasible else (mid, hi)
+    j = int(np.argmax(ratios(hold(hi))))
+    return j, hi * float(bounds[j])
+
+
+def effort_refusal(joint_limits, where: str, j, need, at=None) -> str:
+    """The one line that refuses effort limits too low for a hold
+    (effort_need's j, need): the scenario's arm_i.effort_limit in the
+    form the other fields are refused in, or the model file's limit, by
+    its joint."""
+    name, lim = ARMS[j // 2], joint_limits[j // 2]
+    unit = "N" if lim.unit == "m" else "N m"
+    when = "" if at is None else f"at t = {at:.3f} s "
+    if lim.scenario_effort:
+        given = [other.effort_label(ARMS[i], 0) for i, other in enumerate(joint_limits)
+                 if other.scenario_effort]
+        return (f"{', '.join(given)}: must let the arms hold the box {where} ({when}no split of "
+                f"its weight meets the grasp's rows within them: {name} joint {j % 2 + 1} needs "
+                f"{need:.3g} {unit})")
+    return (f"{lim.effort_label(name, j % 2)}: too low to hold the box {where} ({when}no "
+            f"split of its weight meets the grasp's rows within the limits: the joint needs "
+            f"{need:.3g} {unit})")
+
+
+def check_joint_speeds(scenario: Scenario, arms, joint_limits) -> None:
+    """Arms whose model file gives their joints velocity limits (no plant
+    enforces them): the joint rates the reference path asks, the
+    configurations along it (ArmDesign.path_configurations at
+    path_points, PATH_SPACING apart) differenced in time, within them;
+    else ScenarioError naming the segment, the joint and the file (one
+    line). (The start's step to the first waypoint is the TIRT's, not the
+    path's, and is left out.)"""
+    points = path_points(scenario)
+    r = scenario.reference
+    for name, arm, lim in zip(ARMS, arms, joint_limits):
+        qs = arm.path_configurations
+        if arm.linear or not any(lim.velocity) or len(qs) != len(points):
+            continue
+        t_end = np.cumsum(r.segment_durations) + r.start_time
+        for k in range(2, len(points)):
+            dt = points[k][0] - points[k - 1][0]
+            if dt <= 0.0:
+                continue
+            for j, v in enumerate(lim.velocity):
+                rate = _wrap(float(qs[k][j] - qs[k - 1][j])) / dt
+                if v is not None and not v[0] <= rate <= v[1]:
+                    seg = int(np.searchsorted(t_end, points[k][0] - 1e-12))
+                    raise ScenarioError(
+                        f"reference.segment_durations[{seg}] = {r.segment_durations[seg]!r}: "
+                        f"must let {name}'s joints follow the path within their velocity "
+                        f"limits (at t = {points[k][0]:.3f} s joint '{lim.names[j]}' would "
+                        f"turn at {rate:.3g} rad/s, beyond [{v[0]:g}, {v[1]:g}] rad/s from "
+                        f"{lim.velocity_source})")
+
+
+def check_efforts_along_path(scenario: Scenario, limits, arms, joint_limits) -> None:
     """Arms whose J and g depend on q: the box held at rest at each of the
     path's sampled poses (ArmDesign.path_configurations), its weight split
     within the effort limits, where a split exists without them; else
-    ScenarioError naming the limits and the time along the path (one
-    line)."""
+    ScenarioError naming the limits, the time along the path and what the
+    hold needs there (effort_refusal, one line)."""
     qp = make_energy_qp(scenario, limits, arms)
     free = make_energy_qp(scenario, dataclasses.replace(limits, effort_limits=None), arms)
     f_d = np.array([0.0, scenario.model_object_mass() * scenario.plant.gravity])
@@ -307,9 +408,9 @@ def check_efforts_along_path(scenario: Scenario, limits, arms, limited) -> None:
         grasp = (-n[0], -n[1], n[0], n[1], theta)   # contacts at the faces' centres
         if not qp.solve(f_d, g, jacobians=J, grasp=grasp).feasible and free.solve(
                 f_d, g, jacobians=J, grasp=grasp).feasible:
-            raise ScenarioError(f"{', '.join(limited)}: must let the arms hold the box along the "
-                                f"path (at t = {t:.3f} s no split of its weight meets the grasp's "
-                                "rows within them)")
+            jacobians = [a.kinematics.contact_jacobian(q, theta) for a, q in zip(arms, qs)]
+            raise ScenarioError(effort_refusal(joint_limits, "along the path", *effort_need(
+                scenario, limits, arms, g, jacobians, grasp), at=t))
 
 
 def postures(scenario: Scenario, kinematics, arm_states):

@@ -3,7 +3,10 @@
      file: revolute_ramp's arm (links of 0.5 and 0.45 m, 1.5 and 1.0 kg,
      thin rods). scenario/shipped/revolute_urdf.yaml welds two of it to the
      world with ModelDirectives; the fingertip sphere's centre is the frame
-     of link "tip", at the end of link 2. The controller adds the sphere. -->
+     of link "tip", at the end of link 2. The controller adds the sphere.
+     Its joints' <limit> gives no effort: Drake reads that as unlimited
+     (an effort="..." would bound the plant's actuators and the load
+     distributor's joint forces alike). -->
 <robot name="planar_two_link">
   <link name="base"/>
   <link name="link1">
@@ -34,14 +37,14 @@
     <parent link="base"/>
     <child link="link1"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-3.1" upper="3.1" effort="1e9" velocity="100"/>
+    <limit lower="-3.1" upper="3.1" velocity="100"/>
   </joint>
   <joint name="elbow" type="revolute">
     <parent link="link1"/>
     <child link="link2"/>
     <origin xyz="0.5 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-3.1" upper="3.1" effort="1e9" velocity="100"/>
+    <limit lower="-3.1" upper="3.1" velocity="100"/>
   </joint>
   <joint name="tip_weld" type="fixed">
     <parent link="link2"/>

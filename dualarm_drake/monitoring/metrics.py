@@ -59,6 +59,7 @@ def collect_logs(handles, root_context) -> dict:
         "x_obj_est": raw["x_measured"][:, 0:2], "xd_obj_est": raw["x_measured"][:, 3:5],
         "theta_est": raw["x_measured"][:, 2],
         "q0": raw["arm0_state"][:, 0:n0], "q1": raw["arm1_state"][:, 0:n1],
+        "qd0": raw["arm0_state"][:, n0:2 * n0], "qd1": raw["arm1_state"][:, n1:2 * n1],
         "x_ee0": kin[0].fingertip(raw["arm0_state"][:, 0:n0].T).T,
         "x_ee1": kin[1].fingertip(raw["arm1_state"][:, 0:n1].T).T,
         "f_d": raw["f_d"], "m_d": raw["m_d"][:, 0], "f_d0": raw["f_d0"], "f_d1": raw["f_d1"],

@@ -2,7 +2,7 @@
 
 ``dualarm-sim animate RUN_DIR [--out FILE] [--fps N] [--speed X] [--quiet]``
 draws, from RUN_DIR/log.npz alone (its time series and the meta_ geometry keys of
-files.log_metadata), no Meshcat. Two panels: the whole workspace (the arms
+common.log_metadata), no Meshcat. Two panels: the whole workspace (the arms
 on their rails, the box, the paths of the reference x_ref and the TIRT x_t)
 and a close-up that follows the box, with the measured contact forces
 f_contact_i (the force arm i puts on the box) as arrows at the contact
@@ -44,6 +44,7 @@ from dualarm_drake.controller.laws.grasp_matrix import face_frames  # noqa: E402
 from dualarm_drake.report.common import META, atomic_path, box_corners  # noqa: E402
 from dualarm_drake.report.progress import Progress  # noqa: E402
 from dualarm_drake.robot.planar_chain import PlanarChain  # noqa: E402
+from dualarm_drake.scenario.cli_types import FPS, SPEED  # noqa: E402
 from dualarm_drake.scenario.config import ScenarioError  # noqa: E402
 
 #: Time series the drawing reads.
@@ -52,7 +53,8 @@ LOG_KEYS = ("t", "x_ref", "x_t", "x_obj", "q0", "q1", "x_ee0", "x_ee1", "f_conta
 #: and the arrows start at tip centre + r_i n_i): theta_obj rotates the box
 #: and its cones, p_contact_i places the arrows.
 OPTIONAL_KEYS = ("theta_obj", "p_contact0", "p_contact1",
-                 META + "arm_base", META + "base_angle", META + "link_lengths")
+                 META + "arm_base", META + "base_angle", META + "link_lengths",
+                 META + "link_offsets", META + "joint_signs")
 META_KEYS = tuple(META + k for k in ("arm_base_x", "link1_size", "fingertip_radius", "box_size", "mu"))
 #: Most frames one animation may have: PillowWriter holds every frame in
 #: memory (~1 MB each at 800 x 400), so this also guards against a tiny --speed.
@@ -159,7 +161,7 @@ def frame_times(t, fps: float, speed: float) -> np.ndarray:
 def progress_line(done: int, total: int, elapsed: float) -> str:
     """'[animate] frame 120/480 (25 %), 14 s, about 43 s left' (the
     commands' Progress line)."""
-    return Progress("animate", total, unit="frame").line(done, elapsed)
+    return Progress("animate", total, unit="frame", silent=True).line(done, elapsed)
 
 
 def force_scale(L) -> tuple:
@@ -372,7 +374,7 @@ def animate(run_dir, out=None, fps=20, speed=1.0, quiet=False) -> Path:
     writer = (animation.PillowWriter(fps=fps) if out.suffix.lower() == ".gif"
               else animation.FFMpegWriter(fps=fps))
     out.parent.mkdir(parents=True, exist_ok=True)
-    meter = Progress("animate", len(frames), every=PROGRESS_EVERY, unit="frame")
+    meter = Progress("animate", len(frames), every=PROGRESS_EVERY, unit="frame", silent=quiet)
     try:
         # Written beside `out` and renamed onto it: an earlier file there is
         # replaced whole, or kept whole if the drawing fails.
@@ -390,8 +392,8 @@ def animate(run_dir, out=None, fps=20, speed=1.0, quiet=False) -> Path:
 def add_arguments(p, _scenario_args=None):
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run's output folder (with log.npz)")
     p.add_argument("--out", type=Path, default=None, help="GIF or .mp4 file (default: RUN_DIR/animation.gif)")
-    p.add_argument("--fps", type=float, default=20.0, help="frames per second (default: %(default)s)")
-    p.add_argument("--speed", type=float, default=1.0,
+    p.add_argument("--fps", type=FPS, default=20.0, help="frames per second (default: %(default)s)")
+    p.add_argument("--speed", type=SPEED, default=1.0,
                    help="simulated seconds per wall-clock second (default: %(default)s)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 

@@ -14,19 +14,46 @@ import numpy as np  # noqa: E402
 from matplotlib import patches, ticker, transforms  # noqa: E402
 
 from dualarm_drake.controller.laws.grasp_matrix import face_components  # noqa: E402
-from dualarm_drake.report.common import META, box_corners, save_figure  # noqa: E402
+from dualarm_drake.report.animate import revolute_joints  # noqa: E402
+from dualarm_drake.report.common import META, box_corners, log_metadata, save_figure  # noqa: E402
+from dualarm_drake.robot.planar_chain import model_file_name  # noqa: E402
 from dualarm_drake.scenario.config import scenario_from_yaml  # noqa: E402
 
 
 def load_run(run_dir):
     """A run folder (log.npz, summary.json, scenario.yaml) as an object with
-    the .scenario, .logs and .summary the figures read, so that they can be
-    drawn again without simulating (the meta_ keys are left out of .logs)."""
+    the .scenario, .logs, .summary and .meta the figures read, so that they
+    can be drawn again without simulating (the meta_ keys, the geometry and
+    the joint limits, in .meta, not in .logs)."""
     run_dir = Path(run_dir)
     with np.load(run_dir / "log.npz") as f:
         logs = {k: f[k] for k in f.files if not k.startswith(META)}
+        meta = {k: f[k] for k in f.files if k.startswith(META)}
     return types.SimpleNamespace(scenario=scenario_from_yaml((run_dir / "scenario.yaml").read_text()),
-                                 logs=logs, summary=json.loads((run_dir / "summary.json").read_text()))
+                                 logs=logs, summary=json.loads((run_dir / "summary.json").read_text()),
+                                 meta=meta)
+
+
+def run_meta(run) -> dict:
+    """The run's meta_ keys (common.log_metadata: the arms' geometry and
+    joint limits): a loaded run's own, else made from its design; {} for a
+    run that has neither (made-up logs)."""
+    if getattr(run, "meta", None) is not None:
+        return run.meta
+    handles = getattr(run, "handles", None)
+    if handles is None:
+        return {}
+    return log_metadata(run.scenario, handles.design)
+
+
+def revolute_links(run, meta, k):
+    """Each revolute arm's base, joints and fingertip at sample k,
+    (n + 1) x 2 (animate.revolute_joints: PlanarChain.joint_points at the
+    logged q), or () for the paper's prismatic arms."""
+    if META + "link_lengths" not in meta:
+        return ()
+    L = {**run.logs, **meta}
+    return tuple(revolute_joints(L, i, k) for i in (0, 1))
 
 
 #: Instants at which the trajectory figure draws the box and the fingertips
@@ -91,6 +118,48 @@ def inset_corner(points, footprint=INSET_FOOTPRINT):
                           & (points[:, 1] >= y0) & (points[:, 1] <= y0 + h)))
 
     return min(INSET_CORNERS, key=count)
+
+
+def _stretched(xlim, ylim, corner, d):
+    """The view (xlim, ylim) grown by d towards ``corner`` on both axes
+    (a square view stays square)."""
+    (x0, x1), (y0, y1) = xlim, ylim
+    vertical, horizontal = corner.split()
+    return (((x0, x1 + d) if horizontal == "right" else (x0 - d, x1)),
+            ((y0, y1 + d) if vertical == "upper" else (y0 - d, y1)))
+
+
+def clear_corner(points, xlim, ylim, footprint=INSET_FOOTPRINT):
+    """(corner, (xlim, ylim)): the inset's corner and the view that leaves
+    its footprint clear of every drawn point (``points``, (n, 2), data
+    coordinates): inset_corner's where one is clear already, else the
+    corner that the least growth of the view towards it clears (the links
+    of revolute arms fan out over every corner), bisected to 0.1 % of the
+    view."""
+    points = np.asarray(points, float).reshape(-1, 2)
+    points = points[np.all(np.isfinite(points), axis=1)]
+
+    def held(corner, d):
+        (x0, x1), (y0, y1) = _stretched(xlim, ylim, corner, d)
+        frac = (points - [x0, y0]) / [x1 - x0, y1 - y0]
+        bx, by, w, h = _corner_bounds(corner, footprint)
+        return int(np.sum((frac[:, 0] >= bx) & (frac[:, 0] <= bx + w)
+                          & (frac[:, 1] >= by) & (frac[:, 1] <= by + h)))
+
+    span = max(xlim[1] - xlim[0], ylim[1] - ylim[0])
+    first = inset_corner((points - [xlim[0], ylim[0]]) / [xlim[1] - xlim[0], ylim[1] - ylim[0]],
+                         footprint)
+    if held(first, 0.0) == 0:
+        return first, (tuple(xlim), tuple(ylim))
+    growth = {}
+    for corner in INSET_CORNERS:
+        lo, hi = 0.0, 1.01 * span * footprint / (1.0 - footprint)   # (hi clears it)
+        while hi - lo > 1e-3 * span:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if held(corner, mid) == 0 else (mid, hi)
+        growth[corner] = hi
+    corner = min(INSET_CORNERS, key=lambda c: growth[c])
+    return corner, _stretched(xlim, ylim, corner, growth[corner])
 
 
 def _densify(path, step):
@@ -186,9 +255,22 @@ def trajectories_figure(run):
           and np.isfinite(L["theta_obj"][k])]
     for n, k in enumerate(ks):
         _draw_pose(ax, L, k, size, radii, label=n == 0)
+    meta = run_meta(run)
+    links = [revolute_links(run, meta, k) for k in ks
+             if np.all(np.isfinite(L["q0"][k])) and np.all(np.isfinite(L["q1"][k]))] \
+        if "q0" in L else []
+    for n, arms in enumerate(links):
+        for i, points in enumerate(arms):
+            ax.plot(points[:, 0], points[:, 1], "-", color=ARM_COLORS[i], lw=2.5, alpha=0.45,
+                    solid_capstyle="round", zorder=2, gid=f"links{i}",
+                    label=f"arm {i} links at the marked instants" if n == 0 else None)
+            ax.plot(points[:-1, 0], points[:-1, 1], "o", color=ARM_COLORS[i], mec="k", mew=0.5,
+                    ms=4, alpha=0.8, zorder=2.5)
     # The view holds what the run reached (a short or stopped run covers
-    # part of the path; the rest of the reference line leaves the view).
-    pts = np.vstack([L["x_ee0"], L["x_ee1"], L["x_obj"], L["x_ref"]])
+    # part of the path; the rest of the reference line leaves the view),
+    # and the arms' links where they are drawn.
+    pts = np.vstack([L["x_ee0"], L["x_ee1"], L["x_obj"], L["x_ref"]]
+                    + [p for arms in links for p in arms])
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     if len(pts):  # a square view, to scale
         lo, hi = pts.min(axis=0), pts.max(axis=0)
@@ -221,9 +303,12 @@ def trajectories_figure(run):
     if ks:
         (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
         drawn = [_densify(wp, 0.005 * (x1 - x0))] + [L[key] for key in ("x_ee0", "x_ee1", "x_obj")]
+        drawn += [_densify(p, 0.005 * (x1 - x0)) for arms in links for p in arms]
         drawn += [box_corners(L["x_obj"][k], size, L["theta_obj"][k]) for k in ks]
-        points = (np.vstack(drawn) - [x0, y0]) / [x1 - x0, y1 - y0]
-        inset = _place_inset(ax, renderer, inset_corner(points), L, ks[-1], size, radii)
+        corner, (xlim, ylim) = clear_corner(np.vstack(drawn), (x0, x1), (y0, y1))
+        ax.set(xlim=xlim, ylim=ylim)
+        ax.apply_aspect()
+        inset = _place_inset(ax, renderer, corner, L, ks[-1], size, radii)
         avoid.append(inset.get_tightbbox(renderer))
     _label_instants(ax, renderer, L, ks, 0.6 * size.max(), avoid)
     return fig
@@ -513,3 +598,134 @@ def _clear_twin_axes(fig):
 def time_histories(run, path):
     """time_histories_figure(run), saved to path."""
     save_figure(time_histories_figure(run), path)
+
+
+#: How far beyond the data a limit may lie and still be drawn in the view,
+#: as a multiple of the data's largest magnitude (or spread): a farther
+#: one (a URDF's 100 rad/s beside 0.5 rad/s) would flatten the curves, and
+#: is named in the legend with its distance instead.
+LIMIT_VIEW = 3.0
+#: The joints figure's rows: (log key, quantity, prismatic unit, revolute
+#: unit, meta key of the limits).
+JOINT_ROWS = (("q", "q", "m", "rad", "position_limits"),
+              ("qd", "q̇", "m/s", "rad/s", "velocity_limits"),
+              ("tau", "τ_act", "N", "N m", "effort_limits"))
+
+
+def joint_series(run, i):
+    """Arm i's logged q, qd and tau_act (samples x joints), by JOINT_ROWS'
+    keys."""
+    L = run.logs
+    n0 = L["q0"].shape[1]
+    n = L[f"q{i}"].shape[1]
+    tau = L["tau"][:, :n0] if i == 0 else L["tau"][:, n0:n0 + n]
+    return {"q": L[f"q{i}"], "qd": L[f"qd{i}"], "tau": tau}
+
+
+def joint_limit_lines(meta, i, key, n):
+    """Arm i's limits of JOINT_ROWS' ``key`` per joint, (lower, upper) with
+    None for a side without one (meta_*_limits{i}); all None when the log
+    has none."""
+    values = meta.get(f"{META}{key}{i}")
+    if values is None:
+        return [(None, None)] * n
+    values = np.asarray(values, float)
+    if values.ndim == 1:   # an effort limit: |tau| <= e
+        values = np.column_stack([-values, values])
+    return [tuple(None if not np.isfinite(v) else float(v) for v in row) for row in values]
+
+
+def _limit_text(a, b, unit):
+    """'±3 rad/s', '[-2.9, 2.5] rad', '<= 3 rad/s' of a (lower, upper)
+    pair (None: no limit on that side)."""
+    if a is not None and b is not None:
+        return f"±{b:g} {unit}" if a == -b else f"[{a:g}, {b:g}] {unit}"
+    return f">= {a:g} {unit}" if b is None else f"<= {b:g} {unit}"
+
+
+def _panel_joint(ax, t, data, limits, names, unit, quantity):
+    """One arm's one quantity for every joint (colour C_j) and its limits
+    (dashed: black when every joint has the same, else the joint's
+    colour), drawn where they lie within LIMIT_VIEW of the curves' scale
+    (their largest magnitude or spread), else named in the legend with how
+    far beyond the peak they are; the closest approach to a limit (its
+    headroom, negative beyond it) in the title."""
+    finite = data[np.isfinite(data)]
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 0.0)
+    peak = max(abs(lo), abs(hi), 1e-12)
+    scale = max(peak, hi - lo)
+    view = [lo, hi]
+    closest = None
+    for j, name in enumerate(names):
+        ax.plot(t, data[:, j], color=f"C{j}", lw=1.3, label=name)
+        column = data[:, j][np.isfinite(data[:, j])]
+        a, b = limits[j]
+        for room in ([float(np.min(column - a))] if a is not None and column.size else []) + \
+                ([float(np.min(b - column))] if b is not None and column.size else []):
+            if closest is None or room < closest[0]:
+                closest = (room, name)
+    groups = {}
+    for j, pair in enumerate(limits):
+        if pair != (None, None):
+            groups.setdefault(pair, []).append(j)
+    shared = len(groups) == 1 and len(next(iter(groups.values()))) == len(names)
+    for (a, b), joints in groups.items():
+        colour = "k" if shared else f"C{joints[0]}"
+        who = "limit" if shared else ", ".join(names[j] for j in joints) + " limit"
+        inside = [v for v in (a, b) if v is not None and abs(v) <= LIMIT_VIEW * scale]
+        for v in inside:
+            ax.axhline(v, color=colour, ls="--", lw=1.0)
+        view += inside
+        far = [v for v in (a, b) if v is not None and v not in inside]
+        note = (f" (off the view: {max(abs(v) for v in far) / peak:.3g}× the peak)" if far
+                else "")
+        ax.plot([], [], color=colour, ls="--", lw=1.0,
+                label=f"{who} {_limit_text(a, b, unit)}{note}")
+    pad = 0.08 * max(max(view) - min(view), 1e-9)
+    ax.set_ylim(min(view) - pad, max(view) + pad)
+    ax.set_ylabel(f"{quantity} [{unit}]")
+    if closest is None:
+        ax.set_title(f"{quantity}: no limit given", fontsize=9)
+    else:
+        ax.set_title(f"{quantity}: closest to a limit {closest[0]:.3g} {unit} ({closest[1]})"
+                     + ("; BEYOND it" if closest[0] < 0 else ""), fontsize=9)
+    _legend(ax, fontsize=7)
+
+
+def joints_figure(run):
+    """Every joint of each arm (a column each) against time: q, qd and
+    tau_act (the commanded actuation, the load distributor's tau' + J_c^T
+    f_d), each with its limits (design.joint_limits, meta_*_limits: the
+    scenario's joint_lower/upper and effort_limit, or the model file's
+    travel, velocity and effort limits) where one exists (joint_limit_lines,
+    _panel_joint). The figure to look at first on a revolute arm or an arm
+    of the user's file. Returns the figure (the caller saves or closes
+    it)."""
+    meta, L, sc = run_meta(run), run.logs, run.scenario
+    fig, axes = plt.subplots(len(JOINT_ROWS), 2, figsize=(17.0, 9.0), sharex=True,
+                             squeeze=False)
+    for i in (0, 1):
+        series = joint_series(run, i)
+        a = getattr(sc, f"arm{i}")
+        n = series["q"].shape[1]
+        names = [str(v) for v in meta.get(f"{META}joint_names{i}", [f"joint {j + 1}"
+                                                                    for j in range(n)])]
+        for row, (key, quantity, unit_p, unit_r, limit_key) in enumerate(JOINT_ROWS):
+            ax = axes[row, i]
+            unit = unit_p if a.kind == "prismatic" else unit_r
+            _panel_joint(ax, L["t"], np.asarray(series[key], float),
+                         joint_limit_lines(meta, i, limit_key, n), names, unit, quantity)
+            ax.grid(True, alpha=0.3)
+            ax.set_gid(f"arm{i}_{key}")   # names the panel (tests find it by this)
+        source = f", {model_file_name(a)}" if a.directives else ""
+        axes[0, i].annotate(f"arm {i} ({a.kind}{source})", (0.5, 1.22), xycoords="axes fraction",
+                            ha="center", fontsize=10, weight="bold")
+        axes[-1, i].set_xlabel("t [s]")
+    fig.suptitle(f"{sc.name}: joints against their limits (dashed)")
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.97))
+    return fig
+
+
+def joints(run, path):
+    """joints_figure(run), saved to path."""
+    save_figure(joints_figure(run), path)

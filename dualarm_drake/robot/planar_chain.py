@@ -51,6 +51,13 @@ class PlanarChain:
         signs: s_k, +1 for a joint about +z, -1 about -z; None: all +1.
         limits: each joint's (lower, upper) travel [rad] when the model
             file gives them; None: the arm's config (joint_lower/upper).
+        velocity_limits: each joint's (lower, upper) rate [rad/s] as the
+            model file gives them (+-inf where it gives none); None: an
+            arm not from a file.
+        effort_limits: each joint's actuator effort limit [N m] as the
+            model file gives it (inf where it gives none); None likewise.
+        joint_names: the file's joint names, in q's order; None likewise.
+        model_file: the file's name, for messages; None likewise.
     """
 
     base: tuple
@@ -62,6 +69,10 @@ class PlanarChain:
     offsets: typing.Optional[tuple] = None
     signs: typing.Optional[tuple] = None
     limits: typing.Optional[tuple] = None
+    velocity_limits: typing.Optional[tuple] = None
+    effort_limits: typing.Optional[tuple] = None
+    joint_names: typing.Optional[tuple] = None
+    model_file: typing.Optional[str] = None
 
     linear = False
 
@@ -250,11 +261,9 @@ def arm_kinematics(scenario, name, model):
             raise ScenarioError(f"{name}: must be an arm of prismatic joints ({e})") from None
     elbow, side = 1.0 if a.elbow == "up" else -1.0, 1.0 if name == "arm0" else -1.0
     if a.directives:
-        chain = chain_from_model(model, elbow=elbow, radius=float(a.fingertip_radius), side=side)
-        if chain.num_joints == 3 and a.effort_limit is not None:
-            raise ScenarioError(f"{name}.effort_limit = {a.effort_limit!r}: must be null for an "
-                                "arm of 3 joints (the distributor's effort rows are built for "
-                                "2 joints an arm)")
+        chain = chain_from_model(model, elbow=elbow, radius=float(a.fingertip_radius), side=side,
+                                 model_file=model_file_name(a))
+        check_file_efforts(name, a, chain)
     else:
         chain = PlanarChain(base=tuple(float(v) for v in a.base_position),
                             angle=float(a.base_angle),
@@ -271,15 +280,48 @@ def arm_kinematics(scenario, name, model):
     return chain
 
 
-def chain_from_model(model, *, elbow=1.0, radius=0.0, side=1.0) -> PlanarChain:
+def model_file_name(arm) -> str:
+    """The name of the model file an arm's directives add (config.ArmConfig
+    .directives' add_model), for messages."""
+    (url,) = [d.add_model.file for d in arm.directives if d.add_model]
+    return url.rstrip("/").rsplit("/", 1)[-1]
+
+
+def check_file_efforts(name, arm, chain) -> None:
+    """The effort limits of an arm from a model file come from one place:
+    arm_i.effort_limit must be null where the file gives any (as
+    joint_lower/upper must be left where the file gives the travel), and
+    an arm of 3 joints takes none (the distributor's effort rows are built
+    for 2 joints an arm), neither from the scenario nor from the file.
+    ScenarioError, one line, naming the file's joint."""
+    given = [(j, e) for j, e in zip(chain.joint_names, chain.effort_limits) if math.isfinite(e)]
+    where = (f"effort limit {given[0][1]:g} N m from {chain.model_file} joint '{given[0][0]}'"
+             if given else "")
+    if chain.num_joints == 3:
+        if arm.effort_limit is not None:
+            raise ScenarioError(f"{name}.effort_limit = {arm.effort_limit!r}: must be null for an "
+                                "arm of 3 joints (the distributor's effort rows are built for "
+                                "2 joints an arm)")
+        if given:
+            raise ScenarioError(f"{name}: {where}: must be absent for an arm of 3 joints (the "
+                                "distributor's effort rows are built for 2 joints an arm; a URDF "
+                                "<limit> without effort, an SDF without <effort>, is unlimited)")
+    if given and arm.effort_limit is not None:
+        raise ScenarioError(f"{name}.effort_limit = {arm.effort_limit!r}: must be null for an arm "
+                            f"whose model file gives its effort limits ({where}; change the "
+                            "file's to change them)")
+
+
+def chain_from_model(model, *, elbow=1.0, radius=0.0, side=1.0, model_file=None) -> PlanarChain:
     """The PlanarChain of an arm of the user's model file (an ArmModel of
     2 or 3 revolute joints about +-z, config.ArmConfig.directives), read
     at q = 0: b the first joint's axis, L_k the distances between
     successive joint axes and the fingertip, phi_0 + o_k the directions
-    between them, s_k each axis's sign along z, the joints' limits. A
-    joint of another type, an axis off z, or a link of no length is
-    refused (ScenarioError, one line); arm_kinematics then checks the
-    chain against the model at its probe configurations."""
+    between them, s_k each axis's sign along z, the joints' position and
+    velocity limits, names and actuators' effort limits (Drake's inf where
+    the file gives none). A joint of another type, an axis off z, or a
+    link of no length is refused (ScenarioError, one line); arm_kinematics
+    then checks the chain against the model at its probe configurations."""
     name, plant = model.name, model.plant
     if model.num_joints not in (2, 3):
         raise ScenarioError(f"{name}.directives: the arm must have 2 or 3 joints (its model "
@@ -317,8 +359,15 @@ def chain_from_model(model, *, elbow=1.0, radius=0.0, side=1.0) -> PlanarChain:
         angles.append(float(math.atan2(d[1], d[0])))
     lower = plant.GetPositionLowerLimits()[[j.position_start() for j in joints]]
     upper = plant.GetPositionUpperLimits()[[j.position_start() for j in joints]]
+    efforts = {plant.get_joint_actuator(k).joint().index(): plant.get_joint_actuator(k)
+               .effort_limit() for k in plant.GetJointActuatorIndices(model.instance)}
     return PlanarChain(base=(float(points[0][0]), float(points[0][1])), angle=angles[0],
                        lengths=tuple(lengths), elbow=elbow, radius=radius, side=side,
                        offsets=tuple(_wrap(a - angles[0]) for a in angles),
                        signs=tuple(signs),
-                       limits=tuple((float(lo), float(hi)) for lo, hi in zip(lower, upper)))
+                       limits=tuple((float(lo), float(hi)) for lo, hi in zip(lower, upper)),
+                       velocity_limits=tuple((float(j.velocity_lower_limits()[0]),
+                                              float(j.velocity_upper_limits()[0]))
+                                             for j in joints),
+                       effort_limits=tuple(float(efforts[j.index()]) for j in joints),
+                       joint_names=tuple(j.name() for j in joints), model_file=model_file)

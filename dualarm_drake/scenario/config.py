@@ -17,6 +17,8 @@ the value and the allowed range.
 import copy
 import dataclasses
 import functools
+import os
+import re
 import typing
 import warnings
 from dataclasses import dataclass, field
@@ -90,10 +92,16 @@ class ArmConfig:
     # (package dualarm_drake is this package) or a file:// path. Its
     # joints (2 or 3, revolute about z, each actuated) must move
     # fingertip_frame in the x-y plane at z = 0; a sphere of
-    # fingertip_radius with the scenario's contact is added there. The
-    # file gives the masses, joint limits and damping: link_lengths,
-    # link_masses, link_inertias and base_position stay null. Empty: the
-    # arm is built from those fields.
+    # fingertip_radius with the scenario's contact is added there. A
+    # relative file: path (file:arm.urdf, file://arm.urdf, file:../m/a.sdf)
+    # is read from the scenario file's folder (from the current folder for
+    # a --set), and becomes the absolute file:///... Drake reads. The
+    # file gives the masses, damping and every joint limit (travel,
+    # velocity, effort: its actuators' effort limits bound the load
+    # distributor's rows as effort_limit would): link_lengths,
+    # link_masses, link_inertias and base_position stay null, and
+    # effort_limit too where the file gives any. Empty: the arm is built
+    # from those fields.
     directives: typing.List[ModelDirective] = field(default_factory=list)
     # revolute with directives: the frame of the model at the fingertip
     # sphere's centre ("tip", in the add_model's instance).
@@ -138,8 +146,10 @@ class ArmConfig:
     # that the fingertip touches the box pressing the distributor's initial
     # squeeze. Given, they must put the fingertip on the box's face.
     initial_joint_positions: typing.Optional[list[float]] = None
-    # Largest joint force an actuator can give [N]; null means unlimited.
-    # When set, the load distributor adds |tau_act| <= limit rows to its QP.
+    # Largest joint force an actuator can give [N, N m for revolute];
+    # null means unlimited (or, for an arm given by directives, the model
+    # file's effort limits). When set, the load distributor adds |tau_act|
+    # <= limit rows to its QP.
     effort_limit: typing.Optional[float] = None
 
 
@@ -534,7 +544,7 @@ def _loads(text: str, section, key: str, hint) -> bool:
         yaml_load_typed(schema=probe, data=text, child_name=section,
                         allow_yaml_with_no_schema=True)
         return True
-    except (RuntimeError, ValueError, TypeError, AssertionError):
+    except (RuntimeError, ValueError, TypeError, AssertionError, OverflowError):
         return False
 
 
@@ -597,7 +607,8 @@ def _merge(defaults: Scenario, text: str, origin: str, where=True) -> Scenario:
         mark = getattr(e, "problem_mark", None) if where else None
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise ScenarioError(f"{origin}: not valid YAML: {getattr(e, 'problem', None) or e}{at}") from None
-    except (RuntimeError, ValueError, TypeError, AssertionError, AttributeError) as e:
+    except (RuntimeError, ValueError, TypeError, AssertionError, AttributeError,
+            OverflowError) as e:   # (an integer too large for a float: 10**400 written out)
         error = e
     document = yaml_load(data=text)
     if document is None:  # only comments
@@ -606,27 +617,167 @@ def _merge(defaults: Scenario, text: str, origin: str, where=True) -> Scenario:
     raise ScenarioError(f"{origin}: {bad or error}")
 
 
-def _override_document(item: str) -> str:
+#: One dotted part of a --set KEY: a name and its list indices ("waypoints[1]").
+_KEY_PART = re.compile(r"([^.\[\]]+)((?:\[[^\]]*\])*)")
+
+
+def _key_parts(item: str, key: str):
+    """[(name, [index, ...]), ...] of a --set KEY ("arm0.directives[1].add_weld"),
+    or ScenarioError naming what is malformed."""
+    out = []
+    for part in key.split("."):
+        m = _KEY_PART.fullmatch(part)
+        if not part or not m:
+            raise ScenarioError(f"--set '{item}': empty name in '{key}'" if not part else
+                                f"--set '{item}': '{part}' is not a name with list indices "
+                                "(e.g. waypoints[1])")
+        indices = re.findall(r"\[([^\]]*)\]", m.group(2))
+        for i in indices:
+            if not i.isdigit():
+                raise ScenarioError(f"--set '{item}': index [{i}] in '{key}': must be a whole "
+                                    "number >= 0 (the entry's place in the list, from 0)")
+        out.append((m.group(1), [int(i) for i in indices]))
+    return out
+
+
+def _override_document(item: str, current: typing.Optional[Scenario] = None) -> str:
     """The YAML document of one ``--set KEY=VALUE``: the dotted KEY as nested
     mappings, VALUE as YAML text ("3", "[0.3, -0.2]", "null", "{mass: 3}").
     For a string field VALUE is the string itself, quoted unless it already
-    is, so that off stays the word (YAML reads a bare off as false)."""
+    is, so that off stays the word (YAML reads a bare off as false). A KEY
+    that indexes a list (reference.waypoints[1], arm0.directives[1].add_weld.
+    X_PC.translation) sets that entry, or a field in it, of ``current``'s
+    list, and the document carries the whole list (a YAML list is replaced
+    whole); an index past the list's end is refused, naming its length."""
     if "=" not in item:
         raise ScenarioError(f"--set '{item}': expected KEY=VALUE, e.g. object.mass=3")
     key, value = item.split("=", 1)
-    parts = key.strip().split(".")
-    if not all(parts):
-        raise ScenarioError(f"--set '{item}': empty name in '{key}'")
-    value = value.strip()
-    hint = _field_hint(key.strip(), f"--set {item}: ")
+    key, value = key.strip(), value.strip()
+    parts = _key_parts(item, key)
+    if any(indices for _, indices in parts):
+        return _list_entry_document(item, key, parts, value, current or Scenario())
+    hint = _field_hint(key, f"--set {item}: ")
     if hint is str and value in ("null", "~", ""):
-        raise ScenarioError(f"--set {item}: {key.strip()} = null: must be a string (the field "
+        raise ScenarioError(f"--set {item}: {key} = null: must be a string (the field "
                             "has no null; quote the word 'null' for the string)")
     if _without_optional(hint) is str \
             and value[:1] not in ("'", '"'):
         value = "'" + value.replace("'", "''") + "'"
-    lines = [f"{'  ' * i}{p}:" for i, p in enumerate(parts)]
+    lines = [f"{'  ' * i}{p}:" for i, (p, _) in enumerate(parts)]
     return "\n".join(lines) + f" {value}\n"
+
+
+def _list_entry_document(item, key, parts, value, current) -> str:
+    """_override_document of a KEY through a list index: the list (the
+    first indexed part, a field of the schema) read off ``current`` as YAML
+    nodes (Drake's tags, e.g. !Rpy, kept), the node at the rest of KEY
+    replaced by VALUE's (a mapping key it names added where missing), and
+    the list written back under its dotted path."""
+    origin = f"--set {item}: "
+    k = next(n for n, (_, indices) in enumerate(parts) if indices)
+    field_path = ".".join(name for name, _ in parts[:k + 1])
+    hint = _field_hint(field_path, origin)
+    value_now = functools.reduce(getattr, field_path.split("."), current)
+    if not isinstance(value_now, list):
+        raise ScenarioError(f"{origin}{field_path} = {value_now!r} is not a list: "
+                            f"{field_path}[...] indexes nothing")
+    root = yaml.compose(yaml.dump(value_now, Dumper=_Dumper, default_flow_style=None))
+    steps = list(parts[k][1]) + [s for name, indices in parts[k + 1:] for s in [name] + indices]
+    node, where = root, field_path
+    for n, step in enumerate(steps):
+        last = n == len(steps) - 1
+        if isinstance(step, int):
+            if not isinstance(node, yaml.SequenceNode):
+                raise ScenarioError(f"{origin}{where} is not a list: {where}[{step}] indexes "
+                                    "nothing")
+            if step >= len(node.value):
+                raise ScenarioError(f"{origin}index {step} is out of range: {where} has "
+                                    f"{len(node.value)} entr{'y' if len(node.value) == 1 else 'ies'}"
+                                    f" (indices 0 to {len(node.value) - 1})")
+            child = node.value[step]
+            where = f"{where}[{step}]"
+            put = lambda new, node=node, step=step: node.value.__setitem__(step, new)  # noqa: E731
+        else:
+            if not isinstance(node, yaml.MappingNode):
+                raise ScenarioError(f"{origin}unknown key '{where}.{step}': '{where}' is a value, "
+                                    "not a section")
+            found = [pair for pair in node.value if pair[0].value == step]
+            if not found:
+                pair = (yaml.ScalarNode("tag:yaml.org,2002:str", step),
+                        yaml.MappingNode("tag:yaml.org,2002:map", []))
+                node.value.append(pair)
+                found = [pair]
+            index = node.value.index(found[0])
+            child = found[0][1]
+            where = f"{where}.{step}"
+            put = lambda new, node=node, index=index: node.value.__setitem__(   # noqa: E731
+                index, (node.value[index][0], new))
+        if last:
+            put(_value_node(item, value, _entry_hint(hint, steps)))
+        node = child
+    text = yaml.serialize(root)
+    lines = [f"{'  ' * i}{name}:" for i, (name, _) in enumerate(parts[:k + 1])]
+    body = "\n".join("  " * (k + 1) + line for line in text.splitlines())
+    return "\n".join(lines) + "\n" + body + "\n"
+
+
+def _entry_hint(hint, steps):
+    """The schema's type at ``steps`` (list indices and field names) below
+    a list field's ``hint``; None where the schema does not say (a Drake
+    directive's fields)."""
+    for step in steps:
+        hint = _without_optional(hint)
+        if isinstance(step, int) and typing.get_origin(hint) is list:
+            hint = typing.get_args(hint)[0]
+        elif dataclasses.is_dataclass(hint) and step in typing.get_type_hints(hint):
+            hint = typing.get_type_hints(hint)[step]
+        else:
+            return None
+    return hint
+
+
+def _value_node(item, value, hint):
+    """VALUE of a --set as a YAML node (a string field's quoted as
+    _override_document quotes it)."""
+    if _without_optional(hint) is str and value[:1] not in ("'", '"'):
+        value = "'" + value.replace("'", "''") + "'"
+    try:
+        node = yaml.compose(value if value else "null")
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"--set {item}: not valid YAML: {getattr(e, 'problem', None) or e}") \
+            from None
+    return node if node is not None else yaml.ScalarNode("tag:yaml.org,2002:null", "null")
+
+
+def _file_path(url: str):
+    """The path of a file: URL that Drake's PackageMap does not read (a
+    relative one: file:arm.urdf, file://arm.urdf, file:./m/arm.sdf; or
+    file:/abs/arm.urdf), or None for the URLs it reads (file:///abs...,
+    file://localhost/abs..., package://...)."""
+    if not isinstance(url, str) or not url.startswith("file:") \
+            or url.startswith(("file:///", "file://localhost/")):
+        return None
+    rest = url[len("file://"):] if url.startswith("file://") else url[len("file:"):]
+    return rest or None
+
+
+def resolve_model_files(scenario: Scenario, base: Path, origin: str) -> None:
+    """Rewrites, in place, each arm's add_model file given by a relative
+    file: path (_file_path) as the absolute file:///... URL Drake reads,
+    the path read from the folder ``base`` (``origin`` says which, for
+    messages); a path to no file is refused in one line."""
+    for name in ("arm0", "arm1"):
+        for k, directive in enumerate(getattr(scenario, name).directives):
+            model = directive.add_model
+            path = _file_path(model.file) if model is not None else None
+            if path is None:
+                continue
+            target = os.path.normpath(os.path.join(os.fspath(base), path))
+            if not os.path.isfile(target):
+                raise ScenarioError(f"{name}.directives[{k}].add_model.file = {model.file!r}: "
+                                    f"must name an existing file (a relative path is read from "
+                                    f"{origin}: {target} is not a file)")
+            model.file = "file://" + target
 
 
 def load_scenario(name_or_file: str = "paper_ramp",
@@ -637,8 +788,12 @@ def load_scenario(name_or_file: str = "paper_ramp",
     scenario by yaml_load_typed) and ``duration``, then validates."""
     path = _resolve(name_or_file)
     scenario = _merge(Scenario(), path.read_text(), f"scenario '{path.name}'")
+    folder = path.resolve().parent
+    resolve_model_files(scenario, folder, f"the scenario file's folder {folder}")
     for item in overrides:
-        scenario = _merge(scenario, _override_document(item), f"--set {item}", where=False)
+        scenario = _merge(scenario, _override_document(item, scenario), f"--set {item}",
+                          where=False)
+        resolve_model_files(scenario, Path.cwd(), f"the current folder {Path.cwd()} (--set)")
     if duration is not None:
         scenario.duration = duration
     validate_scenario(scenario)
@@ -647,8 +802,12 @@ def load_scenario(name_or_file: str = "paper_ramp",
     return scenario
 
 
-def scenario_from_yaml(text: str) -> Scenario:
+def scenario_from_yaml(text: str, base: typing.Optional[Path] = None) -> Scenario:
+    """The validated scenario of a YAML document (a relative file: path in
+    it read from ``base``, the current folder by default)."""
     scenario = _merge(Scenario(), text, "scenario")
+    base = Path.cwd() if base is None else Path(base)
+    resolve_model_files(scenario, base, f"the folder {base}")
     validate_scenario(scenario)
     return scenario
 
@@ -659,6 +818,57 @@ def dump_scenario(scenario: Scenario) -> str:
     as its default: an explicit null is written instead.)"""
     return yaml.dump(dataclasses.asdict(scenario), Dumper=_Dumper, sort_keys=False,
                      default_flow_style=None)
+
+
+#: ArmConfig's fields that only one kind of arm reads (the others'
+#: values do not apply, and record_scenario leaves them out).
+_PRISMATIC_ONLY = ("link1_mass", "link2_mass")
+_REVOLUTE_ONLY = ("directives", "fingertip_frame", "link_lengths", "link_masses",
+                  "link_inertias", "base_position", "base_angle", "elbow", "posture_kp",
+                  "posture_kv")
+#: Those a model file gives for an arm given by directives.
+_FILE_GIVES = ("link_lengths", "link_masses", "link_inertias", "base_position", "base_angle",
+               "joint_lower", "joint_upper", "joint_damping", "model_mass_scale")
+
+
+def record_scenario(scenario: Scenario, read: typing.Optional[dict] = None) -> str:
+    """The scenario as a run read it (a run folder's scenario.yaml): as
+    dump_scenario, without the arm fields that do not apply to its kind of
+    arm (a revolute arm's link1_mass, a prismatic one's link_lengths, an
+    arm from a model file's joint_lower, the posture gains of a 2-joint
+    arm), and, under an arm given by directives, what the run read from
+    its file (``read``: {arm: {key: value}}, e.g. robot.joint_limits.
+    file_arm_record's) as YAML comments, which a load does not read (the
+    file is). Loading it back (dualarm-sim run scenario.yaml) gives the
+    same run: the fields left out are ones it does not read."""
+    read = read or {}
+    data = dataclasses.asdict(scenario)
+    for name in ("arm0", "arm1"):
+        a, d = getattr(scenario, name), data[name]
+        dropped = list(_PRISMATIC_ONLY if a.kind == "revolute" else _REVOLUTE_ONLY)
+        if a.kind == "revolute" and a.directives:
+            dropped += _FILE_GIVES
+        elif a.kind == "revolute":
+            dropped += ["directives", "fingertip_frame"]
+        joints = (len(a.link_lengths) if a.kind == "revolute" and a.link_lengths
+                  else len(read[name]["joints"]) if name in read else None)
+        if joints == 2:
+            dropped += ["posture_kp", "posture_kv"]
+        for key in dropped:
+            d.pop(key, None)
+    lines = ["# The scenario as run (dualarm-sim run writes it with the run's files): the arm",
+             "# fields that do not apply to its kind of arm are left out. It reads back as it",
+             "# is: dualarm-sim run scenario.yaml gives the same run."]
+    for line in yaml.dump(data, Dumper=_Dumper, sort_keys=False,
+                          default_flow_style=None).splitlines():
+        lines.append(line)
+        name = line[:-1]
+        if line.endswith(":") and name in read:
+            record = yaml.dump(read[name], Dumper=_Dumper, sort_keys=False,
+                               default_flow_style=None, width=1000)
+            lines.append("  # as the run read its model file (a comment: a load reads the file):")
+            lines += [f"  #   {r}" for r in record.splitlines()]
+    return "\n".join(lines) + "\n"
 
 
 class _Dumper(yaml.SafeDumper):

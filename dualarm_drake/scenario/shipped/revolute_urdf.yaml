@@ -4,9 +4,11 @@
 # ModelDirectives as hardware_sim's scenarios spell them. The fingertip is
 # the URDF's frame "tip"; the controller adds the sphere, and reads J_i(q),
 # H_i(q), C_i qd and g_i off the same file. Its run equals revolute_ramp's
-# to rounding (tests/test_revolute.py). To use an arm of your own, point
-# add_model's file at your SDF or URDF (file:///path/arm.urdf), weld its
-# base where it stands, and name its fingertip frame.
+# to rounding (tests/test_user_arm.py). To use an arm of your own, point
+# add_model's file at your SDF or URDF (file:arm.urdf, read from this
+# file's folder, or file:///path/arm.urdf), weld its base where it stands,
+# and name its fingertip frame: scenario/examples/own_arm.yaml is a whole
+# example, its URDF beside it.
 name: revolute_urdf
 duration: 5.0
 seed: 0
