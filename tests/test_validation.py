@@ -486,3 +486,140 @@ def test_an_ignored_setting_is_warned_about_in_one_line(tmp_path, capsys):
 def test_null_for_a_string_field_is_refused_as_null():
     with pytest.raises(ScenarioError, match=r"controller.mode = null: must be a string"):
         load_scenario("paper_ramp", ["controller.mode=null"])
+
+
+# ------------------------------------------- every field, every section
+
+
+def _leaf_fields(hint=None, prefix=""):
+    """(dotted key, type hint) of every leaf field of the Scenario schema."""
+    import dataclasses
+    import typing
+    from dualarm_drake.scenario.config import Scenario
+    out = []
+    for name, h in typing.get_type_hints(hint or Scenario).items():
+        if dataclasses.is_dataclass(h):
+            out += _leaf_fields(h, f"{prefix}{name}.")
+        else:
+            out.append((f"{prefix}{name}", h))
+    return out
+
+
+def test_every_field_of_every_section_is_named_in_its_sections_checks():
+    """Each config section's fields appear in the checks registered for
+    that section (validation.CHECKS) or in the helpers they call: a new
+    field without a rule fails here."""
+    import inspect
+    import re
+    import types
+    from dualarm_drake.scenario import validation
+
+    def source(function, seen):
+        if function in seen:
+            return ""
+        seen.add(function)
+        text = inspect.getsource(function)
+        for name in function.__code__.co_names:
+            f = getattr(validation, name, None)
+            if isinstance(f, types.FunctionType):
+                text += source(f, seen)
+        return text
+
+    missing = []
+    for key, _ in _leaf_fields():
+        section, _, leaf = key.rpartition(".")
+        checks = [f for s, f in validation.CHECKS if s == section]
+        text = "".join(source(f, set()) for f in checks)
+        if not checks or not re.search(rf"\b{leaf}\b", text):
+            missing.append(key)
+    assert not missing, missing
+
+
+#: Where a field acts (the scenario to refuse its bad value in).
+_WHERE = {"arm0.directives": "revolute_urdf", "arm1.directives": "revolute_urdf",
+          "arm0.fingertip_frame": "revolute_urdf", "arm1.fingertip_frame": "revolute_urdf"}
+
+
+@pytest.mark.parametrize("key, hint", _leaf_fields(), ids=[k for k, _ in _leaf_fields()])
+def test_every_field_refuses_a_bad_value_naming_it(key, hint):
+    """Each leaf field given a bad value (NaN for a number, NaNs in a list,
+    a word for a boolean, a negative seed, a number for a string, a
+    malformed model directive) through replace() (no YAML typing on the
+    way): refused, the message starting with the field's path."""
+    import typing
+    base = [a for a in typing.get_args(hint) if a is not type(None)]
+    h = base[0] if typing.get_origin(hint) is typing.Union else hint
+    nan = float("nan")
+    if key.endswith(".directives"):
+        bad = "[...]"
+    elif key == "reference.waypoints":
+        bad = [[nan, 0.0], [1.0, 1.0]]
+    elif key == "sensors.object_pose_noise":
+        bad = [nan] * 4
+    elif typing.get_origin(h) is list:
+        bad = [nan, nan]
+    elif h is bool:
+        bad = "yes"
+    elif h is int:
+        bad = -1
+    elif h is str:
+        bad = "" if key.endswith("fingertip_frame") else 12
+    else:
+        bad = nan
+    s = load_scenario(_WHERE.get(key, "paper_ramp"))
+    with pytest.raises(ScenarioError) as e:
+        replace(s, **{key: bad})
+    assert str(e.value).startswith(key), str(e.value)
+
+
+_TIMING = ["duration", "plant.time_step", "controller.control_period", "logging.period",
+           "reference.segment_durations", "reference.start_time", "disturbance.start_time",
+           "disturbance.duration", "disturbance.frequency", "safety.check_period",
+           "contact.relaxation_time"]
+
+
+@pytest.mark.parametrize("key", _TIMING)
+def test_extreme_magnitudes_of_every_timing_field_are_refused_in_one_line(key):
+    """1e308, -1e308, 1e-308 and 10**400 spelt out (an integer beyond the
+    floats: OverflowError in Drake's YAML reader, and a ratio 1e308 / 1e-3
+    = inf rounded: OverflowError in the validation) on every timing field:
+    refused or accepted, never another exception; the refusal one line."""
+    kind = {"disturbance.frequency": "sinusoid"}.get(key, "impulse")
+    context = [f"disturbance.kind={kind}", "disturbance.duration=0.01",
+               "disturbance.force=[0.5, 0.5]"] if key.startswith("disturbance.") else []
+    for value in ["1e308", "-1e308", "1e-308", "1" + "0" * 400, "-1" + "0" * 400]:
+        text = f"[{value}]" if key == "reference.segment_durations" else value
+        try:
+            load_scenario("paper_ramp", context + [f"{key}={text}"])
+        except ScenarioError as e:
+            assert "\n" not in str(e) and key in str(e), str(e)
+    for value in [1e308, -1e308, 1e-308, 10 ** 400, 5e-324]:
+        with pytest.raises(ScenarioError):
+            load_scenario("paper_ramp", duration=value) if key == "duration" else \
+                replace(load_scenario("paper_ramp", context),
+                        **{key: [value] if key == "reference.segment_durations" else value})
+
+
+@pytest.mark.parametrize("argv, line", [
+    (["sweep", "--samples", "0"], "--samples 0: must be an integer in [1, 100000]"),
+    (["sweep", "--samples", "1" + "0" * 400], "--samples 1000000000"),
+    (["sweep", "--samples", "2", "--workers", "65"], "--workers 65: must be an integer in [1, 64]"),
+    (["bench", "--repeats", "0"], "--repeats 0: must be an integer in [1, 100]"),
+    (["stability", "--at", "1e308"], "--at 1e+308: must be a finite time > 0 and <= 200000 s"),
+    (["stability", "--impulse", "0"], "--impulse 0.0: must be a non-zero number"),
+    (["compare", "--tradeoff-duration", "nan"], "--tradeoff-duration nan: must be a finite time"),
+    (["envelope", "--x", "contact.mu=0:1:2", "--y", "object.mass=1:2:2", "--workers", "0"],
+     "--workers 0: must be an integer in [1, 64]"),
+    (["animate", "run_dir", "--fps", "0"], "--fps 0.0: must be a number in [1, 100] frames/s"),
+    (["animate", "run_dir", "--speed", "1e9"], "--speed 1000000000.0: must be a number in"),
+])
+def test_a_command_line_count_out_of_range_is_one_line_exit_2(tmp_path, capsys, argv, line):
+    """The commands' counts and times are bounded where they are parsed
+    (scenario.cli_types): one line naming the option and its range, exit
+    2, nothing written."""
+    from dualarm_drake.cli import main
+    out = tmp_path / "o"
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dualarm-sim: error: " + line), err
+    assert not out.exists()

@@ -3,12 +3,24 @@ checked before anything is built or written.
 
 :func:`validate_scenario` raises :class:`ScenarioError` naming the first bad
 field, its value and the allowed range, as one line
-("object.mass = -1: must be > 0").
+("object.mass = -1: must be > 0"). It runs :data:`CHECKS` in order: one
+short function per config section, registered by :func:`_check` with the
+section whose fields it refuses. A rule that relates two sections (a
+period against the plant step, the path against the controller's
+horizon) sits in the check of the field its message names.
+
+Every number that becomes a time, a count or an allocation is bounded
+before it is used: a run takes at most MAX_STEPS control periods and
+MAX_PLANT_STEPS plant steps, every time at most MAX_TIME, the path at
+most MAX_WAYPOINTS corners, a list no more entries than its meaning
+allows; no ratio of two times is rounded before both are bounded
+(1e308 / 1e-3 is inf, and round(inf) raised OverflowError).
 """
 
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 from pydrake.multibody.parsing import PackageMap
@@ -31,21 +43,43 @@ class ScenarioError(ValueError):
     """A scenario field is missing, unknown, of the wrong type or out of range."""
 
 
+#: The longest a value is quoted in a message (a 400-digit integer, a list
+#: of thousands of points): the rest is elided, the message stays a line.
+MAX_QUOTED = 80
+
+
+def elided(text: str) -> str:
+    """``text``, cut to MAX_QUOTED characters (its length said) when longer."""
+    if len(text) <= MAX_QUOTED:
+        return text
+    return f"{text[:MAX_QUOTED - 20]}... ({len(text)} characters)"
+
+
+def _quoted(value) -> str:
+    return elided(repr(value))
+
+
 def _fail(path: str, value, allowed: str):
-    raise ScenarioError(f"{path} = {value!r}: must be {allowed}")
+    raise ScenarioError(f"{path} = {_quoted(value)}: must be {allowed}")
 
 
 def _finite(path, value):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         _fail(path, value, "a number")
-    if not math.isfinite(value):
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:   # an int beyond the floats (10**400)
+        finite = False
+    if not finite:
         _fail(path, value, "a finite number")
+    if value != 0 and abs(value) < sys.float_info.min:   # (SDFormat's parser refuses them)
+        _fail(path, value, f"0 or of magnitude >= {sys.float_info.min:g} (not a subnormal float)")
 
 
 def _whole(ratio) -> bool:
     """Whether a ratio of two times (a period over a step) is a whole
-    number, to rounding."""
-    return abs(ratio - round(ratio)) <= 1e-9
+    number, to rounding (False for one that is not finite)."""
+    return math.isfinite(ratio) and abs(ratio - round(ratio)) <= 1e-9
 
 
 def _positive(path, value):
@@ -60,13 +94,77 @@ def _nonneg(path, value):
         _fail(path, value, ">= 0")
 
 
+def _boolean(path, value):
+    if not isinstance(value, bool):
+        _fail(path, value, "true or false")
+
+
 #: The largest mass [kg] a scenario may give: m g and the squeeze stay
 #: far inside the floats (1e308 kg made the static hold's f_d infinite).
 MAX_MASS = 1.0e6
-
-
+#: The lightest mass [kg] (a gram): the plant's mass matrix and the
+#: static hold stay well scaled (7.8e-303 kg made SAP's Hessian NaN).
+MIN_MASS = 1.0e-3
 #: The farthest a position may lie from the world's origin [m].
 MAX_DISTANCE = 1.0e3
+#: The shortest length [m] (a millimetre: a box's side, a link, a
+#: fingertip's radius; the inverse kinematics divides by L1 L2).
+MIN_LENGTH = 1.0e-3
+#: How far an inertia may lie from the uniform body's (the box's about z,
+#: a link's about its midpoint), a factor either way: the theta bound
+#: divides by I_0 beside the arms' rotational inertia (a 7.8e-303 kg m^2
+#: box's was a division by zero), and a turn of a box 1.5e8 times too
+#: heavy to turn (1e6 kg m^2 for 1 kg) asked moments the distributor's QP
+#: failed on.
+INERTIA_FACTOR = 1.0e3
+#: The largest friction coefficient (mu, controller_mu): beyond any
+#: material pair's, and the friction cones' rows stay well scaled (1.7e308
+#: failed the static hold's QP).
+MAX_MU = 100.0
+#: The smallest effort limit [N, N m]: the design's search for the effort a
+#: hold needs (design.effort_need) stays within the QP solver's range
+#: (1e-6 N failed Clarabel; 1e-3 N is refused in the design's terms).
+MIN_EFFORT = 1.0e-3
+#: The largest reaching margin eta [m/s^2, rad/s^2] (1.7e308 made the
+#: sliding law's u infinite), and theta's u_tilde_ub [rad/s^2] (1e300
+#: failed the distributor's QP in the run).
+MAX_ETA = 1.0e6
+#: The largest perturbation bound (u_tilde_ub) and squeeze (the
+#: distributor's min_normal_force, margins, release rate): the margins
+#: and the QP's rows add and scale them, and stay inside the floats (at
+#: 1.7e308 they overflowed: the static hold's QP failed). A squeeze that
+#: crushes the box is refused by the design, in its own terms.
+MAX_MAGNITUDE = 1.0e300
+#: The largest standard deviations of the sensors' noise, of a position
+#: or angle [m, rad] and of a rate [m/s, rad/s]: a reading off by more
+#: is no measurement (10 m on a free box's joints asked forces no
+#: relaxed split of the distributor's met).
+MAX_NOISE = (1.0, 10.0)
+#: The most control periods a run, or the path with the TIRT's settling
+#: after it (uncertainty.py walks it), may take: bounds the time and the
+#: memory (logs, the TIRT's profile) before anything is allocated.
+MAX_STEPS = 2_000_000
+#: The most plant steps a run may take (a controller slower than the
+#: plant steps it many times a period): bounds the run's time.
+MAX_PLANT_STEPS = 20_000_000
+#: plant.time_step's range [s]: at most 0.01 s for stiff contact; at
+#: least 1 us (MAX_STEPS of them are 2 s: a finer step resolves nothing
+#: the contact's time scales need, and leaves no path room to run).
+MIN_TIME_STEP, MAX_TIME_STEP = 1.0e-6, 0.01
+#: The longest time any field may give [s]: MAX_PLANT_STEPS of the
+#: coarsest plant step, the longest run any scenario can take.
+MAX_TIME = MAX_PLANT_STEPS * MAX_TIME_STEP
+#: The most corners a path may have (reference.waypoints).
+MAX_WAYPOINTS = 1000
+#: The most directives an arm's model may take (one add_model, its welds
+#: and frames).
+MAX_DIRECTIVES = 64
+#: The longest name [characters] (a label in summary.json and the figures).
+MAX_NAME = 200
+#: The most a gain may take of the control rate: T kv and T sqrt(kp) at
+#: most this, the discrete loop's poles then inside the unit circle with a
+#: margin, on the positive real side (not alternating step to step).
+MAX_GAIN_PER_STEP = 0.5
 
 
 def _position(path, value):
@@ -85,8 +183,35 @@ def _bounded(limit, unit, check=_positive):
     return bounded
 
 
-_length = _bounded(MAX_DISTANCE, "m")
-_mass = _bounded(MAX_MASS, "kg")
+def _at_least(limit, unit, check):
+    """A check: ``check``, then value >= limit."""
+    def at_least(path, value):
+        check(path, value)
+        if value < limit:
+            _fail(path, value, f">= {limit:g} {unit}".rstrip())
+    return at_least
+
+
+_length = _at_least(MIN_LENGTH, "m", _bounded(MAX_DISTANCE, "m"))
+_mass = _at_least(MIN_MASS, "kg", _bounded(MAX_MASS, "kg"))
+_mu = _bounded(MAX_MU, "", _nonneg)
+_eta = _bounded(MAX_ETA, "")
+_magnitude = _bounded(MAX_MAGNITUDE, "(within the floats, with room for the sums the QP makes)",
+                      _nonneg)
+
+
+def _inertia(path, value, uniform):
+    """An inertia [kg m^2] within INERTIA_FACTOR of ``uniform``, the
+    uniform body's, either way."""
+    _positive(path, value)
+    if not uniform / INERTIA_FACTOR <= value <= uniform * INERTIA_FACTOR:
+        _fail(path, value, f"in [{uniform / INERTIA_FACTOR:.4g}, {uniform * INERTIA_FACTOR:.4g}] "
+              f"kg m^2 (within a factor {INERTIA_FACTOR:g} of the uniform body's)")
+#: A time [s] (a period, a duration, an instant) > 0 (or >= 0) and at most
+#: MAX_TIME, before any ratio of it is taken.
+_LONGEST = f"s (the longest run: {MAX_PLANT_STEPS:g} plant steps of {MAX_TIME_STEP:g} s)"
+_time = _bounded(MAX_TIME, _LONGEST)
+_instant = _bounded(MAX_TIME, _LONGEST, _nonneg)
 
 
 def _vector(path, value, n=2, check=_finite):
@@ -99,6 +224,123 @@ def _vector(path, value, n=2, check=_finite):
 def _choice(path, value, allowed):
     if value not in allowed:
         _fail(path, value, "one of " + ", ".join(repr(a) for a in allowed))
+
+
+#: (section, check) in the order validate_scenario runs them; section is
+#: the config section (dotted path, "" for the top level) whose fields the
+#: check refuses.
+CHECKS = []
+
+
+def _check(*sections):
+    """Registers a check of ``sections`` (run in the order defined)."""
+    def register(function):
+        for section in sections:
+            CHECKS.append((section, function))
+        return function
+    return register
+
+
+def validate_scenario(s: "Scenario") -> None:
+    """Checks every field of s (a config.Scenario), section by section
+    (CHECKS); raises ScenarioError naming the first bad one."""
+    done = set()
+    for _, check in CHECKS:
+        if check not in done:   # (one check may serve two sections: arm0, arm1)
+            done.add(check)
+            check(s)
+
+
+# ------------------------------------------------------------ the sections
+
+
+@_check("")
+def _scenario(s) -> None:
+    """name, duration (> 0 here; against the periods in _run_length), seed."""
+    if not isinstance(s.name, str) or len(s.name) > MAX_NAME:
+        _fail("name", s.name, f"a string of at most {MAX_NAME} characters")
+    _positive("duration", s.duration)
+    if isinstance(s.seed, bool) or not isinstance(s.seed, int) or not 0 <= s.seed < 2 ** 32:
+        _fail("seed", s.seed, "an integer in [0, 4294967295] (Drake's RandomGenerator)")
+
+
+@_check("object")
+def _object(s) -> None:
+    """The box: mass, size, depth, initial_position, rotation, inertia."""
+    o = s.object
+    _mass("object.mass", o.mass)
+    _vector("object.size", o.size, check=_length)
+    _length("object.depth", o.depth)
+    _vector("object.initial_position", o.initial_position, check=_position)
+    _choice("object.rotation", o.rotation, ("locked", "free"))
+    if o.inertia is not None:
+        _inertia("object.inertia", o.inertia, o.mass * (o.size[0] ** 2 + o.size[1] ** 2) / 12.0)
+
+
+@_check("arm0", "arm1")
+def _arms(s) -> None:
+    """Each arm's fields (_arm), its initial_joint_positions, and both of
+    one kind."""
+    for name in ("arm0", "arm1"):
+        _arm(s, name)
+    for name in ("arm0", "arm1"):
+        a = getattr(s, name)
+        q = a.initial_joint_positions
+        if q is not None:  # on the box's face: the station checks (station/plant.py)
+            n = (len(a.link_lengths) if a.kind == "revolute" and not a.directives
+                 else 2 if a.kind == "prismatic" else None)   # (a model file's: the station's)
+            if not isinstance(q, list) or (len(q) != n if n is not None else len(q) not in (2, 3)):
+                _fail(f"{name}.initial_joint_positions", q,
+                      f"a list of {n or 'its 2 or 3'} joint positions (one per joint)")
+            for j, v in enumerate(q):
+                _finite(f"{name}.initial_joint_positions[{j}]", v)
+    if s.arm1.kind != s.arm0.kind:
+        _fail("arm1.kind", s.arm1.kind, f"= arm0.kind ({s.arm0.kind!r}): both arms of one kind")
+
+
+def _arm(s, name) -> None:
+    """One arm (config.ArmConfig): the fields of every arm, whether its
+    kind reads them or not (ignored_settings names those it does not),
+    then its kind's (_prismatic_arm, _revolute_arm)."""
+    a, o = getattr(s, name), s.object
+    _choice(f"{name}.kind", a.kind, ("prismatic", "revolute"))
+    _mass(f"{name}.link1_mass", a.link1_mass)
+    _mass(f"{name}.link2_mass", a.link2_mass)
+    _positive(f"{name}.posture_kp", a.posture_kp)
+    _positive(f"{name}.posture_kv", a.posture_kv)
+    _choice(f"{name}.elbow", a.elbow, ("up", "down"))
+    _bounded(100.0, "rad", _finite)(f"{name}.base_angle", a.base_angle)
+    if not isinstance(a.directives, list) or len(a.directives) > MAX_DIRECTIVES:
+        _fail(f"{name}.directives", "[...]", f"a list of at most {MAX_DIRECTIVES} directives")
+    if a.kind == "prismatic":
+        _prismatic_arm(name, a)
+    else:
+        _revolute_arm(name, a, getattr(s, "arm1" if name == "arm0" else "arm0"))
+    _length(f"{name}.fingertip_radius", a.fingertip_radius)
+    if a.fingertip_radius > 0.5 * min(o.size):
+        _fail(f"{name}.fingertip_radius", a.fingertip_radius,
+              f"<= half the box's smaller side ({0.5 * min(o.size)})")
+    _finite(f"{name}.joint_lower", a.joint_lower)
+    _finite(f"{name}.joint_upper", a.joint_upper)
+    if a.joint_upper <= a.joint_lower:
+        _fail(f"{name}.joint_upper", a.joint_upper,
+              f"> {name}.joint_lower ({a.joint_lower})")
+    if a.effort_limit is not None:
+        _at_least(MIN_EFFORT, "N (N m)", _positive)(f"{name}.effort_limit", a.effort_limit)
+    _bounded(1e3, "")(f"{name}.model_mass_scale", a.model_mass_scale)
+    _nonneg(f"{name}.joint_damping", a.joint_damping)
+
+
+def _prismatic_arm(name, a) -> None:
+    """The paper's arm: none of a revolute arm's fields."""
+    for key in ("link_lengths", "link_masses", "link_inertias", "base_position",
+                "fingertip_frame"):
+        if getattr(a, key) is not None:
+            _fail(f"{name}.{key}", getattr(a, key), f"null for {name}.kind = prismatic "
+                  "(a revolute arm's field)")
+    if a.directives:
+        _fail(f"{name}.directives", "[...]", f"empty for {name}.kind = prismatic (an "
+              "arm of the user's model file is kind revolute)")
 
 
 def _directive_arm(name, a, other) -> None:
@@ -136,7 +378,8 @@ def _directive_arm(name, a, other) -> None:
     if not model.name or "::" in model.name:
         _fail(f"{path}.name", model.name, "a model instance name without '::'")
     if model.name == "dual_arm" or any(
-            d.add_model is not None and d.add_model.name == model.name for d in other.directives):
+            getattr(d, "add_model", None) is not None and d.add_model.name == model.name
+            for d in (other.directives if isinstance(other.directives, list) else [])):
         _fail(f"{path}.name", model.name, "a name of its own (not dual_arm's, nor the other "
               "arm's)")
     try:
@@ -152,10 +395,8 @@ def _directive_arm(name, a, other) -> None:
 
 
 def _revolute_arm(name, a, other) -> None:
-    """A revolute arm's own fields (config.ArmConfig)."""
-    _positive(f"{name}.posture_kp", a.posture_kp)
-    _positive(f"{name}.posture_kv", a.posture_kv)
-    _choice(f"{name}.elbow", a.elbow, ("up", "down"))
+    """A revolute arm's own fields (config.ArmConfig): its model file's
+    (_directive_arm), or the links it is built from."""
     if a.directives:
         return _directive_arm(name, a, other)
     if a.fingertip_frame is not None:
@@ -167,13 +408,15 @@ def _revolute_arm(name, a, other) -> None:
     n = len(a.link_lengths)
     _vector(f"{name}.link_lengths", a.link_lengths, n=n, check=_length)
     _vector(f"{name}.link_masses", a.link_masses, n=n, check=_mass)
-    if a.link_inertias is not None:
-        _vector(f"{name}.link_inertias", a.link_inertias, n=n, check=_bounded(1e6, "kg m^2"))
+    if a.link_inertias is not None:   # (a thin rod's m L^2 / 12 the uniform one)
+        if not isinstance(a.link_inertias, list) or len(a.link_inertias) != n:
+            _fail(f"{name}.link_inertias", a.link_inertias, f"a list of {n} numbers")
+        for i, (v, m, L) in enumerate(zip(a.link_inertias, a.link_masses, a.link_lengths)):
+            _inertia(f"{name}.link_inertias[{i}]", v, m * L * L / 12.0)
     if n == 3 and a.effort_limit is not None:
         _fail(f"{name}.effort_limit", a.effort_limit, "null for an arm of 3 joints (the "
               "distributor's effort rows are built for 2 joints an arm)")
     _vector(f"{name}.base_position", a.base_position, n=2, check=_position)
-    _bounded(100.0, "rad", _finite)(f"{name}.base_angle", a.base_angle)
     for key in ("joint_lower", "joint_upper"):
         v = getattr(a, key)
         _finite(f"{name}.{key}", v)
@@ -181,14 +424,74 @@ def _revolute_arm(name, a, other) -> None:
             _fail(f"{name}.{key}", v, "in [-pi, pi] rad for a revolute arm")
 
 
-#: The most control periods a run, or the path with the TIRT's settling
-#: after it (uncertainty.py walks it), may take: bounds the time and the
-#: memory (logs, the TIRT's profile) before anything is allocated.
-MAX_STEPS = 2_000_000
-#: The most a gain may take of the control rate: T kv and T sqrt(kp) at
-#: most this, the discrete loop's poles then inside the unit circle with a
-#: margin, on the positive real side (not alternating step to step).
-MAX_GAIN_PER_STEP = 0.5
+@_check("contact")
+def _contact(s) -> None:
+    """mu, controller_mu, model, stiffness, dissipation, relaxation_time,
+    hydroelastic_modulus."""
+    c = s.contact
+    _mu("contact.mu", c.mu)
+    if c.controller_mu is not None:
+        _mu("contact.controller_mu", c.controller_mu)
+    _choice("contact.model", c.model, ("point", "hydroelastic"))
+    _bounded(1e12, "N/m")("contact.stiffness", c.stiffness)
+    _bounded(1e6, "s/m", _nonneg)("contact.dissipation", c.dissipation)
+    _time("contact.relaxation_time", c.relaxation_time)
+    _bounded(1e14, "Pa")("contact.hydroelastic_modulus", c.hydroelastic_modulus)
+
+
+@_check("plant")
+def _plant(s) -> None:
+    """time_step, discrete_contact_approximation, gravity."""
+    p = s.plant
+    _positive("plant.time_step", p.time_step)
+    if p.time_step > MAX_TIME_STEP:
+        _fail("plant.time_step", p.time_step, f"<= {MAX_TIME_STEP:g} s for stiff contact")
+    if p.time_step < MIN_TIME_STEP:
+        _fail("plant.time_step", p.time_step, f">= {MIN_TIME_STEP:g} s (a microsecond: "
+              f"{MAX_STEPS:g} steps of it are {MAX_STEPS * MIN_TIME_STEP:g} s)")
+    _choice("plant.discrete_contact_approximation",
+            p.discrete_contact_approximation, ("sap", "similar", "lagged"))
+    _bounded(1e3, "m/s^2")("plant.gravity", p.gravity)
+
+
+@_check("controller")
+def _control_period(s) -> None:
+    """controller.control_period: a whole number of plant steps."""
+    cp, dt = s.controller.control_period, s.plant.time_step
+    if cp is None:
+        return
+    _time("controller.control_period", cp)
+    ratio = cp / dt   # both bounded: finite
+    if ratio < 1 - 1e-9:
+        _fail("controller.control_period", cp, f">= plant.time_step ({dt})")
+    if not _whole(ratio):
+        _fail("controller.control_period", cp, f"an integer multiple of plant.time_step ({dt})")
+
+
+@_check("")
+def _run_length(s) -> None:
+    """duration against the periods: at least one control period, at most
+    MAX_STEPS of them and MAX_PLANT_STEPS plant steps."""
+    T, dt = s.control_period(), s.plant.time_step
+    if s.duration < T * (1 - 1e-9):
+        _fail("duration", s.duration, f">= the control period ({T} s): at least one step")
+    if s.duration / T > MAX_STEPS:
+        _fail("duration", s.duration, f"<= {MAX_STEPS * T:g} s ({MAX_STEPS:g} control periods)")
+    if s.duration / dt > MAX_PLANT_STEPS:
+        _fail("duration", s.duration, f"<= {MAX_PLANT_STEPS * dt:g} s ({MAX_PLANT_STEPS:g} "
+              f"plant steps of {dt:g} s)")
+
+
+@_check("arm0", "arm1")
+def _postures(s) -> None:
+    """posture_kp, posture_kv of a revolute arm (of 3 joints, or of a
+    model file's, which may have 3): the discrete loop they make at the
+    control period (_discrete_loop)."""
+    for name in ("arm0", "arm1"):
+        a = getattr(s, name)
+        if a.kind == "revolute" and (a.directives or len(a.link_lengths) == 3):
+            _discrete_loop(name, a.posture_kp, a.posture_kv, s.control_period(),
+                           names=("posture_kp", "posture_kv"))
 
 
 def _discrete_loop(section, kp, kv, T, i=None, names=("kp", "kv")):
@@ -209,144 +512,65 @@ def _discrete_loop(section, kp, kv, T, i=None, names=("kp", "kv")):
                   "with margin)")
 
 
-def validate_scenario(s: "Scenario") -> None:
-    """Checks every field of s (a config.Scenario); raises ScenarioError
-    naming the first bad one."""
-    if not isinstance(s.name, str):
-        _fail("name", s.name, "a string")
-    _positive("duration", s.duration)
-    if isinstance(s.seed, bool) or not isinstance(s.seed, int) or not 0 <= s.seed < 2 ** 32:
-        _fail("seed", s.seed, "an integer in [0, 4294967295] (Drake's RandomGenerator)")
+def _boundary_layer(path, omega_max, T):
+    if omega_max * T > 0.5:
+        _fail(path, omega_max, f"<= 0.5 / control_period = {0.5 / T:g} rad/s (the control "
+              "rate cannot realise a faster boundary layer)")
 
-    o = s.object
-    _mass("object.mass", o.mass)
-    _vector("object.size", o.size, check=_length)
-    _length("object.depth", o.depth)
-    _vector("object.initial_position", o.initial_position, check=_position)
-    _choice("object.rotation", o.rotation, ("locked", "free"))
-    if o.inertia is not None:
-        _bounded(1e6, "kg m^2")("object.inertia", o.inertia)
-    free = o.rotation == "free"
 
-    for name in ("arm0", "arm1"):
-        a = getattr(s, name)  # a config.ArmConfig
-        _choice(f"{name}.kind", a.kind, ("prismatic", "revolute"))
-        if a.kind == "prismatic":
-            _mass(f"{name}.link1_mass", a.link1_mass)
-            _mass(f"{name}.link2_mass", a.link2_mass)
-            for key in ("link_lengths", "link_masses", "link_inertias", "base_position",
-                        "fingertip_frame"):
-                if getattr(a, key) is not None:
-                    _fail(f"{name}.{key}", getattr(a, key), f"null for {name}.kind = prismatic "
-                          "(a revolute arm's field)")
-            if a.directives:
-                _fail(f"{name}.directives", "[...]", f"empty for {name}.kind = prismatic (an "
-                      "arm of the user's model file is kind revolute)")
-        else:
-            _revolute_arm(name, a, getattr(s, "arm1" if name == "arm0" else "arm0"))
-        _positive(f"{name}.fingertip_radius", a.fingertip_radius)
-        if a.fingertip_radius > 0.5 * min(o.size):
-            _fail(f"{name}.fingertip_radius", a.fingertip_radius,
-                  f"<= half the box's smaller side ({0.5 * min(o.size)})")
-        _finite(f"{name}.joint_lower", a.joint_lower)
-        _finite(f"{name}.joint_upper", a.joint_upper)
-        if a.joint_upper <= a.joint_lower:
-            _fail(f"{name}.joint_upper", a.joint_upper,
-                  f"> {name}.joint_lower ({a.joint_lower})")
-        if a.effort_limit is not None:
-            _positive(f"{name}.effort_limit", a.effort_limit)
-        _bounded(1e3, "")(f"{name}.model_mass_scale", a.model_mass_scale)
-        _nonneg(f"{name}.joint_damping", a.joint_damping)
-
-    for name in ("arm0", "arm1"):
-        q = getattr(s, name).initial_joint_positions
-        if q is not None:  # on the box's face: the station checks (station/plant.py)
-            a = getattr(s, name)
-            n = (len(a.link_lengths) if a.kind == "revolute" and not a.directives
-                 else 2 if a.kind == "prismatic" else None)   # (a model file's: the station's)
-            if not isinstance(q, list) or (n is not None and len(q) != n):
-                _fail(f"{name}.initial_joint_positions", q,
-                      f"a list of {n or 'its'} joint positions (one per joint)")
-            for j, v in enumerate(q):
-                _finite(f"{name}.initial_joint_positions[{j}]", v)
-
-    c = s.contact
-    _nonneg("contact.mu", c.mu)
-    if c.controller_mu is not None:
-        _nonneg("contact.controller_mu", c.controller_mu)
-    _choice("contact.model", c.model, ("point", "hydroelastic"))
-    _bounded(1e12, "N/m")("contact.stiffness", c.stiffness)
-    _bounded(1e6, "s/m", _nonneg)("contact.dissipation", c.dissipation)
-    _positive("contact.relaxation_time", c.relaxation_time)
-    _bounded(1e14, "Pa")("contact.hydroelastic_modulus", c.hydroelastic_modulus)
-
-    p = s.plant
-    _positive("plant.time_step", p.time_step)
-    if p.time_step > 0.01:
-        _fail("plant.time_step", p.time_step, "<= 0.01 s for stiff contact")
-    _choice("plant.discrete_contact_approximation",
-            p.discrete_contact_approximation, ("sap", "similar", "lagged"))
-    _bounded(1e3, "m/s^2")("plant.gravity", p.gravity)
-
-    k = s.controller
+@_check("controller")
+def _controller(s) -> None:
+    """mode, augmented_object, the gains kp, kv, B, C, eta, omega_max and
+    u_tilde_ub per axis (the discrete loops they make at the control
+    period), model_object_mass."""
+    k, T = s.controller, s.control_period()
     _choice("controller.mode", k.mode, MODES)
-    if not isinstance(k.augmented_object, bool):
-        _fail("controller.augmented_object", k.augmented_object, "true or false")
+    _boolean("controller.augmented_object", k.augmented_object)
     for key in ("kp", "kv", "B", "C", "eta", "omega_max"):
-        _vector(f"controller.{key}", getattr(k, key), check=_positive)
+        _vector(f"controller.{key}", getattr(k, key), check=_eta if key == "eta" else _positive)
     if k.u_tilde_ub is not None:
-        _vector("controller.u_tilde_ub", k.u_tilde_ub, check=_nonneg)
-    if k.control_period is not None:
-        _positive("controller.control_period", k.control_period)
-        ratio = k.control_period / p.time_step
-        if ratio < 1 - 1e-9:
-            _fail("controller.control_period", k.control_period,
-                  f">= plant.time_step ({p.time_step})")
-        if not _whole(ratio):
-            _fail("controller.control_period", k.control_period,
-                  f"an integer multiple of plant.time_step ({p.time_step})")
-    T = s.control_period()
-    if s.duration < T * (1 - 1e-9):
-        _fail("duration", s.duration, f">= the control period ({T} s): at least one step")
+        _vector("controller.u_tilde_ub", k.u_tilde_ub, check=_magnitude)
     for i, w in enumerate(k.omega_max):
-        if w * T > 0.5:
-            _fail(f"controller.omega_max[{i}]", w,
-                  f"<= 0.5 / control_period = {0.5 / T:g} rad/s (the control "
-                  "rate cannot realise a faster boundary layer)")
+        _boundary_layer(f"controller.omega_max[{i}]", w, T)
     for i in range(2):
         _discrete_loop("controller", k.kp[i], k.kv[i], T, i)
         _discrete_loop("controller", k.C[i], k.B[i], T, i, names=("C", "B"))
     if k.model_object_mass is not None:
         _mass("controller.model_object_mass", k.model_object_mass)
-    ko = k.orientation
+
+
+@_check("controller.orientation")
+def _orientation(s) -> None:
+    """The theta axis's kp, kv, B, C, eta, u_tilde_ub, omega_max (its
+    discrete loops on a box free to turn: a locked box's does not run)."""
+    ko, T = s.controller.orientation, s.control_period()
     for key in ("kp", "kv", "B", "C", "eta", "omega_max"):
-        _positive(f"controller.orientation.{key}", getattr(ko, key))
-    if free:   # (a locked box's orientation law does not run)
+        (_eta if key == "eta" else _positive)(f"controller.orientation.{key}", getattr(ko, key))
+    if s.object.rotation == "free":
         _discrete_loop("controller.orientation", ko.kp, ko.kv, T)
         _discrete_loop("controller.orientation", ko.C, ko.B, T, names=("C", "B"))
-    if ko.u_tilde_ub is not None:
-        _nonneg("controller.orientation.u_tilde_ub", ko.u_tilde_ub)
-    if ko.omega_max * T > 0.5:
-        _fail("controller.orientation.omega_max", ko.omega_max,
-              f"<= 0.5 / control_period = {0.5 / T:g} rad/s (the control "
-              "rate cannot realise a faster boundary layer)")
+    if ko.u_tilde_ub is not None:   # (an angular acceleration, as eta: 1e300 failed the QP)
+        _bounded(MAX_ETA, "rad/s^2", _nonneg)("controller.orientation.u_tilde_ub", ko.u_tilde_ub)
+    _boundary_layer("controller.orientation.omega_max", ko.omega_max, T)
 
-    # ut_ub computed from the bounds for the paper's arm law
-    # (controller/uncertainty.py) takes |u| <= ut_ub + eta on the sliding
-    # surface, which holds when eq 93's (Kp - C) e + (Kv - B) ed vanishes:
-    # Kp = C and Kv = B on that axis. The augmented object's bound does not
-    # contain u (mode off: u = 0; neither assumes anything of it).
+
+@_check("controller", "controller.orientation")
+def _computed_bounds(s) -> None:
+    """controller.u_tilde_ub (and the theta axis's) null, computed from
+    the bounds: only where its derivation holds.
+
+    ut_ub computed for the paper's arm law (controller/uncertainty.py)
+    takes |u| <= ut_ub + eta on the sliding surface, which holds when eq
+    93's (Kp - C) e + (Kv - B) ed vanishes: Kp = C and Kv = B on that
+    axis. The augmented object's bound does not contain u (mode off: u =
+    0; neither assumes anything of it)."""
+    k, ko, free = s.controller, s.controller.orientation, s.object.rotation == "free"
     revolute = [n for n in ("arm0", "arm1") if getattr(s, n).kind == "revolute"]
-    if s.arm1.kind != s.arm0.kind:
-        _fail("arm1.kind", s.arm1.kind, f"= arm0.kind ({s.arm0.kind!r}): both arms of one kind")
-    if revolute and s.uncertainty.contact_offset > 0:
-        _fail("uncertainty.contact_offset", s.uncertainty.contact_offset,
-              "0 with revolute arms (their bounds take the contacts at the faces' centres)")
     if revolute and k.u_tilde_ub is None and not k.augmented_object:
         _fail("controller.u_tilde_ub", None, f"given for revolute arms ({', '.join(revolute)}) "
               "with the paper's arm law (the computed bound for arms whose J depends on q is "
               "derived for the augmented object), or set controller.augmented_object: true")
-    if revolute and o.rotation == "free":
+    if revolute and free:
         if k.u_tilde_ub is None:
             _fail("controller.u_tilde_ub", None, "given for revolute arms holding a box free "
                   "to turn (the computed bound for arms whose J depends on q is derived for a "
@@ -365,7 +589,7 @@ def validate_scenario(s: "Scenario") -> None:
                           "is null (the computed bound assumes |u| <= ut_ub + eta, eq 93 "
                           "with Kp = C, Kv = B), or give controller.u_tilde_ub, or set "
                           "controller.augmented_object: true")
-    if ko.u_tilde_ub is None and o.rotation == "free" and assumes_u:
+    if ko.u_tilde_ub is None and free and assumes_u:
         for gain, surface in (("kp", "C"), ("kv", "B")):
             a, b = getattr(ko, gain), getattr(ko, surface)
             if a != b:
@@ -376,22 +600,30 @@ def validate_scenario(s: "Scenario") -> None:
                       "controller.orientation.u_tilde_ub, or set "
                       "controller.augmented_object: true")
 
+
+@_check("distributor")
+def _distributor(s) -> None:
+    """solver, compiled_warm_start, friction_constraints,
+    friction_safety_factor, min_normal_force, tangential_margin,
+    normal_margin, squeeze_release_rate, internal_force, paper_tau_prime,
+    kkt_tolerance, moment_balance, on_infeasible."""
     d = s.distributor
     _choice("distributor.solver", d.solver, SOLVERS)
     for key in ("friction_constraints", "paper_tau_prime", "compiled_warm_start"):
-        if not isinstance(getattr(d, key), bool):
-            _fail(f"distributor.{key}", getattr(d, key), "true or false")
+        _boolean(f"distributor.{key}", getattr(d, key))
     _finite("distributor.friction_safety_factor", d.friction_safety_factor)
     if d.friction_safety_factor < 1:
         _fail("distributor.friction_safety_factor", d.friction_safety_factor, ">= 1")
-    _nonneg("distributor.min_normal_force", d.min_normal_force)
-    _vector("distributor.internal_force", d.internal_force)
+    _magnitude("distributor.min_normal_force", d.min_normal_force)
+    _vector("distributor.internal_force", d.internal_force,
+            check=_bounded(MAX_MAGNITUDE, "N", _finite))
     if d.tangential_margin is not None:
-        _vector("distributor.tangential_margin", d.tangential_margin, check=_nonneg)
+        _vector("distributor.tangential_margin", d.tangential_margin, check=_magnitude)
     if d.normal_margin is not None:
-        _vector("distributor.normal_margin", d.normal_margin, check=_nonneg)
+        _vector("distributor.normal_margin", d.normal_margin, check=_magnitude)
     if d.squeeze_release_rate is not None:
         _positive("distributor.squeeze_release_rate", d.squeeze_release_rate)
+        _magnitude("distributor.squeeze_release_rate", d.squeeze_release_rate)
     _positive("distributor.kkt_tolerance", d.kkt_tolerance)
     if d.kkt_tolerance > 1e-3:
         _fail("distributor.kkt_tolerance", d.kkt_tolerance,
@@ -400,7 +632,12 @@ def validate_scenario(s: "Scenario") -> None:
         _fail("distributor.moment_balance", d.moment_balance, "true, false or null")
     _choice("distributor.on_infeasible", d.on_infeasible, ("continue", "stop"))
 
-    u = s.uncertainty
+
+@_check("uncertainty")
+def _uncertainty(s) -> None:
+    """object_mass_error, arm_mass_error, disturbance_force,
+    joint_friction, disturbance_torque, contact_offset."""
+    u, o = s.uncertainty, s.object
     for key in ("object_mass_error", "arm_mass_error"):
         _nonneg(f"uncertainty.{key}", getattr(u, key))
         if getattr(u, key) >= 1:
@@ -410,62 +647,97 @@ def validate_scenario(s: "Scenario") -> None:
     _bounded(1e6, "N", _nonneg)("uncertainty.joint_friction", u.joint_friction)
     _bounded(1e6, "N m", _nonneg)("uncertainty.disturbance_torque", u.disturbance_torque)
     _nonneg("uncertainty.contact_offset", u.contact_offset)
+    if u.contact_offset > 0 and s.arm0.kind == "revolute":
+        _fail("uncertainty.contact_offset", u.contact_offset,
+              "0 with revolute arms (their bounds take the contacts at the faces' centres)")
     if u.contact_offset >= 0.5 * min(o.size):
         _fail("uncertainty.contact_offset", u.contact_offset,
               f"< half the box's smaller side ({0.5 * min(o.size):g} m)")
 
-    dist = s.disturbance
+
+@_check("disturbance")
+def _disturbance(s) -> None:
+    """kind, force, start_time, duration, frequency, torque."""
+    dist, dt = s.disturbance, s.plant.time_step
     _choice("disturbance.kind", dist.kind, KINDS)
     _vector("disturbance.force", dist.force, check=_bounded(1e6, "N", _finite))
-    _nonneg("disturbance.start_time", dist.start_time)
-    _nonneg("disturbance.duration", dist.duration)
-    if dist.kind == "impulse" and dist.duration < s.plant.time_step * (1 - 1e-9):
+    _instant("disturbance.start_time", dist.start_time)
+    _instant("disturbance.duration", dist.duration)
+    if dist.kind == "impulse" and dist.duration < dt * (1 - 1e-9):
         _fail("disturbance.duration", dist.duration,
-              f">= plant.time_step ({s.plant.time_step} s) for an impulse (the plant "
+              f">= plant.time_step ({dt} s) for an impulse (the plant "
+              "reads the force once a step: a shorter one would fall between steps)")
+    if dist.kind == "step" and 0 < dist.duration < dt * (1 - 1e-9):
+        _fail("disturbance.duration", dist.duration,
+              f"0 (until the run's end) or >= plant.time_step ({dt} s) for a step (the plant "
               "reads the force once a step: a shorter one would fall between steps)")
     _positive("disturbance.frequency", dist.frequency)
-    if dist.kind == "sinusoid" and dist.frequency > 0.1 / s.plant.time_step:
+    if dist.kind == "sinusoid" and dist.frequency > 0.1 / dt:
         _fail("disturbance.frequency", dist.frequency,
-              f"<= 0.1 / plant.time_step = {0.1 / s.plant.time_step:g} Hz for a sinusoid "
+              f"<= 0.1 / plant.time_step = {0.1 / dt:g} Hz for a sinusoid "
               "(ten samples a period; above, the plant's steps alias it)")
     _bounded(1e6, "N m", _finite)("disturbance.torque", dist.torque)
-    if dist.torque != 0 and not free:
+    if dist.torque != 0 and s.object.rotation != "free":
         _fail("disturbance.torque", dist.torque,
               "0 while object.rotation = 'locked' (the rails take every moment: "
               "set object.rotation = free for a torque to act)")
 
-    _bounded(1e3, "", _nonneg)("sensors.position_noise", s.sensors.position_noise)
-    _bounded(1e3, "", _nonneg)("sensors.velocity_noise", s.sensors.velocity_noise)
-    _vector("sensors.object_pose_noise", s.sensors.object_pose_noise, n=4,
-            check=_bounded(1e3, "", _nonneg))
+
+@_check("sensors")
+def _sensors(s) -> None:
+    """position_noise, velocity_noise, object_pose_noise, object_position."""
+    _bounded(MAX_NOISE[0], "(m, rad)", _nonneg)("sensors.position_noise",
+                                                 s.sensors.position_noise)
+    _bounded(MAX_NOISE[1], "(m/s, rad/s)", _nonneg)("sensors.velocity_noise",
+                                                    s.sensors.velocity_noise)
+    noise = s.sensors.object_pose_noise
+    _vector("sensors.object_pose_noise", noise, n=4, check=_nonneg)
+    for i, (v, limit) in enumerate(zip(noise, MAX_NOISE * 2)):
+        _bounded(limit, "(m, rad; m/s, rad/s)", _nonneg)(f"sensors.object_pose_noise[{i}]", v)
     _choice("sensors.object_position", s.sensors.object_position, SOURCES)
 
+
+@_check("safety")
+def _safety(s) -> None:
+    """max_slip, min_manipulability, check_period."""
     if s.safety.max_slip is not None:
         _positive("safety.max_slip", s.safety.max_slip)
     _nonneg("safety.min_manipulability", s.safety.min_manipulability)
     if s.safety.check_period is not None:
-        _positive("safety.check_period", s.safety.check_period)
+        _time("safety.check_period", s.safety.check_period)
         if s.safety.check_period < s.plant.time_step * (1 - 1e-9):
             _fail("safety.check_period", s.safety.check_period,
                   f">= plant.time_step ({s.plant.time_step}), or null (every step)")
-    if s.logging.period is not None:
-        _positive("logging.period", s.logging.period)
-        ratio = s.logging.period / T
-        if ratio < 1 - 1e-9 or not _whole(ratio):
-            _fail("logging.period", s.logging.period,
-                  f"an integer multiple of the control period ({T} s), or null (every period)")
-        if s.logging.period > s.duration * (1 + 1e-9):
-            _fail("logging.period", s.logging.period,
+
+
+@_check("logging")
+def _logging(s) -> None:
+    """logging.period, and duration a whole number of log periods."""
+    T, period = s.control_period(), s.logging.period
+    if period is not None:
+        _positive("logging.period", period)
+        if period > s.duration * (1 + 1e-9):   # (first: the ratio below is then bounded)
+            _fail("logging.period", period,
                   f"<= duration ({s.duration} s): a run logs its start and at least one more sample")
+        ratio = period / T
+        if ratio < 1 - 1e-9 or not _whole(ratio):
+            _fail("logging.period", period,
+                  f"an integer multiple of the control period ({T} s), or null (every period)")
     log_period = s.log_period()
     if not _whole(s.duration / log_period):
         _fail("duration", s.duration,
               f"an integer multiple of the log period ({log_period:g} s: logging.period, or the "
               "control period when null), so that the run's end is a logged sample")
 
-    r = s.reference
-    if not isinstance(r.waypoints, list) or len(r.waypoints) < 2:
-        _fail("reference.waypoints", r.waypoints, "a list of at least 2 [x, y] points")
+
+@_check("reference")
+def _reference(s) -> None:
+    """waypoints, segment_durations, start_time, orientations (the path's
+    corners and times; its horizon: _horizon)."""
+    r, T = s.reference, s.control_period()
+    if not isinstance(r.waypoints, list) or not 2 <= len(r.waypoints) <= MAX_WAYPOINTS:
+        _fail("reference.waypoints", r.waypoints,
+              f"a list of at least 2 [x, y] points (at most {MAX_WAYPOINTS})")
     for i, w in enumerate(r.waypoints):
         _vector(f"reference.waypoints[{i}]", w, check=_position)
     if not isinstance(r.segment_durations, list) or \
@@ -473,39 +745,67 @@ def validate_scenario(s: "Scenario") -> None:
         _fail("reference.segment_durations", r.segment_durations,
               f"a list of {len(r.waypoints) - 1} durations (one per segment)")
     for i, t in enumerate(r.segment_durations):
-        _positive(f"reference.segment_durations[{i}]", t)
+        _positive(f"reference.segment_durations[{i}]", t)   # (their sum: _horizon)
+        if t < T * (1 - 1e-9):
+            _fail(f"reference.segment_durations[{i}]", t, f">= the control period ({T:g} s: the "
+                  "controller samples the path once a period)")
     _nonneg("reference.start_time", r.start_time)
+    if 0 < r.start_time < T * (1 - 1e-9):
+        _fail("reference.start_time", r.start_time, f"0 or >= the control period ({T:g} s: the "
+              "controller samples the path once a period)")
     if r.orientations is not None:
         if not isinstance(r.orientations, list) or len(r.orientations) != len(r.waypoints):
             _fail("reference.orientations", r.orientations,
                   f"null or a list of {len(r.waypoints)} angles [rad] (one per waypoint)")
         for i, th in enumerate(r.orientations):
             _bounded(100.0, "rad (16 turns)", _finite)(f"reference.orientations[{i}]", th)
-        if not free and any(th != 0 for th in r.orientations):
+        if s.object.rotation != "free" and any(th != 0 for th in r.orientations):
             _fail("reference.orientations", r.orientations,
                   "null or all 0 while object.rotation = 'locked' (the box cannot "
                   "turn: set object.rotation = free)")
-    end = r.start_time + sum(r.segment_durations)
-    # The TIRT's settling after the path, 5 kv/kp, by the axis that sets it.
-    # (theta's too on a locked box: the design walks the TIRT's three axes)
+    # The box's start and the path within the arms' reach: the design
+    # checks (robot/grasp_pose.check_reach), on the arms' kinematics.
+
+
+def tirt_walk(s):
+    """(the path's end [s], the TIRT's settling after it, 5 kv/kp [s], and
+    (the field, kp, kv) of the axis that sets it): the time uncertainty.py
+    walks the TIRT over, at the control period. (theta's axis too on a
+    locked box: the design walks the TIRT's three axes.)"""
+    k, ko = s.controller, s.controller.orientation
     loops = [(f"controller.kp[{i}]", kp, kv) for i, (kp, kv) in enumerate(zip(k.kp, k.kv))]
     loops.append(("controller.orientation.kp", ko.kp, ko.kv))
-    field_, kp_, kv_ = max(loops, key=lambda f: f[2] / f[1])
-    settle = 5.0 * kv_ / kp_
+    slowest = max(loops, key=lambda f: f[2] / f[1])
+    return (s.reference.start_time + sum(s.reference.segment_durations),
+            5.0 * slowest[2] / slowest[1], slowest)
+
+
+@_check("reference")
+def _horizon(s) -> None:
+    """The path and the TIRT's settling after it (tirt_walk) within
+    MAX_STEPS control periods: uncertainty.py walks them. Names the gain
+    when the settling is what is too long, reference.start_time when the
+    wait is, else the segments."""
+    r, T = s.reference, s.control_period()
+    end, settle, (field_, kp_, kv_) = tirt_walk(s)
     horizon = MAX_STEPS * T
     if end + settle > horizon:
         if end < 0.5 * horizon:   # the settling is what is too long: name its gain
             _fail(field_, kp_, f">= {5.0 * kv_ / (horizon - end):.4g} with kv = {kv_:g} (the "
                   f"TIRT's settling after the path, 5 kv/kp = {settle:g} s, must end within "
                   f"{MAX_STEPS:g} control periods, {horizon:g} s)")
+        if r.start_time > 0.5 * horizon:
+            _fail("reference.start_time", r.start_time,
+                  f"<= {horizon - sum(r.segment_durations) - settle:g} s (the path after it, "
+                  f"with the TIRT's settling, 5 kv/kp = {settle:g} s, must end within "
+                  f"{MAX_STEPS:g} control periods, {horizon:g} s)")
         _fail("reference.segment_durations", r.segment_durations,
               f"a path that ends, with the TIRT's settling after it (5 kv/kp = {settle:g} s), "
               f"within {MAX_STEPS:g} control periods ({horizon:g} s; it takes "
               f"{end + settle:g} s)")
-    if s.duration / T > MAX_STEPS:
-        _fail("duration", s.duration, f"<= {MAX_STEPS * T:g} s ({MAX_STEPS:g} control periods)")
-    # The box's start and the path within the arms' reach: the design
-    # checks (robot/grasp_pose.check_reach), on the arms' kinematics.
+
+
+# ------------------------------------------------------- ignored settings
 
 
 class IgnoredSetting(UserWarning):
@@ -547,7 +847,7 @@ def ignored_settings(s: "Scenario") -> list:
         for key in keys:
             if getattr(a, key) != getattr(ad, key):
                 why = ("a revolute arm's masses are link_masses" if key.startswith("link")
-                       else f"a field of revolute arms of 3 joints" if key.startswith("posture")
+                       else "a field of revolute arms of 3 joints" if key.startswith("posture")
                        else "a field of revolute arms")
                 out.append(f"{name}.{key} = {getattr(a, key)!r} is ignored: {why}")
     return out
