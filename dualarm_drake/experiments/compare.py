@@ -69,7 +69,6 @@ penetration into the box), reported as well.
 from __future__ import annotations
 
 import math
-import sys
 import typing
 from pathlib import Path
 
@@ -85,9 +84,11 @@ from dualarm_drake.controller.laws.sliding import MODES  # noqa: E402  (compared
 from dualarm_drake.monitoring.metrics import SETTLE_TIME, steady_mask  # noqa: E402
 from dualarm_drake.experiments.sweep import run_all  # noqa: E402
 from dualarm_drake.report import files as outputs  # noqa: E402
-from dualarm_drake.report.progress import Progress  # noqa: E402
+from dualarm_drake.report.progress import Progress, note  # noqa: E402
+from dualarm_drake.scenario.cli_types import SECONDS, WORKERS  # noqa: E402
 from dualarm_drake.scenario.config import (Scenario, ScenarioError, dump_scenario,  # noqa: E402
-                                           load_scenario, replace, scenario_from_yaml)
+                                           load_scenario, replace, scenario_from_yaml,
+                                           validate_scenario)
 from dualarm_drake.simulation.diagram import design_for  # noqa: E402
 from dualarm_drake.simulation.simulate import simulate  # noqa: E402
 
@@ -156,23 +157,34 @@ def _run_job(scenario_yaml: str, out_dir: typing.Optional[str], overwrite: bool,
     return run.summary
 
 
-def _run_all(jobs: typing.Sequence[tuple], workers: int) -> list:
+def _run_all(jobs: typing.Sequence[tuple], workers: int,
+             labels: typing.Optional[typing.Sequence[str]] = None) -> list:
     """_run_job(*job) for every job, in order; in this process when
     workers <= 1, else on the sweep's pool of fresh (spawned) processes
-    (sweep.run_all). A run ended by Ctrl-C (its summary written, status
-    interrupted) starts nothing more: KeyboardInterrupt is raised."""
+    (sweep.run_all). ``labels`` name the jobs in the progress lines
+    (default: each job's folder name, the mode). A Ctrl-C at any moment
+    starts nothing more and leaves every run begun with its summary,
+    interrupted or at its end; then KeyboardInterrupt is raised. In this
+    process the signal is held (files.HeldSigint) from the first run to
+    the last, so that one coming while a run is being built ends that run
+    at its first step (interrupted, its logs and summary written), not
+    the command before the run's summary exists."""
+    if labels is None:
+        labels = [Path(job[1]).name if job[1] else f"run {k + 1}" for k, job in enumerate(jobs)]
     if workers <= 1 or len(jobs) <= 1:
-        summaries, meter = [], Progress("compare", len(jobs))
-        for k, job in enumerate(jobs):
-            where = Path(job[1]).name if job[1] else f"run {k + 1}"
-            meter.update(k, f"running {where}", force=True)
-            summaries.append(_run_job(*job, True))
-            if summaries[-1]["status"] == "interrupted":
-                raise KeyboardInterrupt
-        meter.update(len(jobs), "done", force=True)
+        summaries = []
+        with Progress("compare", len(jobs)) as meter, outputs.HeldSigint():
+            for k, (job, label) in enumerate(zip(jobs, labels)):
+                if outputs.sigint_seen():
+                    raise KeyboardInterrupt
+                meter.update(k, f"running {label}", force=True)
+                summaries.append(_run_job(*job, True))
+                meter.update(k + 1, f"{label}: {summaries[-1]['status']}", force=True)
+                if summaries[-1]["status"] == "interrupted" or outputs.sigint_seen():
+                    raise KeyboardInterrupt
         return summaries
     summaries, _, _ = run_all(_run_job, list(jobs), workers=min(workers, len(jobs)),
-                              progress="compare")
+                              progress="compare", labels=labels)
     for s in summaries:
         if "error" in s:
             raise RuntimeError(f"a compare run raised: {s['error']}")
@@ -549,6 +561,23 @@ def tradeoff_grid(scenario: Scenario, omegas=None, etas=None):
     return omegas, etas
 
 
+def tradeoff_runs(scenario: Scenario, omegas=None, etas=None,
+                  duration: typing.Optional[float] = None):
+    """(duration, grid of (omega_max, eta), the scenario of each cell) of
+    the trade-off (tradeoff), each cell validated (ScenarioError, one
+    line), so that the command refuses a bad --tradeoff-duration before
+    it runs anything."""
+    duration = min(scenario.duration, TRADEOFF_DURATION) if duration is None else duration
+    omegas, etas = tradeoff_grid(scenario, omegas, etas)
+    grid = [(w, e) for e in etas for w in omegas]
+    runs = [replace(scenario, **{"controller.mode": "sat", "controller.omega_max": w,
+                                 "controller.eta": e, "duration": duration})
+            for w, e in grid]
+    for run in runs:
+        validate_scenario(run)
+    return duration, grid, runs
+
+
 def tradeoff(scenario: Scenario, out_dir: Path, *, omegas=None, etas=None,
              duration: typing.Optional[float] = None, workers: int = 1) -> dict:
     """The performance/robustness trade-off of eqs (101)-(104): runs mode
@@ -561,13 +590,10 @@ def tradeoff(scenario: Scenario, out_dir: Path, *, omegas=None, etas=None,
     uncertainty.py when ut_ub is computed). Returns tradeoff.json's content.
     """
     out_dir = outputs.writable_dir(Path(out_dir))
-    duration = min(scenario.duration, TRADEOFF_DURATION) if duration is None else duration
-    omegas, etas = tradeoff_grid(scenario, omegas, etas)
-    grid = [(w, e) for e in etas for w in omegas]
-    runs = [replace(scenario, **{"controller.mode": "sat", "controller.omega_max": w,
-                                 "controller.eta": e, "duration": duration})
-            for w, e in grid]
-    summaries = _run_all([(dump_scenario(s), None, False, False) for s in runs], workers)
+    duration, grid, runs = tradeoff_runs(scenario, omegas, etas, duration)
+    summaries = _run_all([(dump_scenario(s), None, False, False) for s in runs], workers,
+                         [f"omega_max {_axes_text(w)} rad/s, eta {_axes_text(e)} m/s²"
+                          for w, e in grid])
     B, C = scenario.controller.B, scenario.controller.C
     points = []
     for (w, e), s in zip(grid, summaries):
@@ -586,6 +612,13 @@ def tradeoff(scenario: Scenario, out_dir: Path, *, omegas=None, etas=None,
     return result
 
 
+def _axes_text(values) -> str:
+    """A per-axis pair as one number when its axes agree, else [x, y]."""
+    if all(v == values[0] for v in values):
+        return f"{values[0]:g}"
+    return "[" + ", ".join(f"{v:g}" for v in values) + "]"
+
+
 def plot_tradeoff(result: dict, path: Path):
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     etas = sorted({tuple(p["eta"]) for p in result["points"]})
@@ -593,7 +626,7 @@ def plot_tradeoff(result: dict, path: Path):
         pts = sorted((p for p in result["points"] if tuple(p["eta"]) == eta),
                      key=lambda p: p["phi_norm"])
         phi = [p["phi_norm"] for p in pts]
-        label = f"η = {eta[0]:g}" if eta[0] == eta[1] else f"η = {list(eta)}"
+        label = f"η = {_axes_text(eta)}"
         c = f"C{k}"
         tracking = [p["tracking_error_ss_max"] or np.nan for p in pts]
         tirt = [p["tirt_error_ss_max"] or np.nan for p in pts]
@@ -627,7 +660,7 @@ def add_arguments(parser, scenario_args):
     scenario_args(parser, default="robust_ramp")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument("--overwrite", action="store_true", help="replace earlier runs in --out")
-    parser.add_argument("--workers", type=int, default=1,
+    parser.add_argument("--workers", type=WORKERS, default=1,
                         help="processes running the modes (and the trade-off) at once (default 1)")
     parser.add_argument("--no-figures", action="store_true", help="skip each run's own figures")
     parser.add_argument("--moment-balance", action="store_true",
@@ -635,7 +668,7 @@ def add_arguments(parser, scenario_args):
                              "true and false: compare.json, compare.md, compare_theta.png")
     parser.add_argument("--tradeoff", action="store_true",
                         help="also sweep omega_max x eta (eqs 101-104): tradeoff.json, tradeoff.png")
-    parser.add_argument("--tradeoff-duration", type=float, default=None,
+    parser.add_argument("--tradeoff-duration", type=SECONDS, default=None,
                         help=f"simulated time of a trade-off run [s] (default {TRADEOFF_DURATION:g})")
 
 
@@ -644,22 +677,22 @@ def main(args) -> int:
     failed (its summary says why). With --moment-balance: 0 when both
     variants ran to their end, completed or stopped (a lost grasp is a
     result), 1 when one failed or was interrupted."""
-    if args.workers < 1:
-        raise ScenarioError(f"--workers {args.workers}: must be >= 1")
     if args.tradeoff_duration is not None and not (math.isfinite(args.tradeoff_duration)
                                                    and args.tradeoff_duration > 0):
         raise ScenarioError(f"--tradeoff-duration {args.tradeoff_duration}: must be a finite "
                             "time > 0 [s]")
     scenario = load_scenario(args.scenario, args.overrides, args.duration)
     design_for(scenario)  # the grasp's geometry refused before any run starts
+    if args.tradeoff:   # and the trade-off's runs (--tradeoff-duration)
+        tradeoff_runs(scenario, duration=args.tradeoff_duration)
     if args.moment_balance:
         result = compare_moment_balance(scenario, args.out, overwrite=args.overwrite,
                                         workers=args.workers, figures=not args.no_figures)
         print(markdown_moment_balance(result))
-        print(f"wrote {args.out}/compare.json, compare.md, compare_theta.png", file=sys.stderr)
+        note(f"wrote {args.out}/compare.json, compare.md, compare_theta.png")
         if args.tradeoff:
             tradeoff(scenario, args.out, duration=args.tradeoff_duration, workers=args.workers)
-            print(f"wrote {args.out}/tradeoff.json, {args.out}/tradeoff.png", file=sys.stderr)
+            note(f"wrote {args.out}/tradeoff.json, {args.out}/tradeoff.png")
         statuses = [f["status"] for f in result["variants"].values()]
         return 0 if all(s in ("completed", "stopped") for s in statuses) else 1
     result = compare(scenario, args.out, overwrite=args.overwrite, workers=args.workers,
@@ -667,7 +700,7 @@ def main(args) -> int:
     print(markdown(result))
     if args.tradeoff:
         tradeoff(scenario, args.out, duration=args.tradeoff_duration, workers=args.workers)
-        print(f"wrote {args.out}/tradeoff.json, {args.out}/tradeoff.png", file=sys.stderr)
-    print(f"wrote {args.out}/compare.json, compare.md and figures", file=sys.stderr)
+        note(f"wrote {args.out}/tradeoff.json, {args.out}/tradeoff.png")
+    note(f"wrote {args.out}/compare.json, compare.md and figures")
     statuses = [f["status"] for f in result["modes"].values()]
     return 0 if all(s == "completed" for s in statuses) else 1

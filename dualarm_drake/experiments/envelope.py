@@ -29,9 +29,11 @@ the predicted boundary drawn over them.
 
 from __future__ import annotations
 
+import inspect
 import itertools
 import json
 import math
+import re
 import sys
 import time
 import typing
@@ -51,6 +53,8 @@ from dualarm_drake.experiments.sweep import (ExecutorError, MissingDependency,  
                                              run_all)
 from dualarm_drake.report import files as outputs  # noqa: E402
 from dualarm_drake.report.common import save_figure  # noqa: E402
+from dualarm_drake.report.progress import note  # noqa: E402
+from dualarm_drake.scenario.cli_types import WORKERS  # noqa: E402
 from dualarm_drake.scenario.config import (Scenario, ScenarioError, dump_scenario,  # noqa: E402
                                            load_scenario, scenario_from_yaml)
 from dualarm_drake.simulation.simulate import simulate  # noqa: E402
@@ -128,8 +132,10 @@ def envelope(scenario: Scenario, x, y, out_dir: Path, *, workers: int = 1,
     try:
         _, description, n = run_all(run_cell, items, workers=workers, scheduler=scheduler,
                                     progress="envelope" if progress else None,
-                                    on_result=lambda i, c: done.__setitem__(i, c))
-    except KeyboardInterrupt:   # the cells done are kept
+                                    on_result=lambda i, c: done.__setitem__(i, c),
+                                    labels=[f"{x_key} = {a:g}, {y_key} = {b:g}"
+                                            for _, _, a, _, b in items])
+    except KeyboardInterrupt:   # the cells begun are kept, interrupted or at their end
         _write_envelope(scenario, x_key, y_key, xs, ys, items, done, start, "interrupted", 0,
                         out_dir)
         raise
@@ -163,42 +169,109 @@ def _write_envelope(scenario, x_key, y_key, xs, ys, items, done, start, descript
     return result
 
 
+#: Units of the scenario fields whose own comment in scenario/config.py
+#: does not give one alone (field_unit): the dimensionless ones ("-") and
+#: those a comment shares with the next field ("Kp [1/s^2], Kv [1/s]").
+#: "arm*" stands for arm0 and arm1.
+FIELD_UNITS = {"contact.mu": "-", "contact.controller_mu": "-", "arm*.model_mass_scale": "-",
+         "uncertainty.object_mass_error": "-", "uncertainty.arm_mass_error": "-",
+         "distributor.friction_safety_factor": "-",
+         "controller.kp": "1/s^2", "controller.kv": "1/s",
+         "controller.B": "1/s", "controller.C": "1/s^2",
+         "controller.orientation.kp": "1/s^2", "controller.orientation.kv": "1/s",
+         "controller.orientation.B": "1/s", "controller.orientation.C": "1/s^2",
+         "arm*.posture_kp": "1/s^2", "arm*.posture_kv": "1/s"}
+#: A unit as scenario/config.py's comments write one: SI symbols with
+#: powers, joined by spaces or "/" (kg, m/s^2, kg m^2, 1/s).
+_UNIT_TOKEN = re.compile(r"^(kg|m|s|N|rad|Hz|Pa|1)(\^-?\d+)?$")
+
+
+def field_unit(key: str) -> typing.Optional[str]:
+    """The unit of scenario field ``key`` for an axis label: FIELD_UNITS', else
+    the one [unit] of the comment right above the field in
+    scenario/config.py (object.mass: "kg"); None when neither says."""
+    table = FIELD_UNITS.get(re.sub(r"^arm[01]\.", "arm*.", key))
+    if table is not None:
+        return table
+    *parents, leaf = key.split(".")
+    holder = Scenario()
+    try:
+        for p in parents:
+            holder = getattr(holder, p)
+        lines = inspect.getsource(type(holder)).splitlines()
+    except (AttributeError, TypeError, OSError):
+        return None
+    for k, line in enumerate(lines):
+        if re.match(rf"\s+{re.escape(leaf)}\s*:", line):
+            comment = []
+            for above in reversed(lines[:k]):
+                if not above.strip().startswith("#"):
+                    break
+                comment.insert(0, above.strip().lstrip("#"))
+            brackets = re.findall(r"\[([^\]]+)\]", " ".join(comment))
+            units = [u for u in brackets
+                     if all(_UNIT_TOKEN.match(t) for t in re.split(r"[ /]", u.strip()) if t)]
+            return units[0] if len(units) == 1 else None
+    return None
+
+
+def axis_label(key: str) -> str:
+    """``key [unit]``, or the key alone when its unit is unknown."""
+    unit = field_unit(key)
+    return f"{key} [{unit}]" if unit else key
+
+
+#: The most tick labels along an axis of envelope.png (every k-th value beyond).
+MAX_TICK_LABELS = 12
+
+
+def _value_ticks(ax_axis, values) -> None:
+    """Ticks at the grid's indices, labelled with the sampled values (at
+    most MAX_TICK_LABELS of them labelled)."""
+    step = max(1, math.ceil(len(values) / MAX_TICK_LABELS))
+    ax_axis.set_ticks(range(len(values)))
+    ax_axis.set_ticklabels([f"{v:.3g}" if k % step == 0 else "" for k, v in enumerate(values)])
+
+
 def plot_envelope(result: dict, path: Path) -> None:
     """Cells coloured by outcome; the predicted-feasible cells' boundary
-    drawn over them; disagreements marked."""
+    drawn over them; disagreements marked. The cells stand on the grid's
+    indices, one per sampled value: the ticks are the sampled values and
+    the axes end half a cell beyond the first and last (no value that was
+    not sampled, such as a negative mass, is on an axis); the labels give
+    each key's unit (field_unit)."""
     xs, ys = np.array(result["x"]), np.array(result["y"])
     fig, ax = plt.subplots(figsize=(7.5, 6))
-    dx = (xs[1] - xs[0]) if len(xs) > 1 else 1.0
-    dy = (ys[1] - ys[0]) if len(ys) > 1 else 1.0
     pred = np.zeros((len(ys), len(xs)))
     for c in result["cells"]:
         i, j = int(np.argmin(np.abs(ys - c["y"]))), int(np.argmin(np.abs(xs - c["x"])))
-        ax.add_patch(plt.Rectangle((c["x"] - dx / 2, c["y"] - dy / 2), dx, dy,
+        ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1.0, 1.0,
                                    color=_COLOURS.get(c["outcome"], "white"), ec="white", lw=0.5))
         pred[i, j] = 1.0 if c.get("predicted") else 0.0
         if c.get("predicted") is not None and not agrees(c):
-            ax.plot(c["x"], c["y"], "kx", ms=7)
+            ax.plot(j, i, "kx", ms=7)
     for i in range(len(ys)):   # the boundary along the cells' edges
         for j in range(len(xs)):
             if j + 1 < len(xs) and pred[i, j] != pred[i, j + 1]:
-                ax.plot([xs[j] + dx / 2] * 2, [ys[i] - dy / 2, ys[i] + dy / 2], "k-", lw=2.5)
+                ax.plot([j + 0.5] * 2, [i - 0.5, i + 0.5], "k-", lw=2.5)
             if i + 1 < len(ys) and pred[i, j] != pred[i + 1, j]:
-                ax.plot([xs[j] - dx / 2, xs[j] + dx / 2], [ys[i] + dy / 2] * 2, "k-", lw=2.5)
+                ax.plot([j - 0.5, j + 0.5], [i + 0.5] * 2, "k-", lw=2.5)
     for o in OUTCOMES:
         ax.plot([], [], "s", color=_COLOURS[o], ms=10, label=f"{o} ({result['counts'][o]})")
     ax.plot([], [], "k-", lw=2, label="predicted boundary")
     ax.plot([], [], "kx", label="disagreement")
-    ax.set_xlim(xs.min() - dx / 2, xs.max() + dx / 2)
-    ax.set_ylim(ys.min() - dy / 2, ys.max() + dy / 2)
-    ax.set_xlabel(result["x_key"])
-    ax.set_ylabel(result["y_key"])
+    _value_ticks(ax.xaxis, xs)
+    _value_ticks(ax.yaxis, ys)
+    ax.set_xlim(-0.5, len(xs) - 0.5)
+    ax.set_ylim(-0.5, len(ys) - 0.5)
+    ax.set_xlabel(axis_label(result["x_key"]))
+    ax.set_ylabel(axis_label(result["y_key"]))
     agreement = result["agreement"]
     ax.set_title(f"{result['scenario']}: grasp envelope, prediction agrees in "
                  f"{'-' if agreement is None else f'{100 * agreement:.0f}'} % of cells", fontsize=10)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     save_figure(fig, path)
-    plt.close(fig)
 
 
 def add_arguments(parser, scenario_args):
@@ -206,7 +279,7 @@ def add_arguments(parser, scenario_args):
     parser.add_argument("--x", required=True, metavar="KEY=a:b:n", help="the grid's x axis")
     parser.add_argument("--y", required=True, metavar="KEY=a:b:n", help="the grid's y axis")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--workers", type=int, default=1,
+    parser.add_argument("--workers", type=WORKERS, default=1,
                         help="local worker processes (default 1; ignored with --scheduler)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="run on the dask.distributed scheduler at ADDRESS (the 'cluster' extra)")
@@ -215,8 +288,6 @@ def add_arguments(parser, scenario_args):
 def main(args) -> int:
     """Exit status 0 when every cell ran (whatever its outcome), 1 when one
     raised, 2 bad input."""
-    if args.workers < 1:
-        raise ScenarioError(f"--workers {args.workers}: must be >= 1")
     x, y = parse_range(args.x, "--x"), parse_range(args.y, "--y")
     scenario = load_scenario(args.scenario, args.overrides, args.duration)
     for key, values in (x, y):   # a key that is not a scalar field refused up front
@@ -233,5 +304,5 @@ def main(args) -> int:
                           f"{'feasible' if c['predicted'] else 'infeasible'}: "
                           f"{c['predicted_why']}; {c.get('reason', '')})"
                           for c in result["disagreements"]]}, indent=2))
-    print(f"wrote {args.out}/envelope.json, {args.out}/envelope.png", file=sys.stderr)
+    note(f"wrote {args.out}/envelope.json, {args.out}/envelope.png")
     return 1 if any(c["outcome"] == "error" for c in result["cells"]) else 0

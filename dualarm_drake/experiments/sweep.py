@@ -45,11 +45,16 @@ submitted to a concurrent.futures executor: a ProcessPoolExecutor of
 --scheduler, ``dask.distributed.Client(ADDRESS).get_executor()`` (the
 ``cluster`` extra). A run keeps no logs or figures (simulate(out_dir=None,
 figures=False)); its record, the summary plus the sampled parameters, is
-written to DIR/runs/<i>.json (atomically) as soon as it finishes. A
-sample that raises is recorded there with its "error" and the others go on.
-Running the command again skips the samples already recorded (a larger N
-extends the sweep), retrying only those the executor lost (a crashed
-worker, "error_kind": "executor"); --retry-failed retries every error.
+written to DIR/runs/<i>.json (atomically) as soon as it finishes; with a
+local pool the worker writes a record there already as the sample starts
+(STARTED_ERROR, "error_kind": "executor"), which the sample's own
+replaces. A sample that raises is recorded there with its "error" and the
+others go on. A Ctrl-C (run_all) starts no more samples; each one begun
+is recorded, interrupted (its summary says so, at which t and why) or at
+its end. Running the command again skips the samples already recorded (a
+larger N extends the sweep), retrying the interrupted ones and those the
+executor lost (a crashed or killed worker, "error_kind": "executor");
+--retry-failed retries every error.
 DIR/sweep.json aggregates the N samples; DIR/sweep_hist.png shows their
 distribution.
 """
@@ -74,9 +79,11 @@ import matplotlib
 matplotlib.use("Agg")  # as report.plots: no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from dualarm_drake.report import files as outputs  # noqa: E402
-from dualarm_drake.report.progress import Progress  # noqa: E402
+from dualarm_drake.report.progress import Progress, note  # noqa: E402
+from dualarm_drake.scenario.cli_types import SAMPLES, WORKERS  # noqa: E402
 from dualarm_drake.scenario.config import (Scenario, ScenarioError, dump_scenario,  # noqa: E402
                                            load_scenario, replace, scenario_from_yaml)
 from dualarm_drake.simulation.diagram import design_for  # noqa: E402
@@ -103,6 +110,11 @@ MAX_TASKS_PER_CHILD = 25
 #: Executor failures (not the sample's fault): retried on the next run.
 EXECUTOR_ERRORS = ("BrokenProcessPool", "BrokenExecutor", "CancelledError", "KilledWorker",
                    "CommClosedError", "FutureCancelledError")
+
+
+#: A sample's record while it runs (sweep: written by its worker as it
+#: starts): what stays when its process ends before the sample does.
+STARTED_ERROR = "the sample started and its process ended before it did (killed?)"
 
 
 class MissingDependency(ImportError):
@@ -197,27 +209,43 @@ def run_sample(scenario_yaml: str, index: int) -> dict:
 
 
 def _worker_init():
-    """A pool worker keeps every SIGINT it sees (files.make_sigint_sticky):
-    its run ends interrupted, and it starts nothing more (_guarded)."""
+    """A pool worker keeps every SIGINT it sees (files.make_sigint_sticky),
+    also one that came while it was starting: its run ends interrupted,
+    and it starts nothing more (_guarded)."""
     outputs.make_sigint_sticky()
+
+
+#: What a work item that never started returns (its worker had seen a
+#: SIGINT): run_all neither keeps nor reports it.
+NOT_STARTED = {"error": "interrupted before it started", "error_kind": "not_started"}
+#: How often run_all's loop looks for a SIGINT while it waits for the
+#: pool [s]: the longest a Ctrl-C waits before the queued items are
+#: cancelled (the workers are told at once, HeldSigint's forward).
+POLL_S = 0.2
 
 
 def interrupted(result) -> bool:
     """Whether a work item's result says its run was interrupted (a run's
-    summary, a sweep record, an envelope cell)."""
+    summary, a sweep record, an envelope cell), or that it never started
+    for a SIGINT."""
     if not isinstance(result, dict):
         return False
     return ("interrupted" in (result.get("status"), result.get("outcome"),
                               result.get("error_kind"))
+            or result.get("error_kind") == NOT_STARTED["error_kind"]
             or (result.get("summary") or {}).get("status") == "interrupted")
 
 
-def _guarded(work, *item):
-    """work(*item) in a pool worker, unless the worker was interrupted:
-    then nothing starts. A run that an interrupt ended marks the worker
-    (simulate's own handler took the signal while it ran)."""
+def _guarded(work, started, *item):
+    """work(*item) in a pool worker, unless the worker has seen a SIGINT:
+    then nothing starts (NOT_STARTED). ``started``, when given, is a
+    (path, record) written first, so that an item begun leaves its trace
+    also when its process ends before it does (sweep's runs/<i>.json;
+    the parent replaces it with the item's result)."""
     if outputs.sigint_seen():
-        return {"error": "interrupted before it started", "error_kind": "interrupted"}
+        return dict(NOT_STARTED)
+    if started is not None:
+        outputs.write_json(Path(started[0]), started[1])
     try:
         return work(*item)
     except KeyboardInterrupt:   # a run the interrupt ended, re-raised (write_run)
@@ -228,8 +256,8 @@ def _interrupt_workers(executor) -> None:
     """SIGINT to a local pool's worker processes (a signal sent to this
     process alone does not reach them), so that their runs end
     interrupted and they start nothing more."""
-    for process in list(getattr(executor, "_processes", {}).values()):
-        with contextlib.suppress(OSError):
+    for process in list((getattr(executor, "_processes", None) or {}).values()):
+        with contextlib.suppress(OSError, AttributeError):
             os.kill(process.pid, signal.SIGINT)
 
 
@@ -265,9 +293,20 @@ def _error_kind(exc: BaseException) -> str:
     return "executor" if type(exc).__name__ in EXECUTOR_ERRORS else "run"
 
 
+def _describe(result) -> str:
+    """A finished item's end in a progress line: its error, outcome or
+    status."""
+    if not isinstance(result, dict):
+        return "done"
+    return str(result.get("error") or result.get("outcome") or result.get("status")
+               or (result.get("summary") or {}).get("status") or "done")
+
+
 def run_all(work: typing.Callable, items: typing.Sequence[tuple], *, workers: int = 1,
             scheduler: typing.Optional[str] = None, progress: typing.Optional[str] = None,
-            on_result: typing.Optional[typing.Callable] = None) -> list:
+            on_result: typing.Optional[typing.Callable] = None,
+            labels: typing.Optional[typing.Sequence[str]] = None,
+            started: typing.Optional[typing.Sequence[tuple]] = None) -> list:
     """work(*item) for every item on make_executor's pool, in order. A
     local pool is replaced by a fresh one every MAX_TASKS_PER_CHILD items
     per worker (not with max_tasks_per_child: on Python 3.11 a pool that
@@ -275,55 +314,108 @@ def run_all(work: typing.Callable, items: typing.Sequence[tuple], *, workers: in
     sample; and Python LeafSystems are not collected there, drake#23930).
     An item whose work raises gets {"error": ..., "error_kind": ...}.
     on_result(index, result) is called as each finishes; ``progress``
-    (a label) prints a line per item on stderr. Returns (results,
-    description, worker count)."""
+    (a label) prints a line per item on stderr, naming it by ``labels``
+    (default "item <n>") and its end. ``started`` (local pools only) gives
+    per item a (path, record) its worker writes when the item starts
+    (_guarded). Returns (results, description, worker count).
+
+    A Ctrl-C (SIGINT, to this process or its process group) at any moment
+    starts nothing more: this process holds it (files.HeldSigint, no
+    KeyboardInterrupt while a record is written or a pool made) and
+    forwards it to the workers, whose runs end interrupted (their
+    summaries say so) and which start no queued item (NOT_STARTED: no
+    result, no on_result); every item begun is waited for and reported,
+    then KeyboardInterrupt is raised. A pool's processes start with SIGINT
+    blocked (files.sigint_blocked): one that comes while they import Drake
+    is kept, not a KeyboardInterrupt that would break the pool. The same
+    when a worker's run was interrupted by a signal this process did not
+    get."""
     results = [None] * len(items)
     batch = len(items) if scheduler is not None else MAX_TASKS_PER_CHILD * workers
-    start, done = time.perf_counter(), 0
     description, n_workers = "none (nothing to run)", 0
     meter = Progress(progress, len(items)) if progress else None
+    done = 0
+    pool = [None]   # the executor the SIGINT is forwarded to
 
     def finish(i, future):
         nonlocal done
-        done += 1
         try:
             result = future.result()
         except KeyboardInterrupt:
             result = {"error": "interrupted", "error_kind": "interrupted"}
         except Exception as e:
             result = {"error": f"{type(e).__name__}: {e}", "error_kind": _error_kind(e)}
+        if result == NOT_STARTED:
+            return result
+        done += 1
         results[i] = result
         if on_result is not None:
             on_result(i, result)
         if meter is not None:
-            meter.update(done, f"item {i + 1} done", force=True)
+            name = labels[i] if labels is not None else f"item {i + 1}"
+            meter.update(done, f"{name}: {_describe(result)}", force=True)
+        return result
 
-    for first in range(0, len(items), batch):
-        executor, description, n_workers, close = make_executor(workers, scheduler)
-        futures = {}
-        try:
-            task = _guarded if scheduler is None else _unguarded
-            futures = {executor.submit(task, work, *items[i]): i
-                       for i in range(first, min(first + batch, len(items)))}
-            for future in concurrent.futures.as_completed(futures):
-                finish(futures[future], future)
-            if any(interrupted(results[i]) for i in futures.values()):
-                raise KeyboardInterrupt   # a worker's run was: start no more batches
-        except KeyboardInterrupt:
-            # Nothing new starts: the queued items are cancelled, the
-            # workers told (they end their runs interrupted, with their
-            # records), and the runs already begun are waited for.
-            for future in futures:
-                future.cancel()
-            _interrupt_workers(executor)
-            for future, i in futures.items():
-                if results[i] is None and not future.cancelled():
-                    with contextlib.suppress(Exception):
-                        concurrent.futures.wait([future])
-                        finish(i, future)
-            raise
-        finally:
-            close()
+    def forward():
+        if pool[0] is not None:
+            _interrupt_workers(pool[0])
+
+    stop = False
+    try:
+        with outputs.HeldSigint(forward=forward if scheduler is None else None):
+            for first in range(0, len(items), batch):
+                if outputs.sigint_seen():
+                    stop = True
+                    break
+                futures = {}
+                if meter is not None:   # what the lines say until an item ends
+                    meter.update(done, "starting the workers" if scheduler is None else "submitting")
+                with outputs.sigint_blocked() if scheduler is None else contextlib.nullcontext():
+                    executor, description, n_workers, close = make_executor(workers, scheduler)
+                    try:
+                        pool[0] = executor
+                        for i in range(first, min(first + batch, len(items))):
+                            if scheduler is None:
+                                future = executor.submit(
+                                    _guarded, work, None if started is None else started[i],
+                                    *items[i])
+                            else:
+                                future = executor.submit(_unguarded, work, *items[i])
+                            futures[future] = i
+                    except BaseException:
+                        close()
+                        raise
+                try:
+                    pending = set(futures)
+                    while pending and not stop:
+                        finished, pending = concurrent.futures.wait(
+                            pending, timeout=POLL_S,
+                            return_when=concurrent.futures.FIRST_COMPLETED)
+                        for future in sorted(finished, key=futures.get):
+                            stop = interrupted(finish(futures[future], future)) or stop
+                        stop = stop or outputs.sigint_seen()
+                    if stop:
+                        # Nothing new starts: the queued items are
+                        # cancelled, the workers told (their runs end
+                        # interrupted, with their records), and the items
+                        # begun are waited for.
+                        for future in pending:
+                            future.cancel()
+                        forward()
+                        for future in sorted(pending, key=futures.get):
+                            if not future.cancelled():
+                                concurrent.futures.wait([future])
+                                finish(futures[future], future)
+                finally:
+                    pool[0] = None
+                    close()
+                if stop:
+                    break
+    finally:
+        if meter is not None:
+            meter.close()
+    if stop:
+        raise KeyboardInterrupt
     return results, description, n_workers
 
 
@@ -410,8 +502,6 @@ def sweep(scenario: Scenario, samples: int, out_dir: Path, *, workers: int = 1,
 
     def record_of(k, record):
         i = todo[k]
-        if record.get("error_kind") == "interrupted":   # never started: nothing to record
-            return
         if "error" in record and "index" not in record:
             record = {"index": i, "seed": scenario.seed + i, **record}
         outputs.write_json(runs_dir / f"{i}.json", outputs.finite_or_none(record))
@@ -421,8 +511,19 @@ def sweep(scenario: Scenario, samples: int, out_dir: Path, *, workers: int = 1,
             meter.update(len(done), f"sample {i}: "
                          f"{record.get('error') or record['summary']['status']}", force=True)
 
-    _, description, n_workers = run_all(work, [(text, i) for i in todo], workers=workers,
-                                        scheduler=scheduler, on_result=record_of)
+    # A sample begun leaves its record at once (its worker writes it, a
+    # local pool only): an executor's loss until the sample's own replaces
+    # it, so that one whose process is killed says so and is run again.
+    started = [(str(runs_dir / f"{i}.json"), {
+        "index": i, "seed": scenario.seed + i, "error": STARTED_ERROR,
+        "error_kind": "executor"}) for i in todo] if scheduler is None else None
+    try:
+        _, description, n_workers = run_all(work, [(text, i) for i in todo], workers=workers,
+                                            scheduler=scheduler, on_result=record_of,
+                                            started=started)
+    finally:
+        if meter is not None:
+            meter.close()
     if not todo:
         description = "none (every sample already recorded)"
     wall = time.perf_counter() - start
@@ -523,6 +624,7 @@ def plot_histograms(scenario: Scenario, records, path: Path):
                     edgecolor="k", linewidth=0.6)
         ax.set_xlabel(label)
         ax.set_ylabel("samples")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))   # counts: whole samples
     ax = axes[1, 1]
     pairs = [(r["parameters"]["object.mass"], r["summary"]["tracking_error_ss_max"] * 1e3,
               r["parameters"]["disturbance.force"][1]) for r in runs
@@ -547,9 +649,9 @@ def plot_histograms(scenario: Scenario, records, path: Path):
 
 def add_arguments(parser, scenario_args):
     scenario_args(parser, default="robust_ramp")
-    parser.add_argument("--samples", type=int, required=True, help="number of sampled plants N")
+    parser.add_argument("--samples", type=SAMPLES, required=True, help="number of sampled plants N")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--workers", type=int, default=1,
+    parser.add_argument("--workers", type=WORKERS, default=1,
                         help="local worker processes (default 1; ignored with --scheduler)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="run on the dask.distributed scheduler at ADDRESS, e.g. tcp://host:8786 "
@@ -578,7 +680,7 @@ def main(args) -> int:
         "samples", "runs", "failures", "nan_runs", "grasp_held_fraction", "wall_time_s",
         "workers", "executor", "skipped")} | {
         f"worst_{k}": (worst[k] or {}).get("value") for k in WORST_FIELDS}, indent=2))
-    print(f"wrote {args.out}/sweep.json, {args.out}/sweep_hist.png", file=sys.stderr)
+    note(f"wrote {args.out}/sweep.json, {args.out}/sweep_hist.png")
     ok = (result["failures"] == 0 and not result["nan_found"] and not result["not_completed"]
           and result["grasp_held_fraction"] == 1.0)
     return 0 if ok else 1

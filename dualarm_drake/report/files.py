@@ -10,22 +10,24 @@ import io
 import json
 import signal
 import tempfile
-import xml.etree.ElementTree as ET
+import typing
+from multiprocessing import resource_tracker
 from pathlib import Path
 
 import numpy as np
 
 from dualarm_drake.report import plots
-# META, atomic_path and save_figure are re-exported: `from
+# META, atomic_path, log_metadata and save_figure are re-exported: `from
 # dualarm_drake.report.files import save_figure` keeps working.
-from dualarm_drake.report.common import META, atomic_path, save_figure  # noqa: F401
-from dualarm_drake.scenario.config import ScenarioError, dump_scenario
-from dualarm_drake.robot.description import MODEL_FILE
+from dualarm_drake.report.common import META, atomic_path, log_metadata, save_figure  # noqa: F401
+from dualarm_drake.scenario.config import ScenarioError, record_scenario
+from dualarm_drake.robot.description import ARMS, from_directives
+from dualarm_drake.robot.joint_limits import file_arm_record
 
 #: Files a run writes; an output folder holding any of them is not
 #: overwritten without overwrite=True.
 RUN_FILES = ("log.npz", "log.csv", "summary.json", "scenario.yaml",
-             "fig5_trajectories.png", "time_histories.png", "animation.gif")
+             "fig5_trajectories.png", "time_histories.png", "joints.png", "animation.gif")
 #: Columns of log.csv: the components of a signal by its width, and the
 #: signals whose components are named otherwise.
 AXES = {2: ("x", "y"), 3: ("x", "y", "theta")}
@@ -113,41 +115,78 @@ def csv_columns(logs: dict):
     return names, np.hstack(cols) if cols else np.zeros((0, 0))
 
 
-def log_metadata(scenario, design) -> dict:
-    """log.npz's geometry keys (prefixed META), so that a run can be drawn
-    from log.npz alone (animate.py):
-        meta_arm_base_x (2,) [m]: x of each arm's joint-1 axis (its fingertip at q = 0,
-            the design's LinearKinematics b)
-        meta_link1_size (2,) [m]: the joint-1 carriage's visual box, x by y (models/dual_arm.sdf)
-        meta_fingertip_radius (2,) [m]: arm0, arm1 fingertip radii
-        meta_box_size (2,) [m]: the box's width (x) and height (y), object.size
-        meta_mu () : the plant's Coulomb friction coefficient contact.mu (eqs 23-24)
-    """
-    link1 = ET.parse(MODEL_FILE).getroot().find(".//link[@name='arm0_link1']/visual/geometry/box/size")
-    extra = {}
-    if not all(k.linear for k in design.kinematics):
-        # revolute arms (robot/planar_chain.PlanarChain): where their links are
-        #   meta_arm_base (2, 2) [m]: each arm's first joint axis
-        #   meta_base_angle (2,) [rad]: each chain's direction at q = 0
-        #   meta_link_lengths (2, n) [m]
-        #   meta_link_offsets (2, n) [rad]: each link's direction at q = 0
-        #     relative to base_angle (0 for a generated arm)
-        #   meta_joint_signs (2, n): +1 for a joint about +z, -1 about -z
-        n = design.kinematics[0].num_joints
-        extra = {f"{META}arm_base": np.array([k.base for k in design.kinematics], float),
-                 f"{META}base_angle": np.array([k.angle for k in design.kinematics], float),
-                 f"{META}link_lengths": np.array([k.lengths for k in design.kinematics], float),
-                 f"{META}link_offsets": np.array([k.offsets or (0.0,) * n
-                                                  for k in design.kinematics], float),
-                 f"{META}joint_signs": np.array([k.signs or (1.0,) * n
-                                                 for k in design.kinematics], float)}
-    bases = [k.base[0] if not k.linear else k.b[0] for k in design.kinematics]
-    return {**extra, f"{META}arm_base_x": np.array(bases, float),
-            f"{META}link1_size": np.array(link1.text.split()[:2], float),
-            f"{META}fingertip_radius": np.array([scenario.arm0.fingertip_radius,
-                                                 scenario.arm1.fingertip_radius], float),
-            f"{META}box_size": np.array(scenario.object.size, float),
-            f"{META}mu": np.array(scenario.contact.mu, float)}
+#: Each logged signal's unit, for log.csv's header ("1": a ratio, a flag
+#: or a count). A tuple: one per task axis x, y, theta. JOINT, JOINT_RATE
+#: and JACOBIAN: arm i's (the signal's last digit) joints' own (m, m/s and
+#: 1 on a prismatic arm, rad, rad/s and m/rad for J_c,i(q) on a revolute
+#: one); EFFORT: both arms' joint forces one after the other (N, or N m).
+JOINT, JOINT_RATE, EFFORT, JACOBIAN = "joint", "joint rate", "effort", "jacobian"
+_AXIS_UNITS = {"u": ("m/s^2", "m/s^2", "rad/s^2"), "u_tilde": ("m/s^2", "m/s^2", "rad/s^2"),
+               "s": ("m/s", "m/s", "rad/s"), "integral": ("m s", "m s", "rad s")}
+UNITS = {
+    "t": "s",
+    "x_ref": "m", "xd_ref": "m/s", "xdd_ref": "m/s^2", "theta_ref": "rad", "thetad_ref": "rad/s",
+    "x_t": "m", "xd_t": "m/s", "theta_t": "rad",
+    "x_obj": "m", "xd_obj": "m/s", "theta_obj": "rad", "thetad_obj": "rad/s",
+    "x_obj_est": "m", "xd_obj_est": "m/s", "theta_est": "rad",
+    "q0": JOINT, "q1": JOINT, "qd0": JOINT_RATE, "qd1": JOINT_RATE, "x_ee0": "m", "x_ee1": "m",
+    "f_d": "N", "m_d": "N m", "f_d0": "N", "f_d1": "N", "tau_prime": EFFORT, "tau": EFFORT,
+    "f_contact0": "N", "f_contact1": "N", "f_face0": "N", "f_face1": "N",
+    "p_contact0": "m", "p_contact1": "m", "m_contact": "N m", "chi": "1",
+    **_AXIS_UNITS,
+    "active_set": "1", "kkt": "1", "kkt_residual": "1", "feasible": "1", "certified": "1",
+    "refined": "1", "case_id": "1",
+    "slip0": "m", "slip1": "m", "f_disturbance": "N", "torque_disturbance": "N m",
+    "jacobian0": JACOBIAN, "jacobian1": JACOBIAN,
+    "orientation_error": "rad", "tracking_error": "m", "tirt_error": "m",
+}
+
+
+def csv_units(logs: dict, kinematics) -> typing.List[str]:
+    """The unit of each of csv_columns(logs)'s columns (UNITS; ``kinematics``:
+    the two arms', whose joints say JOINT's, JOINT_RATE's, EFFORT's and
+    JACOBIAN's); "?" for a signal UNITS lacks (tests/test_commands.py
+    checks there is none)."""
+    def joints(i, kind):
+        linear = kinematics[i].linear
+        return {JOINT: "m" if linear else "rad", JOINT_RATE: "m/s" if linear else "rad/s",
+                EFFORT: "N" if linear else "N m", JACOBIAN: "1" if linear else "m/rad"}[kind]
+    units = []
+    for key, arr in logs.items():
+        if key.startswith(META):
+            continue
+        unit, width = UNITS.get(key, "?"), (1 if np.ndim(arr) == 1 else np.shape(arr)[1])
+        if isinstance(unit, tuple):
+            units += list(unit[:width])
+        elif unit == EFFORT:   # arm 0's joints, then arm 1's
+            n0 = kinematics[0].num_joints
+            units += [joints(0 if c < n0 else 1, unit) for c in range(width)]
+        elif unit in (JOINT, JOINT_RATE, JACOBIAN):
+            units += [joints(int(key[-1]), unit)] * width
+        else:
+            units += [unit] * width
+    return units
+
+
+def write_csv(run, path: Path) -> None:
+    """log.csv: every logged signal, one column per component, its header
+    ``name [unit]`` (``x_obj_x [m]``, csv_units)."""
+    names, table = csv_columns(run.logs)
+    units = csv_units(run.logs, run.handles.design.kinematics)
+    header = ",".join(f"{n} [{u}]" for n, u in zip(names, units))
+    buf = io.StringIO()
+    np.savetxt(buf, table, delimiter=",", header=header, comments="", fmt="%.17g")
+    write_text(path, buf.getvalue())
+
+
+def arms_read(run) -> dict:
+    """{arm: file_arm_record} of each arm of the run given by a model file
+    of the user's (what scenario.yaml records of it)."""
+    design = run.handles.design
+    return {name: file_arm_record(run.scenario, name, arm.model, arm.kinematics,
+                                  design.joint_limits[i])
+            for i, (name, arm) in enumerate(zip(ARMS, design.arms))
+            if from_directives(run.scenario, name)}
 
 
 def write_started(out_dir: Path, scenario) -> None:
@@ -159,17 +198,22 @@ def write_started(out_dir: Path, scenario) -> None:
         "reason": "the run started and its process ended before it did", "files": "none"})
 
 
-#: [sticky, seen]: in a pool worker (make_sigint_sticky) a SIGINT seen
-#: once holds for good, also one that came between two runs or while a
-#: run was being built, before its SigintFlag was in place.
+#: [sticky, seen]: in a pool worker (make_sigint_sticky), or in a command's
+#: main thread while it runs many runs (HeldSigint), a SIGINT seen once
+#: holds for good, also one that came between two runs or while a run was
+#: being built, before its SigintFlag was in place.
 _SIGINT = [False, False]
 
 
 def make_sigint_sticky() -> None:
     """This process (a pool worker) keeps every SIGINT it sees: from then
-    on each SigintFlag starts requested, and sigint_seen() is true."""
+    on each SigintFlag is requested, and sigint_seen() is true. The pool's
+    processes start with SIGINT blocked (sigint_blocked): one that came
+    while they were starting (importing Drake) was held back, and is seen
+    here, once they can keep it."""
     _SIGINT[0] = True
     signal.signal(signal.SIGINT, _note_sigint)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def _note_sigint(signum=None, frame=None) -> None:
@@ -181,21 +225,76 @@ def sigint_seen() -> bool:
     return _SIGINT[0] and _SIGINT[1]
 
 
+class HeldSigint:
+    """While in the block, this process's main thread keeps every SIGINT
+    as a pool worker does (make_sigint_sticky): no KeyboardInterrupt
+    anywhere (a record half written, a pool half made), sigint_seen() true
+    from the first one on and every SigintFlag requested; the block
+    decides where to stop (sweep.run_all, compare's own loop).
+    ``forward`` (a callable) is called at each SIGINT, in the handler (it
+    tells a pool's workers at once). The state before is restored at the
+    block's end. Outside the main thread it does nothing."""
+
+    def __init__(self, forward=None):
+        self.forward = forward
+        self._previous = None
+
+    def __enter__(self):
+        self._saved = list(_SIGINT)
+        _SIGINT[:] = [True, False]   # before the handler: a SIGINT in between is kept
+        try:
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        except ValueError:   # not the main thread
+            self._previous = None
+            _SIGINT[:] = self._saved
+        return self
+
+    def _handle(self, signum, frame):
+        _note_sigint()
+        if self.forward is not None:
+            self.forward()
+
+    def __exit__(self, *exc):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            _SIGINT[:] = self._saved
+
+
+@contextlib.contextmanager
+def sigint_blocked():
+    """SIGINT blocked in this thread while in the block, and in the
+    threads and processes started meanwhile (a spawned pool worker keeps
+    it blocked until make_sigint_sticky): a SIGINT meanwhile waits, and is
+    delivered when the block ends (the thread's mask before is restored).
+    multiprocessing's resource tracker is started first: starting it
+    unblocks SIGINT."""
+    resource_tracker.ensure_running()
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
 class SigintFlag:
     """Turns SIGINT into a flag (``requested``) while in the block: the
     simulator's monitor reads it to end a run at a step boundary, logs
     intact (simulate.py), and write_run holds a Ctrl-C back with it while
     the logs are written (a file half written would be worse than the
     run's end a moment later). Outside the main thread it does nothing.
-    In a pool worker it starts requested once the worker has seen one
-    (make_sigint_sticky)."""
+    In a sticky process (a pool worker, HeldSigint) it is requested once
+    the process has seen one, also one seen after the block began, before
+    its handler was in place."""
 
     def __init__(self):
-        self.requested = False
+        self._requested = False
         self._previous = None
 
+    @property
+    def requested(self) -> bool:
+        return self._requested or sigint_seen()
+
     def __enter__(self):
-        self.requested = sigint_seen()
         try:
             self._previous = signal.signal(signal.SIGINT, self._handle)
         except ValueError:   # not the main thread
@@ -203,7 +302,7 @@ class SigintFlag:
         return self
 
     def _handle(self, signum, frame):
-        self.requested = True
+        self._requested = True
         _note_sigint()
 
     def __exit__(self, *exc):
@@ -211,10 +310,10 @@ class SigintFlag:
             signal.signal(signal.SIGINT, self._previous)
 
 
-def write_run(run, out_dir: Path, *, figures: bool = True):
+def write_run(run, out_dir: Path, *, figures: bool = True, csv: bool = False):
     """The run's files in out_dir: summary.json first (the run's end is
-    known before its files are), the logs and the scenario (a Ctrl-C held
-    back meanwhile), the figures, then summary.json again, last, with
+    known before its files are), the logs (log.npz, and log.csv with
+    ``csv``) and the scenario (a Ctrl-C held back meanwhile), the figures, then summary.json again, last, with
     ``files`` saying how far the writing got ("complete", or
     "logs" when an interrupt came before the figures: KeyboardInterrupt
     is raised then)."""
@@ -231,11 +330,9 @@ def write_run(run, out_dir: Path, *, figures: bool = True):
         with atomic_path(out_dir / "log.npz") as tmp:
             with open(tmp, "wb") as f:
                 np.savez(f, **run.logs, **log_metadata(run.scenario, run.handles.design))
-        names, table = csv_columns(run.logs)
-        buf = io.StringIO()
-        np.savetxt(buf, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
-        write_text(out_dir / "log.csv", buf.getvalue())
-        write_text(out_dir / "scenario.yaml", dump_scenario(run.scenario))
+        if csv:   # (log.npz holds the same; a 12 s run's CSV is 18-20 MB)
+            write_csv(run, out_dir / "log.csv")
+        write_text(out_dir / "scenario.yaml", record_scenario(run.scenario, arms_read(run)))
     if deferred.requested:
         write_json(out_dir / "summary.json", finite_or_none({**summary, "files": "logs"}))
         raise KeyboardInterrupt
@@ -243,6 +340,7 @@ def write_run(run, out_dir: Path, *, figures: bool = True):
         try:
             plots.fig5_trajectories(run, out_dir / "fig5_trajectories.png")
             plots.time_histories(run, out_dir / "time_histories.png")
+            plots.joints(run, out_dir / "joints.png")
         except KeyboardInterrupt:
             write_json(out_dir / "summary.json", finite_or_none({**summary, "files": "logs"}))
             raise
