@@ -125,8 +125,9 @@ def main() -> int:
         "scenario": args.scenario, "steps": steps,
         "instructions_per_step": per_step,
         "control_stack_instructions_per_step": per_step["closed_loop"] - per_step["physics_replay"],
-        "closed_loop_over_physics": per_step["physics_only"] / per_step["closed_loop"],
-        "closed_loop_over_replay": per_step["physics_replay"] / per_step["closed_loop"],
+        # (numerator over denominator, as bench's keys)
+        "physics_over_closed_loop": per_step["physics_only"] / per_step["closed_loop"],
+        "replay_over_closed_loop": per_step["physics_replay"] / per_step["closed_loop"],
     }
     if args.ablations:
         full = total["ablated_full"] / steps

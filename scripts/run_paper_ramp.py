@@ -3,8 +3,8 @@
 
     python scripts/run_paper_ramp.py [--out out/paper_ramp] [--set KEY=VALUE ...]
 
-Writes log.npz, log.csv, summary.json, fig5_trajectories.png and
-time_histories.png; the same as `dualarm-sim run paper_ramp --out DIR`.
+Writes log.npz, summary.json, scenario.yaml, fig5_trajectories.png,
+time_histories.png and joints.png; the same as `dualarm-sim run paper_ramp --out DIR`.
 """
 
 import argparse

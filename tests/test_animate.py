@@ -20,7 +20,8 @@ BOX_RGB = np.array([0xD9, 0x82, 0x2B])  # the box's face colour in animate.Scene
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("ramp2")
-    simulate(scenario=load_scenario("paper_ramp", duration=2.0), out_dir=out, figures=False)
+    simulate(scenario=load_scenario("paper_ramp", duration=2.0), out_dir=out, figures=False,
+             csv=True)
     return out
 
 
@@ -54,7 +55,8 @@ def test_log_holds_the_geometry_and_csv_skips_it(run_dir):
     assert float(logs["meta_mu"]) == s.contact.mu
     header = (run_dir / "log.csv").read_text().splitlines()[0].split(",")
     assert not [h for h in header if h.startswith("meta")]
-    assert csv_columns(logs)[0] == header  # also when read back from log.npz
+    # also when read back from log.npz (each header "name [unit]")
+    assert csv_columns(logs)[0] == [h.rsplit(" [", 1)[0] for h in header]
 
 
 def test_gif_frames_follow_fps_and_speed(run_dir, gif):

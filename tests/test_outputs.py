@@ -2,6 +2,7 @@
 is interrupted."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -23,7 +24,7 @@ REQUIRED_SUMMARY = ["scenario", "duration", "object_final_position", "tracking_e
 
 def test_run_writes_logs_summary_and_figures(tmp_path):
     out = tmp_path / "run"
-    assert main(["run", "paper_ramp", "--out", str(out), "--duration", "0.5"]) == 0
+    assert main(["run", "paper_ramp", "--out", str(out), "--duration", "0.5", "--csv"]) == 0
     names = {p.name for p in out.iterdir()}
     assert {"log.npz", "log.csv", "summary.json", "fig5_trajectories.png",
             "time_histories.png", "scenario.yaml"} <= names
@@ -37,9 +38,9 @@ def test_run_writes_logs_summary_and_figures(tmp_path):
         assert key in summary, key
     assert summary["status"] == "completed" and summary["duration"] == 0.5
     header = (out / "log.csv").read_text().splitlines()[0].split(",")
-    assert {"t", "x_obj_x", "x_obj_y", "tau_3", "kkt_residual"} <= set(header)
+    assert {"t [s]", "x_obj_x [m]", "x_obj_y [m]", "tau_3 [N]", "kkt_residual [1]"} <= set(header)
     table = np.loadtxt(out / "log.csv", delimiter=",", skiprows=1)
-    np.testing.assert_array_equal(table[:, header.index("x_obj_y")], logs["x_obj"][:, 1])
+    np.testing.assert_array_equal(table[:, header.index("x_obj_y [m]")], logs["x_obj"][:, 1])
     # An earlier run is not overwritten by accident...
     assert main(["run", "paper_ramp", "--out", str(out), "--duration", "0.1"]) == 2
     assert json.loads((out / "summary.json").read_text())["duration"] == 0.5
@@ -175,18 +176,22 @@ def test_stop_on_infeasible_mid_run(tmp_path):
 
 
 def test_sigint_leaves_readable_logs(tmp_path):
+    """Ctrl-C (SIGINT to the run's process group, as a terminal sends it)
+    while it simulates: exit 130, the logs and summary written, and one
+    last line on stderr saying where it stopped and where its files are."""
     out = tmp_path / "int"
     # Long enough that the first progress line (after 2 s of wall time)
     # comes well before the end, however fast the host.
     proc = subprocess.Popen([sys.executable, "-m", "dualarm_drake", "run", "paper_ramp",
                              "--out", str(out), "--no-figures", "--set", "duration=120"],
+                            start_new_session=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     # Wait until it is simulating (its first progress line), then Ctrl-C.
     deadline = time.time() + 120
     line = ""
     while time.time() < deadline and "t =" not in line:
         line = proc.stderr.readline()
-    proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     summary = json.loads((out / "summary.json").read_text())
@@ -195,6 +200,9 @@ def test_sigint_leaves_readable_logs(tmp_path):
     logs = np.load(out / "log.npz")
     assert 0 < logs["t"][-1] < 120.0
     assert len(logs["t"]) == len(logs["x_obj"])
+    last = err.strip().splitlines()[-1]
+    assert last == (f"dualarm-sim: interrupted at t = {summary['stop_time']:.2f} s; "
+                    f"logs and summary in {out}/"), err
 
 
 def test_nan_stops_the_run_naming_its_system(tmp_path, monkeypatch):

@@ -1,6 +1,8 @@
 """Benchmark the control stack against the physics alone, in one process.
 
-    dualarm-sim bench --out DIR [SCENARIO] [--duration S] [--set KEY=VALUE ...]
+    dualarm-sim bench [SCENARIO] [--out DIR] [--duration S] [--set KEY=VALUE ...]
+
+(DIR by default out/bench/<scenario's name>.)
 
 These machines are shared and noisy: every figure is reported beside a
 baseline measured in the same run, the ratios are what to read, and the
@@ -15,15 +17,15 @@ moved by 1.5x between runs here); the medians are in "medians".
 - closed_loop_us_per_step: the scenario as the product runs it (all
   LeafSystems, the KKT certificate every step, logging), CPU time of
   Simulator.AdvanceTo per plant step;
-- closed_loop_over_physics = physics_only / closed_loop (1.0: the control
-  stack costs nothing);
+- physics_over_closed_loop = physics_only / closed_loop (1.0: the control
+  stack costs nothing); every ratio's key names its numerator first;
 - physics_replay_us_per_step: the same plant stepping through the closed
   loop's own motion (its logged actuation replayed by a C++
   TrajectorySource, which retraces the motion bit for bit: replay.py).
   A moving, changing contact costs SAP more than the static hold, so this
   is the physics share of closed_loop; control_stack_us_per_step =
   closed_loop - physics_replay is what the controller costs, and
-  closed_loop_over_replay = physics_replay / closed_loop;
+  replay_over_closed_loop = physics_replay / closed_loop;
   closed_loop_rollbacks: the chunks simulate()'s run loop ran again
   unpinned (run_loop.py), in each closed-loop run;
 - distributor_us_median: one step through the distributor alone (the
@@ -57,18 +59,30 @@ moved by 1.5x between runs here); the medians are in "medians".
   sampling once a run; "rest" is what no single ablation removes (the
   simulator's event dispatch over every system, the multiplexers, the
   replay sources' own evaluation), closed_loop - physics_replay - the
-  named systems.
+  named systems. per_system_spread_us is each one's noise: half the
+  interquartile range of its pairs' differences (half the pairs lie within
+  it of their median). A system costing less than that noise can come out
+  negative (its ablated run the dearer of a pair by chance): within the
+  noise, not a saving.
+
+Progress: every timed run is an item of known simulated length; each
+kind's cost per simulated second is measured as its first items finish
+(BenchProgress), so the time left is the work left at the measured rates.
 """
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import gc
 import json
+import math
 import shutil
 import statistics
 import subprocess
 import sys
 import time
+import typing
 from pathlib import Path
 
 import numpy as np
@@ -85,7 +99,8 @@ from dualarm_drake.controller.distribution.warm_start import active_set_code
 from dualarm_drake.controller.laws.grasp_matrix import contact_geometry
 from dualarm_drake.experiments import sweep
 from dualarm_drake.report.files import writable_dir, write_json
-from dualarm_drake.report.progress import Progress  # noqa: E402
+from dualarm_drake.report.progress import Progress, note
+from dualarm_drake.scenario.cli_types import REPEATS
 from dualarm_drake.scenario.config import ScenarioError, load_scenario, replace, validate_scenario
 from dualarm_drake.simulation.diagram import build_diagram, design_for, set_initial_conditions
 from dualarm_drake.simulation.replay import replay_actuation
@@ -98,11 +113,16 @@ from dualarm_drake.station.plant import add_plant, set_initial_state, static_pen
 CLOCK = time.process_time
 
 
+#: The output folder without --out: out/bench/<the scenario's name>.
+DEFAULT_OUT = Path("out") / "bench"
+
+
 def add_arguments(p, scenario_args):
     scenario_args(p)
-    p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--repeats", type=int, default=5,
-                   help="interleaved timed repeats of each case (the fastest counts)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: out/bench/SCENARIO)")
+    p.add_argument("--repeats", type=REPEATS, default=5,
+                   help="interleaved timed repeats of each case (the fastest counts; default 5)")
     p.add_argument("--no-sweep", action="store_true", help="skip the sweep efficiency case")
     p.add_argument("--no-memory", action="store_true", help="skip the peak RSS runs")
 
@@ -309,38 +329,47 @@ def _timed_loop(scenario, design, edit=None, x_measured=None):
     return us, log, states, h
 
 
-def per_system_us(scenario, duration, repeats, physics_replay_us):
+def per_system_us(scenario, duration, repeats, physics_replay_us, progress=None):
     """per_system_us (see the module docstring), with each ablation's
-    check that it retraced the full loop's motion bit for bit. Each
-    variant runs ``repeats`` times, each run right after a run of the full
-    loop, and a block's cost is the median of those pairs' differences: a
-    difference of two ~250 us figures is a few us, and a pair run back to
-    back shares the host's speed of that moment, where the fastest runs of
-    two series need not."""
+    check that it retraced the full loop's motion bit for bit, and
+    per_system_spread_us, each one's noise. Each variant runs ``repeats``
+    times, each run right after a run of the full loop, and a block's cost
+    is the median of those pairs' differences: a difference of two ~250 us
+    figures is a few us, and a pair run back to back shares the host's
+    speed of that moment, where the fastest runs of two series need not.
+    ``progress``: a BenchProgress, told of each timed run ("ablation")."""
+    progress = progress or BenchProgress.silent()
     s = replace(scenario, duration=duration, **{"logging.period": None})
     design = design_for(s)
-    full_us, log, states, h = _timed_loop(s, design)
+    with progress.item("ablation"):
+        full_us, log, states, h = _timed_loop(s, design)
     x0 = log.data()[h.log_layout["x_measured"], 0]
     times, data, layout = log.sample_times(), log.data(), h.log_layout
     keys = [k for k in LOGGED_OUTPUTS if k in h.systems]
+    progress.set_count("ablation", 1 + 2 * repeats * (len(keys) + 1))
     ablated = {k: [] for k in keys + ["logging"]}
     full = [full_us]
     retraced = {}
     quiet = replace(s, **{"logging.period": duration})
     for _ in range(repeats):
         for k in keys + ["logging"]:
-            before = _timed_loop(s, design, x_measured=x0)[0]
+            with progress.item("ablation"):
+                before = _timed_loop(s, design, x_measured=x0)[0]
             full.append(before)
-            if k == "logging":
-                us = _timed_loop(quiet, design, x_measured=x0)[0]
-            else:
-                us, _, x, _ = _timed_loop(s, design, _replace_by_replay(k, times, data, layout), x0)
-                retraced[k] = bool(np.array_equal(x, states))
+            with progress.item("ablation"):
+                if k == "logging":
+                    us = _timed_loop(quiet, design, x_measured=x0)[0]
+                else:
+                    us, _, x, _ = _timed_loop(s, design, _replace_by_replay(k, times, data, layout),
+                                              x0)
+                    retraced[k] = bool(np.array_equal(x, states))
             ablated[k].append(before - us)
     loop = min(full)
     out = {k: float(np.median(v)) for k, v in ablated.items()}
     out["rest"] = loop - physics_replay_us - sum(out.values())
-    return {"per_system_us": out, "per_system_loop_us_per_step": loop,
+    spread = {k: float(np.subtract(*np.percentile(v, [75, 25])) / 2) for k, v in ablated.items()}
+    return {"per_system_us": out, "per_system_spread_us": spread,
+            "per_system_pairs": repeats, "per_system_loop_us_per_step": loop,
             "per_system_retraced": retraced}
 
 
@@ -370,9 +399,15 @@ def _cpu_ticks():
     return fields[7] if len(fields) > 7 else 0, sum(fields[:8])
 
 
-def sweep_efficiency(scenario, out_dir, samples=16, duration=3.0):
+#: The sweep efficiency case: its samples and each run's length [s].
+SWEEP_SAMPLES, SWEEP_DURATION = 16, 3.0
+
+
+def sweep_efficiency(scenario, out_dir, samples=SWEEP_SAMPLES, duration=SWEEP_DURATION,
+                     progress=None):
     """T1 / (2 T2) of the same sweep with 1 and 2 local workers (wall
     time: the work is in the worker processes)."""
+    progress = progress or BenchProgress.silent()
     short = replace(scenario, duration=duration)
     times, per_sample = {}, {}
     for workers in (1, 2):
@@ -380,7 +415,8 @@ def sweep_efficiency(scenario, out_dir, samples=16, duration=3.0):
         shutil.rmtree(folder, ignore_errors=True)  # a sweep skips finished samples
         ticks = _cpu_ticks()
         start = time.perf_counter()
-        sweep.sweep(short, samples, folder, workers=workers)
+        with progress.item(f"sweep_w{workers}"):
+            sweep.sweep(short, samples, folder, workers=workers)
         times[workers] = time.perf_counter() - start
         after = _cpu_ticks()
         runs = [json.loads((folder / "runs" / f"{i}.json").read_text()) for i in range(samples)]
@@ -397,9 +433,181 @@ def sweep_efficiency(scenario, out_dir, samples=16, duration=3.0):
     return times[1] / (2.0 * times[2]), times, per_sample
 
 
+class BenchProgress:
+    """bench's progress line (report.progress.Progress). Each timed run is
+    an item of a phase, of known simulated seconds and runs (diagrams
+    built); an item of kind k is predicted to cost runs * overhead_k +
+    seconds * rate_k, both measured as k's items finish: rate_k the wall
+    time of a simulated second (the closed loop's from its runs' own
+    simulated wall time, Item.simulated; another kind's the closed loop's,
+    or its own wall time per simulated second where that is less),
+    overhead_k the rest of k's wall time per run (its building). A kind not measured yet costs as its fallback does (then
+    as the closed loop, then as all items so far). So the time left is the
+    items left at the measured costs, and the item under way is credited
+    as it runs (Progress's ``current``)."""
+
+    #: A kind not measured yet costs as this one does (else as "closed"):
+    #: an ablation builds its loop from a design made once, as a replay
+    #: builds its plant (the closed loop's runs design theirs each).
+    FALLBACK = {"sweep_w2": "sweep_w1", "ablation": "replay"}
+
+    @dataclasses.dataclass
+    class Phase:
+        what: str
+        kind: str
+        seconds: typing.List[float]   # each item's simulated seconds
+        runs: int = 1                 # the runs (diagrams built) in each item
+        done: int = 0
+
+    class Item:
+        """The item under way: ``simulated(wall)`` tells the wall time its
+        simulators took (the rest is its overhead)."""
+
+        def __init__(self):
+            self.simulated_wall = None
+
+        def simulated(self, wall: float) -> None:
+            self.simulated_wall = float(wall)
+
+    def __init__(self, phases: typing.Dict[str, "BenchProgress.Phase"], clock=time.perf_counter):
+        self.phases, self.clock = phases, clock
+        # kind -> {"wall", "simulated_wall" (None: not told), "seconds", "runs"}
+        self.measured = {}
+        self.meter = Progress("bench", 1.0, counts=False, clock=clock) if phases else None
+        self._under_way = None
+
+    @classmethod
+    def silent(cls) -> "BenchProgress":
+        return cls({})
+
+    def set_count(self, name: str, count: int) -> None:
+        """Phase ``name`` has ``count`` items (of its first's seconds)."""
+        phase = self.phases.get(name)
+        if phase is not None:
+            phase.seconds = phase.seconds[:1] * count
+
+    @contextlib.contextmanager
+    def item(self, name: str):
+        """One item of phase ``name`` runs in the block (yields an Item)."""
+        phase, item = self.phases.get(name), BenchProgress.Item()
+        if phase is None or self.meter is None:
+            yield item
+            return
+        self._under_way = phase
+        self._show(force=phase.done == 0)
+        start = self.clock()
+        yield item
+        m = self.measured.setdefault(phase.kind, {"wall": 0.0, "simulated_wall": None,
+                                                  "seconds": 0.0, "runs": 0})
+        m["wall"] += self.clock() - start
+        if item.simulated_wall is not None:
+            m["simulated_wall"] = (m["simulated_wall"] or 0.0) + item.simulated_wall
+        m["seconds"] += phase.seconds[min(phase.done, len(phase.seconds) - 1)]
+        m["runs"] += phase.runs
+        phase.done += 1
+        self._show()
+
+    def _source(self, kind: str):
+        """The measured kind whose figures ``kind`` takes (None: none yet)."""
+        for k in (kind, self.FALLBACK.get(kind), "closed"):
+            if k in self.measured:
+                return k
+        return None
+
+    def rate(self, kind: str):
+        """Wall seconds per simulated second of ``kind`` (None: nothing
+        measured yet)."""
+        k = self._source(kind)
+        if k is None:
+            wall = sum(m["wall"] for m in self.measured.values())
+            simulated = sum(m["seconds"] for m in self.measured.values())
+            return wall / simulated if simulated > 0 else None
+        m = self.measured[k]
+        if m["simulated_wall"] is not None:
+            return m["simulated_wall"] / m["seconds"]
+        own = m["wall"] / m["seconds"]
+        # (no split told: the closed loop's rate, the rest overhead, or
+        # all of it rate where that is cheaper)
+        return min(own, self.rate("closed")) if k != "closed" and "closed" in self.measured else own
+
+    def overhead(self, kind: str) -> float:
+        """Wall seconds per run of ``kind`` beyond its simulated seconds'."""
+        k = self._source(kind)
+        if k is None:
+            return 0.0
+        m = self.measured[k]
+        return max(m["wall"] - m["seconds"] * self.rate(k), 0.0) / m["runs"]
+
+    def cost(self, phase: "BenchProgress.Phase", seconds: float) -> float:
+        return phase.runs * self.overhead(phase.kind) + seconds * self.rate(phase.kind)
+
+    def _show(self, force: bool = False) -> None:
+        phase = self._under_way
+        what = f"{phase.what}: {min(phase.done + 1, len(phase.seconds))}/{len(phase.seconds)}"
+        if not self.measured:   # nothing measured: no estimate
+            self.meter.update(0.0, what, total=1.0, force=force)
+            return
+        total = sum(self.cost(ph, t) for ph in self.phases.values() for t in ph.seconds)
+        done = sum(self.cost(ph, t) for ph in self.phases.values() for t in ph.seconds[:ph.done])
+        current = (self.cost(phase, phase.seconds[phase.done])
+                   if phase.done < len(phase.seconds) else 0.0)
+        self.meter.update(done, what, total=total, current=current, force=force)
+
+    def finish(self) -> None:
+        if self.meter is not None:
+            self.meter.update(self.meter.total, "done", force=True)
+            self.meter.close()
+
+
+#: Distributor steps bench times alone (distributor_timings' samples).
+DISTRIBUTOR_SAMPLES = 2000
+
+
+def bench_phases(scenario, duration, repeats, *, replay: bool, sweep_case: bool,
+                 memory: bool) -> typing.Dict[str, BenchProgress.Phase]:
+    """bench's work, in order, as BenchProgress phases."""
+    Phase = BenchProgress.Phase
+    h = scenario.plant.time_step
+    steps = min(DISTRIBUTOR_SAMPLES, round(duration / scenario.log_period()) + 1)
+    phases = {"physics": Phase("physics only", "physics", [duration] * repeats),
+              "closed": Phase("closed loop", "closed", [duration] * repeats)}
+    if replay:
+        phases["replay"] = Phase("physics replay", "replay", [duration] * repeats)
+    phases["distributor"] = Phase("the distributor alone", "distributor", [steps * h])
+    if replay:
+        pairs = max(repeats, 7)
+        phases["ablation"] = Phase("each system replaced by its replay", "ablation",
+                                   [duration / 2] * (1 + 2 * pairs * (len(LOGGED_OUTPUTS) + 1)))
+    for d in (duration / 4, duration / 2, duration):
+        phases[f"per_second_{d:g}"] = Phase(f"time per simulated second, {d:g} s runs",
+                                            "closed", [d] * repeats)
+    if sweep_case:
+        for workers in (1, 2):
+            phases[f"sweep_w{workers}"] = Phase(
+                f"sweep efficiency, {workers} worker{'s' if workers > 1 else ''}",
+                f"sweep_w{workers}", [SWEEP_SAMPLES * SWEEP_DURATION], runs=SWEEP_SAMPLES)
+    if memory:
+        D = scenario.duration
+        phases["memory"] = Phase("peak memory, each run in a fresh process", "memory",
+                                 [D] + [d for d in (D, 4 * D) for _ in (0.001, 0.01)])
+    return phases
+
+
+def out_dir(args, scenario) -> Path:
+    """--out, or DEFAULT_OUT / the scenario's name."""
+    return Path(args.out) if args.out is not None else DEFAULT_OUT / scenario.name
+
+
+def check_arguments(args) -> None:
+    """bench's own options, refused in one line before anything runs."""
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ScenarioError(f"--duration {args.duration}: must be a finite time > 0")
+
+
 def main(args) -> int:
+    check_arguments(args)
     scenario = load_scenario(args.scenario, args.overrides)
-    duration = args.duration or 4.0
+    duration = 4.0 if args.duration is None else args.duration
     # Every run length bench times (the full one, its half and quarter) is
     # checked before the first run: a multiple of the log period.
     for d in (duration, duration / 2, duration / 4):
@@ -408,47 +616,52 @@ def main(args) -> int:
         except ScenarioError as e:
             raise ScenarioError(f"--duration {duration:g}: bench also times runs of {d:g} s, "
                                 f"and {e}") from None
-    out = writable_dir(Path(args.out))
-    # Progress by the phases' shares of a default bench's time (measured).
-    meter = Progress("bench", 100.0)
+    out = writable_dir(out_dir(args, scenario))
+    replayable = abs(scenario.log_period() - scenario.plant.time_step) < 1e-12
+    progress = BenchProgress(bench_phases(scenario, duration, args.repeats, replay=replayable,
+                                          sweep_case=not args.no_sweep,
+                                          memory=not args.no_memory))
     physics, closed, replay, runs = [], [], [], []
     for k in range(args.repeats):
-        meter.update(30.0 * k / args.repeats, f"physics, closed loop and replay, repeat "
-                     f"{k + 1}/{args.repeats}", force=True)
-        physics.append(physics_only_us_per_step(scenario, duration))
-        us, run = closed_loop_us_per_step(scenario, duration)
+        with progress.item("physics"):
+            physics.append(physics_only_us_per_step(scenario, duration))
+        with progress.item("closed") as item:
+            us, run = closed_loop_us_per_step(scenario, duration)
+            item.simulated(run.summary["wall_time_s"])
         closed.append(us)
         runs.append(run)
-        if abs(scenario.log_period() - scenario.plant.time_step) < 1e-12:
-            replay.append(replay_actuation(run, clock=CLOCK)[0])
+        if replayable:
+            with progress.item("replay"):
+                replay.append(replay_actuation(run, clock=CLOCK)[0])
     # The fastest of the interleaved repeats: on a shared host the run the
     # other tenants disturbed least (medians beside, in "medians").
     p, c = min(physics), min(closed)
     r = min(replay) if replay else None
-    meter.update(30.0, "the distributor alone", force=True)
-    distributor = distributor_timings(scenario, runs[0])
+    with progress.item("distributor"):
+        distributor = distributor_timings(scenario, runs[0], samples=DISTRIBUTOR_SAMPLES)
     # Half-length runs, at least 7 pairs of each (per_system_us).
-    meter.update(35.0, "each system replaced by its replay", force=True)
-    systems = (per_system_us(scenario, duration / 2, max(args.repeats, 7), min(replay))
+    systems = (per_system_us(scenario, duration / 2, max(args.repeats, 7), min(replay),
+                             progress=progress)
                if r is not None else {})
     per_second = {}
-    meter.update(70.0, "time per simulated second", force=True)
     for d in (duration / 4, duration / 2, duration):
-        us = min(closed_loop_us_per_step(scenario, d)[0] for _ in range(args.repeats))
-        per_second[f"{d:g}"] = us * 1e-6 * round(1.0 / scenario.plant.time_step)
+        timed = []
+        for _ in range(args.repeats):
+            with progress.item(f"per_second_{d:g}") as item:
+                us, run = closed_loop_us_per_step(scenario, d)
+                item.simulated(run.summary["wall_time_s"])
+            timed.append(us)
+        per_second[f"{d:g}"] = min(timed) * 1e-6 * round(1.0 / scenario.plant.time_step)
     result = {
         "scenario": scenario.name,
         "duration": duration,
         "physics_only_us_per_step": p,
         "closed_loop_us_per_step": c,
-        # Each ratio reads numerator over denominator; the two old keys,
-        # which read the other way, stay until nothing quotes them.
+        # Each ratio's key reads numerator over denominator.
         "physics_over_closed_loop": p / c,
-        "closed_loop_over_physics": p / c,
         # None when the log period is coarser than the plant step (no replay).
         "physics_replay_us_per_step": r,
         "replay_over_closed_loop": None if r is None else r / c,
-        "closed_loop_over_replay": None if r is None else r / c,
         "control_stack_us_per_step": None if r is None else c - r,
         # Chunks the run loop ran again (run_loop.py), in each closed-loop run.
         "closed_loop_rollbacks": runs[0].summary["rollbacks"],
@@ -462,25 +675,57 @@ def main(args) -> int:
                     "physics_replay_us_per_step": statistics.median(replay) if replay else None},
     }
     if not args.no_sweep:
-        meter.update(80.0, "sweep efficiency, 1 and 2 workers", force=True)
-        eff, times, per_sample = sweep_efficiency(scenario, out)
+        eff, times, per_sample = sweep_efficiency(scenario, out, progress=progress)
         result["sweep_efficiency"] = eff
         result["sweep_wall_times_s"] = times
         result["sweep_run_time_per_sample"] = per_sample
     if not args.no_memory:
-        meter.update(92.0, "peak memory", force=True)
-        result["peak_rss_mb"] = peak_rss_mb(args.scenario, args.overrides, scenario.duration, 0.001)
+        runs_by = [(scenario.duration, 0.001)] + [(d, lp) for d in (scenario.duration,
+                                                                     4 * scenario.duration)
+                                                  for lp in (0.001, 0.01)]
+        rss = []
+        for d, lp in runs_by:
+            with progress.item("memory"):
+                rss.append(peak_rss_mb(args.scenario, args.overrides, d, lp))
+        result["peak_rss_mb"] = rss[0]
         result["peak_rss_mb_by_log_period"] = {
-            f"duration {d:g} s, log period {lp:g} s": peak_rss_mb(args.scenario, args.overrides, d, lp)
-            for d in (scenario.duration, 4 * scenario.duration) for lp in (0.001, 0.01)}
-    meter.update(100.0, "done", force=True)
+            f"duration {d:g} s, log period {lp:g} s": v for (d, lp), v in zip(runs_by[1:], rss[1:])}
+    progress.finish()
     write_json(out / "bench.json", result)
-    width = max(len(k) for k in result)
-    for key, value in result.items():
-        if isinstance(value, float):
-            print(f"{key:<{width}}  {value:12.4g}")
-        elif not isinstance(value, dict):
-            print(f"{key:<{width}}  {value}")
-        else:
-            print(f"{key:<{width}}  {json.dumps(value)}")
+    print(format_result(result))
+    note(f"wrote {out}/bench.json")
     return 0
+
+
+def format_result(result: dict) -> str:
+    """bench's printout: one line per figure, per_system_us as a table
+    beside each system's noise (per_system_spread_us) and why a cost can
+    come out negative."""
+    shown = {k: v for k, v in result.items()
+             if k not in ("per_system_us", "per_system_spread_us", "per_system_pairs")}
+    width = max(len(k) for k in result)
+    lines = []
+    for key, value in shown.items():
+        if key == "per_system_loop_us_per_step" and "per_system_us" in result:
+            lines += _per_system_table(result, width)
+        if isinstance(value, float):
+            lines.append(f"{key:<{width}}  {value:12.4g}")
+        elif not isinstance(value, dict):
+            lines.append(f"{key:<{width}}  {value}")
+        else:
+            lines.append(f"{key:<{width}}  {json.dumps(value)}")
+    return "\n".join(lines)
+
+
+def _per_system_table(result: dict, width: int) -> typing.List[str]:
+    costs, spread = result["per_system_us"], result["per_system_spread_us"]
+    lines = [f"{'per_system_us':<{width}}  each system's cost per plant step by ablation [us]: "
+             f"the median of {result['per_system_pairs']} pairs' differences, +- their noise "
+             "(half their interquartile range);",
+             f"{'':<{width}}  a cost within its noise of 0 is not measured, and can come out "
+             "negative (the ablated run the dearer by chance)"]
+    for name, value in costs.items():
+        noise = f" +- {spread[name]:6.1f}" if name in spread else "  (the loop less the replay and the above)"
+        flag = "   (within the noise)" if name in spread and abs(value) <= spread[name] else ""
+        lines.append(f"{'  ' + name:<{width}}  {value:8.1f}{noise}{flag}")
+    return lines

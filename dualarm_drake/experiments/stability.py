@@ -43,11 +43,10 @@ theta.
 
 from __future__ import annotations
 
+import argparse
 import copy
-import dataclasses
 import json
 import math
-import sys
 import time
 import typing
 from pathlib import Path
@@ -56,14 +55,16 @@ import matplotlib
 
 matplotlib.use("Agg")  # as report.plots: no display needed
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 from pydrake.systems.framework import DiagramBuilder  # noqa: E402
 
 from dualarm_drake.controller.distribution.load_distributor import STATISTICS  # noqa: E402
 from dualarm_drake.report import files as outputs  # noqa: E402
 from dualarm_drake.report.common import save_figure  # noqa: E402
-from dualarm_drake.report.progress import Progress  # noqa: E402
+from dualarm_drake.report.progress import Progress, note  # noqa: E402
 from dualarm_drake.experiments.sweep import run_all  # noqa: E402
+from dualarm_drake.scenario.cli_types import SECONDS, TORQUE, WORKERS  # noqa: E402
 from dualarm_drake.scenario.config import (Scenario, ScenarioError, dump_scenario,  # noqa: E402
                                            load_scenario, replace, scenario_from_yaml,
                                            validate_scenario)
@@ -341,22 +342,36 @@ def slowest_theta_mode(modes) -> typing.Optional[dict]:
 # --------------------------------------------------- the check by impulse
 
 
+def check_impulse(scenario: Scenario, torque: float) -> None:
+    """--impulse's refusals (ScenarioError, one line), before anything runs."""
+    if not (math.isfinite(torque) and torque != 0):
+        raise ScenarioError(f"--impulse {torque}: must be a finite, non-zero torque")
+    if scenario.object.rotation != "free":
+        raise ScenarioError("--impulse: object.rotation must be free (a torque turns the box)")
+
+
 def impulse_decay(scenario: Scenario, torque=IMPULSE["torque"], start=IMPULSE["start"],
                   width=IMPULSE["width"], window=IMPULSE["window"],
-                  duration=IMPULSE["duration"]) -> dict:
+                  duration=IMPULSE["duration"], on_run=None) -> dict:
     """The tilt a torque impulse leaves, against the same run without it:
     Delta theta(t) over ``window`` fitted, by least squares, as an offset
     (the rest state it moved to: stiction's continuum) plus one damped
     oscillation c + a e^(sigma t) cos(2 pi f t + phi) (fit_damped_mode);
     sigma is the decay rate [1/s], beside the residual's share of the
-    signal's variance it leaves."""
-    if scenario.object.rotation != "free":
-        raise ScenarioError("--impulse: object.rotation must be free (a torque turns the box)")
+    signal's variance it leaves. on_run(k) is called as run k (0: without
+    the impulse, 1: with it) ends."""
+    check_impulse(scenario, torque)
     base = replace(scenario, duration=duration)
     kicked = replace(base, **{"disturbance.kind": "impulse", "disturbance.torque": torque,
                               "disturbance.force": [0.0, 0.0],
                               "disturbance.start_time": start, "disturbance.duration": width})
-    runs = [simulate(scenario=s, figures=False) for s in (base, kicked)]
+    runs = []
+    for k, s in enumerate((base, kicked)):
+        runs.append(simulate(scenario=s, figures=False))
+        if runs[-1].summary["status"] == "interrupted":
+            raise KeyboardInterrupt
+        if on_run is not None:
+            on_run(k)
     t = runs[0].logs["t"]
     dtheta = runs[1].logs["theta_obj"] - runs[0].logs["theta_obj"]
     inside = (t >= window[0]) & (t <= window[1])
@@ -367,22 +382,45 @@ def impulse_decay(scenario: Scenario, torque=IMPULSE["torque"], start=IMPULSE["s
 
 
 def fit_damped_mode(t, y, rates=np.arange(-20.0, 0.0001, 0.05),
-                    frequencies=np.arange(0.0, 3.0001, 0.02)):
+                    frequencies=np.arange(0.0, 3.0001, 0.02), keep=16):
     """(sigma, f, relative residual) of the least-squares fit y ~ c + e^(sigma
     (t - t0)) (a cos 2 pi f t + b sin 2 pi f t) over a grid of sigma and f
-    (c, a, b linear), the residual's RMS over y's standard deviation."""
+    (c, a, b linear), the residual's RMS over y's standard deviation.
+
+    Every grid point's residual is first had at once from its normal
+    equations (the sums over the samples as matrix products, y centred so
+    that c drops out), only to rank them; the ``keep`` best are then
+    fitted by lstsq one by one, and the least of those residuals wins (the
+    first on the grid, sigma-major, among equals): the fit of every point
+    by lstsq, 100 times faster."""
     t, y = np.asarray(t, float), np.asarray(y, float)
+    rates, frequencies = np.asarray(rates, float), np.asarray(frequencies, float)
+    n = len(t)
+    yc = y - y.mean()
+    E = np.exp(np.outer(rates, t - t[0]))              # (sigma, sample)
+    W = 2.0 * math.pi * np.outer(t, frequencies)       # (sample, f)
+    C, S = np.cos(W), np.sin(W)
+    Ec, Es, E2 = E @ C, E @ S, E * E                   # the columns' sums, centred below
+    uu = E2 @ (C * C) - Ec * Ec / n
+    vv = E2 @ (S * S) - Es * Es / n
+    uv = E2 @ (C * S) - Ec * Es / n
+    uy, vy, yy = (E * yc) @ C, (E * yc) @ S, float(yc @ yc)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        two = yy - (vv * uy * uy - 2 * uv * uy * vy + uu * vy * vy) / (uu * vv - uv * uv)
+        one = yy - uy * uy / uu                        # f = 0: no sine column
+    approx = np.where(frequencies[None, :] > 0, two, one)
+    approx = np.where(np.isfinite(approx), approx, np.inf)
     best = (math.inf, None, None)
-    for sigma in rates:
+    for flat in sorted(np.argsort(approx, axis=None, kind="stable")[:keep]):
+        sigma, f = rates[flat // len(frequencies)], frequencies[flat % len(frequencies)]
         e = np.exp(sigma * (t - t[0]))
-        for f in frequencies:
-            w = 2.0 * math.pi * f
-            cols = [np.ones_like(t), e * np.cos(w * t)] + ([e * np.sin(w * t)] if f > 0 else [])
-            M = np.column_stack(cols)
-            c, *_ = np.linalg.lstsq(M, y, rcond=None)
-            r = float(np.sum((M @ c - y) ** 2))
-            if r < best[0]:
-                best = (r, float(sigma), float(f))
+        w = 2.0 * math.pi * f
+        cols = [np.ones_like(t), e * np.cos(w * t)] + ([e * np.sin(w * t)] if f > 0 else [])
+        M = np.column_stack(cols)
+        c, *_ = np.linalg.lstsq(M, y, rcond=None)
+        r = float(np.sum((M @ c - y) ** 2))
+        if r < best[0]:
+            best = (r, float(sigma), float(f))
     spread = float(np.sum((y - y.mean()) ** 2))
     return best[1], best[2], (math.sqrt(best[0] / spread) if spread > 0 else None)
 
@@ -405,9 +443,14 @@ _COLOURS = {"structural": "0.6", "neutral": "tab:orange", "stable": "tab:blue",
 
 
 def plot_spectrum(results, path: Path, titles=None) -> None:
+    """spectrum_figure written to ``path``."""
+    save_figure(spectrum_figure(results, titles), path)
+
+
+def spectrum_figure(results, titles=None):
     """The eigenvalues against the unit circle, a zoom near 1, and the
     rates against frequency, one row per result (side by side when
-    several)."""
+    several), no two x tick labels touching."""
     n = len(results)
     fig, axes = plt.subplots(n, 3, figsize=(13, 4.0 * n), squeeze=False)
     circle = np.linspace(0, 2 * math.pi, 400)
@@ -453,8 +496,40 @@ def plot_spectrum(results, path: Path, titles=None) -> None:
         ax_rate.grid(alpha=0.3)
         ax_rate.set_title("rates (neutral and dynamic modes)", fontsize=9)
     fig.tight_layout()
-    save_figure(fig, path)
-    plt.close(fig)
+    spaced_x_ticks(fig, axes.flat)
+    return fig
+
+
+def spaced_x_ticks(fig, axes, gap_px: float = 4.0) -> None:
+    """Fewer x ticks on each of ``axes`` until no two of its labels, as
+    drawn, come closer than ``gap_px`` (the zoom near 1 spans a few
+    thousandths: at matplotlib's default count its five-digit labels run
+    into each other)."""
+    axes = list(axes)
+    bins = {id(ax): iter((8, 6, 5, 4, 3, 2)) for ax in axes}
+    while True:
+        fig.canvas.draw()
+        crowded = [ax for ax in axes if tick_labels_overlap(fig, ax, gap_px, draw=False)]
+        fewer = [(ax, next(bins[id(ax)], None)) for ax in crowded]
+        if not any(n for _, n in fewer):
+            return
+        for ax, n in fewer:
+            if n:
+                ax.xaxis.set_major_locator(MaxNLocator(nbins=n))
+
+
+def tick_labels_overlap(fig, ax, gap_px: float = 0.0, draw: bool = True) -> bool:
+    """Whether two of ``ax``'s visible x tick labels, as drawn, lie within
+    ``gap_px`` of each other (``draw``: the figure drawn first)."""
+    if draw:
+        fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    lo, hi = ax.get_xlim()
+    boxes = sorted((label.get_window_extent(renderer) for tick, label in
+                    zip(ax.xaxis.get_major_ticks(), ax.get_xticklabels())
+                    if label.get_visible() and label.get_text()
+                    and min(lo, hi) <= tick.get_loc() <= max(lo, hi)), key=lambda b: b.x0)
+    return any(b.x0 - a.x1 < gap_px for a, b in zip(boxes, boxes[1:]))
 
 
 # ------------------------------------------------------------ root locus
@@ -526,6 +601,7 @@ def root_locus(scenario: Scenario, key: str, values, at: float, out_dir: Path, *
     try:
         run_all(_locus_point, [(text, key, float(v), at) for v in values], workers=workers,
                 progress="root locus" if progress else None,
+                labels=[f"{key} = {float(v):g}" for v in values],
                 on_result=lambda i, r: done.__setitem__(i, r))
     except KeyboardInterrupt:   # what was done is kept
         _write_locus(scenario, key, at, [done[i] for i in sorted(done)], out_dir, True)
@@ -591,31 +667,50 @@ def plot_locus(result: dict, path: Path) -> None:
 
 
 def add_arguments(parser, scenario_args):
-    scenario_args(parser, default="free_ramp")
-    parser.add_argument("--at", type=float, default=1.0,
+    scenario_args(parser, default="free_ramp", duration=False)
+    # (parsed to be refused: each run here has its own length, --at)
+    parser.add_argument("--duration", type=float, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--at", type=SECONDS, default=1.0,
                         help="the time T of the run's state to linearise at [s] (default 1)")
     parser.add_argument("--rest", action="store_true",
                         help="hold the box at rest at its first waypoint instead of the path")
     parser.add_argument("--out", type=Path, default=None, help="output folder")
     parser.add_argument("--sweep", default=None, metavar="KEY=a:b:n",
                         help="a root locus: the leading modes at n values of KEY from a to b")
-    parser.add_argument("--workers", type=int, default=1,
+    parser.add_argument("--workers", type=WORKERS, default=1,
                         help="worker processes for --sweep (default 1)")
-    parser.add_argument("--impulse", type=float, nargs="?", const=IMPULSE["torque"],
+    parser.add_argument("--impulse", type=TORQUE, nargs="?", const=IMPULSE["torque"],
                         default=None, metavar="TORQUE",
                         help="also fit the decay a torque impulse of 10 ms at 0.5 s leaves in "
                              "simulation (default 0.002 N m)")
 
 
+def check_arguments(args) -> None:
+    """stability's options, refused in one line before anything is read,
+    built or written; an option this command would ignore is refused too."""
+    if args.duration is not None:
+        raise ScenarioError(f"--duration {args.duration:g}: stability takes none (it runs to "
+                            "--at T, and --impulse's runs are 2 s long)")
+    if any(item.split("=", 1)[0].strip() == "duration" for item in args.overrides):
+        raise ScenarioError("--set duration: stability takes none (it runs to --at T, and "
+                            "--impulse's runs are 2 s long)")
+    if args.workers != 1 and args.sweep is None:
+        raise ScenarioError(f"--workers {args.workers}: only with --sweep (the root locus's "
+                            "points run on the workers; one linearisation does not)")
+    if not (args.at > 0 and math.isfinite(args.at)):
+        raise ScenarioError(f"--at {args.at}: must be a finite time > 0")
+    if args.impulse is not None and not (math.isfinite(args.impulse) and args.impulse != 0):
+        raise ScenarioError(f"--impulse {args.impulse}: must be a finite, non-zero torque")
+
+
 def main(args) -> int:
     """Exit status 0 with no growing mode (no rate above +0.01 /s), 1 with
     one, 2 bad input or a run that ended before --at."""
-    if args.workers < 1:
-        raise ScenarioError(f"--workers {args.workers}: must be >= 1")
-    if not (args.at > 0 and math.isfinite(args.at)):
-        raise ScenarioError(f"--at {args.at}: must be a finite time > 0")
+    check_arguments(args)
     sweep = parse_range(args.sweep, "--sweep") if args.sweep else None
-    scenario = load_scenario(args.scenario, args.overrides, args.duration)
+    scenario = load_scenario(args.scenario, args.overrides)
+    if args.impulse is not None:
+        check_impulse(scenario, args.impulse)
     if args.rest:
         scenario = at_rest(replace(scenario, duration=max(args.at, IMPULSE["duration"])))
     validate_scenario(scenario)
@@ -626,31 +721,43 @@ def main(args) -> int:
     if out is not None:
         outputs.writable_dir(out)
     start = time.perf_counter()
-    meter = Progress("stability", 3 if args.impulse is not None else 1)
-    meter.update(0, f"running {scenario.name} to T = {args.at:g} s and linearising", force=True)
-    result = linearize(scenario, args.at)
-    impulse = None
-    if args.impulse is not None:
-        meter.update(1, "the impulse's two runs", force=True)
-        if not (math.isfinite(args.impulse) and args.impulse != 0):
-            raise ScenarioError(f"--impulse {args.impulse}: must be a finite, non-zero torque")
-        impulse = impulse_decay(scenario, torque=args.impulse)
-    summary = {k: result[k] for k in ("scenario", "at", "period", "states", "counts",
-                                      "largest_rate", "slowest_theta_mode", "step_agreement")}
-    if impulse is not None:
-        summary["impulse"] = {k: impulse[k] for k in ("torque", "rate", "frequency",
-                                                      "fit_residual", "peak_tilt")}
-    summary["neutral"] = [m["reason"] for m in result["modes"] if m["kind"] == "neutral"]
-    summary["wall_time_s"] = time.perf_counter() - start
+    # The work in seconds: the linearisation's, measured, then the
+    # impulse's two runs at the rate the run to T took (no estimate before).
+    with Progress("stability", 1.0, counts=False) as meter:
+        meter.update(0, f"running {scenario.name} to T = {args.at:g} s and linearising",
+                     force=True)
+        result = linearize(scenario, args.at)
+        impulse = None
+        spent = time.perf_counter() - start
+        if args.impulse is not None:
+            run_s = ((spent - result["linearisation_wall_time_s"]) / args.at
+                     * IMPULSE["duration"])
+            total = spent + 2 * run_s
+
+            def ran(k):
+                meter.update(spent + (k + 1) * run_s, f"the impulse's runs: {k + 1}/2 done",
+                             total=total, current=run_s, force=True)
+            meter.update(spent, "the impulse's runs: 0/2 done", total=total, current=run_s,
+                         force=True)
+            impulse = impulse_decay(scenario, torque=args.impulse, on_run=ran)
+        summary = {k: result[k] for k in ("scenario", "at", "period", "states", "counts",
+                                          "largest_rate", "slowest_theta_mode", "step_agreement")}
+        if impulse is not None:
+            summary["impulse"] = {k: impulse[k] for k in ("torque", "rate", "frequency",
+                                                          "fit_residual", "peak_tilt")}
+        summary["neutral"] = [m["reason"] for m in result["modes"] if m["kind"] == "neutral"]
+        if out is not None:
+            write_stability(result, out, impulse)
+        summary["wall_time_s"] = time.perf_counter() - start
+        meter.update(meter.total, "done", force=True)
     print(json.dumps(outputs.finite_or_none(summary), indent=2))
     if out is not None:
-        write_stability(result, out, impulse)
-        print(f"wrote {out}/stability.json, {out}/stability.png", file=sys.stderr)
+        note(f"wrote {out}/stability.json, {out}/stability.png")
     if sweep is not None:
         key, values = sweep
         locus_dir = out if out is not None else Path(".")
         root_locus(scenario, key, values, args.at, locus_dir, workers=args.workers,
                    progress=True)
-        print(f"wrote {locus_dir}/locus.json, {locus_dir}/root_locus.png", file=sys.stderr)
+        note(f"wrote {locus_dir}/locus.json, {locus_dir}/root_locus.png")
     grows = result["largest_rate"] is not None and result["largest_rate"] > NEUTRAL_RATE
     return 1 if grows else 0

@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import gc
 import math
-import sys
 import time
 import typing
 from pathlib import Path
@@ -17,7 +16,7 @@ from pydrake.systems.framework import EventStatus
 from dualarm_drake.controller.distribution.load_distributor import NonFiniteInput
 from dualarm_drake.monitoring.metrics import collect_logs, summarize
 from dualarm_drake.report import files as outputs
-from dualarm_drake.report.progress import quiet
+from dualarm_drake.report.progress import Progress
 from dualarm_drake.scenario.config import Scenario, validate_scenario
 from dualarm_drake.simulation.diagram import DiagramHandles, build_diagram, set_initial_conditions
 from dualarm_drake.simulation.run_loop import SpeculativeRun, chunk_ends
@@ -185,10 +184,11 @@ def make_monitor(handles: DiagramHandles, scenario: Scenario, interrupt: outputs
 
 def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
              overwrite: bool = False, progress: bool = False,
-             figures: bool = True, clock=time.process_time, speculate: bool = True) -> RunResult:
+             figures: bool = True, clock=time.process_time, speculate: bool = True,
+             csv: bool = False) -> RunResult:
     """Builds the diagram for ``scenario``, runs it for scenario.duration and
-    returns its logs and summary. With ``out_dir``, writes log.npz, log.csv,
-    summary.json and the figures there, also when the run stops early,
+    returns its logs and summary. With ``out_dir``, writes log.npz (and
+    log.csv with ``csv``), summary.json and the figures there, also when the run stops early,
     fails or is interrupted (summary.json's status says which). ``clock``
     times the simulator's AdvanceTo calls and the run's checks (summary's
     cpu_time_s). The run advances in chunks of check_period(scenario),
@@ -208,82 +208,84 @@ def simulate(*, scenario: Scenario, out_dir: typing.Optional[Path] = None,
     status, reason = "completed", ""
     start = time.perf_counter()
     cpu = 0.0
-    with outputs.SigintFlag() as interrupt:
-        monitor = make_monitor(handles, scenario, interrupt, consolidate=loop.finish)
-        try:
-            loop.initialize()
-            # Check the initial state too, before its actuation is applied.
-            first = monitor(loop.context)
-            if first.severity() == EventStatus.Severity.kFailed:
-                raise RuntimeError(first.message())
-            if first.severity() == EventStatus.Severity.kReachedTermination:
-                status = "interrupted" if interrupt.requested else "stopped"
-                reason = first.message()
-            last_print = start
-            for chunk_end in chunk_ends(scenario.duration, check_period(scenario)):
-                if status != "completed":
-                    break
-                c0 = clock()
-                # Python's cyclic collector is paused inside the simulator
-                # (the distributor's callback makes no cycles; the pause
-                # spares the collector's scans of the build's many objects
-                # every few steps) and runs between chunks.
-                collecting = gc.isenabled()
-                gc.disable()
-                try:
-                    loop.advance_to(chunk_end)
-                    check = monitor(loop.context)
-                finally:
-                    if collecting:
-                        gc.enable()
-                    cpu += clock() - c0
-                if check.severity() == EventStatus.Severity.kFailed:
-                    raise RuntimeError(check.message())
-                if check.severity() == EventStatus.Severity.kReachedTermination:
+    # (progress: a line every 2 s of the simulated time reached, and
+    # Progress's heartbeat while the summary and files are made)
+    meter = Progress("run", scenario.duration, unit="t =") if progress else None
+    try:   # the meter's heartbeat ends with the run, however it ends
+        with outputs.SigintFlag() as interrupt:
+            monitor = make_monitor(handles, scenario, interrupt, consolidate=loop.finish)
+            try:
+                loop.initialize()
+                # Check the initial state too, before its actuation is applied.
+                first = monitor(loop.context)
+                if first.severity() == EventStatus.Severity.kFailed:
+                    raise RuntimeError(first.message())
+                if first.severity() == EventStatus.Severity.kReachedTermination:
                     status = "interrupted" if interrupt.requested else "stopped"
-                    reason = check.message()
-                    break
-                now = time.perf_counter()
-                if progress and now - last_print > 2.0 and not quiet():
-                    t_sim = loop.context.get_time()
-                    left = (now - start) * (scenario.duration - t_sim) / max(t_sim, 1e-9)
-                    print(f"[dualarm-sim] {scenario.name}: t = {t_sim:6.2f} / "
-                          f"{scenario.duration:g} s ({now - start:5.1f} s wall, about "
-                          f"{left:.0f} s left)", file=sys.stderr, flush=True)
-                    last_print = now
-        except NonFiniteInput:
-            root = loop.finish()
-            status = "failed"
-            reason = (f"non-finite value from {_first_nonfinite(handles, root)} "
-                      f"at t = {root.get_time():.3f} s")
-        except RuntimeError as e:
-            root = loop.finish()
-            status, reason = "failed", str(e).strip().splitlines()[-1] if str(e).strip() else repr(e)
-            if _SYMBOLIC_NAN in reason:
+                    reason = first.message()
+                for chunk_end in chunk_ends(scenario.duration, check_period(scenario)):
+                    if status != "completed":
+                        break
+                    c0 = clock()
+                    # Python's cyclic collector is paused inside the simulator
+                    # (the distributor's callback makes no cycles; the pause
+                    # spares the collector's scans of the build's many objects
+                    # every few steps) and runs between chunks.
+                    collecting = gc.isenabled()
+                    gc.disable()
+                    try:
+                        loop.advance_to(chunk_end)
+                        check = monitor(loop.context)
+                    finally:
+                        if collecting:
+                            gc.enable()
+                        cpu += clock() - c0
+                    if check.severity() == EventStatus.Severity.kFailed:
+                        raise RuntimeError(check.message())
+                    if check.severity() == EventStatus.Severity.kReachedTermination:
+                        status = "interrupted" if interrupt.requested else "stopped"
+                        reason = check.message()
+                        break
+                    if meter is not None:
+                        meter.update(round(loop.context.get_time(), 6), scenario.name)
+            except NonFiniteInput:
+                root = loop.finish()
+                status = "failed"
                 reason = (f"non-finite value from {_first_nonfinite(handles, root)} "
                           f"at t = {root.get_time():.3f} s")
-            elif "non-finite" not in reason:
-                reason = f"simulation failed at t = {root.get_time():.3f} s: {reason}"
-        except KeyboardInterrupt:
+            except RuntimeError as e:
+                root = loop.finish()
+                status, reason = "failed", str(e).strip().splitlines()[-1] if str(e).strip() else repr(e)
+                if _SYMBOLIC_NAN in reason:
+                    reason = (f"non-finite value from {_first_nonfinite(handles, root)} "
+                              f"at t = {root.get_time():.3f} s")
+                elif "non-finite" not in reason:
+                    reason = f"simulation failed at t = {root.get_time():.3f} s: {reason}"
+            except KeyboardInterrupt:
+                root = loop.finish()
+                status, reason = "interrupted", f"interrupted at t = {root.get_time():.3f} s"
+            c0 = clock()
             root = loop.finish()
-            status, reason = "interrupted", f"interrupted at t = {root.get_time():.3f} s"
-        c0 = clock()
-        root = loop.finish()
-        cpu += clock() - c0
-    wall = time.perf_counter() - start
-    logs = collect_logs(handles, root)
-    if status != "completed" and len(logs["t"]):
-        # One stop time everywhere (summary, figures, animation, compare):
-        # the log's last sample. An event found at a check (a slip's
-        # crossing) keeps its own time in the reason, beside it.
-        stop = float(logs["t"][-1])
-        if f"t = {stop:.3f} s" not in reason:
-            reason = f"{reason}; the run stopped at t = {stop:.3f} s"
-    summary = summarize(scenario, handles, logs, status=status, reason=reason, wall_time=wall)
-    summary["stop_time"] = float(logs["t"][-1]) if status != "completed" and len(logs["t"]) else None
-    summary["cpu_time_s"] = cpu  # of the simulator's AdvanceTo calls and the checks
-    summary["rollbacks"] = loop.rollbacks  # chunks run again unpinned (run_loop.py)
-    run = RunResult(scenario=scenario, logs=logs, summary=summary, handles=handles, context=root)
-    if out_dir is not None:
-        outputs.write_run(run, out_dir, figures=figures)
-    return run
+            cpu += clock() - c0
+        wall = time.perf_counter() - start
+        if meter is not None and out_dir is not None:
+            meter.update(meter.done, f"{scenario.name}: the summary, logs and figures", force=True)
+        logs = collect_logs(handles, root)
+        if status != "completed" and len(logs["t"]):
+            # One stop time everywhere (summary, figures, animation, compare):
+            # the log's last sample. An event found at a check (a slip's
+            # crossing) keeps its own time in the reason, beside it.
+            stop = float(logs["t"][-1])
+            if f"t = {stop:.3f} s" not in reason:
+                reason = f"{reason}; the run stopped at t = {stop:.3f} s"
+        summary = summarize(scenario, handles, logs, status=status, reason=reason, wall_time=wall)
+        summary["stop_time"] = float(logs["t"][-1]) if status != "completed" and len(logs["t"]) else None
+        summary["cpu_time_s"] = cpu  # of the simulator's AdvanceTo calls and the checks
+        summary["rollbacks"] = loop.rollbacks  # chunks run again unpinned (run_loop.py)
+        run = RunResult(scenario=scenario, logs=logs, summary=summary, handles=handles, context=root)
+        if out_dir is not None:
+            outputs.write_run(run, out_dir, figures=figures, csv=csv)
+        return run
+    finally:
+        if meter is not None:
+            meter.close()
