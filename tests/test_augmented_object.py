@@ -78,7 +78,8 @@ def test_the_controller_commands_each_arm_the_box_acceleration():
     off the TIRT (the box turned by 5 mrad and moving, so u != 0 on all
     three axes): each arm's tau'_i is the Python formula of
     arm_feedforward with the controller's own u and x_measured, to 1e-12,
-    and differs from the paper's law by H_i J_i^-1 augmented_acceleration."""
+    its augmented part (augmented_acceleration) not 0. What it makes the
+    box do: test_the_box_accelerates_at_a_prime_whatever_u."""
     from dualarm_drake.controller.controller import make_controller
     from dualarm_drake.controller.design import design_controller
     from dualarm_drake.controller.laws.arm_actuation import arm_feedforward
@@ -116,11 +117,40 @@ def test_the_controller_commands_each_arm_the_box_acceleration():
                                    x_measured=get["x_measured"], orientation_gains=(100.0, 20.0),
                                    **common)
         np.testing.assert_allclose(get[f"tau_prime{i}"], expected, rtol=1e-12, atol=1e-12)
-        paper = arm_feedforward(get["reference"], states[i], **common)
         added = augmented_acceleration(get["reference"], get["u"], get["x_measured"],
                                        grasp_offset=design.grasp_offsets[i], roll=design.rolls[i],
                                        kp=s.controller.kp, kv=s.controller.kv,
                                        orientation_gains=(100.0, 20.0))
-        np.testing.assert_allclose(get[f"tau_prime{i}"] - paper,
-                                   np.asarray(a.H) @ np.linalg.inv(a.J) @ added, atol=1e-12)
         assert np.linalg.norm(added) > 1e-3
+
+
+@pytest.mark.parametrize("augmented, slope, allowed", [(False, -2.0 / 3.0, 0.05),
+                                                       (True, 0.0, 0.1)])
+def test_the_box_accelerates_at_a_prime_whatever_u(augmented, slope, allowed):
+    """free_ramp, 0.5 s, each arm law: the box's acceleration in the plant
+    (the forward difference of its velocity over the step each logged
+    command drives) against a' of eq 3 (from the logged reference,
+    measurement and u), a' - xdd regressed on u_x over the samples after
+    the contact settles (20 ms), while u_x sweeps from 0 to -0.56 (paper)
+    and -0.70 m/s^2 (augmented) at the ramp's start.
+
+    The paper's arm law commands the arms a' + u and the box's force m^0
+    a': the rigid grasp splits the difference, xdd = a' + (1 - kappa) u,
+    kappa = m^0 / (m0 + M_x) = 1/3 (the 1 kg box, the arms' 2 kg along x),
+    so the slope is -2/3: measured -0.678 (correlation -0.996). The
+    augmented object commands each arm a' itself: the box's acceleration
+    does not see u, measured slope 0.051 (what is left, correlation 0.25,
+    is the contact's compliance along the normal). Along y, u_y stays
+    below 1.5e-4 m/s^2 here, under the contact's own transients: not
+    regressed."""
+    s = load_scenario("free_ramp", [f"controller.augmented_object={str(augmented).lower()}"],
+                      duration=0.5)
+    L, k = simulate(scenario=s, figures=False).logs, s.controller
+    a_prime = (L["xdd_ref"] + np.asarray(k.kv) * (L["xd_ref"] - L["xd_obj_est"])
+               + np.asarray(k.kp) * (L["x_ref"] - L["x_obj_est"]) - L["u"][:, :2])
+    xdd = np.diff(L["xd_obj"], axis=0) / s.plant.time_step
+    settled = L["t"][:-1] >= 0.02
+    u = L["u"][:-1, 0][settled]
+    assert np.ptp(u) > 0.5                                   # measured 0.57, 0.70
+    fitted = np.polyfit(u, (a_prime[:-1, 0] - xdd[:, 0])[settled], 1)[0]
+    assert abs(fitted - slope) < allowed, fitted

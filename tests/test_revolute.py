@@ -152,31 +152,105 @@ def test_revolute_ramp_carries_the_box(revolute_ramp):
     assert max(S["u_tilde_ratio"][:2]) < 0.5               # measured 0.12, 0.23
 
 
+def _arm_dynamics(plant, context, ph, i, q, qd, theta=0.0):
+    """Arm i of the simulation plant at (q, qd), by the MultibodyPlant
+    itself: its fingertip centre x, J, Jd qd, the Jacobian J_c of the
+    sphere's point at its contact with the face of the box turned by theta
+    (centre + r n), and H, C qd, g (its block of CalcMassMatrix,
+    CalcBiasTerm, -CalcGravityGeneralizedForces)."""
+    arm, frame = ph.arms[i], ph.arm_models[i].fingertip_frame
+    plant.SetPositions(context, arm, q)
+    plant.SetVelocities(context, arm, qd)
+    where = np.full(plant.num_velocities(), -1.0)
+    plant.SetVelocitiesInArray(arm, np.arange(len(qd), dtype=float), where)
+    cols = [int(np.flatnonzero(where == k)[0]) for k in range(len(qd))]
+    world = plant.world_frame()
+    pose = frame.CalcPoseInWorld(context)
+    side = 1.0 if i == 0 else -1.0
+    n = side * np.array([math.cos(theta), math.sin(theta), 0.0])
+    r = ph.kinematics[i].radius
+    J = plant.CalcJacobianTranslationalVelocity(context, JacobianWrtVariable.kV, frame,
+                                                np.zeros(3), world, world)[:2, cols]
+    J_c = plant.CalcJacobianTranslationalVelocity(context, JacobianWrtVariable.kV, frame,
+                                                  pose.rotation().matrix().T @ (r * n), world,
+                                                  world)[:2, cols]
+    Jdqd = plant.CalcBiasTranslationalAcceleration(context, JacobianWrtVariable.kV, frame,
+                                                   np.zeros(3), world, world)[:2, 0]
+    H = plant.CalcMassMatrix(context)[np.ix_(cols, cols)]
+    Cqd = plant.CalcBiasTerm(context)[cols]
+    g = -plant.CalcGravityGeneralizedForces(context)[cols]
+    return pose.translation()[:2], J, Jdqd, J_c, H, Cqd, g
+
+
 def test_augmented_object_with_a_20_percent_arm_model_error_is_robust():
     """revolute_ramp with the arms' models 20 % heavy and light, ut_ub
     computed from the bounds over the path's configurations (the
     augmented object): the sliding law keeps the steady TIRT error below
-    phi / B and at least 5 times below mode off's (measured 0.11 mm
-    against 18.0 mm on 5 s runs), and the settled u~ within ut_ub
-    (measured 0.05 of it: the bound's worst case, [15.0, 11.7] m/s^2, is
-    far from this plant)."""
+    phi / B and at least 80 times below mode off's (measured 0.105 mm
+    against 17.0 mm on 3.5 s runs: 161 times), and the settled u~ within
+    ut_ub (measured 0.050, 0.045 of it: the bound's worst case, [15.017,
+    11.690] m/s^2, is far from this plant).
+
+    ut_ub against its derivation (general_bounds) computed apart: its
+    worst row is the start's grasp (both axes, measured), the fingertips
+    moving at (-V, -V), the box at its model's mass and the truths at
+    s = (0.8, 1.2) of the models. There, from the simulation plant's own
+    H, C qd, g, J, J_c and Jd qd of each arm (the models are 1.2 and 0.8
+    of it), M_c,i = J_c^-T H J^-1 and phi_i = J_c^-T (C qd + g - H J^-1
+    Jd qd) give the fixed point ut = c + K ut in closed form,
+    (I - K)^-1 c, with P = |(m0 I + sum M_c,i / s_i)^-1|, c = P eps_a
+    (sum |M_c,i| / s_i (A + eta) + sum |phi_i| / s_i), K = P eps_a sum
+    |M_c,i| / s_i: equal to 1e-9."""
+    from dualarm_drake.controller.uncertainty import max_tirt_acceleration, max_tirt_speed
     base = ["controller.augmented_object=true", "controller.u_tilde_ub=null",
             "uncertainty.arm_mass_error=0.2", "arm0.model_mass_scale=1.2",
             "arm1.model_mass_scale=0.8", "duration=3.5"]
+    s = load_scenario("revolute_ramp", base)
+    h = build_diagram(s)
+    plant, ph = h.plant, h.plant_handles
+    context = plant.CreateDefaultContext()
+    eps_a, model_scales, truths = 0.2, (1.2, 0.8), (0.8, 1.2)
+    A, V = max_tirt_acceleration(s)[:2], max_tirt_speed(s)
+    eta = np.asarray(s.controller.eta, float)
+    M_c, M_abs, phi = np.zeros((2, 2)), np.zeros((2, 2)), np.zeros(2)
+    for i, arm in enumerate(h.design.arms):
+        q = arm.path_configurations[0]
+        _, J, _, _, _, _, _ = _arm_dynamics(plant, context, ph, i, q, np.zeros(2))
+        qd = np.linalg.solve(J, -V)
+        _, J, Jdqd, J_c, H, Cqd, g = _arm_dynamics(plant, context, ph, i, q, qd)
+        JcinvT = np.linalg.inv(J_c.T)
+        HJinv = H @ np.linalg.inv(J)
+        m_c = model_scales[i] * JcinvT @ HJinv
+        p = model_scales[i] * JcinvT @ (Cqd + g - HJinv @ Jdqd)
+        M_c += m_c / truths[i]
+        M_abs += np.abs(m_c) / truths[i]
+        phi += np.abs(p) / truths[i]
+    P = np.abs(np.linalg.inv(s.model_object_mass() * np.eye(2) + M_c))
+    c = P @ (eps_a * (M_abs @ (A + eta) + phi))
+    K = P @ (eps_a * M_abs)
+    by_hand = np.linalg.solve(np.eye(2) - K, c)
+    np.testing.assert_allclose(h.design.u_tilde_ub[:2], by_hand, rtol=1e-9)
+    np.testing.assert_allclose(by_hand, [15.017, 11.690], rtol=1e-4)
     runs = {mode: simulate(scenario=load_scenario("revolute_ramp", base + [f"controller.mode={mode}"]),
                            figures=False).summary for mode in ("sat", "off")}
     sat, off = runs["sat"], runs["off"]
     assert sat["grasp_held"] and off["grasp_held"]
-    np.testing.assert_allclose(sat["u_tilde_ub"][:2], [15.017, 11.690], rtol=1e-4)
+    np.testing.assert_allclose(sat["u_tilde_ub"][:2], by_hand, rtol=1e-9)
     assert max(sat["u_tilde_ratio"][:2]) <= 1.0            # measured 0.050, 0.045
-    assert off["tirt_error_ss_max"] >= 5 * sat["tirt_error_ss_max"]
-    assert sat["tirt_error_ss_max"] < 2.2e-4               # measured 0.11 mm
+    assert off["tirt_error_ss_max"] >= 80 * sat["tirt_error_ss_max"]   # measured 161 times
+    assert sat["tirt_error_ss_max"] < 2.2e-4               # measured 0.105 mm
 
 
 def test_on_the_logged_problems_the_forces_are_clarabels(revolute_ramp):
     """Each logged step's QP rebuilt from the log (f_d, tau', J_c(q) of the
     logged joints, the squeeze floor of the previous step's forces):
-    Clarabel's certified forces equal the applied ones to 1e-9 relative."""
+    Clarabel's certified forces equal the applied ones to 1e-12 of the
+    force scale (measured 3.6e-16 on 200 steps). Both are the KKT vertex
+    of one active set (the distributor's dense active set; Clarabel's
+    interior point polished on its detected active set, kept when it
+    certifies at least as well): they differ by rounding. 1e-12 is
+    Clarabel's own tolerances here (tol_gap_abs, tol_gap_rel, tol_feas),
+    what its answer would be held to had the polish not been kept."""
     from dualarm_drake.controller.distribution.energy_qp import EnergyQP
     from dualarm_drake.controller.laws.grasp_matrix import squeeze
     run, s = revolute_ramp, revolute_ramp.scenario
@@ -198,7 +272,7 @@ def test_on_the_logged_problems_the_forces_are_clarabels(revolute_ramp):
         applied = np.r_[L["f_d0"][k], L["f_d1"][k]]
         worst = max(worst, np.max(np.abs(c.f - applied)) / (1 + np.max(np.abs(applied))))
         n += 1
-    assert n >= 190 and worst < 1e-9, worst
+    assert n >= 190 and worst < 1e-12, worst
 
 
 @pytest.mark.parametrize("setting, arm, figure", [
@@ -233,41 +307,106 @@ def test_revolute_fields_are_validated():
         load_scenario("revolute_ramp", ["controller.u_tilde_ub=null"])
     with pytest.raises(ScenarioError, match="arm0.link_lengths"):
         load_scenario("paper_ramp", ["arm0.link_lengths=[0.5, 0.4]"])
-    # the designs hold H(q), g(q) at the start and the path's configurations
-    arms = arm_designs(load_scenario("revolute_ramp"))
-    assert not arms[0].linear and len(arms[0].path_configurations) > 50
-
-
-def test_the_cpp_arm_law_is_the_python_formula():
-    """tau'_i of the C++ block (general_arm_feedforward on the controller
-    plant converted to symbolic expressions, its round-off chopped) equals
-    the same formula on floats (ArmModel's H, C qd, g) at random states
-    and references, to 1e-10 relative, for both arms (arm 1's base turned
-    by pi)."""
-    from dualarm_drake.controller.laws.arm_actuation import general_arm_feedforward
-    from dualarm_drake.simulation.diagram import design_for
-    from dualarm_drake.controller.controller import make_controller
+    # The designs hold H(q), g(q) at the start and the path's
+    # configurations: the start and the ramp from (0, 0) to (0.3, 0.3) in
+    # ceil(0.424 / 0.005) = 85 steps (86 points), the box level; each
+    # configuration's fingertip (the controller plant's forward kinematics)
+    # on the face of the box there, at (box x -+ (0.1 + 0.02), box y), its
+    # elbow up (above the line from the base to the fingertip).
     s = load_scenario("revolute_ramp")
-    d = design_for(s)
+    arms = arm_designs(s)
+    boxes = [np.zeros(2)] + [k / 85 * np.array([0.3, 0.3]) for k in range(86)]
+    for i, (name, arm) in enumerate(zip(("arm0", "arm1"), arms)):
+        assert not arm.linear and len(arm.path_configurations) == 87
+        assert arm.path_thetas == (0.0,) * 87
+        np.testing.assert_array_equal(arm.q0, arm.path_configurations[0])
+        base = np.asarray(getattr(s, name).base_position, float)
+        L1, angle = getattr(s, name).link_lengths[0], getattr(s, name).base_angle
+        for box, q in zip(boxes, arm.path_configurations):
+            tip = box + [-0.12 if i == 0 else 0.12, 0.0]
+            np.testing.assert_allclose(arm.model.fingertip(q), tip, rtol=0, atol=1e-12)
+            elbow = base + L1 * np.array([math.cos(angle + q[0]), math.sin(angle + q[0])])
+            along, to = tip - base, elbow - base
+            assert (along[0] * to[1] - along[1] * to[0]) * (1 if i == 0 else -1) > 0
+
+
+@pytest.mark.parametrize("augmented", [False, True])
+def test_the_cpp_arm_law_is_the_law(augmented):
+    """tau'_i of the C++ block (general_arm_feedforward on the controller
+    plant converted to symbolic expressions, its round-off chopped), on
+    revolute_ramp's two-joint arms with the box free and turning to 0.2 rad
+    (the paper's arm law, and the augmented object's), at random states,
+    references, measured box poses and f_d != 0, for both arms (arm 1's
+    base turned by pi):
+
+    - it is the same formula on floats (ArmModel's H, C qd, g), to 1e-10
+      relative (measured 4.4e-15 N m);
+    - it is the law: the simulation plant's own dynamics (CalcMassMatrix,
+      CalcBiasTerm, CalcGravityGeneralizedForces, the fingertip's J and Jd
+      qd), driven by tau', give the fingertip the acceleration commanded,
+      J H^-1 (tau' - C qd - g) + Jd qd = a, with a = xdd_r + Kv (xd_r -
+      xd) + Kp (x_r - x) at the fingertip target on the turning box
+      (fingertip_target, less the tip's rolling; plus the augmented
+      object's term), x and xd the plant's: to 1e-9 m/s^2 (measured
+      8.9e-15);
+    - tau_act = tau' + J_c^T f_d, J_c the plant's Jacobian of the
+      sphere's point at its contact with the face turned by the measured
+      theta: to 1e-9 N m (measured 7.1e-15)."""
+    from dualarm_drake.controller.laws.arm_actuation import (augmented_acceleration,
+                                                             fingertip_target,
+                                                             general_arm_feedforward, tip_rolling)
+    from dualarm_drake.controller.controller import make_controller
+    s = load_scenario("revolute_ramp", ["object.rotation=free", "reference.orientations=[0.0, 0.2]",
+                                        f"controller.augmented_object={str(augmented).lower()}"])
+    h = build_diagram(s)
+    d, plant, ph = h.design, h.plant, h.plant_handles
+    assert d.path.turns and d.rotation_free
+    gains = (s.controller.orientation.kp, s.controller.orientation.kv)
+    assert d.augmented == (gains if augmented else None)
     controller = make_controller(s, d)
+    context = plant.CreateDefaultContext()
+    kp, kv = np.asarray(s.controller.kp, float), np.asarray(s.controller.kv, float)
     rng = np.random.default_rng(7)
     for i, name in enumerate(("arm0", "arm1")):
         act, a = controller.systems[f"{name}_actuation"], d.arms[i]
-        context = act.CreateDefaultContext()
-        act.GetInputPort("f_d").FixValue(context, np.zeros(2))
+        act_context = act.CreateDefaultContext()
         for _ in range(10):
             reference = rng.uniform(-0.3, 0.3, 9)
-            reference[2] = reference[5] = reference[8] = 0.0
             x = np.r_[a.q0 + rng.uniform(-0.3, 0.3, 2), rng.uniform(-1, 1, 2)]
-            act.GetInputPort("reference").FixValue(context, reference)
-            act.GetInputPort("arm_state").FixValue(context, x)
-            got = act.GetOutputPort("tau_prime").Eval(context)
+            x_measured = np.r_[rng.uniform(-0.05, 0.05, 2), rng.uniform(-0.3, 0.3),
+                               rng.uniform(-0.5, 0.5, 3)]
+            f_d, u = rng.uniform(-30, 30, 2), rng.uniform(-2, 2, 3)
+            act.GetInputPort("reference").FixValue(act_context, reference)
+            act.GetInputPort("arm_state").FixValue(act_context, x)
+            act.GetInputPort("f_d").FixValue(act_context, f_d)
+            act.GetInputPort("x_measured").FixValue(act_context, x_measured)
+            if augmented:
+                act.GetInputPort("u").FixValue(act_context, u)
+            got = act.GetOutputPort("tau_prime").Eval(act_context).copy()
+            tau_act = act.GetOutputPort("tau_act").Eval(act_context).copy()
+            extra = dict(u=u, x_measured=x_measured, orientation_gains=gains) if augmented else {}
             want = general_arm_feedforward(
                 reference, x, kinematics=a.kinematics, model=a.model,
                 grasp_offset=d.grasp_offsets[i], kp=s.controller.kp, kv=s.controller.kv,
-                turning=False, roll=d.rolls[i], tip_roll=d.tip_rolls[i],
-                tip_angle0=d.tip_angles0[i])
+                turning=True, roll=d.rolls[i], tip_roll=d.tip_rolls[i],
+                tip_angle0=d.tip_angles0[i], **extra)
             np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
+            # the law against the plant
+            q, qd = x[:2], x[2:]
+            tip, J, Jdqd, J_c, H, Cqd, g = _arm_dynamics(plant, context, ph, i, q, qd,
+                                                         theta=x_measured[2])
+            x_r, xd_r, xdd_r = fingertip_target(reference, d.grasp_offsets[i], d.rolls[i], True)
+            rolled, rolled_d = tip_rolling(a.kinematics, x, d.tip_rolls[i], d.tip_angles0[i],
+                                           reference[2], reference[5])
+            commanded = xdd_r + kv * (xd_r - rolled_d - J @ qd) + kp * (x_r - rolled - tip)
+            if augmented:
+                commanded = commanded + augmented_acceleration(
+                    reference, u, x_measured, grasp_offset=d.grasp_offsets[i], roll=d.rolls[i],
+                    kp=kp, kv=kv, orientation_gains=gains)
+            qdd = np.linalg.solve(H, got - Cqd - g)
+            np.testing.assert_allclose(J @ qdd + Jdqd, commanded, rtol=0, atol=1e-9)
+            assert np.linalg.norm(commanded) > 1.0
+            np.testing.assert_allclose(tau_act - got, J_c.T @ f_d, rtol=0, atol=1e-9)
 
 
 def test_revolute_turn_turns_the_box_to_pi_over_6():

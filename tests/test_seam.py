@@ -188,13 +188,41 @@ def test_the_station_alone_drops_the_box_without_the_squeeze():
     assert results.num_point_pair_contacts() == 0
 
 
-def test_the_measured_ports_are_what_the_controller_reads():
+@pytest.mark.parametrize("name", ["free_ramp", "revolute_ramp"])
+def test_the_measured_ports_are_what_the_controller_reads(name):
     """The design's measurement is the station's measured ports at t = 0:
-    the box pose sensor's pose and each arm's held joint state."""
-    s = load_scenario("free_ramp")
+    the box pose sensor's pose and each arm's held joint state, bit for
+    bit the closed loop's measured ports after set_initial_conditions (the
+    same station, seed and squeeze), which are the plant's own state: each
+    arm at rest, its fingertip on its face of the box, level with the
+    box's centre, pressed in by the initial squeeze's penetration f_n / k
+    (point contact at rest: 0.28 mm of 27.8 N at k = 1e5 N/m on free_ramp,
+    measured to rounding)."""
+    s = load_scenario(name)
     m = measure_initial_state(s, make_station(s))
     np.testing.assert_array_equal(m.box_pose, np.r_[s.object.initial_position, 0.0, 0, 0, 0])
-    assert all(len(x) == 4 for x in m.arm_states)
+    handles = build_diagram(s)
+    root = handles.diagram.CreateDefaultContext()
+    set_initial_conditions(handles, root, s)
+    station_context = handles.station.GetMyContextFromRoot(root)
+    loop = [np.array(handles.station.GetOutputPort(p).Eval(station_context))
+            for p in MEASURED_PORTS]
+    np.testing.assert_array_equal(m.box_pose, loop[2])
+    plant, ph = handles.plant, handles.plant_handles
+    plant_context = plant.GetMyContextFromRoot(root)
+    box = plant.GetPositions(plant_context, ph.box)
+    reach = 0.5 * s.object.size[0]
+    for i, (arm, f_n) in enumerate(zip(ph.arms, handles.design.initial_normal_forces)):
+        q, v = plant.GetPositions(plant_context, arm), plant.GetVelocities(plant_context, arm)
+        assert len(m.arm_states[i]) == 4 and not np.any(v)
+        np.testing.assert_array_equal(m.arm_states[i], loop[i])
+        np.testing.assert_array_equal(m.arm_states[i], np.r_[q, v])
+        tip = ph.arm_models[i].fingertip_frame.CalcPoseInWorld(plant_context).translation()
+        r = getattr(s, f"arm{i}").fingertip_radius
+        assert f_n > 20.0
+        assert abs(tip[0] - box[0]) - (reach + r) == pytest.approx(-f_n / s.contact.stiffness,
+                                                                  abs=1e-12)
+        assert tip[1] == pytest.approx(box[1], abs=1e-12)
 
 
 @pytest.mark.parametrize("contact_model", ["point", "hydroelastic"])

@@ -13,7 +13,7 @@ from pydrake.systems.primitives import LinearSystem, MatrixGain
 
 from dualarm_drake.cli import main
 from dualarm_drake.controller.design import make_energy_qp, static_hold
-from dualarm_drake.experiments.envelope import OUTCOMES, agrees, envelope
+from dualarm_drake.experiments.envelope import OUTCOMES, envelope
 from dualarm_drake.experiments.stability import (at_rest, fit_damped_mode, linearize,
                                                  parse_range)
 from dualarm_drake.scenario.config import ScenarioError, load_scenario
@@ -140,17 +140,23 @@ def rest_spectra():
 def test_free_ramp_at_rest_turns_back_at_its_slowest_theta_mode(rest_spectra):
     """free_ramp held at rest, T = 1 s: no mode grows; the slowest mode
     that moves theta decays at -6.75 /s with the moment balance (1.47 Hz)
-    and -4.52 /s with the paper's force balance (0.78 Hz) (measured); the
-    Jacobian's spectrum is the same at two difference steps to 1e-6, and
-    AutoDiffXd's matches the differences' to 1e-6."""
+    and -4.52 /s with the paper's force balance (0.78 Hz) (measured).
+    The leading eigenvalue at the two difference steps (1e-6, 1e-7):
+    measured 5.0e-15 apart with the moment balance, 3.2e-11 without
+    (README: 5e-15, 4e-11 on another CPU); AutoDiffXd's eigenvalues
+    against the differences' (h = 1e-6): 1.03e-8 and 3.4e-9 (README 1e-8,
+    3e-9). Both are the differences' rounding (eps |Phi| / h, a noise of
+    the same size on any CPU, another realisation of it): allowed 1e-12
+    and 3e-9 (200 and 100 times), and 1e-7 (10 and 30 times)."""
     expected = {"true": -6.75, "false": -4.52}
+    apart = {"true": 1e-12, "false": 3e-9}
     for mb, r in rest_spectra.items():
         assert r["counts"]["unstable"] == 0 and r["largest_rate"] < -1.0
         theta = r["slowest_theta_mode"]
         assert abs(theta["rate"] - expected[mb]) < 0.05, (mb, theta)
-        assert r["step_agreement"]["leading"] < 1e-6
+        assert r["step_agreement"]["leading"] < apart[mb], (mb, r["step_agreement"])
         assert r["jacobian"] == "autodiff"
-        assert r["autodiff_vs_differences"]["step0"]["eigenvalue_max_difference"] < 1e-6
+        assert r["autodiff_vs_differences"]["step0"]["eigenvalue_max_difference"] < 1e-7
         neutral = [m for m in r["modes"] if m["kind"] == "neutral"]
         assert any("box y" in m["participation"] and "stiction" in m["reason"] for m in neutral)
 
@@ -185,18 +191,43 @@ def test_bad_stability_input_is_one_line_exit_2(tmp_path, capsys, argv, message)
 
 
 def test_a_small_envelope_agrees_with_its_prediction(tmp_path):
-    """A 2 x 2 grid of paper_ramp (1.5 s runs, effort limits 60 N) over
-    mass and mu: every cell gets an outcome and a prediction, envelope.json
-    and envelope.png are written, and agreement is the share of cells
-    whose prediction matches (predicted feasible: held)."""
-    s = load_scenario("paper_ramp", ["arm0.effort_limit=60", "arm1.effort_limit=60"],
-                      duration=1.5)
-    r = envelope(s, parse_range("object.mass=0.5:4:2", "--x"),
-                 parse_range("contact.mu=0.1:1.0:2", "--y"), tmp_path)
-    assert len(r["cells"]) == 4 and {c["outcome"] for c in r["cells"]} <= set(OUTCOMES)
-    assert r["agreement"] == sum(agrees(c) for c in r["cells"]) / 4
-    low_mu = [c for c in r["cells"] if c["y"] == 0.1]
-    assert all(c["outcome"] == "refused" and not c["predicted"] for c in low_mu)
+    """A 2 x 2 grid of paper_ramp (1 s runs, effort limits 80 N, the 1 m/s
+    ramp whose TIRT starts at its peak, 10 m/s^2 an axis) over mass and mu,
+    each cell's outcome against the physics by hand, and the prediction
+    (not constant: two cells each way) agreeing in every cell:
+
+    - 0.5 kg, either mu: held, predicted feasible. Each fingertip carries
+      m (g + a) / 2 = 4.95 N along its face, each vertical joint its arm's
+      3 kg of links and that, 3 x 19.81 + 4.95 = 64.4 N < 80 N, and the
+      friction rows ask a squeeze of 1.5 (4.95 + 3) / mu <= 19.9 N.
+    - 4.5 kg on mu = 0.6: lost, predicted infeasible. Arm 0 pushes the box
+      and its own 1 kg second link at a: its squeeze is at most 80 - 10 =
+      70 N, arm 1's that less m a = 45 N, so friction carries at most
+      0.6 (70 + 25) = 57 N of the m (g + a) = 89.1 N the box needs: it
+      slips (measured: arm 1, lost at t = 0.080 s).
+    - 4.5 kg on mu = 1.0: not held within the rows, predicted infeasible:
+      the vertical joints need 2 x 59.4 + 89.1 = 208 N > 2 x 80 N
+      (measured relaxed, 87 infeasible steps).
+
+    envelope.json and envelope.png are written."""
+    from dualarm_drake.controller.uncertainty import max_tirt_acceleration
+    s = load_scenario("paper_ramp", ["arm0.effort_limit=80", "arm1.effort_limit=80"],
+                      duration=1.0)
+    np.testing.assert_allclose(max_tirt_acceleration(s)[:2], [10.0, 10.0], rtol=1e-5)
+    E, a, g = 80.0, 10.0, 9.81
+    assert 0.6 * ((E - a) + (E - a - 4.5 * a)) < 4.5 * (g + a)     # 57 < 89.1 N
+    assert 2 * 3.0 * (g + a) + 4.5 * (g + a) > 2 * E                # 208 > 160 N
+    assert 3.0 * (g + a) + 0.5 * (g + a) / 2 < E                    # 64.4 < 80 N
+    r = envelope(s, parse_range("object.mass=0.5:4.5:2", "--x"),
+                 parse_range("contact.mu=0.6:1.0:2", "--y"), tmp_path)
+    cells = {(c["x"], c["y"]): c for c in r["cells"]}
+    assert len(cells) == 4 and {c["outcome"] for c in r["cells"]} <= set(OUTCOMES)
+    assert cells[0.5, 0.6]["outcome"] == cells[0.5, 1.0]["outcome"] == "held"
+    assert cells[4.5, 0.6]["outcome"] == "lost"
+    assert cells[4.5, 1.0]["outcome"] in ("relaxed", "lost")
+    assert [cells[k]["predicted"] for k in sorted(cells)] == [True, True, False, False]
+    assert all("peak acceleration" in cells[4.5, mu]["predicted_why"] for mu in (0.6, 1.0))
+    assert r["agreement"] == 1.0 and not r["disagreements"]
     assert json.loads((tmp_path / "envelope.json").read_text())["cells"]
     assert (tmp_path / "envelope.png").stat().st_size > 10_000
 
@@ -218,7 +249,17 @@ def test_the_envelope_predicts_revolute_arms_at_their_grasp():
     """The prediction takes each arm's J at its grasp of the box (a
     straight revolute arm at q = 0 is singular; a 3-joint arm's J is 2 x 3):
     both shipped revolute scenarios, which run with every step feasible,
-    are predicted feasible."""
+    are predicted feasible, and so is revolute_ramp with 30 N m effort
+    limits. With 4 N m it is predicted infeasible at the static hold: at
+    the grasp the shoulders' rows are tau_0 = 0.15 f_0x + 0.20 f_0y + 6.47
+    and tau_1 = 0.15 f_1x - 0.50 f_1y - 7.32 N m (J_c and g at q0), and
+    with f_0 + f_1 = (0, 9.81) N and a squeeze f_0x = -f_1x >= 0 the
+    smaller of max(|tau_0|, |tau_1|) over every split is 8.12 N m (at
+    f_0y = 8.23 N, no squeeze), friction or not."""
     from dualarm_drake.experiments.envelope import predict
     assert predict(load_scenario("revolute_ramp"))["feasible"]
     assert predict(load_scenario("revolute_turn"))["feasible"]
+    limited = ["arm0.effort_limit={0}", "arm1.effort_limit={0}"]
+    assert predict(load_scenario("revolute_ramp", [v.format(30) for v in limited]))["feasible"]
+    weak = predict(load_scenario("revolute_ramp", [v.format(4) for v in limited]))
+    assert not weak["feasible"] and "static hold" in weak["why"]

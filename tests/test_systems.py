@@ -214,9 +214,12 @@ def test_arm_follows_the_turning_box_by_finite_differences():
     p, v, a = fingertip_target(pose(t), d)
     pm, pp = fingertip_target(pose(t - h), d)[0], fingertip_target(pose(t + h), d)[0]
     # measured 2.1e-9 (the central difference's h^2 term) and 1.3e-8 (its
-    # rounding, eps / h^2)
+    # rounding, eps / h^2). The rounding is another CPU's too (numpy's sin
+    # and cos are its SIMD ones, a few ulp apart between CPUs): p's few
+    # ulp, 4 of them over h^2, reach 1.8e-7 m/s^2 of the x component's 0.6
+    # (3e-7 of it), so the acceleration is allowed 4e-7.
     np.testing.assert_allclose(v, (pp - pm) / (2 * h), rtol=5e-9)
-    np.testing.assert_allclose(a, (pp - 2 * p + pm) / h ** 2, rtol=5e-8)
+    np.testing.assert_allclose(a, (pp - 2 * p + pm) / h ** 2, rtol=4e-7)
     H, g = np.diag([3.0, 1.0]), np.array([3 * 9.81, 0.0])
     system = ArmActuation(J=J[0], base=[-1.0, 0.0], grasp_offset=d, H=H, g=g,
                           kp=KP[:2], kv=KV[:2], turning=True)

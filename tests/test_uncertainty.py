@@ -148,16 +148,25 @@ def test_only_object_mass_error_by_hand():
     np.testing.assert_allclose(np.abs(corner), ub0, rtol=1e-12)
 
 
-def test_bound_before_the_fix_is_broken():
+def test_the_bound_holds_the_plant_that_broke_its_first_derivation():
     """The first derivation (f_arm0 + f_arm1 = f_d, divided by m0 alone)
-    gave [9.58, 13.79] on robust_ramp; its true plant (m0 = 1 kg) at the
-    TIRT's peak with rho saturated exceeds that along y."""
+    gave [9.58, 13.79] on robust_ramp: its true plant (m0 = 1 kg) at the
+    TIRT's peak with rho saturated at that bound exceeds it along y
+    (measured 1.028 times). uncertainty.u_tilde_bound's [10.64, 17.70]
+    holds that plant, and the plant at its own saturation attains it
+    (test_only_object_mass_error_by_hand)."""
     s = load_scenario("robust_ramp")
     old = np.array([9.581632653061224, 13.78591836734694])
-    ut = rigid_grasp_u_tilde(s, m0=1.0, scales=(1.0, 1.0), f_ext=np.array([0.3, -0.3]),
-                             friction=(np.zeros(2), np.zeros(2)),
-                             a_pd=np.array([20.0, 20.0]), u=-(old + 0.5))
-    assert abs(ut[1]) > 1.02 * old[1]  # measured 1.028
+    ub = u_tilde_bound(s)
+    eta = np.asarray(s.controller.eta, float)
+
+    def plant_at(rho):
+        return np.abs(rigid_grasp_u_tilde(s, m0=1.0, scales=(1.0, 1.0), f_ext=np.array([0.3, -0.3]),
+                                          friction=(np.zeros(2), np.zeros(2)),
+                                          a_pd=np.array([20.0, 20.0]), u=-(rho + eta)))
+    broke = plant_at(old)
+    assert broke[1] > 1.02 * old[1]  # measured 1.028
+    assert np.all(broke <= ub) and np.all(plant_at(ub) <= ub * (1 + 1e-12))
 
 
 def test_tangential_margin_by_hand():

@@ -66,8 +66,10 @@ def test_working_sets_are_the_independent_pairs_of_grasp_rows():
 def test_warm_start_equals_the_python_solver_on_the_held_active_set(limits, options):
     """Held active set = this step's optimal one (the common step): the C++
     warm start certifies it (KKT residual <= 5e-15, measured 1.3e-15), its
-    forces are the Python solver's to 5e-15 of the force scale (measured
-    1.3e-15), its active set, case and chi flags are the same, python = 0.
+    forces are the Python solver's to 1e-13 of the force scale (two
+    numerical paths, C++ symbolic expressions and Python floats: measured
+    1.3e-15, 100 times that for another CPU's rounding), its active set,
+    case and chi flags are the same, python = 0.
     Held active set not the optimal one: certified = 0, whatever the forces
     it computed. A turned box (theta != 0) is never certified here."""
     qp = EnergyQP(limits, PAPER_J, solver="active_set")
@@ -91,7 +93,7 @@ def test_warm_start_equals_the_python_solver_on_the_held_active_set(limits, opti
         if not any(d.side[6:]):                     # no effort row active
             hits += 1
             assert parts["status"][1] == 1 and parts["kkt"][0] <= 5e-15
-            np.testing.assert_allclose(parts["f"], d.f, rtol=0, atol=5e-15 * scale)
+            np.testing.assert_allclose(parts["f"], d.f, rtol=0, atol=1e-13 * scale)
             np.testing.assert_array_equal(parts["active_set"], reference["active_set"])
             np.testing.assert_array_equal(parts["status"][[0, 2, 3, 4, 5]],
                                           reference["status"][[0, 2, 3, 4, 5]])
@@ -120,7 +122,8 @@ def test_load_distribution_applies_the_python_step_where_the_warm_start_fails():
     this step's gives the warm start's forces (python = 0); one that is not
     gives the Python leaf's packed output bit for bit (python = 1); both
     are certified, and the two systems built with and without the warm
-    start agree to 5e-15 of the force scale."""
+    start agree to 1e-13 of the force scale (measured 1.0e-15: two
+    numerical paths, as above)."""
     qp = EnergyQP(LIMITS, PAPER_J, solver="active_set")
     with_warm = LoadDistribution(qp, release_rate=200.0)
     without = LoadDistribution(qp, release_rate=200.0, compiled_warm_start=False)
@@ -140,7 +143,7 @@ def test_load_distribution_applies_the_python_step_where_the_warm_start_fails():
             served[warm["status"][6]] += 1
             assert warm["status"][1] == 1 and python["status"][6] == 1
             np.testing.assert_allclose(warm["f"], python["f"], rtol=0,
-                                       atol=5e-15 * (1 + np.abs(python["f"]).max()))
+                                       atol=1e-13 * (1 + np.abs(python["f"]).max()))
             if warm["status"][6] == 1:
                 np.testing.assert_array_equal(applied[0], leaf)
     assert served[0.0] >= 30 and served[1.0] >= 30
@@ -181,10 +184,26 @@ def test_paper_ramp_with_the_warm_start_is_the_python_solvers_run():
     """paper_ramp, 12 s: the C++ warm start serves all but a handful of
     the 12000 steps (measured: 5, the steps where the active set changes
     and no held set is this step's); the run's figures are the Python
-    solver's (compiled_warm_start = false) to rounding: the box's path to
-    2e-10 m (measured 7e-11 m), the forces to 1e-6 N (measured 3e-7 N of up
-    to 35 N); and they are paper_ramp's of the README (final error 0.1033
-    mm, slip 0.0491 mm) to 1e-10 m."""
+    solver's (compiled_warm_start = false) to rounding, and paper_ramp's
+    (final error 0.1041 mm, slip 0.0472 mm; README: 0.10, 0.047 mm).
+
+    Two numerical paths, not one: each step's forces agree to rounding
+    (1.3e-15 of the force scale, test_warm_start_equals_the_python_solver_on_
+    the_held_active_set), and the closed loop carries that rounding on.
+    The paths stay 1e-15 m apart for 2 s, then drift apart, and a
+    stick-slip step of the box on its faces (SAP's friction) falls one
+    plant step earlier in one run than in the other (t = 3.103 s here):
+    the box's path differs by up to 4.1e-8 m, the forces by 2.9e-4 N (of
+    up to 44 N), the final error by 1.4e-12 m, the slip by 3.1e-12 m
+    (measured on an AMD EPYC; another CPU measured 7e-11 m on the path).
+    A rounding-sized nudge does the same: the Python run with the box
+    started 1e-15 m to the right lands 4.1e-8 m, 2.9e-4 N, 1.4e-12 m and
+    3.1e-12 m from it, with 1e-16 m up 6.2e-11 m, with the box 1 ulp
+    heavier 4.8e-11 m. The tolerances are 100 times the largest of these
+    (the rounding of another CPU shifts such an event by a step or two,
+    not by orders of magnitude): the path 4e-6 m, the forces 3e-2 N, the
+    final error and the slip 3e-10 m, between the two runs and against
+    the figures above."""
     from dualarm_drake.scenario.config import load_scenario, replace
     from dualarm_drake.simulation.simulate import simulate
     runs = [simulate(scenario=replace(load_scenario("paper_ramp"),
@@ -196,13 +215,13 @@ def test_paper_ramp_with_the_warm_start_is_the_python_solvers_run():
     for s in (warm, python):
         assert s["status"] == "completed" and s["grasp_held"]
         assert s["infeasible_steps"] == s["uncertified_steps"] == 0
-        assert s["kkt_residual_max"] <= 5e-15
-        assert s["final_position_error"] == pytest.approx(1.0407311e-4, abs=1e-10)
-        assert s["slip_max"] == pytest.approx(4.7219307e-5, abs=1e-10)
-    assert warm["final_position_error"] == pytest.approx(python["final_position_error"], abs=1e-12)
-    assert warm["slip_max"] == pytest.approx(python["slip_max"], abs=1e-12)
-    np.testing.assert_allclose(runs[0].logs["x_obj"], runs[1].logs["x_obj"], rtol=0, atol=2e-10)
-    np.testing.assert_allclose(runs[0].logs["f_d0"], runs[1].logs["f_d0"], rtol=0, atol=1e-6)
+        assert s["kkt_residual_max"] <= 5e-15              # measured 1.7e-15, 9.6e-16
+        assert s["final_position_error"] == pytest.approx(1.0407311e-4, abs=3e-10)
+        assert s["slip_max"] == pytest.approx(4.7219307e-5, abs=3e-10)
+    assert warm["final_position_error"] == pytest.approx(python["final_position_error"], abs=3e-10)
+    assert warm["slip_max"] == pytest.approx(python["slip_max"], abs=3e-10)
+    np.testing.assert_allclose(runs[0].logs["x_obj"], runs[1].logs["x_obj"], rtol=0, atol=4e-6)
+    np.testing.assert_allclose(runs[0].logs["f_d0"], runs[1].logs["f_d0"], rtol=0, atol=3e-2)
 
 
 def test_generic_helpers_are_pythons_own_on_floats():
